@@ -1,0 +1,187 @@
+//! The command line: clap definitions and dispatch. Each subcommand's glue
+//! (argument checks, progress output, files) lives in `cli/<name>.rs`; the
+//! work itself is done by library modules.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+mod bench;
+mod experiment;
+mod sim;
+mod train;
+
+/// kata: teleoperation and teaching station for imitation learning with
+/// motion-style constraints through parametric bias.
+#[derive(Debug, Parser)]
+#[command(name = "kata", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// Top-level subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulated robots.
+    Sim(SimArgs),
+    /// Train an RNNPB on recorded episodes.
+    Train(TrainArgs),
+    /// Reproduce the paper's experiments end to end.
+    Experiment(ExperimentArgs),
+    /// Benchmarks that print JSON.
+    Bench(BenchArgs),
+}
+
+/// `kata sim ...`
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// Which simulator.
+    #[command(subcommand)]
+    pub robot: SimRobot,
+}
+
+/// Simulated robots.
+#[derive(Debug, Subcommand)]
+pub enum SimRobot {
+    /// The paper's 1-DOF tendon arm.
+    Tendon(TendonArgs),
+}
+
+/// `kata sim tendon ...`
+#[derive(Debug, Args)]
+pub struct TendonArgs {
+    /// What to do with the tendon arm.
+    #[command(subcommand)]
+    pub action: TendonAction,
+}
+
+/// Tendon-arm actions.
+#[derive(Debug, Subcommand)]
+pub enum TendonAction {
+    /// Run the scripted demonstrator for one episode and write it as CSV.
+    Demo(DemoArgs),
+}
+
+/// `kata sim tendon demo`
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Pulley radius r [m].
+    #[arg(long, default_value_t = 0.04)]
+    pub r: f64,
+    /// Demonstrator's force style f_style [N].
+    #[arg(long = "f-style", default_value_t = 100.0)]
+    pub f_style: f64,
+    /// Demonstrator's gain beta (speed style) [1].
+    #[arg(long, default_value_t = 0.1)]
+    pub beta: f64,
+    /// Number of recorded ticks.
+    #[arg(long, default_value_t = 60)]
+    pub steps: usize,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 0, conflicts_with = "no_noise")]
+    pub seed: u64,
+    /// Turn sensor noise off.
+    #[arg(long = "no-noise")]
+    pub no_noise: bool,
+    /// Output CSV file (header `t,theta_rad,f0_n,...`).
+    #[arg(long)]
+    pub csv: PathBuf,
+    /// Robot profile (a name of a built-in one or a TOML path).
+    #[arg(long, default_value = "tendon-1dof")]
+    pub profile: String,
+}
+
+/// `kata train`
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Directory of episodes (CSV files as `kata sim tendon demo` writes them).
+    #[arg(long)]
+    pub episodes: PathBuf,
+    /// Robot profile (a name of a built-in one or a TOML path).
+    #[arg(long, default_value = "tendon-1dof")]
+    pub profile: String,
+    /// Training epochs (one epoch = one Adam step on the whole batch).
+    #[arg(long, default_value_t = crate::model::train::DEFAULT_EPOCHS)]
+    pub epochs: usize,
+    /// Checkpoint path: weights as `CKPT` (safetensors), metadata as `CKPT.json`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Dimension of p (default: the profile's).
+    #[arg(long = "pb-dim")]
+    pub pb_dim: Option<usize>,
+    /// Seed of the weight initialisation.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write a checkpoint every N epochs.
+    #[arg(long = "checkpoint-every", default_value_t = 500)]
+    pub checkpoint_every: usize,
+    /// Resume from the checkpoint at `--out`.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// `kata experiment`
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// Which experiment.
+    #[arg(value_enum)]
+    pub which: crate::experiment::ExperimentKind,
+    /// Training epochs.
+    #[arg(long, default_value_t = crate::model::train::DEFAULT_EPOCHS)]
+    pub epochs: usize,
+    /// Seed of the weights, the noise and everything else.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Output directory for metrics.json, report.md and the plots.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// `kata bench`
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Which benchmark.
+    #[command(subcommand)]
+    pub which: BenchKind,
+}
+
+/// Benchmarks.
+#[derive(Debug, Subcommand)]
+pub enum BenchKind {
+    /// Training epoch, inference step and PB update timings.
+    Model(BenchModelArgs),
+}
+
+/// `kata bench model`
+#[derive(Debug, Args)]
+pub struct BenchModelArgs {
+    /// Repetitions of each measurement.
+    #[arg(long, default_value_t = 30)]
+    pub reps: usize,
+}
+
+/// Parse the process arguments and run. Returns the exit code on success.
+pub fn run() -> anyhow::Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.command {
+        None => {
+            use clap::CommandFactory;
+            Cli::command().print_help()?;
+            println!();
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Sim(args)) => match args.robot {
+            SimRobot::Tendon(t) => match t.action {
+                TendonAction::Demo(d) => sim::demo(&d),
+            },
+        },
+        Some(Command::Train(args)) => train::run(&args),
+        Some(Command::Experiment(args)) => experiment::run(&args),
+        Some(Command::Bench(args)) => match args.which {
+            BenchKind::Model(m) => bench::model(&m),
+        },
+    }
+}

@@ -1,0 +1,1 @@
+//! The closed-loop runner: drive a [`crate::link::RobotLink`] with the network.

@@ -1,0 +1,39 @@
+//! Episodes: one demonstration (or policy run) of a robot, and data sets of them.
+
+use std::collections::BTreeMap;
+
+pub mod dataset;
+
+/// One recorded episode in memory: the state and command of every control tick.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Episode {
+    /// Unique id (file stem or generated).
+    pub id: String,
+    /// Labels as key=value (style parameters, configuration, operator, ...).
+    pub labels: BTreeMap<String, String>,
+    /// State `s_t` per tick, in profile order and units.
+    pub state: Vec<Vec<f64>>,
+    /// Command `u_t` per tick, in profile order and units.
+    pub command: Vec<Vec<f64>>,
+}
+
+impl Episode {
+    /// Number of ticks.
+    pub fn len(&self) -> usize {
+        self.state.len()
+    }
+    /// True when it has no ticks.
+    pub fn is_empty(&self) -> bool {
+        self.state.is_empty()
+    }
+    /// `x_t = (s_t, u_t)` of tick `t`.
+    pub fn x(&self, t: usize) -> Vec<f64> {
+        let mut x = self.state[t].clone();
+        x.extend_from_slice(&self.command[t]);
+        x
+    }
+    /// A label parsed as a number, if present and numeric.
+    pub fn label_f64(&self, key: &str) -> Option<f64> {
+        self.labels.get(key).and_then(|v| v.parse().ok())
+    }
+}

@@ -1,0 +1,1 @@
+//! Data sets: episodes aligned into one padded, masked batch for training.

@@ -1,0 +1,16 @@
+//! kata: a teleoperation and teaching station for imitation learning with
+//! motion-style constraints through parametric bias (RNNPB).
+//!
+//! The library holds everything; `main.rs` only calls [`cli::run`]. See
+//! `ARCHITECTURE.md` for the code map and its invariants.
+
+pub mod bench;
+pub mod cli;
+pub mod control;
+pub mod episode;
+pub mod experiment;
+pub mod link;
+pub mod model;
+pub mod profile;
+pub mod sim;
+pub mod teleop;

@@ -1,0 +1,1 @@
+//! The PB update: weights frozen, only `p` moves, by momentum SGD.

@@ -1,0 +1,3 @@
+//! Scripted demonstrators.
+//!
+//! OWNED BY HELPER H1.
