@@ -1,5 +1,298 @@
-//! Training: all episodes in one padded, masked batch, teacher forcing, Adam
-//! on the weights and every episode's `p_k`.
+//! Training: all episodes in one padded, masked batch, teacher forcing, mean
+//! squared error over valid (transition, channel) entries, Adam on the
+//! weights and on every episode's `p_k`.
 
-/// Default number of training epochs.
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use super::engine::{Engine, Params, Workspace};
+use super::norm::Normalizer;
+use super::rnnpb::RnnpbConfig;
+use crate::episode::dataset::{fit_normalizer, Batch};
+use crate::episode::Episode;
+
+/// Default number of training epochs (one epoch = one Adam step on the whole batch).
 pub const DEFAULT_EPOCHS: usize = 3000;
+
+/// Adam (PyTorch's, no weight decay) over one flat buffer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Adam {
+    /// Learning rate.
+    pub lr: f32,
+    /// First-moment decay.
+    pub beta1: f32,
+    /// Second-moment decay.
+    pub beta2: f32,
+    /// Denominator guard.
+    pub eps: f32,
+    /// Steps taken so far.
+    pub step: u64,
+    /// First moments.
+    pub m: Vec<f32>,
+    /// Second moments.
+    pub v: Vec<f32>,
+}
+
+impl Adam {
+    /// Adam for `len` parameters with learning rate `lr` and PyTorch's defaults.
+    pub fn new(len: usize, lr: f32) -> Self {
+        Self {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            step: 0,
+            m: vec![0.0; len],
+            v: vec![0.0; len],
+        }
+    }
+
+    /// One update of `params` by `grads`.
+    pub fn update(&mut self, params: &mut [f32], grads: &[f32]) {
+        self.step += 1;
+        let bc1 = 1.0 - self.beta1.powi(self.step as i32);
+        let bc2 = 1.0 - self.beta2.powi(self.step as i32);
+        let step_size = self.lr / bc1;
+        let bc2_sqrt = bc2.sqrt();
+        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
+        for (((p, g), m), v) in params
+            .iter_mut()
+            .zip(grads)
+            .zip(self.m.iter_mut())
+            .zip(self.v.iter_mut())
+        {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *p -= step_size * *m / (v.sqrt() / bc2_sqrt + eps);
+        }
+    }
+}
+
+/// Settings of one training run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainConfig {
+    /// Epochs to train in all.
+    pub epochs: usize,
+    /// Adam learning rate (weights and `p_k`).
+    pub lr: f32,
+    /// Seed of the weight initialisation.
+    pub seed: u64,
+    /// Dimension of `p`.
+    pub pb_dim: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            epochs: DEFAULT_EPOCHS,
+            lr: 1e-3,
+            seed: 0,
+            pb_dim: 2,
+        }
+    }
+}
+
+/// Progress of a training run, reported once per epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainProgress {
+    /// Epochs done.
+    pub epoch: usize,
+    /// Epochs in all.
+    pub epochs: usize,
+    /// Loss of the epoch just done (mean squared error in z-space).
+    pub loss: f64,
+    /// Wall time of this run so far [s].
+    pub elapsed_s: f64,
+    /// Estimated wall time left [s].
+    pub eta_s: f64,
+}
+
+/// A training run in progress: the network, every `p_k`, the optimisers.
+#[derive(Debug, Clone)]
+pub struct Trainer {
+    /// The network being trained.
+    pub engine: Engine,
+    /// `p_k` of every episode, `[batch, pb_dim]` row-major.
+    pub pb: Vec<f32>,
+    /// Adam over the weights.
+    pub adam: Adam,
+    /// Adam over the `p_k`.
+    pub adam_pb: Adam,
+    /// Normalisation of `x`.
+    pub normalizer: Normalizer,
+    /// Loss of every epoch done so far.
+    pub loss_history: Vec<f64>,
+    /// Settings.
+    pub config: TrainConfig,
+    /// Ids of the episodes, in batch order.
+    pub episode_ids: Vec<String>,
+    batch: Batch,
+    ws: Workspace,
+    grads: Vec<f32>,
+}
+
+impl Trainer {
+    /// A fresh run on `episodes` (each of `n_state` + `n_command` channels):
+    /// seeded PyTorch-style weights, every `p_k = 0`.
+    pub fn new(episodes: &[Episode], n_state: usize, config: TrainConfig) -> Self {
+        let normalizer = fit_normalizer(episodes);
+        let n_command = normalizer.len() - n_state;
+        let net = RnnpbConfig::paper(n_state, n_command, config.pb_dim);
+        let params = Params::init_pytorch(&net, config.seed);
+        let pb = vec![0.0; episodes.len() * config.pb_dim];
+        Self::with_state(episodes, params, pb, normalizer, config)
+    }
+
+    /// A run over given weights, `p_k` and normaliser (resuming).
+    pub fn with_state(
+        episodes: &[Episode],
+        params: Params,
+        pb: Vec<f32>,
+        normalizer: Normalizer,
+        config: TrainConfig,
+    ) -> Self {
+        let batch = Batch::new(episodes, &normalizer);
+        let engine = Engine::new(params);
+        let ws = engine.workspace(batch.batch, batch.steps);
+        let n = engine.params.data.len();
+        Self {
+            adam: Adam::new(n, config.lr),
+            adam_pb: Adam::new(pb.len(), config.lr),
+            grads: vec![0.0; n],
+            pb,
+            engine,
+            normalizer,
+            loss_history: Vec::new(),
+            config,
+            episode_ids: episodes.iter().map(|e| e.id.clone()).collect(),
+            batch,
+            ws,
+        }
+    }
+
+    /// Epochs done so far.
+    pub fn epoch(&self) -> usize {
+        self.loss_history.len()
+    }
+
+    /// `p_k` of episode `k`.
+    pub fn pb_of(&self, k: usize) -> &[f32] {
+        let d = self.config.pb_dim;
+        &self.pb[k * d..(k + 1) * d]
+    }
+
+    /// Fill the network input `(z_t, p_b)` for every row.
+    fn fill_input(&mut self) {
+        let (bsz, n_x, d) = (self.batch.batch, self.batch.n_x, self.config.pb_dim);
+        let n_in = n_x + d;
+        for t in 0..self.batch.steps {
+            for b in 0..bsz {
+                let row = t * bsz + b;
+                let dst = &mut self.ws.x0[row * n_in..(row + 1) * n_in];
+                dst[..n_x].copy_from_slice(&self.batch.z[row * n_x..(row + 1) * n_x]);
+                dst[n_x..].copy_from_slice(&self.pb[b * d..(b + 1) * d]);
+            }
+        }
+    }
+
+    /// Loss and gradients (weights into `self.grads`, `p_k` returned) at the current state.
+    fn loss_and_grads(&mut self) -> (f64, Vec<f32>) {
+        let (bsz, steps, n_x, d) = (
+            self.batch.batch,
+            self.batch.steps,
+            self.batch.n_x,
+            self.config.pb_dim,
+        );
+        self.fill_input();
+        self.engine.forward_seq(&mut self.ws, steps);
+        let count = self.batch.n_valid_entries().max(1) as f32;
+        self.ws.zero_grads();
+        let mut sse = 0.0f64;
+        {
+            let y = self.ws.output().to_vec();
+            let dy = self.ws.d_output_mut();
+            for b in 0..bsz {
+                for t in 0..self.batch.lengths[b].saturating_sub(1) {
+                    let row = t * bsz + b;
+                    let next = (row + bsz) * n_x;
+                    for c in 0..n_x {
+                        let e = y[row * n_x + c] - self.batch.z[next + c];
+                        sse += (e as f64) * (e as f64);
+                        dy[row * n_x + c] = 2.0 * e / count;
+                    }
+                }
+            }
+        }
+        self.grads.fill(0.0);
+        self.engine
+            .backward_seq(&mut self.ws, steps, Some(&mut self.grads));
+        let n_in = n_x + d;
+        let mut g_pb = vec![0.0f32; bsz * d];
+        for t in 0..steps {
+            for b in 0..bsz {
+                let row = t * bsz + b;
+                for j in 0..d {
+                    g_pb[b * d + j] += self.ws.dx0[row * n_in + n_x + j];
+                }
+            }
+        }
+        (sse / count as f64, g_pb)
+    }
+
+    /// The loss at the current weights, without a step.
+    pub fn loss(&mut self) -> f64 {
+        self.loss_and_grads().0
+    }
+
+    /// One epoch: forward, backward, one Adam step. Returns the epoch's loss.
+    pub fn step(&mut self) -> f64 {
+        let (loss, g_pb) = self.loss_and_grads();
+        self.adam.update(&mut self.engine.params.data, &self.grads);
+        self.adam_pb.update(&mut self.pb, &g_pb);
+        self.loss_history.push(loss);
+        loss
+    }
+
+    /// The weight gradient of the last [`Trainer::step`] or [`Trainer::gradients`].
+    pub fn weight_grads(&self) -> &[f32] {
+        &self.grads
+    }
+
+    /// Loss, weight gradient and `p_k` gradient at the current state (no step).
+    pub fn gradients(&mut self) -> (f64, Vec<f32>, Vec<f32>) {
+        let (loss, g_pb) = self.loss_and_grads();
+        (loss, self.grads.clone(), g_pb)
+    }
+
+    /// Train until `config.epochs` epochs are done or `cancel` is set. Calls
+    /// `on_progress` after every epoch; its `false` also stops the run.
+    /// Returns whether the run finished (rather than being stopped).
+    pub fn run(
+        &mut self,
+        cancel: &AtomicBool,
+        mut on_progress: impl FnMut(&Trainer, &TrainProgress) -> bool,
+    ) -> bool {
+        let start = Instant::now();
+        let first = self.epoch();
+        while self.epoch() < self.config.epochs {
+            if cancel.load(Ordering::Relaxed) {
+                return false;
+            }
+            let loss = self.step();
+            let done_here = (self.epoch() - first) as f64;
+            let elapsed_s = start.elapsed().as_secs_f64();
+            let left = (self.config.epochs - self.epoch()) as f64;
+            let progress = TrainProgress {
+                epoch: self.epoch(),
+                epochs: self.config.epochs,
+                loss,
+                elapsed_s,
+                eta_s: elapsed_s / done_here * left,
+            };
+            if !on_progress(self, &progress) {
+                return false;
+            }
+        }
+        true
+    }
+}

@@ -1,0 +1,259 @@
+//! The engine against an independent scalar f64 implementation: outputs,
+//! and gradients by central finite differences.
+
+use std::collections::BTreeMap;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+use crate::episode::Episode;
+use crate::model::train::{TrainConfig, Trainer};
+
+fn sig(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// Scalar f64 forward of one sequence: rows of `(z, p)` -> predicted rows.
+fn reference_forward(params: &Params, inputs: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let cfg = &params.config;
+    let t64 = |name: &str| -> Vec<f64> {
+        params
+            .tensor(name)
+            .unwrap()
+            .iter()
+            .map(|&v| v as f64)
+            .collect()
+    };
+    let dense = |w: &[f64], b: &[f64], x: &[f64]| -> Vec<f64> {
+        let n_in = x.len();
+        (0..b.len())
+            .map(|o| b[o] + (0..n_in).map(|i| w[o * n_in + i] * x[i]).sum::<f64>())
+            .collect()
+    };
+    let mut h: Vec<Vec<f64>> = cfg.lstm.iter().map(|&n| vec![0.0; n]).collect();
+    let mut c = h.clone();
+    let mut outs = Vec::new();
+    for x in inputs {
+        let mut a = x.clone();
+        for i in 0..cfg.pre.len() {
+            a = dense(&t64(&format!("pre.{i}.weight")), &t64(&format!("pre.{i}.bias")), &a)
+                .into_iter()
+                .map(f64::tanh)
+                .collect();
+        }
+        for (j, &hid) in cfg.lstm.iter().enumerate() {
+            let gi = dense(
+                &t64(&format!("lstm.{j}.weight_ih_l0")),
+                &t64(&format!("lstm.{j}.bias_ih_l0")),
+                &a,
+            );
+            let gh = dense(
+                &t64(&format!("lstm.{j}.weight_hh_l0")),
+                &t64(&format!("lstm.{j}.bias_hh_l0")),
+                &h[j],
+            );
+            let g: Vec<f64> = gi.iter().zip(&gh).map(|(a, b)| a + b).collect();
+            for u in 0..hid {
+                let (ig, fg, gg, og) = (
+                    sig(g[u]),
+                    sig(g[hid + u]),
+                    g[2 * hid + u].tanh(),
+                    sig(g[3 * hid + u]),
+                );
+                c[j][u] = fg * c[j][u] + ig * gg;
+                h[j][u] = og * c[j][u].tanh();
+            }
+            a = h[j].clone();
+        }
+        for i in 0..=cfg.post.len() {
+            a = dense(&t64(&format!("post.{i}.weight")), &t64(&format!("post.{i}.bias")), &a);
+            if i < cfg.post.len() {
+                a = a.into_iter().map(f64::tanh).collect();
+            }
+        }
+        outs.push(a);
+    }
+    outs
+}
+
+fn tiny_config() -> RnnpbConfig {
+    RnnpbConfig {
+        n_state: 2,
+        n_command: 1,
+        n_pb: 2,
+        pre: vec![6, 5],
+        lstm: vec![4, 3],
+        post: vec![5, 6],
+    }
+}
+
+fn random_episodes(lengths: &[usize], seed: u64) -> Vec<Episode> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    lengths
+        .iter()
+        .enumerate()
+        .map(|(k, &len)| Episode {
+            id: format!("ep{k}"),
+            labels: BTreeMap::new(),
+            state: (0..len)
+                .map(|_| vec![rng.random_range(-2.0..2.0), rng.random_range(0.0..50.0)])
+                .collect(),
+            command: (0..len).map(|_| vec![rng.random_range(0.2..0.4)]).collect(),
+        })
+        .collect()
+}
+
+/// The training loss computed with the f64 reference.
+fn reference_loss(trainer: &Trainer, episodes: &[Episode], params: &Params, pb: &[f64]) -> f64 {
+    let d = trainer.config.pb_dim;
+    let norm = &trainer.normalizer;
+    let n_x = norm.len();
+    let mut sse = 0.0;
+    let mut count = 0usize;
+    for (k, ep) in episodes.iter().enumerate() {
+        let z: Vec<Vec<f64>> = (0..ep.len())
+            .map(|t| {
+                let x = ep.x(t);
+                (0..n_x).map(|c| (x[c] - norm.mean[c]) / norm.std[c]).collect()
+            })
+            .collect();
+        let inputs: Vec<Vec<f64>> = z
+            .iter()
+            .map(|zt| {
+                let mut v = zt.clone();
+                v.extend_from_slice(&pb[k * d..(k + 1) * d]);
+                v
+            })
+            .collect();
+        let y = reference_forward(params, &inputs);
+        for t in 0..ep.len() - 1 {
+            for c in 0..n_x {
+                let e = y[t][c] - z[t + 1][c];
+                sse += e * e;
+                count += 1;
+            }
+        }
+    }
+    sse / count as f64
+}
+
+#[test]
+fn tanh_fast_matches_std_within_3e_7() {
+    let mut worst = 0.0f32;
+    for i in -200_000..=200_000 {
+        let x = i as f32 * 1e-4;
+        worst = worst.max((tanh_fast(x) - x.tanh()).abs());
+    }
+    assert!(worst < 3e-7, "max |tanh_fast - tanh| = {worst}");
+    assert_eq!(tanh_fast(50.0), 1.0);
+    assert_eq!(tanh_fast(-50.0), -1.0);
+    assert!((sigmoid_fast(0.0) - 0.5).abs() < 1e-7);
+}
+
+#[test]
+fn forward_seq_and_forward_step_match_the_f64_reference() {
+    let cfg = tiny_config();
+    let params = Params::init_pytorch(&cfg, 3);
+    let engine = Engine::new(params.clone());
+    let (bsz, steps) = (2, 5);
+    let mut ws = engine.workspace(bsz, steps);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    for v in ws.x0.iter_mut() {
+        *v = rng.random_range(-1.5..1.5);
+    }
+    let x0 = ws.x0.clone();
+    engine.forward_seq(&mut ws, steps);
+    let seq_out = ws.output().to_vec();
+    let mut ws2 = engine.workspace(bsz, steps);
+    ws2.x0.copy_from_slice(&x0);
+    for t in 0..steps {
+        engine.forward_step(&mut ws2, t);
+    }
+    let n_in = cfg.n_in();
+    let n_x = cfg.n_x();
+    for b in 0..bsz {
+        let inputs: Vec<Vec<f64>> = (0..steps)
+            .map(|t| {
+                let r = t * bsz + b;
+                x0[r * n_in..(r + 1) * n_in].iter().map(|&v| v as f64).collect()
+            })
+            .collect();
+        let want = reference_forward(&params, &inputs);
+        for t in 0..steps {
+            let r = t * bsz + b;
+            for c in 0..n_x {
+                let got = seq_out[r * n_x + c] as f64;
+                assert!((got - want[t][c]).abs() < 1e-5, "seq b{b} t{t} c{c}: {got} vs {}", want[t][c]);
+                let step = ws2.output()[r * n_x + c] as f64;
+                assert!((step - want[t][c]).abs() < 1e-5, "step b{b} t{t} c{c}");
+            }
+        }
+    }
+}
+
+#[test]
+fn training_gradients_match_finite_differences() {
+    let lengths = [5, 3, 4];
+    let episodes = random_episodes(&lengths, 1);
+    let config = TrainConfig {
+        epochs: 1,
+        lr: 1e-3,
+        seed: 5,
+        pb_dim: 2,
+    };
+    let mut trainer = Trainer::new(&episodes, 2, config);
+    // Swap in the tiny network so finite differences are cheap and exact.
+    let params = Params::init_pytorch(&tiny_config(), 11);
+    let norm = trainer.normalizer.clone();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let pb: Vec<f32> = (0..lengths.len() * 2).map(|_| rng.random_range(-0.5..0.5)).collect();
+    trainer = Trainer::with_state(&episodes, params.clone(), pb.clone(), norm, trainer.config.clone());
+    let (loss, gw, gp) = trainer.gradients();
+    let pb64: Vec<f64> = pb.iter().map(|&v| v as f64).collect();
+    let ref_loss = reference_loss(&trainer, &episodes, &params, &pb64);
+    assert!((loss - ref_loss).abs() < 1e-5 * ref_loss.max(1.0), "{loss} vs {ref_loss}");
+
+    let h = 1e-4;
+    let check = |analytic: f64, numeric: f64, what: &str| {
+        let tol = 2e-3 * numeric.abs().max(analytic.abs()) + 2e-5;
+        assert!((analytic - numeric).abs() <= tol, "{what}: analytic {analytic} vs numeric {numeric}");
+    };
+    // Some entries of every tensor.
+    for slot in &params.slots {
+        for pick in 0..4 {
+            let i = slot.offset + (pick * 7919 + 13) % slot.len;
+            let mut plus = params.clone();
+            plus.data[i] += h as f32;
+            let mut minus = params.clone();
+            minus.data[i] -= h as f32;
+            let actual_h = (plus.data[i] as f64 - minus.data[i] as f64) / 2.0;
+            let num = (reference_loss(&trainer, &episodes, &plus, &pb64)
+                - reference_loss(&trainer, &episodes, &minus, &pb64))
+                / (2.0 * actual_h);
+            check(gw[i] as f64, num, &format!("{}[{}]", slot.name, i - slot.offset));
+        }
+    }
+    for i in 0..pb.len() {
+        let mut plus = pb64.clone();
+        plus[i] += h;
+        let mut minus = pb64.clone();
+        minus[i] -= h;
+        let num = (reference_loss(&trainer, &episodes, &params, &plus)
+            - reference_loss(&trainer, &episodes, &params, &minus))
+            / (2.0 * h);
+        check(gp[i] as f64, num, &format!("p[{i}]"));
+    }
+}
+
+#[test]
+fn training_lowers_the_loss() {
+    let episodes = random_episodes(&[12, 12, 10], 4);
+    let mut trainer = Trainer::new(&episodes, 2, TrainConfig { epochs: 60, lr: 1e-3, seed: 1, pb_dim: 2 });
+    let first = trainer.loss();
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    assert!(trainer.run(&cancel, |_, _| true));
+    let last = trainer.loss();
+    assert!(last < 0.7 * first, "loss {first} -> {last}");
+    assert_eq!(trainer.loss_history.len(), 60);
+}
