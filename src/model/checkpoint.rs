@@ -1,3 +1,723 @@
 //! Checkpoints: weights as safetensors plus a JSON sidecar, written atomically.
 //!
-//! OWNED BY HELPER H2.
+//! A checkpoint at `model.safetensors` is two files:
+//! - `model.safetensors`: every weight tensor under its
+//!   [`RnnpbConfig::tensor_shapes`] name, and when Adam's state is saved also
+//!   `adam.m`, `adam.v` (flat, `[n_params]`, in [`Params::data`] order) and
+//!   `adam.pb_m`, `adam.pb_v` (flat, `[K * N_p]`, episode-major in
+//!   [`CheckpointMeta::pb`] order);
+//! - `model.safetensors.json` ([`sidecar_path`]): the [`CheckpointMeta`]
+//!   fields, `optimizer` (`{"step": n}` or `null`) and `weights_sha256`.
+//!
+//! Each file is written to a temp file in the same directory, fsynced,
+//! renamed over the target, then the directory is fsynced. The weights go
+//! first and the sidecar last, so a sidecar marks a complete checkpoint; its
+//! SHA-256 of the weights detects a mismatched pair.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use super::engine::Params;
+use super::norm::Normalizer;
+use super::rnnpb::{params_from_tensors, params_to_tensors, ParamsError, RnnpbConfig};
+
+/// The sidecar format this build writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// One training episode's learned parametric bias.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PbEntry {
+    /// Episode id.
+    pub episode_id: String,
+    /// The episode's labels (e.g. style names).
+    pub labels: BTreeMap<String, String>,
+    /// The learned `p_k` (`N_p` values).
+    pub p: Vec<f64>,
+}
+
+/// Everything about a checkpoint except the tensors (the JSON sidecar).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    /// Sidecar format version, [`FORMAT_VERSION`].
+    pub format_version: u32,
+    /// Network shape.
+    pub config: RnnpbConfig,
+    /// Robot profile the model was trained for.
+    pub profile_name: String,
+    /// Hash of that profile.
+    pub profile_hash: String,
+    /// Normalisation of `x` used in training (`N_x` channels).
+    pub normalizer: Normalizer,
+    /// Learned `p` of every training episode.
+    pub pb: Vec<PbEntry>,
+    /// Training loss per epoch (non-finite values are stored as `null`).
+    #[serde(with = "finite_or_null")]
+    pub loss_history: Vec<f64>,
+    /// Training seed.
+    pub seed: u64,
+    /// Epochs trained so far.
+    pub epochs_done: usize,
+    /// Epochs asked for.
+    pub epochs_target: usize,
+    /// Training wall time so far, seconds.
+    pub wall_s: f64,
+}
+
+/// Adam's state, to resume training exactly.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdamMoments {
+    /// Number of Adam steps taken (for bias correction).
+    pub step: u64,
+    /// First moment of the weights, [`Params::data`] layout.
+    pub m: Vec<f32>,
+    /// Second moment of the weights, [`Params::data`] layout.
+    pub v: Vec<f32>,
+    /// First moment of every episode's `p`, flat, `[K * N_p]`.
+    pub pb_m: Vec<f32>,
+    /// Second moment of every episode's `p`, flat, `[K * N_p]`.
+    pub pb_v: Vec<f32>,
+}
+
+/// The optimiser part of the sidecar (the moments live in the weights file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OptimizerState {
+    /// Adam step counter.
+    pub step: u64,
+}
+
+/// A model checkpoint: metadata, weights, optionally Adam's state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checkpoint {
+    /// Sidecar contents.
+    pub meta: CheckpointMeta,
+    /// Weights (`params.config` must equal `meta.config`).
+    pub params: Params,
+    /// Adam's state, when training may resume.
+    pub adam: Option<AdamMoments>,
+}
+
+/// Why a checkpoint could not be saved or loaded. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// Reading or writing a file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The weights file has no sidecar (an incomplete checkpoint).
+    #[error("{}: checkpoint sidecar is missing (the weights file alone is an incomplete checkpoint)", path.display())]
+    MissingSidecar {
+        /// The sidecar path looked for.
+        path: PathBuf,
+    },
+    /// The sidecar is not valid JSON or has a bad or missing field.
+    #[error("{}: bad checkpoint sidecar: {source}", path.display())]
+    Json {
+        /// The sidecar.
+        path: PathBuf,
+        /// The parse error (names the field and position).
+        source: serde_json::Error,
+    },
+    /// The sidecar's format version is not [`FORMAT_VERSION`].
+    #[error("{}: unsupported checkpoint format_version {found} (this build reads {FORMAT_VERSION})", path.display())]
+    Version {
+        /// The sidecar.
+        path: PathBuf,
+        /// Version found.
+        found: String,
+    },
+    /// The weights file does not hash to what the sidecar says.
+    #[error("{}: weights file does not match its sidecar (SHA-256 {found}, sidecar expects {expected}); truncated, corrupt or from another checkpoint", path.display())]
+    HashMismatch {
+        /// The weights file.
+        path: PathBuf,
+        /// Hash in the sidecar.
+        expected: String,
+        /// Hash of the file.
+        found: String,
+    },
+    /// The weights file is not valid safetensors.
+    #[error("{}: bad safetensors data: {source}", path.display())]
+    Safetensors {
+        /// The weights file.
+        path: PathBuf,
+        /// The candle error.
+        source: Box<candle_core::Error>,
+    },
+    /// A weight tensor is missing or has the wrong shape.
+    #[error("{}: {source}", path.display())]
+    Tensor {
+        /// The weights file.
+        path: PathBuf,
+        /// Which tensor and what is wrong.
+        source: Box<ParamsError>,
+    },
+    /// The contents are inconsistent (e.g. `p` width vs. config).
+    #[error("{}: {reason}", path.display())]
+    Invalid {
+        /// The file concerned.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// The sidecar path of a checkpoint: `path` with `.json` appended
+/// (`model.safetensors` -> `model.safetensors.json`).
+pub fn sidecar_path(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".json");
+    PathBuf::from(s)
+}
+
+/// The sidecar as written on disk.
+#[derive(Serialize, Deserialize)]
+struct Sidecar {
+    #[serde(flatten)]
+    meta: CheckpointMeta,
+    optimizer: Option<OptimizerState>,
+    weights_sha256: String,
+}
+
+const ADAM_M: &str = "adam.m";
+const ADAM_V: &str = "adam.v";
+const ADAM_PB_M: &str = "adam.pb_m";
+const ADAM_PB_V: &str = "adam.pb_v";
+
+impl Checkpoint {
+    /// Writes the weights (and Adam's moments) to `path` and the sidecar to
+    /// [`sidecar_path`]`(path)`, each atomically, weights first. Replaces an
+    /// existing checkpoint.
+    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        self.validate(path)?;
+        let dev = Device::Cpu;
+        let candle_err = |source| CheckpointError::Safetensors {
+            path: path.to_path_buf(),
+            source: Box::new(source),
+        };
+        let mut tensors = params_to_tensors(&self.params, &dev).map_err(candle_err)?;
+        if let Some(adam) = &self.adam {
+            for (name, v) in [
+                (ADAM_M, &adam.m),
+                (ADAM_V, &adam.v),
+                (ADAM_PB_M, &adam.pb_m),
+                (ADAM_PB_V, &adam.pb_v),
+            ] {
+                let t = Tensor::from_slice(v, v.len(), &dev).map_err(candle_err)?;
+                tensors.insert(name.to_string(), t);
+            }
+        }
+        let digest = write_atomic(path, |tmp| {
+            candle_core::safetensors::save(&tensors, tmp).map_err(candle_err)
+        })?;
+        let sidecar = Sidecar {
+            meta: self.meta.clone(),
+            optimizer: self.adam.as_ref().map(|a| OptimizerState { step: a.step }),
+            weights_sha256: digest,
+        };
+        let side = sidecar_path(path);
+        let json = serde_json::to_vec_pretty(&sidecar).map_err(|source| CheckpointError::Json {
+            path: side.clone(),
+            source,
+        })?;
+        write_atomic(&side, |tmp| {
+            fs::write(tmp, &json).map_err(|source| CheckpointError::Io {
+                path: tmp.to_path_buf(),
+                source,
+            })
+        })?;
+        Ok(())
+    }
+
+    /// Reads the checkpoint at `path` (weights) and its sidecar, checking the
+    /// format version, the weights hash and every tensor's shape.
+    pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
+        let side = sidecar_path(path);
+        let json = match fs::read(&side) {
+            Ok(j) => j,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(CheckpointError::MissingSidecar { path: side });
+            }
+            Err(source) => return Err(CheckpointError::Io { path: side, source }),
+        };
+        let json_err = |source| CheckpointError::Json {
+            path: side.clone(),
+            source,
+        };
+        // Check the version before the fields, so a newer format is reported as such.
+        let value: serde_json::Value = serde_json::from_slice(&json).map_err(json_err)?;
+        match value.get("format_version") {
+            Some(v) if v.as_u64() == Some(u64::from(FORMAT_VERSION)) => {}
+            Some(v) => {
+                return Err(CheckpointError::Version {
+                    path: side,
+                    found: v.to_string(),
+                })
+            }
+            None => {
+                return Err(CheckpointError::Invalid {
+                    path: side,
+                    reason: "bad checkpoint sidecar: missing field `format_version`".into(),
+                })
+            }
+        }
+        let sidecar: Sidecar = serde_json::from_value(value).map_err(json_err)?;
+
+        let bytes = fs::read(path).map_err(|source| CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let found = hex_sha256(&bytes);
+        if !found.eq_ignore_ascii_case(&sidecar.weights_sha256) {
+            return Err(CheckpointError::HashMismatch {
+                path: path.to_path_buf(),
+                expected: sidecar.weights_sha256,
+                found,
+            });
+        }
+        let tensors =
+            candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|source| {
+                CheckpointError::Safetensors {
+                    path: path.to_path_buf(),
+                    source: Box::new(source),
+                }
+            })?;
+        let meta = sidecar.meta;
+        let params = params_from_tensors(&meta.config, &tensors).map_err(|source| {
+            CheckpointError::Tensor {
+                path: path.to_path_buf(),
+                source: Box::new(source),
+            }
+        })?;
+        let adam = match sidecar.optimizer {
+            None => None,
+            Some(opt) => {
+                let n_pb = meta.pb.len() * meta.config.n_pb;
+                let n = params.data.len();
+                let get = |name: &str, len: usize| read_flat(path, &tensors, name, len);
+                Some(AdamMoments {
+                    step: opt.step,
+                    m: get(ADAM_M, n)?,
+                    v: get(ADAM_V, n)?,
+                    pb_m: get(ADAM_PB_M, n_pb)?,
+                    pb_v: get(ADAM_PB_V, n_pb)?,
+                })
+            }
+        };
+        let ckpt = Checkpoint { meta, params, adam };
+        ckpt.validate(&side)?;
+        Ok(ckpt)
+    }
+
+    /// Consistency of the parts; errors name `path`.
+    fn validate(&self, path: &Path) -> Result<(), CheckpointError> {
+        let invalid = |reason: String| {
+            Err(CheckpointError::Invalid {
+                path: path.to_path_buf(),
+                reason,
+            })
+        };
+        let cfg = &self.meta.config;
+        if self.meta.format_version != FORMAT_VERSION {
+            return invalid(format!(
+                "format_version is {}, this build writes {FORMAT_VERSION}",
+                self.meta.format_version
+            ));
+        }
+        if &self.params.config != cfg {
+            return invalid("the weights' config differs from the sidecar's config".into());
+        }
+        if self.params.data.len() != cfg.n_params() {
+            return invalid(format!(
+                "{} weights, the config needs {}",
+                self.params.data.len(),
+                cfg.n_params()
+            ));
+        }
+        let n = &self.meta.normalizer;
+        if n.mean.len() != cfg.n_x() || n.std.len() != cfg.n_x() {
+            return invalid(format!(
+                "normalizer has {} means and {} stds, the config has N_x = {}",
+                n.mean.len(),
+                n.std.len(),
+                cfg.n_x()
+            ));
+        }
+        for e in &self.meta.pb {
+            if e.p.len() != cfg.n_pb {
+                return invalid(format!(
+                    "PB of episode `{}` has {} values, the config has N_p = {}",
+                    e.episode_id,
+                    e.p.len(),
+                    cfg.n_pb
+                ));
+            }
+        }
+        if let Some(a) = &self.adam {
+            let n_pb = self.meta.pb.len() * cfg.n_pb;
+            let n = self.params.data.len();
+            for (name, len, want) in [
+                (ADAM_M, a.m.len(), n),
+                (ADAM_V, a.v.len(), n),
+                (ADAM_PB_M, a.pb_m.len(), n_pb),
+                (ADAM_PB_V, a.pb_v.len(), n_pb),
+            ] {
+                if len != want {
+                    return invalid(format!("`{name}` has {len} values, expected {want}"));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn read_flat(
+    path: &Path,
+    tensors: &HashMap<String, Tensor>,
+    name: &str,
+    len: usize,
+) -> Result<Vec<f32>, CheckpointError> {
+    let tensor_err = |source| CheckpointError::Tensor {
+        path: path.to_path_buf(),
+        source: Box::new(source),
+    };
+    let t = tensors.get(name).ok_or_else(|| {
+        tensor_err(ParamsError::Missing {
+            name: name.to_string(),
+        })
+    })?;
+    if t.dims() != [len] {
+        return Err(tensor_err(ParamsError::Shape {
+            name: name.to_string(),
+            expected: vec![len],
+            found: t.dims().to_vec(),
+        }));
+    }
+    t.to_dtype(candle_core::DType::F32)
+        .and_then(|t| t.to_vec1::<f32>())
+        .map_err(|source| {
+            tensor_err(ParamsError::Candle {
+                name: name.to_string(),
+                source,
+            })
+        })
+}
+
+fn hex_sha256(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Writes `path` atomically: `write` fills a temp file in the same directory,
+/// which is fsynced and renamed over `path`, then the directory is fsynced.
+/// Returns the hex SHA-256 of what was written. The temp file is removed on error.
+fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), CheckpointError>,
+) -> Result<String, CheckpointError> {
+    let io_err = |p: &Path| {
+        let p = p.to_path_buf();
+        move |source| CheckpointError::Io { path: p, source }
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .ok_or_else(|| CheckpointError::Invalid {
+            path: path.to_path_buf(),
+            reason: "not a file path".into(),
+        })?;
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    let tmp = dir.join(format!(".{name}.{}.{nanos}.tmp", std::process::id()));
+    let result = (|| {
+        write(&tmp)?;
+        let bytes = fs::read(&tmp).map_err(io_err(&tmp))?;
+        let digest = hex_sha256(&bytes);
+        let mut f = fs::OpenOptions::new()
+            .append(true)
+            .open(&tmp)
+            .map_err(io_err(&tmp))?;
+        f.flush().map_err(io_err(&tmp))?;
+        f.sync_all().map_err(io_err(&tmp))?;
+        drop(f);
+        fs::rename(&tmp, path).map_err(io_err(path))?;
+        Ok(digest)
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+        return result;
+    }
+    sync_dir(&dir).map_err(io_err(&dir))?;
+    result
+}
+
+#[cfg(unix)]
+fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    File::open(dir)?.sync_all()
+}
+
+#[cfg(not(unix))]
+fn sync_dir(_dir: &Path) -> std::io::Result<()> {
+    Ok(())
+}
+
+/// Serde for `Vec<f64>` that stores non-finite values as `null` (JSON has no
+/// NaN) and reads `null` back as NaN.
+mod finite_or_null {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        v.iter()
+            .map(|x| x.is_finite().then_some(*x))
+            .collect::<Vec<_>>()
+            .serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Ok(Vec::<Option<f64>>::deserialize(d)?
+            .into_iter()
+            .map(|x| x.unwrap_or(f64::NAN))
+            .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(adam: bool) -> Checkpoint {
+        let config = RnnpbConfig {
+            n_state: 2,
+            n_command: 1,
+            n_pb: 2,
+            pre: vec![4],
+            lstm: vec![3, 3],
+            post: vec![4],
+        };
+        let params = Params::init_pytorch(&config, 7);
+        let n = params.data.len();
+        let pb = vec![
+            PbEntry {
+                episode_id: "ep-0".into(),
+                labels: BTreeMap::from([("style".into(), "fast".into())]),
+                p: vec![0.25, -0.5],
+            },
+            PbEntry {
+                episode_id: "ep-1".into(),
+                labels: BTreeMap::new(),
+                p: vec![1.0, 0.125],
+            },
+        ];
+        let adam = adam.then(|| AdamMoments {
+            step: 42,
+            m: (0..n).map(|i| i as f32 * 1e-3).collect(),
+            v: (0..n).map(|i| i as f32 * 1e-6).collect(),
+            pb_m: vec![0.1, 0.2, 0.3, 0.4],
+            pb_v: vec![0.01, 0.02, 0.03, 0.04],
+        });
+        Checkpoint {
+            meta: CheckpointMeta {
+                format_version: FORMAT_VERSION,
+                config,
+                profile_name: "tendon-2".into(),
+                profile_hash: "abc123".into(),
+                normalizer: Normalizer {
+                    mean: vec![0.5, -1.0, 2.0],
+                    std: vec![1.5, 0.25, 1e-8],
+                },
+                pb,
+                loss_history: vec![1.0, 0.5, 0.25],
+                seed: 9,
+                epochs_done: 3,
+                epochs_target: 3000,
+                wall_s: 1.75,
+            },
+            params,
+            adam,
+        }
+    }
+
+    fn files_in(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn sidecar_path_appends_json() {
+        assert_eq!(
+            sidecar_path(Path::new("out/model.safetensors")),
+            PathBuf::from("out/model.safetensors.json")
+        );
+    }
+
+    #[test]
+    fn save_load_round_trip_with_and_without_adam() {
+        let dir = tempfile::tempdir().unwrap();
+        for adam in [true, false] {
+            let path = dir.path().join(format!("m{adam}.safetensors"));
+            let ck = sample(adam);
+            ck.save(&path).unwrap();
+            let back = Checkpoint::load(&path).unwrap();
+            assert_eq!(back, ck);
+        }
+    }
+
+    #[test]
+    fn nan_loss_survives_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        let mut ck = sample(false);
+        ck.meta.loss_history = vec![1.0, f64::NAN];
+        ck.save(&path).unwrap();
+        let back = Checkpoint::load(&path).unwrap();
+        assert_eq!(back.meta.loss_history[0], 1.0);
+        assert!(back.meta.loss_history[1].is_nan());
+    }
+
+    #[test]
+    fn truncated_weights_are_detected() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        sample(true).save(&path).unwrap();
+        let bytes = fs::read(&path).unwrap();
+        fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let err = Checkpoint::load(&path).unwrap_err();
+        assert!(matches!(err, CheckpointError::HashMismatch { .. }), "{err}");
+        let msg = err.to_string();
+        assert!(
+            msg.contains("m.safetensors") && msg.contains("SHA-256"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn corrupt_weights_with_matching_hash_give_safetensors_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        sample(false).save(&path).unwrap();
+        let garbage = b"not a safetensors file".to_vec();
+        fs::write(&path, &garbage).unwrap();
+        let side = sidecar_path(&path);
+        let mut v: serde_json::Value = serde_json::from_slice(&fs::read(&side).unwrap()).unwrap();
+        v["weights_sha256"] = serde_json::Value::String(hex_sha256(&garbage));
+        fs::write(&side, serde_json::to_vec(&v).unwrap()).unwrap();
+        let err = Checkpoint::load(&path).unwrap_err();
+        assert!(matches!(err, CheckpointError::Safetensors { .. }), "{err}");
+    }
+
+    fn tamper(path: &Path, f: impl FnOnce(&mut serde_json::Value)) -> CheckpointError {
+        let side = sidecar_path(path);
+        let mut v: serde_json::Value = serde_json::from_slice(&fs::read(&side).unwrap()).unwrap();
+        f(&mut v);
+        fs::write(&side, serde_json::to_vec(&v).unwrap()).unwrap();
+        Checkpoint::load(path).unwrap_err()
+    }
+
+    #[test]
+    fn tampered_sidecar_gives_clear_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        let ck = sample(true);
+
+        ck.save(&path).unwrap();
+        let err = tamper(&path, |v| v["format_version"] = 2.into());
+        assert!(matches!(err, CheckpointError::Version { .. }), "{err}");
+        assert!(err.to_string().contains("format_version 2"), "{err}");
+
+        ck.save(&path).unwrap();
+        let err = tamper(&path, |v| {
+            v.as_object_mut().unwrap().remove("seed");
+        });
+        assert!(matches!(err, CheckpointError::Json { .. }), "{err}");
+        let msg = err.to_string();
+        assert!(
+            msg.contains("seed") && msg.contains("m.safetensors.json"),
+            "{msg}"
+        );
+
+        ck.save(&path).unwrap();
+        let err = tamper(&path, |v| v["config"]["pre"] = serde_json::json!([5]));
+        assert!(matches!(err, CheckpointError::Tensor { .. }), "{err}");
+        assert!(err.to_string().contains("pre.0.weight"), "{err}");
+
+        ck.save(&path).unwrap();
+        let err = tamper(&path, |v| v["weights_sha256"] = "00".into());
+        assert!(matches!(err, CheckpointError::HashMismatch { .. }), "{err}");
+
+        ck.save(&path).unwrap();
+        let err = tamper(&path, |v| v["pb"][0]["p"] = serde_json::json!([1.0]));
+        assert!(matches!(err, CheckpointError::Invalid { .. }), "{err}");
+        assert!(err.to_string().contains("ep-0"), "{err}");
+
+        ck.save(&path).unwrap();
+        fs::write(sidecar_path(&path), b"{ not json").unwrap();
+        let err = Checkpoint::load(&path).unwrap_err();
+        assert!(matches!(err, CheckpointError::Json { .. }), "{err}");
+    }
+
+    #[test]
+    fn missing_sidecar_is_reported() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        sample(false).save(&path).unwrap();
+        fs::remove_file(sidecar_path(&path)).unwrap();
+        let err = Checkpoint::load(&path).unwrap_err();
+        assert!(
+            matches!(err, CheckpointError::MissingSidecar { .. }),
+            "{err}"
+        );
+        assert!(err.to_string().contains("m.safetensors.json"), "{err}");
+    }
+
+    #[test]
+    fn save_replaces_existing_checkpoint_and_leaves_no_temp_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        let first = sample(true);
+        first.save(&path).unwrap();
+        let mut second = sample(false);
+        second.params = Params::init_pytorch(&second.meta.config, 8);
+        second.meta.epochs_done = 10;
+        second.save(&path).unwrap();
+        assert_eq!(Checkpoint::load(&path).unwrap(), second);
+        assert_eq!(
+            files_in(dir.path()),
+            vec![
+                "m.safetensors".to_string(),
+                "m.safetensors.json".to_string()
+            ]
+        );
+    }
+
+    #[test]
+    fn inconsistent_checkpoint_is_refused_on_save() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        let mut ck = sample(true);
+        ck.adam.as_mut().unwrap().pb_m.pop();
+        let err = ck.save(&path).unwrap_err();
+        assert!(err.to_string().contains("adam.pb_m"), "{err}");
+        assert!(files_in(dir.path()).is_empty());
+    }
+}
