@@ -43,7 +43,11 @@ impl Batch {
 
     /// Number of valid (transition, channel) entries the loss averages over.
     pub fn n_valid_entries(&self) -> usize {
-        self.lengths.iter().map(|&l| l.saturating_sub(1)).sum::<usize>() * self.n_x
+        self.lengths
+            .iter()
+            .map(|&l| l.saturating_sub(1))
+            .sum::<usize>()
+            * self.n_x
     }
 }
 

@@ -258,8 +258,14 @@ fn matmul(
     }
     // The bounds the raw call relies on, checked once here.
     assert!((m - 1) * dst_rs + n <= dst.len(), "matmul: dst too small");
-    assert!((m - 1) * a_rs + (k - 1) * a_cs < a.len(), "matmul: a too small");
-    assert!((k - 1) * b_rs + (n - 1) * b_cs < b.len(), "matmul: b too small");
+    assert!(
+        (m - 1) * a_rs + (k - 1) * a_cs < a.len(),
+        "matmul: a too small"
+    );
+    assert!(
+        (k - 1) * b_rs + (n - 1) * b_cs < b.len(),
+        "matmul: b too small"
+    );
     let parallelism = match threads {
         Threads::All if m * n * k >= 1 << 17 => gemm::Parallelism::Rayon(0),
         _ => gemm::Parallelism::None,
@@ -294,22 +300,54 @@ fn matmul(
 /// `y[m, out] (+)= x[m, in] W^T` for a row-major `W[out, in]`.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn x_wt(threads: Threads, m: usize, n_in: usize, n_out: usize, x: &[f32], w: &[f32], y: &mut [f32], acc: bool) {
-    matmul(threads, m, n_out, n_in, y, n_out, acc, x, n_in, 1, w, 1, n_in);
+fn x_wt(
+    threads: Threads,
+    m: usize,
+    n_in: usize,
+    n_out: usize,
+    x: &[f32],
+    w: &[f32],
+    y: &mut [f32],
+    acc: bool,
+) {
+    matmul(
+        threads, m, n_out, n_in, y, n_out, acc, x, n_in, 1, w, 1, n_in,
+    );
 }
 
 /// `dx[m, in] (+)= dy[m, out] W` for a row-major `W[out, in]`.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn dy_w(threads: Threads, m: usize, n_in: usize, n_out: usize, dy: &[f32], w: &[f32], dx: &mut [f32], acc: bool) {
-    matmul(threads, m, n_in, n_out, dx, n_in, acc, dy, n_out, 1, w, n_in, 1);
+fn dy_w(
+    threads: Threads,
+    m: usize,
+    n_in: usize,
+    n_out: usize,
+    dy: &[f32],
+    w: &[f32],
+    dx: &mut [f32],
+    acc: bool,
+) {
+    matmul(
+        threads, m, n_in, n_out, dx, n_in, acc, dy, n_out, 1, w, n_in, 1,
+    );
 }
 
 /// `dW[out, in] += dy[m, out]^T x[m, in]`.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn dyt_x(threads: Threads, m: usize, n_in: usize, n_out: usize, dy: &[f32], x: &[f32], dw: &mut [f32]) {
-    matmul(threads, n_out, n_in, m, dw, n_in, true, dy, 1, n_out, x, n_in, 1);
+fn dyt_x(
+    threads: Threads,
+    m: usize,
+    n_in: usize,
+    n_out: usize,
+    dy: &[f32],
+    x: &[f32],
+    dw: &mut [f32],
+) {
+    matmul(
+        threads, n_out, n_in, m, dw, n_in, true, dy, 1, n_out, x, n_in, 1,
+    );
 }
 
 fn add_bias(y: &mut [f32], b: &[f32]) {
@@ -420,8 +458,24 @@ impl Workspace {
     /// The gradient of the loss with respect to the output, `[rows, N_x]`: fill
     /// (after [`Workspace::zero_grads`]) before a backward pass.
     pub fn d_output_mut(&mut self) -> &mut [f32] {
-        self.d_out.last_mut().map(|v| v.as_mut_slice()).unwrap_or(&mut [])
+        self.d_out
+            .last_mut()
+            .map(|v| v.as_mut_slice())
+            .unwrap_or(&mut [])
     }
+    /// Feed the output of tick `t` back as the `x` part of tick `t + 1`'s input
+    /// (autoregressive rollout); `p` in that input is left as it is.
+    pub fn feed_back(&mut self, t: usize) {
+        let (n_x, n_in, bsz) = (self.n_x, self.n_in, self.batch);
+        if let Some(out) = self.out.last() {
+            for b in 0..bsz {
+                let src = (t * bsz + b) * n_x;
+                let dst = ((t + 1) * bsz + b) * n_in;
+                self.x0[dst..dst + n_x].copy_from_slice(&out[src..src + n_x]);
+            }
+        }
+    }
+
     /// Clear every gradient buffer before a backward pass.
     pub fn zero_grads(&mut self) {
         for v in self.d_out.iter_mut().chain(self.d_cell.iter_mut()) {
@@ -465,17 +519,48 @@ impl Engine {
             let input: &[f32] = if k == 0 { &ws.x0 } else { &before[k - 1] };
             let out = &mut rest[0];
             match ws.layers[k] {
-                Layer::Dense { n_in, n_out, w, b, tanh } => {
+                Layer::Dense {
+                    n_in,
+                    n_out,
+                    w,
+                    b,
+                    tanh,
+                } => {
                     let y = &mut out[..rows * n_out];
-                    x_wt(self.threads, rows, n_in, n_out, &input[..rows * n_in], &p[w..w + n_in * n_out], y, false);
+                    x_wt(
+                        self.threads,
+                        rows,
+                        n_in,
+                        n_out,
+                        &input[..rows * n_in],
+                        &p[w..w + n_in * n_out],
+                        y,
+                        false,
+                    );
                     add_bias(y, &p[b..b + n_out]);
                     if tanh {
                         tanh_in_place(y);
                     }
                 }
-                Layer::Lstm { n_in, hidden, w_ih, b_ih, b_hh, .. } => {
+                Layer::Lstm {
+                    n_in,
+                    hidden,
+                    w_ih,
+                    b_ih,
+                    b_hh,
+                    ..
+                } => {
                     let g = &mut ws.gates[k][..rows * 4 * hidden];
-                    x_wt(self.threads, rows, n_in, 4 * hidden, &input[..rows * n_in], &p[w_ih..w_ih + 4 * hidden * n_in], g, false);
+                    x_wt(
+                        self.threads,
+                        rows,
+                        n_in,
+                        4 * hidden,
+                        &input[..rows * n_in],
+                        &p[w_ih..w_ih + 4 * hidden * n_in],
+                        g,
+                        false,
+                    );
                     add_bias(g, &p[b_ih..b_ih + 4 * hidden]);
                     add_bias(g, &p[b_hh..b_hh + 4 * hidden]);
                     for t in 0..steps {
@@ -511,18 +596,49 @@ impl Engine {
             };
             let x = &input[t * bsz * in_w..(t + 1) * bsz * in_w];
             match ws.layers[k] {
-                Layer::Dense { n_in, n_out, w, b, tanh } => {
+                Layer::Dense {
+                    n_in,
+                    n_out,
+                    w,
+                    b,
+                    tanh,
+                } => {
                     let y = &mut out[t * bsz * n_out..(t + 1) * bsz * n_out];
-                    x_wt(Threads::Single, bsz, n_in, n_out, x, &p[w..w + n_in * n_out], y, false);
+                    x_wt(
+                        Threads::Single,
+                        bsz,
+                        n_in,
+                        n_out,
+                        x,
+                        &p[w..w + n_in * n_out],
+                        y,
+                        false,
+                    );
                     add_bias(y, &p[b..b + n_out]);
                     if tanh {
                         tanh_in_place(y);
                     }
                 }
-                Layer::Lstm { n_in, hidden, w_ih, b_ih, b_hh, .. } => {
+                Layer::Lstm {
+                    n_in,
+                    hidden,
+                    w_ih,
+                    b_ih,
+                    b_hh,
+                    ..
+                } => {
                     let g4 = 4 * hidden;
                     let g = &mut ws.gates[k][t * bsz * g4..(t + 1) * bsz * g4];
-                    x_wt(Threads::Single, bsz, n_in, g4, x, &p[w_ih..w_ih + g4 * n_in], g, false);
+                    x_wt(
+                        Threads::Single,
+                        bsz,
+                        n_in,
+                        g4,
+                        x,
+                        &p[w_ih..w_ih + g4 * n_in],
+                        g,
+                        false,
+                    );
                     add_bias(g, &p[b_ih..b_ih + g4]);
                     add_bias(g, &p[b_hh..b_hh + g4]);
                     lstm_cell_forward(
@@ -550,11 +666,21 @@ impl Engine {
         let p = &self.params.data;
         for k in (0..ws.layers.len()).rev() {
             let (d_before, d_rest) = ws.d_out.split_at_mut(k);
-            let d_in: &mut [f32] = if k == 0 { &mut ws.dx0 } else { &mut d_before[k - 1] };
+            let d_in: &mut [f32] = if k == 0 {
+                &mut ws.dx0
+            } else {
+                &mut d_before[k - 1]
+            };
             let d_here = &mut d_rest[0];
             let input: &[f32] = if k == 0 { &ws.x0 } else { &ws.out[k - 1] };
             match ws.layers[k] {
-                Layer::Dense { n_in, n_out, w, b, tanh } => {
+                Layer::Dense {
+                    n_in,
+                    n_out,
+                    w,
+                    b,
+                    tanh,
+                } => {
                     let dy = &mut d_here[..rows * n_out];
                     if tanh {
                         for (d, y) in dy.iter_mut().zip(&ws.out[k][..rows * n_out]) {
@@ -562,12 +688,36 @@ impl Engine {
                         }
                     }
                     if let Some(g) = grads.as_deref_mut() {
-                        dyt_x(self.threads, rows, n_in, n_out, dy, &input[..rows * n_in], &mut g[w..w + n_in * n_out]);
+                        dyt_x(
+                            self.threads,
+                            rows,
+                            n_in,
+                            n_out,
+                            dy,
+                            &input[..rows * n_in],
+                            &mut g[w..w + n_in * n_out],
+                        );
                         col_sum_into(dy, n_out, &mut g[b..b + n_out]);
                     }
-                    dy_w(self.threads, rows, n_in, n_out, dy, &p[w..w + n_in * n_out], &mut d_in[..rows * n_in], true);
+                    dy_w(
+                        self.threads,
+                        rows,
+                        n_in,
+                        n_out,
+                        dy,
+                        &p[w..w + n_in * n_out],
+                        &mut d_in[..rows * n_in],
+                        true,
+                    );
                 }
-                Layer::Lstm { n_in, hidden, w_ih, w_hh, b_ih, b_hh } => {
+                Layer::Lstm {
+                    n_in,
+                    hidden,
+                    w_ih,
+                    w_hh,
+                    b_ih,
+                    b_hh,
+                } => {
                     let g4 = 4 * hidden;
                     let d_cell = &mut ws.d_cell[k];
                     for t in (0..steps).rev() {
@@ -586,7 +736,15 @@ impl Engine {
                     // ws.gates[k] now holds the pre-activation gradients.
                     let dg = &ws.gates[k][..rows * g4];
                     if let Some(g) = grads.as_deref_mut() {
-                        dyt_x(self.threads, rows, n_in, g4, dg, &input[..rows * n_in], &mut g[w_ih..w_ih + g4 * n_in]);
+                        dyt_x(
+                            self.threads,
+                            rows,
+                            n_in,
+                            g4,
+                            dg,
+                            &input[..rows * n_in],
+                            &mut g[w_ih..w_ih + g4 * n_in],
+                        );
                         if steps > 1 {
                             let h = &ws.out[k];
                             dyt_x(
@@ -602,7 +760,16 @@ impl Engine {
                         col_sum_into(dg, g4, &mut g[b_ih..b_ih + g4]);
                         col_sum_into(dg, g4, &mut g[b_hh..b_hh + g4]);
                     }
-                    dy_w(self.threads, rows, n_in, g4, dg, &p[w_ih..w_ih + g4 * n_in], &mut d_in[..rows * n_in], true);
+                    dy_w(
+                        self.threads,
+                        rows,
+                        n_in,
+                        g4,
+                        dg,
+                        &p[w_ih..w_ih + g4 * n_in],
+                        &mut d_in[..rows * n_in],
+                        true,
+                    );
                 }
             }
         }
@@ -625,7 +792,13 @@ impl Engine {
             let d_in = &mut d_in[t * bsz * in_w..(t + 1) * bsz * in_w];
             let d_here = &mut d_rest[0];
             match ws.layers[k] {
-                Layer::Dense { n_in, n_out, w, tanh, .. } => {
+                Layer::Dense {
+                    n_in,
+                    n_out,
+                    w,
+                    tanh,
+                    ..
+                } => {
                     let dy = &mut d_here[t * bsz * n_out..(t + 1) * bsz * n_out];
                     if tanh {
                         let y = &ws.out[k][t * bsz * n_out..(t + 1) * bsz * n_out];
@@ -633,9 +806,20 @@ impl Engine {
                             *d *= 1.0 - y * y;
                         }
                     }
-                    dy_w(Threads::Single, bsz, n_in, n_out, dy, &p[w..w + n_in * n_out], d_in, true);
+                    dy_w(
+                        Threads::Single,
+                        bsz,
+                        n_in,
+                        n_out,
+                        dy,
+                        &p[w..w + n_in * n_out],
+                        d_in,
+                        true,
+                    );
                 }
-                Layer::Lstm { n_in, hidden, w_ih, .. } => {
+                Layer::Lstm {
+                    n_in, hidden, w_ih, ..
+                } => {
                     let g4 = 4 * hidden;
                     lstm_cell_backward(
                         &ws.layers[k],
@@ -649,7 +833,16 @@ impl Engine {
                         &mut ws.d_cell[k],
                     );
                     let dg = &ws.gates[k][t * bsz * g4..(t + 1) * bsz * g4];
-                    dy_w(Threads::Single, bsz, n_in, g4, dg, &p[w_ih..w_ih + g4 * n_in], d_in, true);
+                    dy_w(
+                        Threads::Single,
+                        bsz,
+                        n_in,
+                        g4,
+                        dg,
+                        &p[w_ih..w_ih + g4 * n_in],
+                        d_in,
+                        true,
+                    );
                 }
             }
         }
@@ -678,7 +871,16 @@ fn lstm_cell_forward(
     let (h_prev, h_cur) = h.split_at_mut(t * bsz * hidden);
     if t > 0 {
         let h_prev = &h_prev[(t - 1) * bsz * hidden..];
-        x_wt(Threads::Single, bsz, hidden, g4, h_prev, &p[w_hh..w_hh + g4 * hidden], g, true);
+        x_wt(
+            Threads::Single,
+            bsz,
+            hidden,
+            g4,
+            h_prev,
+            &p[w_hh..w_hh + g4 * hidden],
+            g,
+            true,
+        );
     }
     let (c_prev, c_cur) = cell.split_at_mut(t * bsz * hidden);
     for b in 0..bsz {
@@ -764,7 +966,16 @@ fn lstm_cell_backward(
     if t > 0 {
         let (d_prev, _) = d_h.split_at_mut(t * bsz * hidden);
         let d_prev = &mut d_prev[(t - 1) * bsz * hidden..];
-        dy_w(Threads::Single, bsz, hidden, g4, g, &p[w_hh..w_hh + g4 * hidden], d_prev, true);
+        dy_w(
+            Threads::Single,
+            bsz,
+            hidden,
+            g4,
+            g,
+            &p[w_hh..w_hh + g4 * hidden],
+            d_prev,
+            true,
+        );
     }
 }
 

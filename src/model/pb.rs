@@ -1,1 +1,585 @@
-//! The PB update: weights frozen, only `p` moves, by momentum SGD.
+//! The PB update: the weights are frozen and only `p` moves, by momentum SGD
+//! (`v <- mu v + g; p <- p - lr v`), to match the robot's current dynamics
+//! (term A) and to minimise or maximise style costs weighted by `alpha`
+//! (term B), offline over a recorded window or online over a ring buffer.
+//!
+//! The gradient is taken with respect to `p` only: no weight gradients are
+//! computed. Constraint terms find their channels through signal kinds.
+
+use std::collections::VecDeque;
+
+use super::engine::{Engine, Workspace};
+use super::norm::Normalizer;
+use crate::profile::{RobotProfile, SignalKind, SignalRole};
+
+/// A style cost of term B.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StyleCost {
+    /// `||f'_{2:T}||_2` over every muscle-tension channel.
+    Tension,
+    /// `||l'_{3:T} - l'_{2:T-1}||_2` over every muscle-length channel.
+    Lvelocity,
+    /// `||theta'_{3:T} - theta'_{2:T-1}||_2` over every joint-angle channel.
+    Jvelocity,
+}
+
+impl StyleCost {
+    /// Every cost, in a fixed order.
+    pub const ALL: [StyleCost; 3] = [
+        StyleCost::Tension,
+        StyleCost::Lvelocity,
+        StyleCost::Jvelocity,
+    ];
+
+    /// The signal kind the cost is computed on.
+    pub fn kind(self) -> SignalKind {
+        match self {
+            StyleCost::Tension => SignalKind::MuscleTension,
+            StyleCost::Lvelocity => SignalKind::MuscleLength,
+            StyleCost::Jvelocity => SignalKind::JointAngle,
+        }
+    }
+    /// Short name, as used on the command line (`tension`, `lvelocity`, `jvelocity`).
+    pub fn name(self) -> &'static str {
+        match self {
+            StyleCost::Tension => "tension",
+            StyleCost::Lvelocity => "lvelocity",
+            StyleCost::Jvelocity => "jvelocity",
+        }
+    }
+    /// Parse a short name.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.name() == name)
+    }
+    /// Whether the cost is a difference over time (a velocity).
+    fn is_velocity(self) -> bool {
+        !matches!(self, StyleCost::Tension)
+    }
+}
+
+/// One weighted style cost: positive `alpha` minimises, negative maximises.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StyleTerm {
+    /// Which cost.
+    pub cost: StyleCost,
+    /// Weight (sign: + minimise, - maximise).
+    pub alpha: f64,
+}
+
+/// Channel indices into `x = (s, u)` that the loss terms use.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Channels {
+    /// Indices of the state channels (term A).
+    pub state: Vec<usize>,
+    /// Indices of each style cost's channels, by [`StyleCost::ALL`] order.
+    pub by_cost: [Vec<usize>; 3],
+}
+
+impl Channels {
+    /// The channels of `profile`'s signals.
+    pub fn from_profile(profile: &RobotProfile) -> Self {
+        let state = profile
+            .signals
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.role == SignalRole::State)
+            .map(|(i, _)| i)
+            .collect();
+        Self {
+            state,
+            by_cost: StyleCost::ALL.map(|c| profile.indices_of_kind(c.kind())),
+        }
+    }
+    /// Channels of `cost`.
+    pub fn of(&self, cost: StyleCost) -> &[usize] {
+        &self.by_cost[cost as usize]
+    }
+}
+
+/// A ball `p` is kept in (projected back onto after every step).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PbRegion {
+    /// Centre.
+    pub center: Vec<f64>,
+    /// Radius.
+    pub radius: f64,
+}
+
+impl PbRegion {
+    /// The ball around the centroid of the trained `p_k`, with `margin` times the
+    /// largest distance of a `p_k` from it as radius.
+    pub fn around(pks: &[Vec<f64>], margin: f64) -> Option<Self> {
+        let d = pks.first()?.len();
+        let n = pks.len() as f64;
+        let center: Vec<f64> = (0..d)
+            .map(|j| pks.iter().map(|p| p[j]).sum::<f64>() / n)
+            .collect();
+        let radius = pks.iter().map(|p| dist(p, &center)).fold(0.0, f64::max) * margin;
+        (radius > 0.0).then_some(Self { center, radius })
+    }
+
+    /// `p` projected into the ball.
+    pub fn project(&self, p: &mut [f64]) {
+        let r = dist(p, &self.center);
+        if r > self.radius {
+            let s = self.radius / r;
+            for (v, c) in p.iter_mut().zip(&self.center) {
+                *v = c + (*v - c) * s;
+            }
+        }
+    }
+}
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
+fn norm2(a: &[f64]) -> f64 {
+    a.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Settings of a PB update.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PbSettings {
+    /// Learning rate of momentum SGD.
+    pub lr: f64,
+    /// Momentum `mu`.
+    pub momentum: f64,
+    /// Iterations of an offline update.
+    pub iterations: usize,
+    /// Whether term A (match the robot's dynamics) is on.
+    pub term_a: bool,
+    /// Term B's weighted style costs.
+    pub style: Vec<StyleTerm>,
+    /// Weight of `||p||_2`.
+    pub lambda_p: f64,
+    /// Divide every term by its value at the first iteration, so that weights
+    /// are relative and mean the same on every robot.
+    pub scale_terms: bool,
+    /// Clip the gradient to this norm.
+    pub max_grad_norm: Option<f64>,
+    /// Keep `p` inside this ball.
+    pub region: Option<PbRegion>,
+}
+
+impl PbSettings {
+    /// The paper's literal settings: lr 0.01, momentum 0.9, 30 iterations, raw terms.
+    pub fn paper(term_a: bool, style: Vec<StyleTerm>) -> Self {
+        Self {
+            lr: 0.01,
+            momentum: 0.9,
+            iterations: 30,
+            term_a,
+            style,
+            lambda_p: 0.0,
+            scale_terms: false,
+            max_grad_norm: None,
+            region: None,
+        }
+    }
+}
+
+/// Value of every term at one `p` (raw, unscaled).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PbTerms {
+    /// The loss that was minimised (weights and scaling applied).
+    pub total: f64,
+    /// Term A, `||s_data - s_pred||_2` in z-space, if on.
+    pub match_a: Option<f64>,
+    /// Each style cost's raw value, in settings order.
+    pub style: Vec<(StyleCost, f64)>,
+    /// `||p||_2`.
+    pub p_norm: f64,
+}
+
+/// One iteration of the update, as reported to a UI.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PbIteration {
+    /// Iteration number (1-based).
+    pub iteration: usize,
+    /// Terms at the `p` before the step.
+    pub terms: PbTerms,
+    /// Gradient norm before clipping.
+    pub grad_norm: f64,
+    /// `p` after the step.
+    pub p: Vec<f64>,
+}
+
+/// The loss of a PB update over one window of data, and its gradient w.r.t. `p`.
+#[derive(Debug, Clone)]
+pub struct PbObjective {
+    window_z: Vec<f32>,
+    steps: usize,
+    n_x: usize,
+    offset: Vec<f64>,
+    channels: Channels,
+    ws_match: Workspace,
+    ws_roll: Workspace,
+}
+
+impl PbObjective {
+    /// The objective over `window` (rows of physical `x = (s, u)`, at least 3).
+    pub fn new(
+        engine: &Engine,
+        norm: &Normalizer,
+        channels: Channels,
+        window: &[Vec<f64>],
+    ) -> Self {
+        let steps = window.len();
+        let n_x = norm.len();
+        let mut window_z = vec![0.0f32; steps * n_x];
+        for (t, row) in window.iter().enumerate() {
+            norm.to_z(row, &mut window_z[t * n_x..(t + 1) * n_x]);
+        }
+        let n_pred = steps.saturating_sub(1).max(1);
+        Self {
+            window_z,
+            steps,
+            n_x,
+            offset: norm
+                .mean
+                .iter()
+                .zip(&norm.std)
+                .map(|(m, s)| m / s)
+                .collect(),
+            channels,
+            ws_match: engine.workspace(1, n_pred),
+            ws_roll: engine.workspace(1, n_pred),
+        }
+    }
+
+    /// Ticks in the window.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Raw term values at `p` and the gradient of
+    /// `w_a A + sum alpha_j w_j L_j + lambda ||p||` w.r.t. `p`,
+    /// where `w_a`, `w_j` are the given term weights (1/scale when scaling).
+    fn evaluate(
+        &mut self,
+        engine: &Engine,
+        p: &[f64],
+        settings: &PbSettings,
+        scales: &[f64],
+    ) -> (PbTerms, Vec<f64>) {
+        let d = p.len();
+        let mut grad = vec![0.0f64; d];
+        let n_pred = self.steps - 1;
+        let n_x = self.n_x;
+        let n_in = n_x + d;
+        let mut total = 0.0;
+        let mut match_a = None;
+        if settings.term_a {
+            let ws = &mut self.ws_match;
+            for t in 0..n_pred {
+                let row = &mut ws.x0[t * n_in..(t + 1) * n_in];
+                row[..n_x].copy_from_slice(&self.window_z[t * n_x..(t + 1) * n_x]);
+                for j in 0..d {
+                    row[n_x + j] = p[j] as f32;
+                }
+            }
+            engine.forward_seq(ws, n_pred);
+            let y = ws.output().to_vec();
+            let mut sq = 0.0f64;
+            for t in 0..n_pred {
+                for &c in &self.channels.state {
+                    let e = (y[t * n_x + c] - self.window_z[(t + 1) * n_x + c]) as f64;
+                    sq += e * e;
+                }
+            }
+            let value = sq.sqrt();
+            match_a = Some(value);
+            let w = scales[0];
+            total += w * value;
+            ws.zero_grads();
+            if value > 0.0 {
+                let dy = ws.d_output_mut();
+                for t in 0..n_pred {
+                    for &c in &self.channels.state {
+                        let e = (y[t * n_x + c] - self.window_z[(t + 1) * n_x + c]) as f64;
+                        dy[t * n_x + c] = (w * e / value) as f32;
+                    }
+                }
+                engine.backward_seq(ws, n_pred, None);
+                for t in 0..n_pred {
+                    for j in 0..d {
+                        grad[j] += ws.dx0[t * n_in + n_x + j] as f64;
+                    }
+                }
+            }
+        }
+        let mut style = Vec::new();
+        if !settings.style.is_empty() {
+            let ws = &mut self.ws_roll;
+            // Autoregressive rollout from x_data_1: the whole output is the next input.
+            ws.x0[..n_x].copy_from_slice(&self.window_z[..n_x]);
+            for t in 0..n_pred {
+                for j in 0..d {
+                    ws.x0[t * n_in + n_x + j] = p[j] as f32;
+                }
+                engine.forward_step(ws, t);
+                if t + 1 < n_pred {
+                    ws.feed_back(t);
+                }
+            }
+            let y = ws.output().to_vec();
+            // dL/dy of the style terms, accumulated over terms.
+            let mut dy = vec![0.0f64; n_pred * n_x];
+            for (k, term) in settings.style.iter().enumerate() {
+                let chans = self.channels.of(term.cost);
+                let w = term.alpha * scales[1 + k];
+                let mut sq = 0.0f64;
+                if term.cost.is_velocity() {
+                    for t in 1..n_pred {
+                        for &c in chans {
+                            let e = (y[t * n_x + c] - y[(t - 1) * n_x + c]) as f64;
+                            sq += e * e;
+                        }
+                    }
+                } else {
+                    for t in 0..n_pred {
+                        for &c in chans {
+                            let q = y[t * n_x + c] as f64 + self.offset[c];
+                            sq += q * q;
+                        }
+                    }
+                }
+                let value = sq.sqrt();
+                style.push((term.cost, value));
+                total += w * value;
+                if value <= 0.0 || w == 0.0 {
+                    continue;
+                }
+                let k_w = w / value;
+                if term.cost.is_velocity() {
+                    for t in 1..n_pred {
+                        for &c in chans {
+                            let e = (y[t * n_x + c] - y[(t - 1) * n_x + c]) as f64;
+                            dy[t * n_x + c] += k_w * e;
+                            dy[(t - 1) * n_x + c] -= k_w * e;
+                        }
+                    }
+                } else {
+                    for t in 0..n_pred {
+                        for &c in chans {
+                            dy[t * n_x + c] += k_w * (y[t * n_x + c] as f64 + self.offset[c]);
+                        }
+                    }
+                }
+            }
+            ws.zero_grads();
+            for t in (0..n_pred).rev() {
+                // Output gradient of tick t: the loss's, plus what flows back
+                // through tick t + 1's input (the fed-back output).
+                for c in 0..n_x {
+                    let back = if t + 1 < n_pred {
+                        ws.dx0[(t + 1) * n_in + c]
+                    } else {
+                        0.0
+                    };
+                    ws.d_output_mut()[t * n_x + c] = dy[t * n_x + c] as f32 + back;
+                }
+                engine.backward_step(ws, t);
+                for j in 0..d {
+                    grad[j] += ws.dx0[t * n_in + n_x + j] as f64;
+                }
+            }
+        }
+        let p_norm = norm2(p);
+        if settings.lambda_p > 0.0 {
+            total += settings.lambda_p * p_norm;
+            if p_norm > 0.0 {
+                for j in 0..d {
+                    grad[j] += settings.lambda_p * p[j] / p_norm;
+                }
+            }
+        }
+        (
+            PbTerms {
+                total,
+                match_a,
+                style,
+                p_norm,
+            },
+            grad,
+        )
+    }
+}
+
+/// Momentum SGD on `p`, with the settings' scaling, clipping and region.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PbOptimizer {
+    /// Current `p`.
+    pub p: Vec<f64>,
+    /// Momentum buffer.
+    pub velocity: Vec<f64>,
+    /// Settings.
+    pub settings: PbSettings,
+    /// Term weights (A first, then each style term): 1, or 1 / value at the first iteration.
+    scales: Option<Vec<f64>>,
+    iteration: usize,
+}
+
+impl PbOptimizer {
+    /// Start from `p0`.
+    pub fn new(p0: Vec<f64>, settings: PbSettings) -> Self {
+        Self {
+            velocity: vec![0.0; p0.len()],
+            p: p0,
+            settings,
+            scales: None,
+            iteration: 0,
+        }
+    }
+
+    /// Change the style terms (e.g. a UI nudged an alpha); term scales are
+    /// measured again at the next iteration.
+    pub fn set_style(&mut self, style: Vec<StyleTerm>) {
+        self.settings.style = style;
+        self.scales = None;
+    }
+
+    /// Turn term A on or off (term scales are measured again).
+    pub fn set_term_a(&mut self, on: bool) {
+        self.settings.term_a = on;
+        self.scales = None;
+    }
+
+    /// Iterations done.
+    pub fn iterations_done(&self) -> usize {
+        self.iteration
+    }
+
+    /// One step of momentum SGD on `objective`.
+    pub fn iterate(&mut self, engine: &Engine, objective: &mut PbObjective) -> PbIteration {
+        let n_terms = 1 + self.settings.style.len();
+        if self.scales.is_none() {
+            let ones = vec![1.0; n_terms];
+            if self.settings.scale_terms {
+                let (terms, _) = objective.evaluate(engine, &self.p, &self.settings, &ones);
+                let inv = |v: f64| if v > 1e-12 { 1.0 / v } else { 1.0 };
+                let mut s = vec![terms.match_a.map_or(1.0, inv)];
+                s.extend(terms.style.iter().map(|(_, v)| inv(*v)));
+                self.scales = Some(s);
+            } else {
+                self.scales = Some(ones);
+            }
+        }
+        let scales = self.scales.clone().unwrap_or_else(|| vec![1.0; n_terms]);
+        let (terms, mut grad) = objective.evaluate(engine, &self.p, &self.settings, &scales);
+        let grad_norm = norm2(&grad);
+        if let Some(max) = self.settings.max_grad_norm {
+            if grad_norm > max && grad_norm.is_finite() {
+                for g in &mut grad {
+                    *g *= max / grad_norm;
+                }
+            }
+        }
+        if grad.iter().all(|g| g.is_finite()) {
+            for ((p, v), g) in self.p.iter_mut().zip(&mut self.velocity).zip(&grad) {
+                *v = self.settings.momentum * *v + g;
+                *p -= self.settings.lr * *v;
+            }
+        }
+        if let Some(region) = &self.settings.region {
+            region.project(&mut self.p);
+        }
+        self.iteration += 1;
+        PbIteration {
+            iteration: self.iteration,
+            terms,
+            grad_norm,
+            p: self.p.clone(),
+        }
+    }
+}
+
+/// Offline update over a recorded `window` of physical `x` rows: `settings.iterations`
+/// iterations from `p0`, calling `on_iteration` after each. Returns every iteration.
+pub fn update_offline(
+    engine: &Engine,
+    norm: &Normalizer,
+    channels: &Channels,
+    window: &[Vec<f64>],
+    p0: Vec<f64>,
+    settings: &PbSettings,
+    mut on_iteration: impl FnMut(&PbIteration),
+) -> Vec<PbIteration> {
+    let mut objective = PbObjective::new(engine, norm, channels.clone(), window);
+    let mut opt = PbOptimizer::new(p0, settings.clone());
+    (0..settings.iterations)
+        .map(|_| {
+            let it = opt.iterate(engine, &mut objective);
+            on_iteration(&it);
+            it
+        })
+        .collect()
+}
+
+/// The paper's online update: a ring buffer of the latest `n_max` steps; once
+/// `n_thre` are there, a few iterations per control tick from the current `p`.
+#[derive(Debug, Clone)]
+pub struct OnlinePb {
+    /// The optimiser (its `p` is the current `p`).
+    pub optimizer: PbOptimizer,
+    /// Most steps kept (the paper: 20).
+    pub n_max: usize,
+    /// Fewest steps before updating (the paper: 10).
+    pub n_thre: usize,
+    /// Iterations per tick.
+    pub iterations_per_tick: usize,
+    buffer: VecDeque<Vec<f64>>,
+    channels: Channels,
+}
+
+impl OnlinePb {
+    /// The paper's defaults: `N_max = 20`, `N_thre = 10`, one iteration per tick.
+    pub fn new(p0: Vec<f64>, settings: PbSettings, channels: Channels) -> Self {
+        Self {
+            optimizer: PbOptimizer::new(p0, settings),
+            n_max: 20,
+            n_thre: 10,
+            iterations_per_tick: 1,
+            buffer: VecDeque::new(),
+            channels,
+        }
+    }
+
+    /// Steps in the buffer.
+    pub fn buffered(&self) -> usize {
+        self.buffer.len()
+    }
+
+    /// The current `p`.
+    pub fn p(&self) -> &[f64] {
+        &self.optimizer.p
+    }
+
+    /// Add the step `x_t` (physical) and, once enough are there, update `p`.
+    /// Returns the iterations run this tick (empty while filling).
+    pub fn tick(&mut self, engine: &Engine, norm: &Normalizer, x_t: Vec<f64>) -> Vec<PbIteration> {
+        self.buffer.push_back(x_t);
+        while self.buffer.len() > self.n_max {
+            self.buffer.pop_front();
+        }
+        if self.buffer.len() < self.n_thre.max(3) {
+            return Vec::new();
+        }
+        let window: Vec<Vec<f64>> = self.buffer.iter().cloned().collect();
+        let mut objective = PbObjective::new(engine, norm, self.channels.clone(), &window);
+        // The window moves every tick, so term scales are measured afresh.
+        self.optimizer.scales = None;
+        (0..self.iterations_per_tick)
+            .map(|_| self.optimizer.iterate(engine, &mut objective))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -37,10 +37,14 @@ fn reference_forward(params: &Params, inputs: &[Vec<f64>]) -> Vec<Vec<f64>> {
     for x in inputs {
         let mut a = x.clone();
         for i in 0..cfg.pre.len() {
-            a = dense(&t64(&format!("pre.{i}.weight")), &t64(&format!("pre.{i}.bias")), &a)
-                .into_iter()
-                .map(f64::tanh)
-                .collect();
+            a = dense(
+                &t64(&format!("pre.{i}.weight")),
+                &t64(&format!("pre.{i}.bias")),
+                &a,
+            )
+            .into_iter()
+            .map(f64::tanh)
+            .collect();
         }
         for (j, &hid) in cfg.lstm.iter().enumerate() {
             let gi = dense(
@@ -67,7 +71,11 @@ fn reference_forward(params: &Params, inputs: &[Vec<f64>]) -> Vec<Vec<f64>> {
             a = h[j].clone();
         }
         for i in 0..=cfg.post.len() {
-            a = dense(&t64(&format!("post.{i}.weight")), &t64(&format!("post.{i}.bias")), &a);
+            a = dense(
+                &t64(&format!("post.{i}.weight")),
+                &t64(&format!("post.{i}.bias")),
+                &a,
+            );
             if i < cfg.post.len() {
                 a = a.into_iter().map(f64::tanh).collect();
             }
@@ -115,7 +123,9 @@ fn reference_loss(trainer: &Trainer, episodes: &[Episode], params: &Params, pb: 
         let z: Vec<Vec<f64>> = (0..ep.len())
             .map(|t| {
                 let x = ep.x(t);
-                (0..n_x).map(|c| (x[c] - norm.mean[c]) / norm.std[c]).collect()
+                (0..n_x)
+                    .map(|c| (x[c] - norm.mean[c]) / norm.std[c])
+                    .collect()
             })
             .collect();
         let inputs: Vec<Vec<f64>> = z
@@ -176,7 +186,10 @@ fn forward_seq_and_forward_step_match_the_f64_reference() {
         let inputs: Vec<Vec<f64>> = (0..steps)
             .map(|t| {
                 let r = t * bsz + b;
-                x0[r * n_in..(r + 1) * n_in].iter().map(|&v| v as f64).collect()
+                x0[r * n_in..(r + 1) * n_in]
+                    .iter()
+                    .map(|&v| v as f64)
+                    .collect()
             })
             .collect();
         let want = reference_forward(&params, &inputs);
@@ -184,7 +197,11 @@ fn forward_seq_and_forward_step_match_the_f64_reference() {
             let r = t * bsz + b;
             for c in 0..n_x {
                 let got = seq_out[r * n_x + c] as f64;
-                assert!((got - want[t][c]).abs() < 1e-5, "seq b{b} t{t} c{c}: {got} vs {}", want[t][c]);
+                assert!(
+                    (got - want[t][c]).abs() < 1e-5,
+                    "seq b{b} t{t} c{c}: {got} vs {}",
+                    want[t][c]
+                );
                 let step = ws2.output()[r * n_x + c] as f64;
                 assert!((step - want[t][c]).abs() < 1e-5, "step b{b} t{t} c{c}");
             }
@@ -207,17 +224,31 @@ fn training_gradients_match_finite_differences() {
     let params = Params::init_pytorch(&tiny_config(), 11);
     let norm = trainer.normalizer.clone();
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let pb: Vec<f32> = (0..lengths.len() * 2).map(|_| rng.random_range(-0.5..0.5)).collect();
-    trainer = Trainer::with_state(&episodes, params.clone(), pb.clone(), norm, trainer.config.clone());
+    let pb: Vec<f32> = (0..lengths.len() * 2)
+        .map(|_| rng.random_range(-0.5..0.5))
+        .collect();
+    trainer = Trainer::with_state(
+        &episodes,
+        params.clone(),
+        pb.clone(),
+        norm,
+        trainer.config.clone(),
+    );
     let (loss, gw, gp) = trainer.gradients();
     let pb64: Vec<f64> = pb.iter().map(|&v| v as f64).collect();
     let ref_loss = reference_loss(&trainer, &episodes, &params, &pb64);
-    assert!((loss - ref_loss).abs() < 1e-5 * ref_loss.max(1.0), "{loss} vs {ref_loss}");
+    assert!(
+        (loss - ref_loss).abs() < 1e-5 * ref_loss.max(1.0),
+        "{loss} vs {ref_loss}"
+    );
 
     let h = 1e-4;
     let check = |analytic: f64, numeric: f64, what: &str| {
         let tol = 2e-3 * numeric.abs().max(analytic.abs()) + 2e-5;
-        assert!((analytic - numeric).abs() <= tol, "{what}: analytic {analytic} vs numeric {numeric}");
+        assert!(
+            (analytic - numeric).abs() <= tol,
+            "{what}: analytic {analytic} vs numeric {numeric}"
+        );
     };
     // Some entries of every tensor.
     for slot in &params.slots {
@@ -231,7 +262,11 @@ fn training_gradients_match_finite_differences() {
             let num = (reference_loss(&trainer, &episodes, &plus, &pb64)
                 - reference_loss(&trainer, &episodes, &minus, &pb64))
                 / (2.0 * actual_h);
-            check(gw[i] as f64, num, &format!("{}[{}]", slot.name, i - slot.offset));
+            check(
+                gw[i] as f64,
+                num,
+                &format!("{}[{}]", slot.name, i - slot.offset),
+            );
         }
     }
     for i in 0..pb.len() {
@@ -249,7 +284,16 @@ fn training_gradients_match_finite_differences() {
 #[test]
 fn training_lowers_the_loss() {
     let episodes = random_episodes(&[12, 12, 10], 4);
-    let mut trainer = Trainer::new(&episodes, 2, TrainConfig { epochs: 60, lr: 1e-3, seed: 1, pb_dim: 2 });
+    let mut trainer = Trainer::new(
+        &episodes,
+        2,
+        TrainConfig {
+            epochs: 60,
+            lr: 1e-3,
+            seed: 1,
+            pb_dim: 2,
+        },
+    );
     let first = trainer.loss();
     let cancel = std::sync::atomic::AtomicBool::new(false);
     assert!(trainer.run(&cancel, |_, _| true));

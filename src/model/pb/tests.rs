@@ -1,0 +1,209 @@
+//! The PB gradient against finite differences; min lowers and max raises a term.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+use crate::model::engine::Params;
+use crate::model::rnnpb::RnnpbConfig;
+
+fn setup(seed: u64) -> (Engine, Normalizer, Channels, Vec<Vec<f64>>) {
+    let cfg = RnnpbConfig {
+        n_state: 2,
+        n_command: 2,
+        n_pb: 2,
+        pre: vec![16, 12],
+        lstm: vec![10, 8],
+        post: vec![12, 16],
+    };
+    // Larger weights than PyTorch's default so p visibly moves the output.
+    let mut params = Params::init_pytorch(&cfg, seed);
+    for v in &mut params.data {
+        *v *= 2.0;
+    }
+    let engine = Engine::new(params);
+    let norm = Normalizer {
+        mean: vec![0.5, 20.0, 0.3, 0.3],
+        std: vec![1.0, 10.0, 0.01, 0.02],
+    };
+    // x = (theta, f, l0, l1): state (theta, f), commands are lengths.
+    let channels = Channels {
+        state: vec![0, 1],
+        by_cost: [vec![1], vec![2, 3], vec![0]],
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed + 100);
+    let window = (0..12)
+        .map(|_| {
+            vec![
+                rng.random_range(-1.0..1.0),
+                rng.random_range(5.0..40.0),
+                rng.random_range(0.28..0.32),
+                rng.random_range(0.26..0.34),
+            ]
+        })
+        .collect();
+    (engine, norm, channels, window)
+}
+
+fn total(objective: &mut PbObjective, engine: &Engine, p: &[f64], settings: &PbSettings) -> f64 {
+    let ones = vec![1.0; 1 + settings.style.len()];
+    objective.evaluate(engine, p, settings, &ones).0.total
+}
+
+#[test]
+fn gradient_matches_finite_differences_for_every_term() {
+    let (engine, norm, channels, window) = setup(1);
+    let p = vec![0.3, -0.2];
+    for (term_a, style) in [
+        (true, vec![]),
+        (
+            false,
+            vec![StyleTerm {
+                cost: StyleCost::Tension,
+                alpha: 0.7,
+            }],
+        ),
+        (
+            false,
+            vec![StyleTerm {
+                cost: StyleCost::Lvelocity,
+                alpha: -1.3,
+            }],
+        ),
+        (
+            false,
+            vec![StyleTerm {
+                cost: StyleCost::Jvelocity,
+                alpha: 2.0,
+            }],
+        ),
+        (
+            true,
+            vec![
+                StyleTerm {
+                    cost: StyleCost::Tension,
+                    alpha: 0.1,
+                },
+                StyleTerm {
+                    cost: StyleCost::Lvelocity,
+                    alpha: 0.3,
+                },
+            ],
+        ),
+    ] {
+        let mut settings = PbSettings::paper(term_a, style.clone());
+        settings.lambda_p = 0.05;
+        let mut objective = PbObjective::new(&engine, &norm, channels.clone(), &window);
+        let ones = vec![1.0; 1 + style.len()];
+        let (_, grad) = objective.evaluate(&engine, &p, &settings, &ones);
+        let h = 1e-3;
+        for j in 0..p.len() {
+            let mut plus = p.clone();
+            plus[j] += h;
+            let mut minus = p.clone();
+            minus[j] -= h;
+            let num = (total(&mut objective, &engine, &plus, &settings)
+                - total(&mut objective, &engine, &minus, &settings))
+                / (2.0 * h);
+            let tol = 1e-2 * num.abs().max(grad[j].abs()) + 1e-4;
+            assert!(
+                (grad[j] - num).abs() <= tol,
+                "term_a {term_a} style {style:?} dp{j}: analytic {} vs numeric {num}",
+                grad[j]
+            );
+        }
+    }
+}
+
+fn term_after(cost: StyleCost, alpha: f64) -> (f64, f64) {
+    let (engine, norm, channels, window) = setup(2);
+    let mut settings = PbSettings::paper(false, vec![StyleTerm { cost, alpha }]);
+    settings.iterations = 20;
+    settings.lr = 0.05;
+    let its = update_offline(
+        &engine,
+        &norm,
+        &channels,
+        &window,
+        vec![0.0, 0.0],
+        &settings,
+        |_| {},
+    );
+    let first = its[0].terms.style[0].1;
+    let mut objective = PbObjective::new(&engine, &norm, channels, &window);
+    let ones = [1.0, 1.0];
+    let last = objective
+        .evaluate(&engine, &its.last().unwrap().p, &settings, &ones)
+        .0
+        .style[0]
+        .1;
+    (first, last)
+}
+
+#[test]
+fn positive_alpha_lowers_and_negative_alpha_raises_each_cost() {
+    for cost in StyleCost::ALL {
+        let (before, after) = term_after(cost, 1.0);
+        assert!(after < before, "{cost:?} min: {before} -> {after}");
+        let (before, after) = term_after(cost, -1.0);
+        assert!(after > before, "{cost:?} max: {before} -> {after}");
+    }
+}
+
+#[test]
+fn region_keeps_p_inside_and_scaling_normalises_terms() {
+    let (engine, norm, channels, window) = setup(3);
+    let region = PbRegion::around(&[vec![0.1, 0.0], vec![-0.1, 0.0]], 1.0).unwrap();
+    let mut settings = PbSettings::paper(
+        true,
+        vec![StyleTerm {
+            cost: StyleCost::Tension,
+            alpha: -50.0,
+        }],
+    );
+    settings.region = Some(region.clone());
+    settings.scale_terms = true;
+    let its = update_offline(
+        &engine,
+        &norm,
+        &channels,
+        &window,
+        vec![0.0, 0.0],
+        &settings,
+        |_| {},
+    );
+    for it in &its {
+        assert!(dist(&it.p, &region.center) <= region.radius + 1e-12);
+    }
+    // With scaling, the first total is weight-relative: 1 (A) + alpha * 1.
+    assert!(
+        (its[0].terms.total - (1.0 - 50.0)).abs() < 1e-6,
+        "{}",
+        its[0].terms.total
+    );
+}
+
+#[test]
+fn online_update_waits_for_the_threshold_then_moves_p() {
+    let (engine, norm, channels, window) = setup(4);
+    let settings = PbSettings::paper(
+        true,
+        vec![StyleTerm {
+            cost: StyleCost::Tension,
+            alpha: 1.0,
+        }],
+    );
+    let mut online = OnlinePb::new(vec![0.0, 0.0], settings, channels);
+    let mut moved = false;
+    for (t, x) in window.iter().cycle().take(25).enumerate() {
+        let its = online.tick(&engine, &norm, x.clone());
+        if t + 1 < 10 {
+            assert!(its.is_empty(), "updated at tick {t} before N_thre");
+        } else {
+            assert_eq!(its.len(), 1);
+            moved |= online.p() != [0.0, 0.0];
+        }
+        assert!(online.buffered() <= 20);
+    }
+    assert!(moved);
+}
