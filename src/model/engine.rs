@@ -476,6 +476,19 @@ impl Workspace {
         }
     }
 
+    /// Move the recurrent state of tick 1 to tick 0, so a two-tick workspace
+    /// can step forever at tick 1 (closed-loop control).
+    pub fn roll_state(&mut self) {
+        let bsz = self.batch;
+        for (k, layer) in self.layers.iter().enumerate() {
+            if let Layer::Lstm { hidden, .. } = *layer {
+                let n = bsz * hidden;
+                self.out[k].copy_within(n..2 * n, 0);
+                self.cell[k].copy_within(n..2 * n, 0);
+            }
+        }
+    }
+
     /// Clear every gradient buffer before a backward pass.
     pub fn zero_grads(&mut self) {
         for v in self.d_out.iter_mut().chain(self.d_cell.iter_mut()) {
