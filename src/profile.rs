@@ -124,11 +124,17 @@ impl RobotProfile {
     }
     /// Number of state channels `N_s`.
     pub fn n_state(&self) -> usize {
-        self.signals.iter().filter(|s| s.role == SignalRole::State).count()
+        self.signals
+            .iter()
+            .filter(|s| s.role == SignalRole::State)
+            .count()
     }
     /// Number of command channels `N_u`.
     pub fn n_command(&self) -> usize {
-        self.signals.iter().filter(|s| s.role == SignalRole::Command).count()
+        self.signals
+            .iter()
+            .filter(|s| s.role == SignalRole::Command)
+            .count()
     }
     /// Indices into `x = (s, u)` of every signal of `kind`.
     pub fn indices_of_kind(&self, kind: SignalKind) -> Vec<usize> {

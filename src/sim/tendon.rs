@@ -1,10 +1,31 @@
 //! The paper's simulated 1-DOF tendon arm, exactly as `shared/design/tendon-arm.md`
 //! specifies it.
 //!
-//! OWNED BY HELPER H1.
+//! The arm is one revolute joint driven by three muscles on a pulley. Each
+//! muscle is a motor that winds its wire to a commanded length `l_ref_i` in
+//! series with a nonlinear spring; the physics is integrated with
+//! semi-implicit Euler at `dt_s`. See [`TendonArm`] for the simulator,
+//! [`body_image`] for the demonstrator's static model.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use super::SimRobot;
+
+/// Number of muscles of the arm.
+pub const N_MUSCLES: usize = 3;
+
+/// Number of state channels the arm reports: `[theta_rad, f0_n, f1_n, f2_n]`.
+pub const N_STATE: usize = 1 + N_MUSCLES;
 
 /// The tendon arm's constants (the spec's defaults; a profile may override each).
+///
+/// In serialised form (a profile's `[sim.tendon]` table) every field is
+/// optional and defaults to [`TendonParams::default`]; unknown fields are an
+/// error.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TendonParams {
     /// Pulley radius r [m].
     pub r_m: f64,
@@ -72,5 +93,347 @@ impl Default for TendonParams {
             theta_task_deg: -90.0,
             f_ref_start_n: 10.0,
         }
+    }
+}
+
+impl TendonParams {
+    /// Moment of inertia of the link about the joint, `M*LC^2 + extra` [kg m^2].
+    pub fn inertia_kgm2(&self) -> f64 {
+        self.mass_kg * self.com_m * self.com_m + self.extra_inertia_kgm2
+    }
+    /// Physics substeps per control period, `round(control_period_s / dt_s)` [1].
+    pub fn substeps_per_tick(&self) -> usize {
+        substeps(self.control_period_s, self.dt_s)
+    }
+    /// The demonstrator's task angle [rad].
+    pub fn theta_task_rad(&self) -> f64 {
+        self.theta_task_deg.to_radians()
+    }
+}
+
+/// Number of substeps of `dt_s` that make up `duration_s` (rounded, never negative).
+fn substeps(duration_s: f64, dt_s: f64) -> usize {
+    let n = (duration_s / dt_s).round();
+    if n.is_finite() && n > 0.0 {
+        n as usize
+    } else {
+        0
+    }
+}
+
+/// Tension of one elastic element stretched by `stretch_m` [m]:
+/// `K1*d + K2*d^2` for `d > 0`, else 0 (wires only pull). Returns newtons.
+#[inline]
+pub fn tension_n(params: &TendonParams, stretch_m: f64) -> f64 {
+    elastic(params.k1_n_per_m, params.k2_n_per_m2, stretch_m)
+}
+
+#[inline(always)]
+fn elastic(k1: f64, k2: f64, d: f64) -> f64 {
+    if d > 0.0 {
+        k1 * d + k2 * d * d
+    } else {
+        0.0
+    }
+}
+
+/// The stretch [m] at which an elastic element pulls with `f_n` [N]: the
+/// inverse of [`tension_n`], `(-K1 + sqrt(K1^2 + 4*K2*f)) / (2*K2)`. Zero for
+/// `f_n <= 0`; `f/K1` when `K2 = 0`.
+pub fn stretch_for_tension_m(params: &TendonParams, f_n: f64) -> f64 {
+    let (k1, k2) = (params.k1_n_per_m, params.k2_n_per_m2);
+    if f_n <= 0.0 {
+        0.0
+    } else if k2 == 0.0 {
+        f_n / k1
+    } else {
+        (-k1 + (k1 * k1 + 4.0 * k2 * f_n).sqrt()) / (2.0 * k2)
+    }
+}
+
+/// The body image, the demonstrator's static model: the commanded lengths
+/// `l_ref_i = L0 - c_i * R_NOM * theta_ref - stretch(f_ref)` [m] that would
+/// hold the joint at `theta_ref_rad` [rad] with every muscle pulling
+/// `f_ref_n` [N], ignoring gravity, friction and the real radius.
+pub fn body_image(params: &TendonParams, theta_ref_rad: f64, f_ref_n: f64) -> [f64; N_MUSCLES] {
+    let stretch = stretch_for_tension_m(params, f_ref_n);
+    let mut l = [0.0; N_MUSCLES];
+    for (li, c) in l.iter_mut().zip(params.moment_scale) {
+        *li = params.l0_m - c * params.r_nom_m * theta_ref_rad - stretch;
+    }
+    l
+}
+
+/// The simulated 1-DOF tendon arm.
+///
+/// State `[theta_rad, f0_n, f1_n, f2_n]`, command `l_ref` (3 lengths [m]).
+/// Starts at rest at `theta = 0` with every `l_ref = L0`.
+#[derive(Debug, Clone)]
+pub struct TendonArm {
+    params: TendonParams,
+    theta_rad: f64,
+    omega_rad_per_s: f64,
+    l_ref_m: [f64; N_MUSCLES],
+    steps: u64,
+    noise: Option<ChaCha8Rng>,
+    noise_theta_rad: f64,
+}
+
+impl TendonArm {
+    /// A new arm at rest at `theta = 0`. Sensor noise is drawn from a
+    /// ChaCha8 generator seeded with `noise_seed`; `None` turns it off.
+    pub fn new(params: TendonParams, noise_seed: Option<u64>) -> Self {
+        let l_ref_m = [params.l0_m; N_MUSCLES];
+        let noise_theta_rad = params.noise_theta_deg.to_radians();
+        Self {
+            params,
+            theta_rad: 0.0,
+            omega_rad_per_s: 0.0,
+            l_ref_m,
+            steps: 0,
+            noise: noise_seed.map(ChaCha8Rng::seed_from_u64),
+            noise_theta_rad,
+        }
+    }
+
+    /// The constants in use.
+    pub fn params(&self) -> &TendonParams {
+        &self.params
+    }
+
+    /// The true (noise-free) joint angle [rad].
+    pub fn true_theta_rad(&self) -> f64 {
+        self.theta_rad
+    }
+
+    /// The true joint velocity [rad/s].
+    pub fn omega_rad_per_s(&self) -> f64 {
+        self.omega_rad_per_s
+    }
+
+    /// The commanded lengths currently held [m].
+    pub fn l_ref_m(&self) -> [f64; N_MUSCLES] {
+        self.l_ref_m
+    }
+
+    /// The true (noise-free) tensions of the three muscles [N].
+    pub fn tensions_n(&self) -> [f64; N_MUSCLES] {
+        let p = &self.params;
+        let mut f = [0.0; N_MUSCLES];
+        for i in 0..N_MUSCLES {
+            let l = p.l0_m - p.moment_scale[i] * p.r_m * self.theta_rad;
+            f[i] = elastic(p.k1_n_per_m, p.k2_n_per_m2, l - self.l_ref_m[i]);
+        }
+        f
+    }
+
+    /// Change the pulley radius r [m] (the robot's configuration), keeping the state.
+    pub fn set_r(&mut self, r_m: f64) {
+        self.params.r_m = r_m;
+    }
+
+    /// The measured state `[theta_rad, f0_n, f1_n, f2_n]` without allocating.
+    /// Noise (if on) is drawn in that order: theta, then each tension.
+    pub fn measure_array(&mut self) -> [f64; N_STATE] {
+        let f = self.tensions_n();
+        let mut s = [self.theta_rad, f[0], f[1], f[2]];
+        if let Some(rng) = self.noise.as_mut() {
+            let z: f64 = rng.sample(StandardNormal);
+            s[0] += self.noise_theta_rad * z;
+            for v in s.iter_mut().skip(1) {
+                let z: f64 = rng.sample(StandardNormal);
+                *v += self.params.noise_tension_n * z;
+            }
+        }
+        s
+    }
+
+    /// Hold the commanded lengths `l_ref_m` [m] from now on.
+    pub fn apply_array(&mut self, l_ref_m: [f64; N_MUSCLES]) {
+        self.l_ref_m = l_ref_m;
+    }
+
+    /// Run `n` physics substeps of semi-implicit Euler.
+    pub fn step_n(&mut self, n: usize) {
+        let p = &self.params;
+        let (k1, k2) = (p.k1_n_per_m, p.k2_n_per_m2);
+        let l0 = p.l0_m;
+        let r = p.r_m;
+        let c = p.moment_scale;
+        let cr = [c[0] * r, c[1] * r, c[2] * r];
+        let lref = self.l_ref_m;
+        let gravity = p.mass_kg * p.gravity_m_per_s2 * p.com_m;
+        let friction = p.muscle_friction * r;
+        let inv_smooth = 1.0 / p.friction_smoothing_rad_per_s;
+        let b = p.viscous_nms;
+        let dt = p.dt_s;
+        let dt_over_i = dt / p.inertia_kgm2();
+        let (mut theta, mut omega) = (self.theta_rad, self.omega_rad_per_s);
+        for _ in 0..n {
+            let mut torque = 0.0;
+            let mut total = 0.0;
+            for i in 0..N_MUSCLES {
+                let f = elastic(k1, k2, l0 - cr[i] * theta - lref[i]);
+                torque += cr[i] * f;
+                total += f;
+            }
+            let tau = torque
+                - gravity * theta.sin()
+                - friction * total * (omega * inv_smooth).tanh()
+                - b * omega;
+            omega += tau * dt_over_i;
+            theta += omega * dt;
+        }
+        self.theta_rad = theta;
+        self.omega_rad_per_s = omega;
+        self.steps += n as u64;
+    }
+}
+
+impl SimRobot for TendonArm {
+    fn measure(&mut self) -> Vec<f64> {
+        self.measure_array().to_vec()
+    }
+
+    /// Holds the first three values as `l_ref` [m]; missing values keep
+    /// their previous command.
+    fn apply(&mut self, command: &[f64]) {
+        for (l, c) in self.l_ref_m.iter_mut().zip(command) {
+            *l = *c;
+        }
+    }
+
+    fn advance(&mut self, duration_s: f64) {
+        self.step_n(substeps(duration_s, self.params.dt_s));
+    }
+
+    fn time_s(&self) -> f64 {
+        self.steps as f64 * self.params.dt_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn demo_no_noise(f_style: f64) -> (Vec<f64>, f64) {
+        // A minimal copy of the demonstrator loop so the simulator is tested on its own.
+        let p = TendonParams::default();
+        let mut arm = TendonArm::new(p.clone(), None);
+        let (mut th_ref, mut f_ref) = (0.0, p.f_ref_start_n);
+        arm.apply_array(body_image(&p, th_ref, f_ref));
+        arm.advance(p.settle_s);
+        let (mut thetas, mut fsum) = (Vec::new(), 0.0);
+        for _ in 0..60 {
+            let s = arm.measure_array();
+            thetas.push(s[0]);
+            fsum += (s[1] * s[1] + s[2] * s[2] + s[3] * s[3]).sqrt();
+            th_ref += 0.1 * (p.theta_task_rad() - s[0]);
+            f_ref += 0.1 * (f_style - f_ref);
+            arm.apply_array(body_image(&p, th_ref, f_ref));
+            arm.advance(p.control_period_s);
+        }
+        (thetas, fsum / 60.0)
+    }
+
+    #[test]
+    fn sanity_figures_of_the_spec() {
+        let (th, mean_f) = demo_no_noise(100.0);
+        assert!(
+            (th[10].to_degrees() + 54.0).abs() < 1.5,
+            "{}",
+            th[10].to_degrees()
+        );
+        assert!(
+            (th[59].to_degrees() + 89.7).abs() < 0.5,
+            "{}",
+            th[59].to_degrees()
+        );
+        assert!((mean_f / 156.0 - 1.0).abs() < 0.03, "{mean_f}");
+        let (_, f10) = demo_no_noise(10.0);
+        assert!((f10 / 53.0 - 1.0).abs() < 0.03, "{f10}");
+        let (_, f200) = demo_no_noise(200.0);
+        assert!((f200 / 301.0 - 1.0).abs() < 0.03, "{f200}");
+    }
+
+    #[test]
+    fn body_image_inverts_the_elastic_law() {
+        let p = TendonParams::default();
+        for f in [0.5, 10.0, 100.0, 1234.5] {
+            let d = stretch_for_tension_m(&p, f);
+            assert!((tension_n(&p, d) - f).abs() < 1e-9 * f.max(1.0));
+        }
+        assert_eq!(stretch_for_tension_m(&p, 0.0), 0.0);
+        assert_eq!(tension_n(&p, -0.01), 0.0);
+        // At theta_ref with r = r_nom, every muscle pulls exactly f_ref.
+        let mut q = p.clone();
+        q.r_m = q.r_nom_m;
+        let th = -0.7;
+        let l = body_image(&q, th, 80.0);
+        for i in 0..3 {
+            let stretch = q.l0_m - q.moment_scale[i] * q.r_m * th - l[i];
+            assert!((tension_n(&q, stretch) - 80.0).abs() < 1e-8);
+        }
+    }
+
+    #[test]
+    fn noise_is_seeded_and_off_with_none() {
+        let p = TendonParams::default();
+        let mut a = TendonArm::new(p.clone(), Some(3));
+        let mut b = TendonArm::new(p.clone(), Some(3));
+        let mut c = TendonArm::new(p.clone(), Some(4));
+        let mut quiet = TendonArm::new(p.clone(), None);
+        for arm in [&mut a, &mut b, &mut c, &mut quiet] {
+            arm.apply_array(body_image(&p, -0.5, 50.0));
+            arm.advance(1.0);
+        }
+        let (sa, sb, sc) = (a.measure(), b.measure(), c.measure());
+        assert_eq!(sa, sb);
+        assert_ne!(sa, sc);
+        let truth = [
+            quiet.true_theta_rad(),
+            quiet.tensions_n()[0],
+            quiet.tensions_n()[1],
+            quiet.tensions_n()[2],
+        ];
+        assert_eq!(quiet.measure(), truth.to_vec());
+        assert_eq!(
+            a.true_theta_rad(),
+            quiet.true_theta_rad(),
+            "noise never touches the physics"
+        );
+    }
+
+    #[test]
+    fn noise_std_is_about_right() {
+        let p = TendonParams::default();
+        let mut arm = TendonArm::new(p.clone(), Some(11));
+        arm.apply_array(body_image(&p, -0.5, 50.0));
+        arm.advance(2.0);
+        let th = arm.true_theta_rad();
+        let f = arm.tensions_n();
+        let n = 20_000;
+        let (mut sth, mut sf) = (0.0, 0.0);
+        for _ in 0..n {
+            let s = arm.measure_array();
+            sth += (s[0] - th).powi(2);
+            sf += (0..3).map(|i| (s[i + 1] - f[i]).powi(2)).sum::<f64>();
+        }
+        let std_th_deg = (sth / n as f64).sqrt().to_degrees();
+        let std_f = (sf / (3 * n) as f64).sqrt();
+        assert!((std_th_deg / 0.1 - 1.0).abs() < 0.03, "{std_th_deg}");
+        assert!((std_f / 0.5 - 1.0).abs() < 0.03, "{std_f}");
+    }
+
+    #[test]
+    fn advance_rounds_to_substeps_and_tracks_time() {
+        let p = TendonParams::default();
+        assert_eq!(p.substeps_per_tick(), 200);
+        let mut arm = TendonArm::new(p, None);
+        arm.advance(0.2);
+        arm.advance(0.2);
+        assert!((arm.time_s() - 0.4).abs() < 1e-12);
+        arm.set_r(0.03);
+        assert_eq!(arm.params().r_m, 0.03);
     }
 }
