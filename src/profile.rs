@@ -4,11 +4,26 @@
 //! validated into a [`RobotProfile`]. Every validation error names the file,
 //! the field and what was expected.
 //!
-//! OWNED BY HELPER H1 (profile + simulator). Public API below is the contract.
+//! Profiles are found by [`RobotProfile::resolve`]: a built-in name (see
+//! [`BUILTIN_PROFILES`]) or a path to a TOML file. `profiles/tendon-1dof.toml`
+//! is the commented template.
 
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
+use sha2::{Digest, Sha256};
+
 use crate::sim::tendon::TendonParams;
+
+/// The only profile schema version this build reads (`format_version`).
+pub const FORMAT_VERSION: i64 = 1;
+
+/// Names of the profiles embedded in the binary.
+pub const BUILTIN_PROFILES: &[&str] = &["tendon-1dof"];
+
+/// Source text of each built-in profile, by name.
+const BUILTIN_SOURCES: &[(&str, &str)] =
+    &[("tendon-1dof", include_str!("../profiles/tendon-1dof.toml"))];
 
 /// What physical quantity a signal carries. PB constraint terms find their
 /// signals through the kind, never through fixed indices.
@@ -115,6 +130,19 @@ pub enum ProfileError {
         /// What was expected, and what was found.
         expected: String,
     },
+    /// [`RobotProfile::resolve`] got neither a built-in name nor a readable file.
+    #[error(
+        "`{name}` is not a built-in profile (built-ins: {}) and cannot be read as a file: {source}",
+        builtins.join(", ")
+    )]
+    Unknown {
+        /// What was asked for.
+        name: String,
+        /// The built-in names.
+        builtins: Vec<String>,
+        /// Why it could not be read as a file.
+        source: std::io::Error,
+    },
 }
 
 impl RobotProfile {
@@ -154,5 +182,457 @@ impl RobotProfile {
     }
 }
 
-#[allow(unused)]
-fn _api_contract(_: &Path) {}
+impl RobotProfile {
+    /// Parse and validate a profile from its TOML source `text`; `origin`
+    /// (a path, or `builtin:NAME`) is named in every error.
+    pub fn from_toml_str(text: &str, origin: &Path) -> Result<RobotProfile, ProfileError> {
+        let raw: RawProfile = toml::from_str(text).map_err(|e| ProfileError::Parse {
+            path: origin.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        let mut profile = raw.validate(origin)?;
+        profile.source_hash = sha256_hex(text);
+        Ok(profile)
+    }
+
+    /// Read and validate the profile file at `path`.
+    pub fn load(path: &Path) -> Result<RobotProfile, ProfileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ProfileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// The built-in profile `name` (one of [`BUILTIN_PROFILES`]), or `None`
+    /// if there is no such built-in. Its origin is `builtin:NAME`.
+    pub fn builtin(name: &str) -> Option<Result<RobotProfile, ProfileError>> {
+        BUILTIN_SOURCES
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(n, text)| Self::from_toml_str(text, Path::new(&format!("builtin:{n}"))))
+    }
+
+    /// A built-in profile by name, else the profile file at that path. The
+    /// error for a name that is neither lists the built-in names.
+    pub fn resolve(name_or_path: &str) -> Result<RobotProfile, ProfileError> {
+        if let Some(found) = Self::builtin(name_or_path) {
+            return found;
+        }
+        let path = Path::new(name_or_path);
+        match std::fs::read_to_string(path) {
+            Ok(text) => Self::from_toml_str(&text, path),
+            Err(source) => Err(ProfileError::Unknown {
+                name: name_or_path.to_string(),
+                builtins: BUILTIN_PROFILES.iter().map(|s| s.to_string()).collect(),
+                source,
+            }),
+        }
+    }
+
+    /// A copy with the tendon arm's pulley radius r set to `r_m` [m] (the
+    /// robot configuration an experiment varies). Profiles without a tendon
+    /// simulator are returned unchanged. `source_hash` and `origin` still name
+    /// the source the copy was made from.
+    pub fn with_tendon_r(&self, r_m: f64) -> RobotProfile {
+        let mut p = self.clone();
+        if let Some(SimConfig::Tendon(t)) = &mut p.sim {
+            t.r_m = r_m;
+        }
+        p
+    }
+
+    /// Index into `x = (s, u)` of the signal called `name`.
+    pub fn signal_index(&self, name: &str) -> Option<usize> {
+        self.signals.iter().position(|s| s.name == name)
+    }
+}
+
+/// Hex SHA-256 of `text`.
+fn sha256_hex(text: &str) -> String {
+    use std::fmt::Write;
+    let digest = Sha256::digest(text.as_bytes());
+    let mut out = String::with_capacity(64);
+    for b in digest {
+        let _ = write!(out, "{b:02x}");
+    }
+    out
+}
+
+/// A profile file as written, before validation.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawProfile {
+    format_version: i64,
+    name: String,
+    #[serde(default)]
+    description: String,
+    control_rate_hz: f64,
+    pb_dim: i64,
+    state_timeout_s: f64,
+    signals: Vec<RawSignal>,
+    #[serde(default)]
+    sim: Option<RawSim>,
+}
+
+/// One `[[signals]]` entry as written.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSignal {
+    name: String,
+    kind: SignalKind,
+    unit: String,
+    role: SignalRole,
+    min: f64,
+    max: f64,
+    #[serde(default)]
+    max_delta_per_tick: Option<f64>,
+}
+
+/// The `[sim]` table as written.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSim {
+    #[serde(default)]
+    tendon: Option<TendonParams>,
+}
+
+/// Builds [`ProfileError::Invalid`] for one file.
+struct Checker<'a> {
+    origin: &'a Path,
+}
+
+impl Checker<'_> {
+    fn err(&self, field: impl Into<String>, expected: impl Into<String>) -> ProfileError {
+        ProfileError::Invalid {
+            path: self.origin.to_path_buf(),
+            field: field.into(),
+            expected: expected.into(),
+        }
+    }
+    /// `value` must be finite and > 0.
+    fn positive(&self, field: &str, value: f64) -> Result<(), ProfileError> {
+        if value.is_finite() && value > 0.0 {
+            Ok(())
+        } else {
+            Err(self.err(
+                field,
+                format!("expected a finite number > 0, found {value}"),
+            ))
+        }
+    }
+    /// `value` must be finite and >= 0.
+    fn non_negative(&self, field: &str, value: f64) -> Result<(), ProfileError> {
+        if value.is_finite() && value >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.err(
+                field,
+                format!("expected a finite number >= 0, found {value}"),
+            ))
+        }
+    }
+    /// `value` must be finite.
+    fn finite(&self, field: &str, value: f64) -> Result<(), ProfileError> {
+        if value.is_finite() {
+            Ok(())
+        } else {
+            Err(self.err(field, format!("expected a finite number, found {value}")))
+        }
+    }
+}
+
+impl RawProfile {
+    fn validate(self, origin: &Path) -> Result<RobotProfile, ProfileError> {
+        let ck = Checker { origin };
+        if self.format_version != FORMAT_VERSION {
+            return Err(ck.err(
+                "format_version",
+                format!(
+                    "expected {FORMAT_VERSION} (the only version this kata reads), found {}",
+                    self.format_version
+                ),
+            ));
+        }
+        if self.name.trim().is_empty() {
+            return Err(ck.err("name", "expected a non-empty name, found an empty string"));
+        }
+        ck.positive("control_rate_hz", self.control_rate_hz)?;
+        if self.pb_dim < 1 {
+            return Err(ck.err(
+                "pb_dim",
+                format!("expected an integer >= 1, found {}", self.pb_dim),
+            ));
+        }
+        let pb_dim = usize::try_from(self.pb_dim)
+            .map_err(|_| ck.err("pb_dim", format!("too large: {}", self.pb_dim)))?;
+        ck.positive("state_timeout_s", self.state_timeout_s)?;
+
+        let mut seen = HashSet::new();
+        let mut states = Vec::new();
+        let mut commands = Vec::new();
+        for (i, s) in self.signals.into_iter().enumerate() {
+            let f = |name: &str| format!("signals[{i}].{name}");
+            if s.name.trim().is_empty() {
+                return Err(ck.err(
+                    f("name"),
+                    "expected a non-empty name, found an empty string",
+                ));
+            }
+            if !seen.insert(s.name.clone()) {
+                return Err(ck.err(
+                    f("name"),
+                    format!("expected a unique name, found `{}` a second time", s.name),
+                ));
+            }
+            if s.unit.trim().is_empty() {
+                return Err(ck.err(
+                    f("unit"),
+                    "expected a unit such as `rad`, found an empty string",
+                ));
+            }
+            ck.finite(&f("min"), s.min)?;
+            ck.finite(&f("max"), s.max)?;
+            if s.min >= s.max {
+                return Err(ck.err(
+                    f("max"),
+                    format!(
+                        "expected max > min, found min = {} and max = {}",
+                        s.min, s.max
+                    ),
+                ));
+            }
+            if let Some(d) = s.max_delta_per_tick {
+                ck.positive(&f("max_delta_per_tick"), d)?;
+            }
+            let sig = Signal {
+                name: s.name,
+                kind: s.kind,
+                unit: s.unit,
+                role: s.role,
+                min: s.min,
+                max: s.max,
+                max_delta_per_tick: s.max_delta_per_tick,
+            };
+            match sig.role {
+                SignalRole::State => states.push(sig),
+                SignalRole::Command => commands.push(sig),
+            }
+        }
+        if states.is_empty() {
+            return Err(ck.err(
+                "signals",
+                "expected at least one signal with role = \"state\", found none",
+            ));
+        }
+        if commands.is_empty() {
+            return Err(ck.err(
+                "signals",
+                "expected at least one signal with role = \"command\", found none",
+            ));
+        }
+        let (n_state, n_command) = (states.len(), commands.len());
+        let mut signals = states;
+        signals.extend(commands);
+
+        let sim = match self.sim {
+            None => None,
+            Some(RawSim { tendon: None }) => {
+                return Err(ck.err(
+                    "sim",
+                    "expected a `[sim.tendon]` table, found an empty `[sim]`",
+                ));
+            }
+            Some(RawSim { tendon: Some(t) }) => {
+                validate_tendon(&ck, &t, self.control_rate_hz, n_state, n_command)?;
+                Some(SimConfig::Tendon(t))
+            }
+        };
+
+        Ok(RobotProfile {
+            name: self.name,
+            description: self.description,
+            control_rate_hz: self.control_rate_hz,
+            pb_dim,
+            state_timeout_s: self.state_timeout_s,
+            signals,
+            sim,
+            source_hash: String::new(),
+            origin: origin.to_path_buf(),
+        })
+    }
+}
+
+/// Checks the `[sim.tendon]` constants and that the signals fit the arm.
+fn validate_tendon(
+    ck: &Checker<'_>,
+    t: &TendonParams,
+    control_rate_hz: f64,
+    n_state: usize,
+    n_command: usize,
+) -> Result<(), ProfileError> {
+    let f = |name: &str| format!("sim.tendon.{name}");
+    for (name, v) in [
+        ("r_m", t.r_m),
+        ("r_nom_m", t.r_nom_m),
+        ("l0_m", t.l0_m),
+        ("k1_n_per_m", t.k1_n_per_m),
+        ("mass_kg", t.mass_kg),
+        ("com_m", t.com_m),
+        (
+            "friction_smoothing_rad_per_s",
+            t.friction_smoothing_rad_per_s,
+        ),
+        ("dt_s", t.dt_s),
+        ("control_period_s", t.control_period_s),
+    ] {
+        ck.positive(&f(name), v)?;
+    }
+    for (name, v) in [
+        ("k2_n_per_m2", t.k2_n_per_m2),
+        ("gravity_m_per_s2", t.gravity_m_per_s2),
+        ("muscle_friction", t.muscle_friction),
+        ("viscous_nms", t.viscous_nms),
+        ("extra_inertia_kgm2", t.extra_inertia_kgm2),
+        ("settle_s", t.settle_s),
+        ("noise_theta_deg", t.noise_theta_deg),
+        ("noise_tension_n", t.noise_tension_n),
+        ("f_ref_start_n", t.f_ref_start_n),
+    ] {
+        ck.non_negative(&f(name), v)?;
+    }
+    ck.finite(&f("theta_task_deg"), t.theta_task_deg)?;
+    for (i, c) in t.moment_scale.iter().enumerate() {
+        ck.finite(&format!("sim.tendon.moment_scale[{i}]"), *c)?;
+    }
+    if t.dt_s > t.control_period_s {
+        return Err(ck.err(
+            f("dt_s"),
+            format!(
+                "expected dt_s <= control_period_s ({}), found {}",
+                t.control_period_s, t.dt_s
+            ),
+        ));
+    }
+    if (t.control_period_s * control_rate_hz - 1.0).abs() > 1e-9 {
+        return Err(ck.err(
+            f("control_period_s"),
+            format!(
+                "expected 1 / control_rate_hz = {}, found {}",
+                1.0 / control_rate_hz,
+                t.control_period_s
+            ),
+        ));
+    }
+    if n_state != crate::sim::tendon::N_STATE || n_command != crate::sim::tendon::N_MUSCLES {
+        return Err(ck.err(
+            "signals",
+            format!(
+                "the tendon arm takes {} state signals (theta, f0, f1, f2) and {} command signals (lref0..2), found {n_state} and {n_command}",
+                crate::sim::tendon::N_STATE,
+                crate::sim::tendon::N_MUSCLES
+            ),
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_tendon_profile_loads_with_spec_defaults() {
+        let p = RobotProfile::builtin("tendon-1dof").unwrap().unwrap();
+        assert_eq!(p.name, "tendon-1dof");
+        assert_eq!((p.n_state(), p.n_command()), (4, 3));
+        assert_eq!(p.pb_dim, 2);
+        assert!((p.control_period_s() - 0.2).abs() < 1e-12);
+        assert_eq!(p.tendon_params(), Some(&TendonParams::default()));
+        assert_eq!(p.origin, PathBuf::from("builtin:tendon-1dof"));
+        assert_eq!(p.source_hash.len(), 64);
+        let names: Vec<_> = p.signals.iter().map(|s| s.name.as_str()).collect();
+        assert_eq!(
+            names,
+            ["theta", "f0", "f1", "f2", "lref0", "lref1", "lref2"]
+        );
+        assert_eq!(p.indices_of_kind(SignalKind::MuscleTension), vec![1, 2, 3]);
+        assert!(RobotProfile::builtin("nope").is_none());
+    }
+
+    #[test]
+    fn signals_are_ordered_states_first() {
+        let text = r#"
+format_version = 1
+name = "mixed"
+control_rate_hz = 10.0
+pb_dim = 1
+state_timeout_s = 0.5
+[[signals]]
+name = "u"
+kind = "joint_angle"
+unit = "rad"
+role = "command"
+min = -1.0
+max = 1.0
+[[signals]]
+name = "s"
+kind = "joint_angle"
+unit = "rad"
+role = "state"
+min = -1.0
+max = 1.0
+"#;
+        let p = RobotProfile::from_toml_str(text, Path::new("mixed.toml")).unwrap();
+        assert_eq!(p.signals[0].name, "s");
+        assert_eq!(p.signals[1].name, "u");
+        assert!(p.sim.is_none());
+    }
+
+    #[test]
+    fn tendon_r_can_be_overridden_alone() {
+        let text = include_str!("../profiles/tendon-1dof.toml");
+        let start = text.find("[sim.tendon]").unwrap();
+        let short = format!("{}[sim.tendon]\nr_m = 0.03\n", &text[..start]);
+        let p = RobotProfile::from_toml_str(&short, Path::new("short.toml")).unwrap();
+        let t = p.tendon_params().unwrap();
+        assert_eq!(t.r_m, 0.03);
+        assert_eq!(t.k1_n_per_m, TendonParams::default().k1_n_per_m);
+        let q = RobotProfile::builtin("tendon-1dof")
+            .unwrap()
+            .unwrap()
+            .with_tendon_r(0.035);
+        assert_eq!(q.tendon_params().unwrap().r_m, 0.035);
+    }
+
+    #[test]
+    fn resolve_lists_builtins_for_unknown_names() {
+        let err = RobotProfile::resolve("no-such-robot")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("no-such-robot") && err.contains("tendon-1dof"),
+            "{err}"
+        );
+        assert!(RobotProfile::resolve("tendon-1dof").is_ok());
+    }
+
+    #[test]
+    fn sim_constants_are_checked() {
+        let text =
+            include_str!("../profiles/tendon-1dof.toml").replace("r_m = 0.04 ", "r_m = -0.04 ");
+        let err = RobotProfile::from_toml_str(&text, Path::new("neg.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("neg.toml") && err.contains("sim.tendon.r_m"),
+            "{err}"
+        );
+        let text = include_str!("../profiles/tendon-1dof.toml")
+            .replace("control_period_s = 0.2 ", "control_period_s = 0.1 ");
+        let err = RobotProfile::from_toml_str(&text, Path::new("p.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("sim.tendon.control_period_s"), "{err}");
+    }
+}
