@@ -2,6 +2,7 @@
 
 use std::collections::BTreeMap;
 
+pub mod csv;
 pub mod dataset;
 
 /// One recorded episode in memory: the state and command of every control tick.
