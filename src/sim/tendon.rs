@@ -219,12 +219,10 @@ impl TendonArm {
     /// The true (noise-free) tensions of the three muscles [N].
     pub fn tensions_n(&self) -> [f64; N_MUSCLES] {
         let p = &self.params;
-        let mut f = [0.0; N_MUSCLES];
-        for i in 0..N_MUSCLES {
+        std::array::from_fn(|i| {
             let l = p.l0_m - p.moment_scale[i] * p.r_m * self.theta_rad;
-            f[i] = elastic(p.k1_n_per_m, p.k2_n_per_m2, l - self.l_ref_m[i]);
-        }
-        f
+            elastic(p.k1_n_per_m, p.k2_n_per_m2, l - self.l_ref_m[i])
+        })
     }
 
     /// Change the pulley radius r [m] (the robot's configuration), keeping the state.
@@ -370,8 +368,8 @@ mod tests {
         q.r_m = q.r_nom_m;
         let th = -0.7;
         let l = body_image(&q, th, 80.0);
-        for i in 0..3 {
-            let stretch = q.l0_m - q.moment_scale[i] * q.r_m * th - l[i];
+        for (li, c) in l.iter().zip(q.moment_scale) {
+            let stretch = q.l0_m - c * q.r_m * th - li;
             assert!((tension_n(&q, stretch) - 80.0).abs() < 1e-8);
         }
     }
