@@ -9,6 +9,7 @@ use clap::{Args, Parser, Subcommand};
 
 mod bench;
 mod experiment;
+mod progress;
 mod sim;
 mod train;
 
@@ -138,6 +139,9 @@ pub struct ExperimentArgs {
     /// Output directory for metrics.json, report.md and the plots.
     #[arg(long)]
     pub out: PathBuf,
+    /// Robot profile (a built-in name or a TOML path); must be a tendon arm.
+    #[arg(long, default_value = "tendon-1dof")]
+    pub profile: String,
 }
 
 /// `kata bench`
@@ -179,7 +183,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
             },
         },
         Some(Command::Train(args)) => train::run(&args),
-        Some(Command::Experiment(args)) => experiment::run(&args),
+        Some(Command::Experiment(args)) => experiment::run_cmd(&args),
         Some(Command::Bench(args)) => match args.which {
             BenchKind::Model(m) => bench::model(&m),
         },

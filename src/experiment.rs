@@ -1,14 +1,476 @@
-//! The paper's simulated experiments, end to end.
+//! The paper's simulated experiments, end to end: generate the demonstrations,
+//! train, run `p = 0` in closed loop, update `p` under each condition, run
+//! each updated `p`, and measure.
+//!
+//! Both the paper's literal PB settings and kata's robust ones are run, so
+//! the report shows them side by side.
 
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::control::{run_closed_loop, RunRecord, RunSettings};
+use crate::episode::dataset::fit_normalizer;
+use crate::episode::Episode;
+use crate::model::checkpoint::Checkpoint;
+use crate::link::inproc::LockstepLink;
+use crate::model::engine::Engine;
+use crate::model::norm::Normalizer;
+use crate::model::pb::{update_offline, Channels, PbIteration, PbRegion, PbSettings, StyleCost, StyleTerm};
+use crate::model::train::{TrainConfig, TrainProgress, Trainer};
+use crate::profile::RobotProfile;
+use crate::sim::tendon::{body_image, TendonArm, TendonParams};
+use crate::teleop::scripted::{episode_seed, exp1_demos, exp2_demos};
+
+pub mod metrics;
 pub mod report;
 
+use metrics::{r2_quadratic, RunMetrics};
+
 /// Which of the paper's experiments.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 pub enum ExperimentKind {
     /// Experiment 1: configuration r and force style (15 episodes).
     #[value(name = "tendon-1")]
+    #[serde(rename = "tendon-1")]
     Tendon1,
     /// Experiment 2: force style and speed style (9 episodes).
     #[value(name = "tendon-2")]
+    #[serde(rename = "tendon-2")]
     Tendon2,
+}
+
+impl ExperimentKind {
+    /// Name as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            ExperimentKind::Tendon1 => "tendon-1",
+            ExperimentKind::Tendon2 => "tendon-2",
+        }
+    }
+    /// The labels whose embedding in `p` is measured (R^2).
+    pub fn style_labels(self) -> [&'static str; 2] {
+        match self {
+            ExperimentKind::Tendon1 => ["r", "f_style"],
+            ExperimentKind::Tendon2 => ["f_style", "beta"],
+        }
+    }
+}
+
+/// One PB-update condition of an experiment.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Condition {
+    /// Name in metrics.json (`A`, `B-min`, `Fmax-Vmin`, ...).
+    pub name: String,
+    /// Term A on.
+    pub term_a: bool,
+    /// Term B.
+    pub style: Vec<StyleTerm>,
+}
+
+fn cond(name: &str, term_a: bool, style: &[(StyleCost, f64)]) -> Condition {
+    Condition {
+        name: name.into(),
+        term_a,
+        style: style.iter().map(|&(cost, alpha)| StyleTerm { cost, alpha }).collect(),
+    }
+}
+
+/// The paper's conditions with its alphas (Exp 1: 0.1 on tension; Exp 2:
+/// 0.02 on tension, 0.3 on lvelocity), each scaled by `alpha_scale`.
+pub fn paper_conditions(kind: ExperimentKind, alpha_scale: f64) -> Vec<Condition> {
+    use StyleCost::{Lvelocity, Tension};
+    let a = |v: f64| v * alpha_scale;
+    match kind {
+        ExperimentKind::Tendon1 => vec![
+            cond("A", true, &[]),
+            cond("B-min", false, &[(Tension, a(0.1))]),
+            cond("B-max", false, &[(Tension, a(-0.1))]),
+            cond("AB-min", true, &[(Tension, a(0.1))]),
+            cond("AB-max", true, &[(Tension, a(-0.1))]),
+        ],
+        ExperimentKind::Tendon2 => vec![
+            cond("Fmin-Vmin", true, &[(Tension, a(0.02)), (Lvelocity, a(0.3))]),
+            cond("Fmin-Vmax", true, &[(Tension, a(0.02)), (Lvelocity, a(-0.3))]),
+            cond("Fmax-Vmin", true, &[(Tension, a(-0.02)), (Lvelocity, a(0.3))]),
+            cond("Fmax-Vmax", true, &[(Tension, a(-0.02)), (Lvelocity, a(-0.3))]),
+        ],
+    }
+}
+
+/// How `p` is updated: the paper's literal momentum SGD, or kata's robust one.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PbMethod {
+    /// Name in the report.
+    pub name: String,
+    /// Multiplier on the paper's alphas.
+    pub alpha_scale: f64,
+    /// Base settings (term A and style filled per condition).
+    pub settings: PbSettings,
+    /// Margin of the region around the `p_k` that `p` is kept in, if any.
+    pub region_margin: Option<f64>,
+}
+
+impl PbMethod {
+    /// The paper: lr 0.01, momentum 0.9, 30 iterations, raw terms, no safeguards.
+    pub fn literal() -> Self {
+        Self {
+            name: "literal".into(),
+            alpha_scale: 1.0,
+            settings: PbSettings::paper(false, Vec::new()),
+            region_margin: None,
+        }
+    }
+
+    /// kata's default (see ARCHITECTURE.md and the report for the evidence).
+    pub fn robust() -> Self {
+        let mut settings = PbSettings::paper(false, Vec::new());
+        settings.scale_terms = true;
+        settings.max_grad_norm = Some(1.0);
+        Self {
+            name: "kata".into(),
+            alpha_scale: 1.0,
+            settings,
+            region_margin: Some(1.0),
+        }
+    }
+}
+
+/// Options of an experiment run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExperimentOptions {
+    /// Which experiment.
+    pub kind: ExperimentKind,
+    /// Training epochs.
+    pub epochs: usize,
+    /// Seed of weights, noise and everything.
+    pub seed: u64,
+    /// Ticks per episode and per closed-loop run.
+    pub steps: usize,
+    /// PB methods to run; the first is the headline.
+    pub methods: Vec<PbMethod>,
+}
+
+impl ExperimentOptions {
+    /// The defaults: kata's robust method first, the paper's literal one beside it.
+    pub fn new(kind: ExperimentKind, epochs: usize, seed: u64) -> Self {
+        Self {
+            kind,
+            epochs,
+            seed,
+            steps: 60,
+            methods: vec![PbMethod::robust(), PbMethod::literal()],
+        }
+    }
+}
+
+/// Training figures of metrics.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainingMetrics {
+    /// Loss of the last epoch.
+    pub final_loss: f64,
+    /// Training wall time [s].
+    pub wall_s: f64,
+    /// R^2 of a quadratic fit from `p` to each style/configuration label.
+    pub r2_quadratic: BTreeMap<String, f64>,
+    /// Mean over episodes of |mean force of the replay with its own `p_k` at
+    /// its own r - mean force of its demonstration| [N].
+    pub replay_mean_force_abs_err_n: f64,
+}
+
+/// A condition's result.
+#[derive(Debug, Clone, Serialize)]
+pub struct ConditionResult {
+    /// Metrics of the closed-loop run.
+    #[serde(flatten)]
+    pub metrics: RunMetrics,
+    /// `p` after each iteration of the update.
+    #[serde(skip)]
+    pub trail: Vec<Vec<f64>>,
+    /// Terms at the first and last iteration.
+    #[serde(skip)]
+    pub iterations: Vec<PbIteration>,
+    /// The run itself.
+    #[serde(skip)]
+    pub run: Option<RunRecord>,
+}
+
+/// metrics.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct Metrics {
+    /// `tendon-1` or `tendon-2`.
+    pub experiment: ExperimentKind,
+    /// Seed.
+    pub seed: u64,
+    /// Training epochs.
+    pub epochs: usize,
+    /// Training figures.
+    pub training: TrainingMetrics,
+    /// `original` and every condition, with the headline method.
+    pub conditions: BTreeMap<String, ConditionResult>,
+    /// Every other method's conditions, by method name.
+    pub other_methods: BTreeMap<String, BTreeMap<String, ConditionResult>>,
+    /// The PB methods, headline first.
+    pub methods: Vec<PbMethod>,
+    /// Replay of every demonstration with its own p_k: (id, demo mean force, replay mean force).
+    pub replays: Vec<(String, f64, f64)>,
+}
+
+/// Everything an experiment produced.
+#[derive(Debug, Clone)]
+pub struct ExperimentOutcome {
+    /// The figures.
+    pub metrics: Metrics,
+    /// The demonstrations.
+    pub demos: Vec<Episode>,
+    /// Trained `p_k`, in demo order.
+    pub pks: Vec<Vec<f64>>,
+    /// Loss per epoch.
+    pub loss_history: Vec<f64>,
+}
+
+/// A tendon arm to run policies on, rebuilt per run with its own noise seed.
+struct TendonBench {
+    params: TendonParams,
+    steps: usize,
+}
+
+impl TendonBench {
+    fn run(&self, engine: &Engine, norm: &Normalizer, r_m: f64, p: &[f64], noise_seed: u64) -> RunRecord {
+        let mut params = self.params.clone();
+        params.r_m = r_m;
+        let arm = TendonArm::new(params.clone(), Some(noise_seed));
+        let mut link = LockstepLink::new(arm, 3, params.control_period_s);
+        let settings = RunSettings {
+            steps: self.steps,
+            settle_ticks: (params.settle_s / params.control_period_s).round() as usize,
+            start_command: body_image(&params, 0.0, params.f_ref_start_n).to_vec(),
+        };
+        // The in-process lockstep link never fails.
+        match run_closed_loop(&mut link, engine, norm, p, None, &settings) {
+            Ok(r) => r,
+            Err(e) => unreachable!("lockstep link failed: {e}"),
+        }
+    }
+}
+
+/// A trained model of an experiment, with its data.
+#[derive(Debug, Clone)]
+pub struct TrainedModel {
+    /// The demonstrations it was trained on.
+    pub demos: Vec<Episode>,
+    /// The network.
+    pub engine: Engine,
+    /// Normalisation of `x`.
+    pub normalizer: Normalizer,
+    /// Trained `p_k`, in demo order.
+    pub pks: Vec<Vec<f64>>,
+    /// Loss per epoch.
+    pub loss_history: Vec<f64>,
+    /// Training wall time [s].
+    pub wall_s: f64,
+}
+
+/// The demonstrations of an experiment.
+pub fn demonstrations(params: &TendonParams, opts: &ExperimentOptions) -> Vec<Episode> {
+    match opts.kind {
+        ExperimentKind::Tendon1 => exp1_demos(params, opts.seed, opts.steps),
+        ExperimentKind::Tendon2 => exp2_demos(params, opts.seed, opts.steps),
+    }
+}
+
+fn tendon_params(profile: &RobotProfile) -> Result<TendonParams, ExperimentError> {
+    profile
+        .tendon_params()
+        .cloned()
+        .ok_or_else(|| ExperimentError::NotTendon(profile.name.clone()))
+}
+
+/// Generate the demonstrations and train, reporting progress to `on_progress`.
+/// With `cache`, a checkpoint there of the same data, seed and epochs is used
+/// instead of training, and a fresh one is written after training.
+pub fn train(
+    profile: &RobotProfile,
+    opts: &ExperimentOptions,
+    cache: Option<&Path>,
+    cancel: &AtomicBool,
+    mut on_progress: impl FnMut(&TrainProgress),
+) -> Result<TrainedModel, ExperimentError> {
+    let params = tendon_params(profile)?;
+    let demos = demonstrations(&params, opts);
+    let from_ckpt = |c: &Checkpoint| TrainedModel {
+        demos: demos.clone(),
+        engine: Engine::new(c.params.clone()),
+        normalizer: c.meta.normalizer.clone(),
+        pks: c.meta.pb.iter().map(|e| e.p.clone()).collect(),
+        loss_history: c.meta.loss_history.clone(),
+        wall_s: c.meta.wall_s,
+    };
+    if let Some(path) = cache {
+        if let Ok(c) = Checkpoint::load(path) {
+            let ids_match = c.meta.pb.iter().map(|e| &e.episode_id).eq(demos.iter().map(|d| &d.id));
+            let same_data = ids_match && c.meta.normalizer == fit_normalizer(&demos);
+            if same_data && c.meta.seed == opts.seed && c.meta.epochs_done == opts.epochs && c.meta.profile_hash == profile.source_hash {
+                return Ok(from_ckpt(&c));
+            }
+        }
+    }
+    let config = TrainConfig {
+        epochs: opts.epochs,
+        seed: opts.seed,
+        pb_dim: profile.pb_dim,
+        ..TrainConfig::default()
+    };
+    let start = Instant::now();
+    let mut trainer = Trainer::new(&demos, profile.n_state(), config);
+    let finished = trainer.run(cancel, |_, p| {
+        on_progress(p);
+        true
+    });
+    if !finished {
+        return Err(ExperimentError::Cancelled);
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    let ckpt = trainer.to_checkpoint(&demos, &profile.name, &profile.source_hash, wall_s);
+    if let Some(path) = cache {
+        ckpt.save(path).map_err(|e| ExperimentError::Write {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+    }
+    Ok(from_ckpt(&ckpt))
+}
+
+/// Run an experiment end to end (train, then [`evaluate`]).
+pub fn run(
+    profile: &RobotProfile,
+    opts: &ExperimentOptions,
+    cache: Option<&Path>,
+    cancel: &AtomicBool,
+    on_progress: impl FnMut(&TrainProgress),
+) -> Result<ExperimentOutcome, ExperimentError> {
+    let trained = train(profile, opts, cache, cancel, on_progress)?;
+    evaluate(profile, opts, &trained)
+}
+
+/// Replay the demonstrations, run `p = 0`, update `p` under every condition
+/// with every method, and measure.
+pub fn evaluate(profile: &RobotProfile, opts: &ExperimentOptions, trained: &TrainedModel) -> Result<ExperimentOutcome, ExperimentError> {
+    let params = tendon_params(profile)?;
+    let demos = &trained.demos;
+    let engine = &trained.engine;
+    let norm = &trained.normalizer;
+    let pks = &trained.pks;
+    let bench = TendonBench {
+        params: params.clone(),
+        steps: opts.steps,
+    };
+    let theta_task_deg = params.theta_task_deg;
+    let run_seed = |i: usize| episode_seed(opts.seed.wrapping_add(1_000_003), i);
+
+    // Replays: each demonstration's own p_k at its own r.
+    let mut replays = Vec::new();
+    let mut err_sum = 0.0;
+    for (k, demo) in demos.iter().enumerate() {
+        let r = demo.label_f64("r").unwrap_or(params.r_m);
+        let rec = bench.run(engine, norm, r, &pks[k], run_seed(100 + k));
+        let demo_f = metrics::mean_force_n(demo);
+        let run_f = metrics::mean_force_n(&rec.episode);
+        err_sum += (demo_f - run_f).abs();
+        replays.push((demo.id.clone(), demo_f, run_f));
+    }
+    let mut r2 = BTreeMap::new();
+    for label in opts.kind.style_labels() {
+        let ys: Vec<f64> = demos.iter().map(|d| d.label_f64(label).unwrap_or(f64::NAN)).collect();
+        r2.insert(label.to_string(), r2_quadratic(pks, &ys));
+    }
+
+    // The original run, p = 0 at r = 0.04: the data D of every offline update.
+    let r_run = 0.04;
+    let p0 = vec![0.0; profile.pb_dim];
+    let original = bench.run(engine, norm, r_run, &p0, run_seed(0));
+    let window: Vec<Vec<f64>> = (0..original.episode.len()).map(|t| original.episode.x(t)).collect();
+    let channels = Channels::from_profile(profile);
+    let original_result = ConditionResult {
+        metrics: RunMetrics::of(&original.episode, &p0, theta_task_deg),
+        trail: Vec::new(),
+        iterations: Vec::new(),
+        run: Some(original),
+    };
+
+    let mut by_method = Vec::new();
+    for method in &opts.methods {
+        let mut results = BTreeMap::new();
+        results.insert("original".to_string(), original_result.clone());
+        for (ci, c) in paper_conditions(opts.kind, method.alpha_scale).into_iter().enumerate() {
+            let mut settings = method.settings.clone();
+            settings.term_a = c.term_a;
+            settings.style = c.style.clone();
+            settings.region = method.region_margin.and_then(|m| PbRegion::around(pks, m));
+            let its = update_offline(engine, norm, &channels, &window, p0.clone(), &settings, |_| {});
+            let p = its.last().map(|i| i.p.clone()).unwrap_or_else(|| p0.clone());
+            let rec = bench.run(engine, norm, r_run, &p, run_seed(1 + ci));
+            results.insert(
+                c.name.clone(),
+                ConditionResult {
+                    metrics: RunMetrics::of(&rec.episode, &p, theta_task_deg),
+                    trail: its.iter().map(|i| i.p.clone()).collect(),
+                    iterations: its,
+                    run: Some(rec),
+                },
+            );
+        }
+        by_method.push((method.name.clone(), results));
+    }
+    let mut by_method = by_method.into_iter();
+    let conditions = by_method.next().map(|(_, r)| r).unwrap_or_default();
+    let other_methods = by_method.collect();
+    let metrics = Metrics {
+        experiment: opts.kind,
+        seed: opts.seed,
+        epochs: opts.epochs,
+        training: TrainingMetrics {
+            final_loss: trained.loss_history.last().copied().unwrap_or(f64::NAN),
+            wall_s: trained.wall_s,
+            r2_quadratic: r2,
+            replay_mean_force_abs_err_n: err_sum / demos.len().max(1) as f64,
+        },
+        conditions,
+        other_methods,
+        methods: opts.methods.clone(),
+        replays,
+    };
+    Ok(ExperimentOutcome {
+        metrics,
+        demos: demos.clone(),
+        pks: pks.clone(),
+        loss_history: trained.loss_history.clone(),
+    })
+}
+
+/// Why an experiment could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// The profile has no tendon simulator.
+    #[error("profile `{0}` is not a simulated tendon arm (no [sim.tendon] table)")]
+    NotTendon(String),
+    /// Training was cancelled.
+    #[error("cancelled")]
+    Cancelled,
+    /// Writing the report failed.
+    #[error("{path}: {message}")]
+    Write {
+        /// File.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// Write metrics.json, report.md and the plots into `dir`.
+pub fn write_outputs(dir: &Path, outcome: &ExperimentOutcome, theta_task_deg: f64) -> Result<Vec<PathBuf>, ExperimentError> {
+    report::write_experiment(dir, outcome, theta_task_deg)
 }

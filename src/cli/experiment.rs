@@ -1,9 +1,57 @@
-//! `kata experiment` glue.
+//! `kata experiment` glue: progress on stderr, outputs into `--out`.
 
-use anyhow::Result;
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result};
+
+use super::progress::ProgressLine;
+use crate::experiment::metrics::acceptance;
+use crate::experiment::{run, write_outputs, ExperimentOptions};
+use crate::profile::RobotProfile;
 
 /// `kata experiment`.
-pub fn run(_args: &super::ExperimentArgs) -> Result<ExitCode> {
-    anyhow::bail!("not yet built")
+pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
+    let profile = RobotProfile::resolve(&args.profile).context("loading the robot profile")?;
+    let theta_task_deg = profile
+        .tendon_params()
+        .map_or(-90.0, |p| p.theta_task_deg);
+    let opts = ExperimentOptions::new(args.which, args.epochs, args.seed);
+    eprintln!(
+        "kata experiment {}: seed {}, {} epochs, writing to {}",
+        args.which.name(),
+        args.seed,
+        args.epochs,
+        args.out.display()
+    );
+    let cancel = AtomicBool::new(false);
+    let mut bar = ProgressLine::new("training");
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let cache = args.out.join("model.safetensors");
+    let outcome = run(&profile, &opts, Some(&cache), &cancel, |p| bar.update(p))?;
+    bar.finish();
+    let files = write_outputs(&args.out, &outcome, theta_task_deg)?;
+    let m = &outcome.metrics;
+    eprintln!(
+        "trained in {:.1} s, final loss {:.3e}; R^2 {}; replay error {:.1} N",
+        m.training.wall_s,
+        m.training.final_loss,
+        m.training
+            .r2_quadratic
+            .iter()
+            .map(|(k, v)| format!("{k} {v:.3}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        m.training.replay_mean_force_abs_err_n
+    );
+    let metrics = m
+        .conditions
+        .iter()
+        .map(|(k, v)| (k.clone(), v.metrics.clone()))
+        .collect();
+    for c in acceptance(args.which, &metrics) {
+        eprintln!("  [{}] {}", if c.pass { "pass" } else { "FAIL" }, c.what);
+    }
+    eprintln!("wrote {} files, see {}", files.len(), args.out.join("report.md").display());
+    Ok(ExitCode::SUCCESS)
 }

@@ -285,3 +285,14 @@ pub fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 
 #[cfg(test)]
 mod tests;
+
+/// Write `metrics.json`, `report.md` and every plot of an experiment into `dir`.
+pub fn write_experiment(
+    dir: &Path,
+    outcome: &super::ExperimentOutcome,
+    theta_task_deg: f64,
+) -> Result<Vec<PathBuf>, super::ExperimentError> {
+    experiment_md::write(dir, outcome, theta_task_deg)
+}
+
+mod experiment_md;

@@ -296,3 +296,89 @@ impl Trainer {
         true
     }
 }
+
+impl Trainer {
+    /// A checkpoint of the run as it stands (weights, `p_k`, Adam state, history).
+    pub fn to_checkpoint(
+        &self,
+        episodes: &[Episode],
+        profile_name: &str,
+        profile_hash: &str,
+        wall_s: f64,
+    ) -> super::checkpoint::Checkpoint {
+        use super::checkpoint::{AdamMoments, Checkpoint, CheckpointMeta, PbEntry, FORMAT_VERSION};
+        let pb = episodes
+            .iter()
+            .enumerate()
+            .map(|(k, e)| PbEntry {
+                episode_id: e.id.clone(),
+                labels: e.labels.clone(),
+                p: self.pb_of(k).iter().map(|&v| v as f64).collect(),
+            })
+            .collect();
+        Checkpoint {
+            meta: CheckpointMeta {
+                format_version: FORMAT_VERSION,
+                config: self.engine.params.config.clone(),
+                profile_name: profile_name.to_string(),
+                profile_hash: profile_hash.to_string(),
+                normalizer: self.normalizer.clone(),
+                pb,
+                loss_history: self.loss_history.clone(),
+                seed: self.config.seed,
+                epochs_done: self.epoch(),
+                epochs_target: self.config.epochs,
+                wall_s,
+            },
+            params: self.engine.params.clone(),
+            adam: Some(AdamMoments {
+                step: self.adam.step,
+                m: self.adam.m.clone(),
+                v: self.adam.v.clone(),
+                pb_m: self.adam_pb.m.clone(),
+                pb_v: self.adam_pb.v.clone(),
+            }),
+        }
+    }
+
+    /// Resume the run saved in `ckpt` on `episodes` (the same episodes, in the
+    /// same order as when it was saved), to `epochs` epochs in all.
+    pub fn resume(ckpt: &super::checkpoint::Checkpoint, episodes: &[Episode], epochs: usize) -> Result<Self, ResumeError> {
+        let ids: Vec<&str> = episodes.iter().map(|e| e.id.as_str()).collect();
+        let saved: Vec<&str> = ckpt.meta.pb.iter().map(|e| e.episode_id.as_str()).collect();
+        if ids != saved {
+            return Err(ResumeError::Episodes { saved: saved.join(","), now: ids.join(",") });
+        }
+        let config = TrainConfig {
+            epochs,
+            seed: ckpt.meta.seed,
+            pb_dim: ckpt.meta.config.n_pb,
+            ..TrainConfig::default()
+        };
+        let pb = ckpt.meta.pb.iter().flat_map(|e| e.p.iter().map(|&v| v as f32)).collect();
+        let mut t = Self::with_state(episodes, ckpt.params.clone(), pb, ckpt.meta.normalizer.clone(), config);
+        t.loss_history = ckpt.meta.loss_history.clone();
+        if let Some(a) = &ckpt.adam {
+            t.adam.step = a.step;
+            t.adam.m = a.m.clone();
+            t.adam.v = a.v.clone();
+            t.adam_pb.step = a.step;
+            t.adam_pb.m = a.pb_m.clone();
+            t.adam_pb.v = a.pb_v.clone();
+        }
+        Ok(t)
+    }
+}
+
+/// Why a run could not resume.
+#[derive(Debug, thiserror::Error)]
+pub enum ResumeError {
+    /// The episodes differ from those the checkpoint was trained on.
+    #[error("the checkpoint was trained on episodes [{saved}], not [{now}]")]
+    Episodes {
+        /// Ids in the checkpoint.
+        saved: String,
+        /// Ids given now.
+        now: String,
+    },
+}

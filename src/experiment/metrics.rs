@@ -1,0 +1,221 @@
+//! Figures of an experiment: forces, task error, speed, and how well `p`
+//! embeds the styles (R^2 of a quadratic fit).
+
+use serde::Serialize;
+
+use crate::episode::Episode;
+
+/// Indices of the tendon arm's state and command (theta, f0..f2 | l0..l2).
+const THETA: usize = 0;
+const TENSIONS: std::ops::Range<usize> = 1..4;
+
+/// Mean over the ticks of `||f_t||_2` [N].
+pub fn mean_force_n(ep: &Episode) -> f64 {
+    let n = ep.len().max(1) as f64;
+    ep.state
+        .iter()
+        .map(|s| s[TENSIONS].iter().map(|f| f * f).sum::<f64>().sqrt())
+        .sum::<f64>()
+        / n
+}
+
+/// `||f_t||_2` of every tick [N].
+pub fn force_curve_n(ep: &Episode) -> Vec<f64> {
+    ep.state
+        .iter()
+        .map(|s| s[TENSIONS].iter().map(|f| f * f).sum::<f64>().sqrt())
+        .collect()
+}
+
+/// The joint angle of every tick [deg].
+pub fn theta_curve_deg(ep: &Episode) -> Vec<f64> {
+    ep.state.iter().map(|s| s[THETA].to_degrees()).collect()
+}
+
+/// Metrics of one closed-loop run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunMetrics {
+    /// The `p` it ran with.
+    pub p: Vec<f64>,
+    /// Mean over the run of `||f_t||_2` [N].
+    pub mean_force_n: f64,
+    /// |theta at the last tick - task| [deg].
+    pub final_error_deg: f64,
+    /// First tick within 10 deg of the task, if any.
+    pub ticks_to_10deg: Option<usize>,
+    /// Mean over the run of `||l_{t+1} - l_t||_2` of the commanded lengths [m/tick].
+    pub mean_lvelocity_m_per_tick: f64,
+}
+
+impl RunMetrics {
+    /// Measure `ep`, run with `p`, against the task angle.
+    pub fn of(ep: &Episode, p: &[f64], theta_task_deg: f64) -> Self {
+        let theta = theta_curve_deg(ep);
+        let err = |t: f64| (t - theta_task_deg).abs();
+        let lvel: Vec<f64> = ep
+            .command
+            .windows(2)
+            .map(|w| w[1].iter().zip(&w[0]).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt())
+            .collect();
+        Self {
+            p: p.to_vec(),
+            mean_force_n: mean_force_n(ep),
+            final_error_deg: theta.last().map_or(f64::NAN, |&t| err(t)),
+            ticks_to_10deg: theta.iter().position(|&t| err(t) <= 10.0),
+            mean_lvelocity_m_per_tick: lvel.iter().sum::<f64>() / lvel.len().max(1) as f64,
+        }
+    }
+}
+
+/// R^2 of the least-squares fit from `(p1, p2, p1^2, p1 p2, p2^2, 1)` to `y`
+/// over the points `ps` (only the first two dimensions of `p` are used).
+pub fn r2_quadratic(ps: &[Vec<f64>], y: &[f64]) -> f64 {
+    let features = |p: &[f64]| {
+        let a = p.first().copied().unwrap_or(0.0);
+        let b = p.get(1).copied().unwrap_or(0.0);
+        [a, b, a * a, a * b, b * b, 1.0]
+    };
+    let rows: Vec<[f64; 6]> = ps.iter().map(|p| features(p)).collect();
+    // Normal equations with a tiny ridge so a degenerate design stays solvable.
+    let mut ata = [[0.0f64; 6]; 6];
+    let mut aty = [0.0f64; 6];
+    for (r, &yi) in rows.iter().zip(y) {
+        for i in 0..6 {
+            aty[i] += r[i] * yi;
+            for j in 0..6 {
+                ata[i][j] += r[i] * r[j];
+            }
+        }
+    }
+    for (i, row) in ata.iter_mut().enumerate() {
+        row[i] += 1e-12;
+    }
+    let Some(coef) = solve6(ata, aty) else {
+        return f64::NAN;
+    };
+    let mean = y.iter().sum::<f64>() / y.len().max(1) as f64;
+    let ss_tot: f64 = y.iter().map(|v| (v - mean) * (v - mean)).sum();
+    let ss_res: f64 = rows
+        .iter()
+        .zip(y)
+        .map(|(r, &yi)| {
+            let pred: f64 = r.iter().zip(&coef).map(|(a, c)| a * c).sum();
+            (yi - pred) * (yi - pred)
+        })
+        .sum();
+    if ss_tot > 0.0 {
+        1.0 - ss_res / ss_tot
+    } else {
+        f64::NAN
+    }
+}
+
+/// Gaussian elimination with partial pivoting.
+fn solve6(mut a: [[f64; 6]; 6], mut b: [f64; 6]) -> Option<[f64; 6]> {
+    for col in 0..6 {
+        let piv = (col..6).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+        if a[piv][col].abs() < 1e-300 {
+            return None;
+        }
+        a.swap(col, piv);
+        b.swap(col, piv);
+        for row in col + 1..6 {
+            let f = a[row][col] / a[col][col];
+            for k in col..6 {
+                a[row][k] -= f * a[col][k];
+            }
+            b[row] -= f * b[col];
+        }
+    }
+    let mut x = [0.0; 6];
+    for row in (0..6).rev() {
+        let s: f64 = (row + 1..6).map(|k| a[row][k] * x[k]).sum();
+        x[row] = (b[row] - s) / a[row][row];
+    }
+    Some(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn r2_is_one_for_an_exact_quadratic_and_low_for_noise() {
+        let ps: Vec<Vec<f64>> = (0..12).map(|i| vec![(i as f64 * 0.7).sin(), (i as f64 * 1.3).cos()]).collect();
+        let y: Vec<f64> = ps.iter().map(|p| 3.0 * p[0] - p[1] * p[1] + 0.5 * p[0] * p[1] + 2.0).collect();
+        assert!((r2_quadratic(&ps, &y) - 1.0).abs() < 1e-9);
+        let noise: Vec<f64> = (0..12).map(|i| ((i * 7919) % 13) as f64).collect();
+        assert!(r2_quadratic(&ps, &noise) < 0.9);
+    }
+
+    #[test]
+    fn run_metrics_measure_force_error_and_speed() {
+        let ep = Episode {
+            id: "e".into(),
+            labels: Default::default(),
+            state: vec![vec![0.0, 3.0, 4.0, 0.0], vec![-85f64.to_radians(), 0.0, 0.0, 10.0]],
+            command: vec![vec![0.3, 0.3, 0.3], vec![0.3, 0.3, 0.34]],
+        };
+        let m = RunMetrics::of(&ep, &[0.0, 0.0], -90.0);
+        assert!((m.mean_force_n - 7.5).abs() < 1e-12);
+        assert!((m.final_error_deg - 5.0).abs() < 1e-9);
+        assert_eq!(m.ticks_to_10deg, Some(1));
+        assert!((m.mean_lvelocity_m_per_tick - 0.04).abs() < 1e-12);
+    }
+}
+
+/// One acceptance criterion of the issue, evaluated.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Check {
+    /// What is checked, in words.
+    pub what: String,
+    /// Whether it holds.
+    pub pass: bool,
+}
+
+fn check(what: String, pass: bool) -> Check {
+    Check { what, pass }
+}
+
+/// The per-condition acceptance criteria of an experiment on `conditions`
+/// (condition name -> metrics).
+pub fn acceptance(
+    kind: super::ExperimentKind,
+    conditions: &std::collections::BTreeMap<String, RunMetrics>,
+) -> Vec<Check> {
+    let get = |n: &str| conditions.get(n);
+    let force = |n: &str| get(n).map_or(f64::NAN, |m| m.mean_force_n);
+    let mut out = Vec::new();
+    match kind {
+        super::ExperimentKind::Tendon1 => {
+            let (a, abmin, abmax, bmin, bmax) = (force("A"), force("AB-min"), force("AB-max"), force("B-min"), force("B-max"));
+            out.push(check(format!("AB-min mean force {abmin:.1} N < A's {a:.1} N"), abmin < a));
+            out.push(check(format!("AB-max / AB-min = {:.2} >= 2", abmax / abmin), abmax / abmin >= 2.0));
+            out.push(check(format!("B-max / B-min = {:.2} >= 2", bmax / bmin), bmax / bmin >= 2.0));
+            for n in ["A", "AB-min", "AB-max"] {
+                let e = get(n).map_or(f64::NAN, |m| m.final_error_deg);
+                out.push(check(format!("{n} final error {e:.1} deg <= 5"), e <= 5.0));
+            }
+        }
+        super::ExperimentKind::Tendon2 => {
+            let fmax = (force("Fmax-Vmin") + force("Fmax-Vmax")) / 2.0;
+            let fmin = (force("Fmin-Vmin") + force("Fmin-Vmax")) / 2.0;
+            out.push(check(
+                format!("Fmax runs' mean force {fmax:.1} N >= 1.2 x Fmin runs' {fmin:.1} N"),
+                fmax >= 1.2 * fmin,
+            ));
+            let ticks = |n: &str| get(n).and_then(|m| m.ticks_to_10deg).map_or(f64::NAN, |t| t as f64);
+            let vmax = (ticks("Fmin-Vmax") + ticks("Fmax-Vmax")) / 2.0;
+            let vmin = (ticks("Fmin-Vmin") + ticks("Fmax-Vmin")) / 2.0;
+            out.push(check(
+                format!("Vmax runs reach 10 deg at tick {vmax:.1}, >= 3 ticks before Vmin runs' {vmin:.1}"),
+                vmin - vmax >= 3.0,
+            ));
+            for n in ["Fmin-Vmin", "Fmin-Vmax", "Fmax-Vmin", "Fmax-Vmax"] {
+                let e = get(n).map_or(f64::NAN, |m| m.final_error_deg);
+                out.push(check(format!("{n} ends within 10 deg ({e:.1} deg)"), e <= 10.0));
+            }
+        }
+    }
+    out
+}

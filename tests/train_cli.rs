@@ -1,0 +1,88 @@
+//! `kata train` end to end: episodes written by `kata sim tendon demo`,
+//! checkpoints, resume after an interrupted and after a killed run.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use kata::model::checkpoint::{sidecar_path, Checkpoint};
+
+const KATA: &str = env!("CARGO_BIN_EXE_kata");
+
+fn kata(args: &[&str]) {
+    let out = Command::new(KATA).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "kata {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn demos(dir: &Path) {
+    for (i, f) in ["20", "100", "180"].iter().enumerate() {
+        let csv = dir.join(format!("demo{i}.csv"));
+        kata(&[
+            "sim", "tendon", "demo", "--f-style", f, "--steps", "20", "--seed", &i.to_string(), "--csv",
+            csv.to_str().unwrap(),
+        ]);
+    }
+}
+
+#[test]
+fn train_writes_a_checkpoint_and_resumes_where_it_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    demos(dir.path());
+    let ckpt = dir.path().join("model.safetensors");
+    let eps = dir.path().to_str().unwrap();
+    let out = ckpt.to_str().unwrap();
+    kata(&["train", "--episodes", eps, "--epochs", "12", "--checkpoint-every", "5", "--out", out]);
+    let first = Checkpoint::load(&ckpt).unwrap();
+    assert_eq!(first.meta.epochs_done, 12);
+    assert_eq!(first.meta.pb.len(), 3);
+    assert!(first.meta.loss_history[11] < first.meta.loss_history[0]);
+    kata(&["train", "--episodes", eps, "--epochs", "20", "--resume", "--out", out]);
+    let second = Checkpoint::load(&ckpt).unwrap();
+    assert_eq!(second.meta.epochs_done, 20);
+    // The first 12 epochs are kept as they were; training went on from there.
+    assert_eq!(&second.meta.loss_history[..12], &first.meta.loss_history[..]);
+    assert_eq!(second.adam.as_ref().unwrap().step, 20);
+    // Bad episode directory: a clear error naming it.
+    let missing = dir.path().join("nope");
+    let out2 = Command::new(KATA)
+        .args(["train", "--episodes", missing.to_str().unwrap(), "--out", out])
+        .output()
+        .unwrap();
+    assert!(!out2.status.success());
+    assert!(String::from_utf8_lossy(&out2.stderr).contains("nope"));
+}
+
+#[test]
+fn a_killed_training_run_resumes_from_its_last_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    demos(dir.path());
+    let ckpt = dir.path().join("model.safetensors");
+    let eps = dir.path().to_str().unwrap();
+    let out = ckpt.to_str().unwrap();
+    let mut child = Command::new(KATA)
+        .args(["train", "--episodes", eps, "--epochs", "100000", "--checkpoint-every", "3", "--out", out])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !sidecar_path(&ckpt).exists() {
+        assert!(Instant::now() < deadline, "no checkpoint written");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let saved = Checkpoint::load(&ckpt).expect("the checkpoint left by a killed run loads");
+    let done = saved.meta.epochs_done;
+    assert!(done >= 3 && done % 3 == 0, "saved at epoch {done}");
+    let target = (done + 4).to_string();
+    kata(&["train", "--episodes", eps, "--epochs", &target, "--resume", "--out", out]);
+    let resumed = Checkpoint::load(&ckpt).unwrap();
+    assert_eq!(resumed.meta.epochs_done, done + 4);
+    assert_eq!(&resumed.meta.loss_history[..done], &saved.meta.loss_history[..]);
+}
