@@ -34,7 +34,10 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let epochs: usize = args.first().map_or(Ok(3000), |s| s.parse())?;
     let seeds: Vec<u64> = if args.len() > 1 {
-        args[1..].iter().map(|s| s.parse()).collect::<Result<_, _>>()?
+        args[1..]
+            .iter()
+            .map(|s| s.parse())
+            .collect::<Result<_, _>>()?
     } else {
         vec![0, 1, 2]
     };
@@ -46,7 +49,10 @@ fn main() -> anyhow::Result<()> {
         for &seed in &seeds {
             let mut opts = ExperimentOptions::new(kind, epochs, seed);
             opts.methods = methods();
-            let cache = format!("/tmp/kata-cache/{}-s{seed}-e{epochs}.safetensors", kind.name());
+            let cache = format!(
+                "/tmp/kata-cache/{}-s{seed}-e{epochs}.safetensors",
+                kind.name()
+            );
             let trained = train(&profile, &opts, Some(cache.as_ref()), &cancel, |_| {})?;
             let out = evaluate(&profile, &opts, &trained)?;
             let m = &out.metrics;
@@ -60,18 +66,37 @@ fn main() -> anyhow::Result<()> {
             let mut all = vec![(m.methods[0].name.clone(), m.conditions.clone())];
             all.extend(m.other_methods.iter().map(|(k, v)| (k.clone(), v.clone())));
             for (name, conds) in all {
-                let metrics = conds.iter().map(|(k, v)| (k.clone(), v.metrics.clone())).collect();
+                let metrics = conds
+                    .iter()
+                    .map(|(k, v)| (k.clone(), v.metrics.clone()))
+                    .collect();
                 let checks = acceptance(kind, &metrics);
                 let passed = checks.iter().filter(|c| c.pass).count();
                 let summary: Vec<String> = conds
                     .iter()
-                    .map(|(k, v)| format!("{k}:{:.0}N/{:.1}d/{}", v.metrics.mean_force_n, v.metrics.final_error_deg, v.metrics.ticks_to_10deg.map_or("-".into(), |t| t.to_string())))
+                    .map(|(k, v)| {
+                        format!(
+                            "{k}:{:.0}N/{:.1}d/{}",
+                            v.metrics.mean_force_n,
+                            v.metrics.final_error_deg,
+                            v.metrics
+                                .ticks_to_10deg
+                                .map_or("-".into(), |t| t.to_string())
+                        )
+                    })
                     .collect();
-                println!("  {name:<45} {passed}/{} | {}", checks.len(), summary.join(" "));
+                println!(
+                    "  {name:<45} {passed}/{} | {}",
+                    checks.len(),
+                    summary.join(" ")
+                );
                 for c in checks.iter().filter(|c| !c.pass) {
                     println!("      FAIL {}", c.what);
                 }
-                tally.entry(format!("{} {name}", kind.name())).or_default().push(format!("{passed}/{}", checks.len()));
+                tally
+                    .entry(format!("{} {name}", kind.name()))
+                    .or_default()
+                    .push(format!("{passed}/{}", checks.len()));
             }
         }
     }

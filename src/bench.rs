@@ -117,7 +117,15 @@ pub fn model(episodes: &[Episode], n_state: usize, channels: &Channels, reps: us
         (0..reps.min(10))
             .map(|_| {
                 let t = Instant::now();
-                update_offline(engine, norm, channels, &window, p0.clone(), &settings, |_| {});
+                update_offline(
+                    engine,
+                    norm,
+                    channels,
+                    &window,
+                    p0.clone(),
+                    &settings,
+                    |_| {},
+                );
                 ms(t)
             })
             .collect::<Vec<_>>()
@@ -125,9 +133,18 @@ pub fn model(episodes: &[Episode], n_state: usize, channels: &Channels, reps: us
     let offline_b = time_offline(false);
     let offline_ab = time_offline(true);
 
-    let mut online = OnlinePb::new(p0.clone(), PbSettings::paper(true, tension.clone()), channels.clone());
+    let mut online = OnlinePb::new(
+        p0.clone(),
+        PbSettings::paper(true, tension.clone()),
+        channels.clone(),
+    );
     let mut online_ms = Vec::new();
-    for (i, x) in window.iter().cycle().take(online.n_max + reps.max(20)).enumerate() {
+    for (i, x) in window
+        .iter()
+        .cycle()
+        .take(online.n_max + reps.max(20))
+        .enumerate()
+    {
         let t = Instant::now();
         let its = online.tick(engine, norm, x.clone());
         if i >= online.n_max && !its.is_empty() {
@@ -140,7 +157,10 @@ pub fn model(episodes: &[Episode], n_state: usize, channels: &Channels, reps: us
         pb_update_offline_ms: median_min(offline_b),
         pb_update_offline_ab_ms: median_min(offline_ab),
         pb_update_online_iter_ms: median_min(online_ms),
-        batch: [episodes.len(), episodes.iter().map(Episode::len).max().unwrap_or(0)],
+        batch: [
+            episodes.len(),
+            episodes.iter().map(Episode::len).max().unwrap_or(0),
+        ],
         parameters: engine.params.data.len(),
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
     }

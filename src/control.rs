@@ -113,7 +113,9 @@ pub fn run_closed_loop(
         record.episode.command.push(u);
         record.p_trail.push(p.clone());
         if let Some(online) = online.as_deref_mut() {
-            record.pb_iterations.extend(online.tick(engine, normalizer, x));
+            record
+                .pb_iterations
+                .extend(online.tick(engine, normalizer, x));
             p = online.p().to_vec();
         }
         u = u_next;
@@ -144,7 +146,13 @@ mod tests {
         };
         let p = [0.2, -0.4];
         let xs: Vec<Vec<f64>> = (0..7)
-            .map(|t| vec![(t as f64 * 0.3).sin(), 1.0 + t as f64 * 0.1, -1.0 + (t as f64).cos() * 0.2])
+            .map(|t| {
+                vec![
+                    (t as f64 * 0.3).sin(),
+                    1.0 + t as f64 * 0.1,
+                    -1.0 + (t as f64).cos() * 0.2,
+                ]
+            })
             .collect();
         let mut policy = Policy::new(&engine, norm.clone());
         let stepped: Vec<Vec<f64>> = xs.iter().map(|x| policy.step(&engine, x, &p)).collect();
@@ -159,7 +167,12 @@ mod tests {
         for (t, want) in stepped.iter().enumerate() {
             let got = norm.from_z(&ws.output()[t * 3..t * 3 + 3]);
             for c in 0..3 {
-                assert!((got[c] - want[c]).abs() < 1e-5, "t{t} c{c}: {} vs {}", got[c], want[c]);
+                assert!(
+                    (got[c] - want[c]).abs() < 1e-5,
+                    "t{t} c{c}: {} vs {}",
+                    got[c],
+                    want[c]
+                );
             }
         }
     }

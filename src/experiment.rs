@@ -15,11 +15,13 @@ use serde::Serialize;
 use crate::control::{run_closed_loop, RunRecord, RunSettings};
 use crate::episode::dataset::fit_normalizer;
 use crate::episode::Episode;
-use crate::model::checkpoint::Checkpoint;
 use crate::link::inproc::LockstepLink;
+use crate::model::checkpoint::Checkpoint;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
-use crate::model::pb::{update_offline, Channels, PbIteration, PbRegion, PbSettings, StyleCost, StyleTerm};
+use crate::model::pb::{
+    update_offline, Channels, PbIteration, PbRegion, PbSettings, StyleCost, StyleTerm,
+};
 use crate::model::train::{TrainConfig, TrainProgress, Trainer};
 use crate::profile::RobotProfile;
 use crate::sim::tendon::{body_image, TendonArm, TendonParams};
@@ -75,7 +77,10 @@ fn cond(name: &str, term_a: bool, style: &[(StyleCost, f64)]) -> Condition {
     Condition {
         name: name.into(),
         term_a,
-        style: style.iter().map(|&(cost, alpha)| StyleTerm { cost, alpha }).collect(),
+        style: style
+            .iter()
+            .map(|&(cost, alpha)| StyleTerm { cost, alpha })
+            .collect(),
     }
 }
 
@@ -93,10 +98,26 @@ pub fn paper_conditions(kind: ExperimentKind, alpha_scale: f64) -> Vec<Condition
             cond("AB-max", true, &[(Tension, a(-0.1))]),
         ],
         ExperimentKind::Tendon2 => vec![
-            cond("Fmin-Vmin", true, &[(Tension, a(0.02)), (Lvelocity, a(0.3))]),
-            cond("Fmin-Vmax", true, &[(Tension, a(0.02)), (Lvelocity, a(-0.3))]),
-            cond("Fmax-Vmin", true, &[(Tension, a(-0.02)), (Lvelocity, a(0.3))]),
-            cond("Fmax-Vmax", true, &[(Tension, a(-0.02)), (Lvelocity, a(-0.3))]),
+            cond(
+                "Fmin-Vmin",
+                true,
+                &[(Tension, a(0.02)), (Lvelocity, a(0.3))],
+            ),
+            cond(
+                "Fmin-Vmax",
+                true,
+                &[(Tension, a(0.02)), (Lvelocity, a(-0.3))],
+            ),
+            cond(
+                "Fmax-Vmin",
+                true,
+                &[(Tension, a(-0.02)), (Lvelocity, a(0.3))],
+            ),
+            cond(
+                "Fmax-Vmax",
+                true,
+                &[(Tension, a(-0.02)), (Lvelocity, a(-0.3))],
+            ),
         ],
     }
 }
@@ -239,7 +260,14 @@ struct TendonBench {
 }
 
 impl TendonBench {
-    fn run(&self, engine: &Engine, norm: &Normalizer, r_m: f64, p: &[f64], noise_seed: u64) -> RunRecord {
+    fn run(
+        &self,
+        engine: &Engine,
+        norm: &Normalizer,
+        r_m: f64,
+        p: &[f64],
+        noise_seed: u64,
+    ) -> RunRecord {
         let mut params = self.params.clone();
         params.r_m = r_m;
         let arm = TendonArm::new(params.clone(), Some(noise_seed));
@@ -311,9 +339,18 @@ pub fn train(
     };
     if let Some(path) = cache {
         if let Ok(c) = Checkpoint::load(path) {
-            let ids_match = c.meta.pb.iter().map(|e| &e.episode_id).eq(demos.iter().map(|d| &d.id));
+            let ids_match = c
+                .meta
+                .pb
+                .iter()
+                .map(|e| &e.episode_id)
+                .eq(demos.iter().map(|d| &d.id));
             let same_data = ids_match && c.meta.normalizer == fit_normalizer(&demos);
-            if same_data && c.meta.seed == opts.seed && c.meta.epochs_done == opts.epochs && c.meta.profile_hash == profile.source_hash {
+            if same_data
+                && c.meta.seed == opts.seed
+                && c.meta.epochs_done == opts.epochs
+                && c.meta.profile_hash == profile.source_hash
+            {
                 return Ok(from_ckpt(&c));
             }
         }
@@ -358,7 +395,11 @@ pub fn run(
 
 /// Replay the demonstrations, run `p = 0`, update `p` under every condition
 /// with every method, and measure.
-pub fn evaluate(profile: &RobotProfile, opts: &ExperimentOptions, trained: &TrainedModel) -> Result<ExperimentOutcome, ExperimentError> {
+pub fn evaluate(
+    profile: &RobotProfile,
+    opts: &ExperimentOptions,
+    trained: &TrainedModel,
+) -> Result<ExperimentOutcome, ExperimentError> {
     let params = tendon_params(profile)?;
     let demos = &trained.demos;
     let engine = &trained.engine;
@@ -384,7 +425,10 @@ pub fn evaluate(profile: &RobotProfile, opts: &ExperimentOptions, trained: &Trai
     }
     let mut r2 = BTreeMap::new();
     for label in opts.kind.style_labels() {
-        let ys: Vec<f64> = demos.iter().map(|d| d.label_f64(label).unwrap_or(f64::NAN)).collect();
+        let ys: Vec<f64> = demos
+            .iter()
+            .map(|d| d.label_f64(label).unwrap_or(f64::NAN))
+            .collect();
         r2.insert(label.to_string(), r2_quadratic(pks, &ys));
     }
 
@@ -392,7 +436,9 @@ pub fn evaluate(profile: &RobotProfile, opts: &ExperimentOptions, trained: &Trai
     let r_run = 0.04;
     let p0 = vec![0.0; profile.pb_dim];
     let original = bench.run(engine, norm, r_run, &p0, run_seed(0));
-    let window: Vec<Vec<f64>> = (0..original.episode.len()).map(|t| original.episode.x(t)).collect();
+    let window: Vec<Vec<f64>> = (0..original.episode.len())
+        .map(|t| original.episode.x(t))
+        .collect();
     let channels = Channels::from_profile(profile);
     let original_result = ConditionResult {
         metrics: RunMetrics::of(&original.episode, &p0, theta_task_deg),
@@ -405,13 +451,27 @@ pub fn evaluate(profile: &RobotProfile, opts: &ExperimentOptions, trained: &Trai
     for method in &opts.methods {
         let mut results = BTreeMap::new();
         results.insert("original".to_string(), original_result.clone());
-        for (ci, c) in paper_conditions(opts.kind, method.alpha_scale).into_iter().enumerate() {
+        for (ci, c) in paper_conditions(opts.kind, method.alpha_scale)
+            .into_iter()
+            .enumerate()
+        {
             let mut settings = method.settings.clone();
             settings.term_a = c.term_a;
             settings.style = c.style.clone();
             settings.region = method.region_margin.and_then(|m| PbRegion::around(pks, m));
-            let its = update_offline(engine, norm, &channels, &window, p0.clone(), &settings, |_| {});
-            let p = its.last().map(|i| i.p.clone()).unwrap_or_else(|| p0.clone());
+            let its = update_offline(
+                engine,
+                norm,
+                &channels,
+                &window,
+                p0.clone(),
+                &settings,
+                |_| {},
+            );
+            let p = its
+                .last()
+                .map(|i| i.p.clone())
+                .unwrap_or_else(|| p0.clone());
             let rec = bench.run(engine, norm, r_run, &p, run_seed(1 + ci));
             results.insert(
                 c.name.clone(),
@@ -471,6 +531,10 @@ pub enum ExperimentError {
 }
 
 /// Write metrics.json, report.md and the plots into `dir`.
-pub fn write_outputs(dir: &Path, outcome: &ExperimentOutcome, theta_task_deg: f64) -> Result<Vec<PathBuf>, ExperimentError> {
+pub fn write_outputs(
+    dir: &Path,
+    outcome: &ExperimentOutcome,
+    theta_task_deg: f64,
+) -> Result<Vec<PathBuf>, ExperimentError> {
     report::write_experiment(dir, outcome, theta_task_deg)
 }

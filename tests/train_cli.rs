@@ -22,7 +22,16 @@ fn demos(dir: &Path) {
     for (i, f) in ["20", "100", "180"].iter().enumerate() {
         let csv = dir.join(format!("demo{i}.csv"));
         kata(&[
-            "sim", "tendon", "demo", "--f-style", f, "--steps", "20", "--seed", &i.to_string(), "--csv",
+            "sim",
+            "tendon",
+            "demo",
+            "--f-style",
+            f,
+            "--steps",
+            "20",
+            "--seed",
+            &i.to_string(),
+            "--csv",
             csv.to_str().unwrap(),
         ]);
     }
@@ -35,21 +44,49 @@ fn train_writes_a_checkpoint_and_resumes_where_it_stopped() {
     let ckpt = dir.path().join("model.safetensors");
     let eps = dir.path().to_str().unwrap();
     let out = ckpt.to_str().unwrap();
-    kata(&["train", "--episodes", eps, "--epochs", "12", "--checkpoint-every", "5", "--out", out]);
+    kata(&[
+        "train",
+        "--episodes",
+        eps,
+        "--epochs",
+        "12",
+        "--checkpoint-every",
+        "5",
+        "--out",
+        out,
+    ]);
     let first = Checkpoint::load(&ckpt).unwrap();
     assert_eq!(first.meta.epochs_done, 12);
     assert_eq!(first.meta.pb.len(), 3);
     assert!(first.meta.loss_history[11] < first.meta.loss_history[0]);
-    kata(&["train", "--episodes", eps, "--epochs", "20", "--resume", "--out", out]);
+    kata(&[
+        "train",
+        "--episodes",
+        eps,
+        "--epochs",
+        "20",
+        "--resume",
+        "--out",
+        out,
+    ]);
     let second = Checkpoint::load(&ckpt).unwrap();
     assert_eq!(second.meta.epochs_done, 20);
     // The first 12 epochs are kept as they were; training went on from there.
-    assert_eq!(&second.meta.loss_history[..12], &first.meta.loss_history[..]);
+    assert_eq!(
+        &second.meta.loss_history[..12],
+        &first.meta.loss_history[..]
+    );
     assert_eq!(second.adam.as_ref().unwrap().step, 20);
     // Bad episode directory: a clear error naming it.
     let missing = dir.path().join("nope");
     let out2 = Command::new(KATA)
-        .args(["train", "--episodes", missing.to_str().unwrap(), "--out", out])
+        .args([
+            "train",
+            "--episodes",
+            missing.to_str().unwrap(),
+            "--out",
+            out,
+        ])
         .output()
         .unwrap();
     assert!(!out2.status.success());
@@ -64,7 +101,17 @@ fn a_killed_training_run_resumes_from_its_last_checkpoint() {
     let eps = dir.path().to_str().unwrap();
     let out = ckpt.to_str().unwrap();
     let mut child = Command::new(KATA)
-        .args(["train", "--episodes", eps, "--epochs", "100000", "--checkpoint-every", "3", "--out", out])
+        .args([
+            "train",
+            "--episodes",
+            eps,
+            "--epochs",
+            "100000",
+            "--checkpoint-every",
+            "3",
+            "--out",
+            out,
+        ])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -79,10 +126,22 @@ fn a_killed_training_run_resumes_from_its_last_checkpoint() {
     child.wait().unwrap();
     let saved = Checkpoint::load(&ckpt).expect("the checkpoint left by a killed run loads");
     let done = saved.meta.epochs_done;
-    assert!(done >= 3 && done % 3 == 0, "saved at epoch {done}");
+    assert!(done >= 3 && done.is_multiple_of(3), "saved at epoch {done}");
     let target = (done + 4).to_string();
-    kata(&["train", "--episodes", eps, "--epochs", &target, "--resume", "--out", out]);
+    kata(&[
+        "train",
+        "--episodes",
+        eps,
+        "--epochs",
+        &target,
+        "--resume",
+        "--out",
+        out,
+    ]);
     let resumed = Checkpoint::load(&ckpt).unwrap();
     assert_eq!(resumed.meta.epochs_done, done + 4);
-    assert_eq!(&resumed.meta.loss_history[..done], &saved.meta.loss_history[..]);
+    assert_eq!(
+        &resumed.meta.loss_history[..done],
+        &saved.meta.loss_history[..]
+    );
 }

@@ -16,8 +16,12 @@ pub fn model(args: &super::BenchModelArgs) -> Result<ExitCode> {
         .map(|k| Episode {
             id: format!("e{k}"),
             labels: BTreeMap::new(),
-            state: (0..60).map(|_| (0..4).map(|_| rng.random_range(0.0..1.0)).collect()).collect(),
-            command: (0..60).map(|_| (0..3).map(|_| rng.random_range(0.0..1.0)).collect()).collect(),
+            state: (0..60)
+                .map(|_| (0..4).map(|_| rng.random_range(0.0..1.0)).collect())
+                .collect(),
+            command: (0..60)
+                .map(|_| (0..3).map(|_| rng.random_range(0.0..1.0)).collect())
+                .collect(),
         })
         .collect();
     let channels = Channels {

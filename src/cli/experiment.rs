@@ -13,9 +13,7 @@ use crate::profile::RobotProfile;
 /// `kata experiment`.
 pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
     let profile = RobotProfile::resolve(&args.profile).context("loading the robot profile")?;
-    let theta_task_deg = profile
-        .tendon_params()
-        .map_or(-90.0, |p| p.theta_task_deg);
+    let theta_task_deg = profile.tendon_params().map_or(-90.0, |p| p.theta_task_deg);
     let opts = ExperimentOptions::new(args.which, args.epochs, args.seed);
     eprintln!(
         "kata experiment {}: seed {}, {} epochs, writing to {}",
@@ -26,7 +24,8 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
     );
     let cancel = AtomicBool::new(false);
     let mut bar = ProgressLine::new("training");
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     let cache = args.out.join("model.safetensors");
     let outcome = run(&profile, &opts, Some(&cache), &cancel, |p| bar.update(p))?;
     bar.finish();
@@ -52,6 +51,10 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
     for c in acceptance(args.which, &metrics) {
         eprintln!("  [{}] {}", if c.pass { "pass" } else { "FAIL" }, c.what);
     }
-    eprintln!("wrote {} files, see {}", files.len(), args.out.join("report.md").display());
+    eprintln!(
+        "wrote {} files, see {}",
+        files.len(),
+        args.out.join("report.md").display()
+    );
     Ok(ExitCode::SUCCESS)
 }

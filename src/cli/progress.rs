@@ -44,7 +44,11 @@ impl ProgressLine {
             hms(p.eta_s)
         );
         if self.tty {
-            if self.last.is_some_and(|t| t.elapsed() < Duration::from_millis(200)) && p.epoch < p.epochs {
+            if self
+                .last
+                .is_some_and(|t| t.elapsed() < Duration::from_millis(200))
+                && p.epoch < p.epochs
+            {
                 return;
             }
             self.last = Some(Instant::now());

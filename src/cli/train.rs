@@ -61,8 +61,13 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
     let every = args.checkpoint_every.max(1);
     trainer.run(&cancel, |t, p| {
         bar.update(p);
-        if p.epoch % every == 0 && p.epoch < p.epochs {
-            let ckpt = t.to_checkpoint(&episodes, &profile.name, &profile.source_hash, wall_before + start.elapsed().as_secs_f64());
+        if p.epoch.is_multiple_of(every) && p.epoch < p.epochs {
+            let ckpt = t.to_checkpoint(
+                &episodes,
+                &profile.name,
+                &profile.source_hash,
+                wall_before + start.elapsed().as_secs_f64(),
+            );
             if let Err(e) = ckpt.save(&args.out) {
                 save_error = Some(e);
                 return false;
@@ -74,8 +79,14 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
     if let Some(e) = save_error {
         return Err(e).context("writing a checkpoint");
     }
-    let ckpt = trainer.to_checkpoint(&episodes, &profile.name, &profile.source_hash, wall_before + start.elapsed().as_secs_f64());
-    ckpt.save(&args.out).context("writing the final checkpoint")?;
+    let ckpt = trainer.to_checkpoint(
+        &episodes,
+        &profile.name,
+        &profile.source_hash,
+        wall_before + start.elapsed().as_secs_f64(),
+    );
+    ckpt.save(&args.out)
+        .context("writing the final checkpoint")?;
     eprintln!(
         "done: {} epochs, final loss {:.3e}; checkpoint {} (+ .json)",
         trainer.epoch(),
@@ -83,7 +94,13 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         args.out.display()
     );
     for e in &ckpt.meta.pb {
-        eprintln!("  p[{}] = {:?}", e.episode_id, e.p.iter().map(|v| (v * 1e3).round() / 1e3).collect::<Vec<_>>());
+        eprintln!(
+            "  p[{}] = {:?}",
+            e.episode_id,
+            e.p.iter()
+                .map(|v| (v * 1e3).round() / 1e3)
+                .collect::<Vec<_>>()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -55,7 +55,13 @@ impl RunMetrics {
         let lvel: Vec<f64> = ep
             .command
             .windows(2)
-            .map(|w| w[1].iter().zip(&w[0]).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt())
+            .map(|w| {
+                w[1].iter()
+                    .zip(&w[0])
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    .sqrt()
+            })
             .collect();
         Self {
             p: p.to_vec(),
@@ -111,6 +117,7 @@ pub fn r2_quadratic(ps: &[Vec<f64>], y: &[f64]) -> f64 {
 }
 
 /// Gaussian elimination with partial pivoting.
+#[allow(clippy::needless_range_loop)] // index arithmetic mirrors the textbook algorithm
 fn solve6(mut a: [[f64; 6]; 6], mut b: [f64; 6]) -> Option<[f64; 6]> {
     for col in 0..6 {
         let piv = (col..6).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
@@ -141,8 +148,13 @@ mod tests {
 
     #[test]
     fn r2_is_one_for_an_exact_quadratic_and_low_for_noise() {
-        let ps: Vec<Vec<f64>> = (0..12).map(|i| vec![(i as f64 * 0.7).sin(), (i as f64 * 1.3).cos()]).collect();
-        let y: Vec<f64> = ps.iter().map(|p| 3.0 * p[0] - p[1] * p[1] + 0.5 * p[0] * p[1] + 2.0).collect();
+        let ps: Vec<Vec<f64>> = (0..12)
+            .map(|i| vec![(i as f64 * 0.7).sin(), (i as f64 * 1.3).cos()])
+            .collect();
+        let y: Vec<f64> = ps
+            .iter()
+            .map(|p| 3.0 * p[0] - p[1] * p[1] + 0.5 * p[0] * p[1] + 2.0)
+            .collect();
         assert!((r2_quadratic(&ps, &y) - 1.0).abs() < 1e-9);
         let noise: Vec<f64> = (0..12).map(|i| ((i * 7919) % 13) as f64).collect();
         assert!(r2_quadratic(&ps, &noise) < 0.9);
@@ -153,7 +165,10 @@ mod tests {
         let ep = Episode {
             id: "e".into(),
             labels: Default::default(),
-            state: vec![vec![0.0, 3.0, 4.0, 0.0], vec![-85f64.to_radians(), 0.0, 0.0, 10.0]],
+            state: vec![
+                vec![0.0, 3.0, 4.0, 0.0],
+                vec![-85f64.to_radians(), 0.0, 0.0, 10.0],
+            ],
             command: vec![vec![0.3, 0.3, 0.3], vec![0.3, 0.3, 0.34]],
         };
         let m = RunMetrics::of(&ep, &[0.0, 0.0], -90.0);
@@ -188,10 +203,25 @@ pub fn acceptance(
     let mut out = Vec::new();
     match kind {
         super::ExperimentKind::Tendon1 => {
-            let (a, abmin, abmax, bmin, bmax) = (force("A"), force("AB-min"), force("AB-max"), force("B-min"), force("B-max"));
-            out.push(check(format!("AB-min mean force {abmin:.1} N < A's {a:.1} N"), abmin < a));
-            out.push(check(format!("AB-max / AB-min = {:.2} >= 2", abmax / abmin), abmax / abmin >= 2.0));
-            out.push(check(format!("B-max / B-min = {:.2} >= 2", bmax / bmin), bmax / bmin >= 2.0));
+            let (a, abmin, abmax, bmin, bmax) = (
+                force("A"),
+                force("AB-min"),
+                force("AB-max"),
+                force("B-min"),
+                force("B-max"),
+            );
+            out.push(check(
+                format!("AB-min mean force {abmin:.1} N < A's {a:.1} N"),
+                abmin < a,
+            ));
+            out.push(check(
+                format!("AB-max / AB-min = {:.2} >= 2", abmax / abmin),
+                abmax / abmin >= 2.0,
+            ));
+            out.push(check(
+                format!("B-max / B-min = {:.2} >= 2", bmax / bmin),
+                bmax / bmin >= 2.0,
+            ));
             for n in ["A", "AB-min", "AB-max"] {
                 let e = get(n).map_or(f64::NAN, |m| m.final_error_deg);
                 out.push(check(format!("{n} final error {e:.1} deg <= 5"), e <= 5.0));
@@ -204,7 +234,11 @@ pub fn acceptance(
                 format!("Fmax runs' mean force {fmax:.1} N >= 1.2 x Fmin runs' {fmin:.1} N"),
                 fmax >= 1.2 * fmin,
             ));
-            let ticks = |n: &str| get(n).and_then(|m| m.ticks_to_10deg).map_or(f64::NAN, |t| t as f64);
+            let ticks = |n: &str| {
+                get(n)
+                    .and_then(|m| m.ticks_to_10deg)
+                    .map_or(f64::NAN, |t| t as f64)
+            };
             let vmax = (ticks("Fmin-Vmax") + ticks("Fmax-Vmax")) / 2.0;
             let vmin = (ticks("Fmin-Vmin") + ticks("Fmax-Vmin")) / 2.0;
             out.push(check(
@@ -213,7 +247,10 @@ pub fn acceptance(
             ));
             for n in ["Fmin-Vmin", "Fmin-Vmax", "Fmax-Vmin", "Fmax-Vmax"] {
                 let e = get(n).map_or(f64::NAN, |m| m.final_error_deg);
-                out.push(check(format!("{n} ends within 10 deg ({e:.1} deg)"), e <= 10.0));
+                out.push(check(
+                    format!("{n} ends within 10 deg ({e:.1} deg)"),
+                    e <= 10.0,
+                ));
             }
         }
     }

@@ -139,6 +139,13 @@ fn dist(a: &[f64], b: &[f64]) -> f64 {
         .sqrt()
 }
 
+/// Add the `p` part of one input-gradient row to `grad`.
+fn add_p_grad(grad: &mut [f64], dx_p: &[f32]) {
+    for (g, &d) in grad.iter_mut().zip(dx_p) {
+        *g += d as f64;
+    }
+}
+
 fn norm2(a: &[f64]) -> f64 {
     a.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
@@ -308,9 +315,7 @@ impl PbObjective {
                 }
                 engine.backward_seq(ws, n_pred, None);
                 for t in 0..n_pred {
-                    for j in 0..d {
-                        grad[j] += ws.dx0[t * n_in + n_x + j] as f64;
-                    }
+                    add_p_grad(&mut grad, &ws.dx0[t * n_in + n_x..(t + 1) * n_in]);
                 }
             }
         }
@@ -320,8 +325,8 @@ impl PbObjective {
             // Autoregressive rollout from x_data_1: the whole output is the next input.
             ws.x0[..n_x].copy_from_slice(&self.window_z[..n_x]);
             for t in 0..n_pred {
-                for j in 0..d {
-                    ws.x0[t * n_in + n_x + j] = p[j] as f32;
+                for (dst, &v) in ws.x0[t * n_in + n_x..(t + 1) * n_in].iter_mut().zip(p) {
+                    *dst = v as f32;
                 }
                 engine.forward_step(ws, t);
                 if t + 1 < n_pred {
@@ -386,9 +391,7 @@ impl PbObjective {
                     ws.d_output_mut()[t * n_x + c] = dy[t * n_x + c] as f32 + back;
                 }
                 engine.backward_step(ws, t);
-                for j in 0..d {
-                    grad[j] += ws.dx0[t * n_in + n_x + j] as f64;
-                }
+                add_p_grad(&mut grad, &ws.dx0[t * n_in + n_x..(t + 1) * n_in]);
             }
         }
         let p_norm = norm2(p);

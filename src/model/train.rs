@@ -343,11 +343,18 @@ impl Trainer {
 
     /// Resume the run saved in `ckpt` on `episodes` (the same episodes, in the
     /// same order as when it was saved), to `epochs` epochs in all.
-    pub fn resume(ckpt: &super::checkpoint::Checkpoint, episodes: &[Episode], epochs: usize) -> Result<Self, ResumeError> {
+    pub fn resume(
+        ckpt: &super::checkpoint::Checkpoint,
+        episodes: &[Episode],
+        epochs: usize,
+    ) -> Result<Self, ResumeError> {
         let ids: Vec<&str> = episodes.iter().map(|e| e.id.as_str()).collect();
         let saved: Vec<&str> = ckpt.meta.pb.iter().map(|e| e.episode_id.as_str()).collect();
         if ids != saved {
-            return Err(ResumeError::Episodes { saved: saved.join(","), now: ids.join(",") });
+            return Err(ResumeError::Episodes {
+                saved: saved.join(","),
+                now: ids.join(","),
+            });
         }
         let config = TrainConfig {
             epochs,
@@ -355,8 +362,19 @@ impl Trainer {
             pb_dim: ckpt.meta.config.n_pb,
             ..TrainConfig::default()
         };
-        let pb = ckpt.meta.pb.iter().flat_map(|e| e.p.iter().map(|&v| v as f32)).collect();
-        let mut t = Self::with_state(episodes, ckpt.params.clone(), pb, ckpt.meta.normalizer.clone(), config);
+        let pb = ckpt
+            .meta
+            .pb
+            .iter()
+            .flat_map(|e| e.p.iter().map(|&v| v as f32))
+            .collect();
+        let mut t = Self::with_state(
+            episodes,
+            ckpt.params.clone(),
+            pb,
+            ckpt.meta.normalizer.clone(),
+            config,
+        );
         t.loss_history = ckpt.meta.loss_history.clone();
         if let Some(a) = &ckpt.adam {
             t.adam.step = a.step;

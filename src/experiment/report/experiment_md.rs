@@ -4,7 +4,9 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::{fmt_opt, markdown_table, plot_curves, plot_loss, plot_pb_space, Curve, PbPoint, UpdatedPb};
+use super::{
+    fmt_opt, markdown_table, plot_curves, plot_loss, plot_pb_space, Curve, PbPoint, UpdatedPb,
+};
 use crate::experiment::metrics::{acceptance, force_curve_n, theta_curve_deg, RunMetrics};
 use crate::experiment::{ConditionResult, ExperimentError, ExperimentOutcome};
 
@@ -30,7 +32,13 @@ fn condition_table(results: &BTreeMap<String, ConditionResult>, order: &[String]
         .map(|(n, m)| {
             vec![
                 n.clone(),
-                format!("({})", m.p.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(", ")),
+                format!(
+                    "({})",
+                    m.p.iter()
+                        .map(|v| format!("{v:.3}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
                 format!("{:.1}", m.mean_force_n),
                 format!("{:.1}", m.final_error_deg),
                 fmt_opt(m.ticks_to_10deg.map(|t| t as f64), 0),
@@ -39,13 +47,26 @@ fn condition_table(results: &BTreeMap<String, ConditionResult>, order: &[String]
         })
         .collect();
     markdown_table(
-        &["condition", "p", "mean force [N]", "final error [deg]", "ticks to 10 deg", "mean l-velocity [m/tick]"],
+        &[
+            "condition",
+            "p",
+            "mean force [N]",
+            "final error [deg]",
+            "ticks to 10 deg",
+            "mean l-velocity [m/tick]",
+        ],
         &rows,
     )
 }
 
-fn checks_md(kind: crate::experiment::ExperimentKind, results: &BTreeMap<String, ConditionResult>) -> String {
-    let metrics: BTreeMap<String, RunMetrics> = results.iter().map(|(k, v)| (k.clone(), v.metrics.clone())).collect();
+fn checks_md(
+    kind: crate::experiment::ExperimentKind,
+    results: &BTreeMap<String, ConditionResult>,
+) -> String {
+    let metrics: BTreeMap<String, RunMetrics> = results
+        .iter()
+        .map(|(k, v)| (k.clone(), v.metrics.clone()))
+        .collect();
     let mut s = String::new();
     for c in acceptance(kind, &metrics) {
         let _ = writeln!(s, "- [{}] {}", if c.pass { "x" } else { " " }, c.what);
@@ -54,7 +75,11 @@ fn checks_md(kind: crate::experiment::ExperimentKind, results: &BTreeMap<String,
 }
 
 /// Write everything; returns the files written.
-pub fn write(dir: &Path, outcome: &ExperimentOutcome, theta_task_deg: f64) -> Result<Vec<PathBuf>, ExperimentError> {
+pub fn write(
+    dir: &Path,
+    outcome: &ExperimentOutcome,
+    theta_task_deg: f64,
+) -> Result<Vec<PathBuf>, ExperimentError> {
     std::fs::create_dir_all(dir).map_err(|e| write_err(dir, e))?;
     let m = &outcome.metrics;
     let kind = m.experiment;
@@ -73,7 +98,13 @@ pub fn write(dir: &Path, outcome: &ExperimentOutcome, theta_task_deg: f64) -> Re
         .map(|(d, p)| {
             let l = |k: &str| d.labels.get(k).cloned().unwrap_or_default();
             PbPoint {
-                label: format!("{}={} {}={}", labels[0], l(labels[0]), labels[1], l(labels[1])),
+                label: format!(
+                    "{}={} {}={}",
+                    labels[0],
+                    l(labels[0]),
+                    labels[1],
+                    l(labels[1])
+                ),
                 p: p.clone(),
                 group: format!("{}={}", labels[1], l(labels[1])),
             }
@@ -81,7 +112,11 @@ pub fn write(dir: &Path, outcome: &ExperimentOutcome, theta_task_deg: f64) -> Re
         .collect();
     let demos: Vec<Curve> = outcome.demos.iter().map(|d| curve(&d.id, d)).collect();
     let order: Vec<String> = std::iter::once("original".to_string())
-        .chain(crate::experiment::paper_conditions(kind, 1.0).into_iter().map(|c| c.name))
+        .chain(
+            crate::experiment::paper_conditions(kind, 1.0)
+                .into_iter()
+                .map(|c| c.name),
+        )
         .collect();
     let mut methods: Vec<(&str, &BTreeMap<String, ConditionResult>)> = Vec::new();
     let head_name = m.methods.first().map_or("kata", |x| x.name.as_str());
@@ -90,10 +125,17 @@ pub fn write(dir: &Path, outcome: &ExperimentOutcome, theta_task_deg: f64) -> Re
         methods.push((name.as_str(), res));
     }
 
-    let loss = plot_loss(&dir.join("loss"), &outcome.loss_history).map_err(|e| write_err(dir, e))?;
+    let loss =
+        plot_loss(&dir.join("loss"), &outcome.loss_history).map_err(|e| write_err(dir, e))?;
     files.extend(loss);
     let mut md = String::new();
-    let _ = writeln!(md, "# kata experiment {} (seed {}, {} epochs)\n", kind.name(), m.seed, m.epochs);
+    let _ = writeln!(
+        md,
+        "# kata experiment {} (seed {}, {} epochs)\n",
+        kind.name(),
+        m.seed,
+        m.epochs
+    );
     let _ = writeln!(md, "## Training\n");
     let _ = writeln!(
         md,
@@ -112,12 +154,35 @@ pub fn write(dir: &Path, outcome: &ExperimentOutcome, theta_task_deg: f64) -> Re
     let replay_rows: Vec<Vec<String>> = m
         .replays
         .iter()
-        .map(|(id, d, r)| vec![id.clone(), format!("{d:.1}"), format!("{r:.1}"), format!("{:.1}", (d - r).abs())])
+        .map(|(id, d, r)| {
+            vec![
+                id.clone(),
+                format!("{d:.1}"),
+                format!("{r:.1}"),
+                format!("{:.1}", (d - r).abs()),
+            ]
+        })
         .collect();
-    let _ = writeln!(md, "{}", markdown_table(&["demonstration", "demo mean force [N]", "replay mean force [N]", "|error| [N]"], &replay_rows));
+    let _ = writeln!(
+        md,
+        "{}",
+        markdown_table(
+            &[
+                "demonstration",
+                "demo mean force [N]",
+                "replay mean force [N]",
+                "|error| [N]"
+            ],
+            &replay_rows
+        )
+    );
 
     for (mi, (name, results)) in methods.iter().enumerate() {
-        let suffix = if mi == 0 { String::new() } else { format!("_{name}") };
+        let suffix = if mi == 0 {
+            String::new()
+        } else {
+            format!("_{name}")
+        };
         let updated: Vec<UpdatedPb> = order
             .iter()
             .filter(|n| n.as_str() != "original")
@@ -131,12 +196,32 @@ pub fn write(dir: &Path, outcome: &ExperimentOutcome, theta_task_deg: f64) -> Re
             .collect();
         let runs: Vec<Curve> = order
             .iter()
-            .filter_map(|n| results.get(n).and_then(|r| r.run.as_ref()).map(|run| curve(n, &run.episode)))
+            .filter_map(|n| {
+                results
+                    .get(n)
+                    .and_then(|r| r.run.as_ref())
+                    .map(|run| curve(n, &run.episode))
+            })
             .collect();
-        files.extend(plot_pb_space(&dir.join(format!("pb_space{suffix}")), &pb_points, &updated).map_err(|e| write_err(dir, e))?);
-        files.extend(plot_curves(&dir.join(format!("curves{suffix}")), &demos, &runs, theta_task_deg).map_err(|e| write_err(dir, e))?);
+        files.extend(
+            plot_pb_space(&dir.join(format!("pb_space{suffix}")), &pb_points, &updated)
+                .map_err(|e| write_err(dir, e))?,
+        );
+        files.extend(
+            plot_curves(
+                &dir.join(format!("curves{suffix}")),
+                &demos,
+                &runs,
+                theta_task_deg,
+            )
+            .map_err(|e| write_err(dir, e))?,
+        );
         let method = m.methods.iter().find(|x| x.name == *name);
-        let _ = writeln!(md, "## PB update: {name}{}\n", if mi == 0 { " (headline)" } else { "" });
+        let _ = writeln!(
+            md,
+            "## PB update: {name}{}\n",
+            if mi == 0 { " (headline)" } else { "" }
+        );
         if let Some(method) = method {
             let s = &method.settings;
             let _ = writeln!(
@@ -153,7 +238,10 @@ pub fn write(dir: &Path, outcome: &ExperimentOutcome, theta_task_deg: f64) -> Re
         }
         let _ = writeln!(md, "{}", condition_table(results, &order));
         let _ = writeln!(md, "Acceptance:\n\n{}", checks_md(kind, results));
-        let _ = writeln!(md, "![PB space](pb_space{suffix}.png)\n\n![closed-loop runs](curves{suffix}.png)\n");
+        let _ = writeln!(
+            md,
+            "![PB space](pb_space{suffix}.png)\n\n![closed-loop runs](curves{suffix}.png)\n"
+        );
     }
     let md_path = dir.join("report.md");
     std::fs::write(&md_path, md).map_err(|e| write_err(&md_path, e))?;

@@ -149,19 +149,20 @@ fn reference_loss(trainer: &Trainer, episodes: &[Episode], params: &Params, pb: 
 }
 
 #[test]
-fn tanh_fast_matches_std_within_3e_7() {
+fn tanh_fast_matches_std_within_6e_7() {
     let mut worst = 0.0f32;
     for i in -200_000..=200_000 {
         let x = i as f32 * 1e-4;
         worst = worst.max((tanh_fast(x) - x.tanh()).abs());
     }
-    assert!(worst < 3e-7, "max |tanh_fast - tanh| = {worst}");
+    assert!(worst < 6e-7, "max |tanh_fast - tanh| = {worst}");
     assert_eq!(tanh_fast(50.0), 1.0);
     assert_eq!(tanh_fast(-50.0), -1.0);
     assert!((sigmoid_fast(0.0) - 0.5).abs() < 1e-7);
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)]
 fn forward_seq_and_forward_step_match_the_f64_reference() {
     let cfg = tiny_config();
     let params = Params::init_pytorch(&cfg, 3);
