@@ -366,10 +366,49 @@ fn col_sum_into(dy: &[f32], width: usize, db: &mut [f32]) {
     }
 }
 
+/// Apply `f` to every element, compiled for the widest vector unit the CPU
+/// has (AVX-512, AVX2 + FMA, or the baseline), chosen at run time.
+macro_rules! elementwise {
+    ($name:ident, $f:ident) => {
+        #[doc = concat!("`", stringify!($f), "` over a slice, vectorised for this CPU.")]
+        pub fn $name(v: &mut [f32]) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                fn wide(v: &mut [f32]) {
+                    for x in v {
+                        *x = $f(*x);
+                    }
+                }
+                #[target_feature(enable = "avx2,fma")]
+                fn mid(v: &mut [f32]) {
+                    for x in v {
+                        *x = $f(*x);
+                    }
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU has AVX-512F (checked just above).
+                    return unsafe { wide(v) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: the CPU has AVX2 and FMA (checked just above).
+                    return unsafe { mid(v) };
+                }
+            }
+            for x in v {
+                *x = $f(*x);
+            }
+        }
+    };
+}
+
+elementwise!(tanh_slice, tanh_fast);
+elementwise!(sigmoid_slice, sigmoid_fast);
+
 fn tanh_in_place(v: &mut [f32]) {
-    for x in v {
-        *x = tanh_fast(*x);
-    }
+    tanh_slice(v);
 }
 
 /// Preallocated buffers for one batch shape: `batch` sequences of up to
@@ -489,7 +528,15 @@ impl Workspace {
         }
     }
 
-    /// Clear every gradient buffer before a backward pass.
+    /// Zero the output gradient, before filling the rows a loss touches and
+    /// calling [`Engine::backward_seq`] (which needs nothing else cleared).
+    pub fn clear_output_grad(&mut self) {
+        if let Some(d) = self.d_out.last_mut() {
+            d.fill(0.0);
+        }
+    }
+
+    /// Clear every gradient buffer (needed before [`Engine::backward_step`]).
     pub fn zero_grads(&mut self) {
         for v in self.d_out.iter_mut().chain(self.d_cell.iter_mut()) {
             v.fill(0.0);
@@ -670,7 +717,8 @@ impl Engine {
     }
 
     /// Backward of a [`Engine::forward_seq`] over `steps` ticks, from the
-    /// output gradient in [`Workspace::d_output_mut`]. Leaves the input gradient
+    /// output gradient in [`Workspace::d_output_mut`] (every row of the
+    /// `steps` ticks must be set; see [`Workspace::clear_output_grad`]). Leaves the input gradient
     /// in `ws.dx0` and, when `grads` is given, adds the weight gradient to it
     /// (same layout as [`Params::data`]).
     pub fn backward_seq(&self, ws: &mut Workspace, steps: usize, mut grads: Option<&mut [f32]>) {
@@ -720,7 +768,7 @@ impl Engine {
                         dy,
                         &p[w..w + n_in * n_out],
                         &mut d_in[..rows * n_in],
-                        true,
+                        false,
                     );
                 }
                 Layer::Lstm {
@@ -733,6 +781,7 @@ impl Engine {
                 } => {
                     let g4 = 4 * hidden;
                     let d_cell = &mut ws.d_cell[k];
+                    d_cell.fill(0.0);
                     for t in (0..steps).rev() {
                         lstm_cell_backward(
                             &ws.layers[k],
@@ -781,7 +830,7 @@ impl Engine {
                         dg,
                         &p[w_ih..w_ih + g4 * n_in],
                         &mut d_in[..rows * n_in],
-                        true,
+                        false,
                     );
                 }
             }
@@ -901,12 +950,10 @@ fn lstm_cell_forward(
         let (gi, rest) = gr.split_at_mut(hidden);
         let (gf, rest) = rest.split_at_mut(hidden);
         let (gg, go) = rest.split_at_mut(hidden);
-        for u in 0..hidden {
-            gi[u] = sigmoid_fast(gi[u]);
-            gf[u] = sigmoid_fast(gf[u]);
-            gg[u] = tanh_fast(gg[u]);
-            go[u] = sigmoid_fast(go[u]);
-        }
+        sigmoid_slice(gi);
+        sigmoid_slice(gf);
+        tanh_slice(gg);
+        sigmoid_slice(go);
         let c_row = &mut c_cur[b * hidden..(b + 1) * hidden];
         if t > 0 {
             let cp = &c_prev[((t - 1) * bsz + b) * hidden..((t - 1) * bsz + b + 1) * hidden];
@@ -920,9 +967,10 @@ fn lstm_cell_forward(
         }
         let row = t * bsz + b;
         let tc = &mut tanh_cell[row * hidden..(row + 1) * hidden];
+        tc.copy_from_slice(c_row);
+        tanh_slice(tc);
         let hr = &mut h_cur[b * hidden..(b + 1) * hidden];
         for u in 0..hidden {
-            tc[u] = tanh_fast(c_row[u]);
             hr[u] = go[u] * tc[u];
         }
     }

@@ -206,7 +206,7 @@ impl Trainer {
         self.fill_input();
         self.engine.forward_seq(&mut self.ws, steps);
         let count = self.batch.n_valid_entries().max(1) as f32;
-        self.ws.zero_grads();
+        self.ws.clear_output_grad();
         let mut sse = 0.0f64;
         {
             let y = self.ws.output().to_vec();

@@ -236,6 +236,9 @@ fn training_gradients_match_finite_differences() {
         trainer.config.clone(),
     );
     let (loss, gw, gp) = trainer.gradients();
+    // Buffers are reused without clearing: a second pass must give the same.
+    let (loss2, gw2, gp2) = trainer.gradients();
+    assert_eq!((loss, &gw, &gp), (loss2, &gw2, &gp2));
     let pb64: Vec<f64> = pb.iter().map(|&v| v as f64).collect();
     let ref_loss = reference_loss(&trainer, &episodes, &params, &pb64);
     assert!(
