@@ -7,24 +7,30 @@ use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 
 use kata::experiment::metrics::acceptance;
-use kata::experiment::{evaluate, train, ExperimentKind, ExperimentOptions, PbMethod};
+use kata::experiment::{evaluate, train, ExperimentKind, ExperimentOptions, PbMethod, RegionRule};
+use kata::model::pb::StyleCost;
 use kata::profile::RobotProfile;
 
 fn methods() -> Vec<PbMethod> {
+    use StyleCost::{Lvelocity, Tension};
     let mut out = vec![PbMethod::literal()];
-    for (margin, clip, scale, alpha) in [
-        (Some(1.0), None, false, 1.0),
-        (Some(1.25), None, false, 1.0),
-        (Some(1.0), Some(1.0), false, 1.0),
-        (Some(1.0), None, false, 10.0),
-        (Some(1.0), Some(10.0), false, 10.0),
+    for (region, scale_style, alpha, mags) in [
+        (RegionRule::Ball(1.0), false, 10.0, vec![]),
+        (RegionRule::Hull(0.0), false, 10.0, vec![]),
+        (RegionRule::Hull(0.1), false, 10.0, vec![]),
+        (RegionRule::Hull(0.0), false, 3.0, vec![]),
+        (RegionRule::Hull(0.0), true, 1.0, vec![(Tension, 1.0), (Lvelocity, 1.0)]),
+        (RegionRule::Hull(0.0), true, 1.0, vec![(Tension, 0.3), (Lvelocity, 0.3)]),
+        (RegionRule::Hull(0.0), true, 1.0, vec![(Tension, 3.0), (Lvelocity, 3.0)]),
+        (RegionRule::Hull(0.1), true, 1.0, vec![(Tension, 1.0), (Lvelocity, 1.0)]),
     ] {
         let mut m = PbMethod::literal();
-        m.region_margin = margin;
-        m.settings.max_grad_norm = clip;
-        m.settings.scale_terms = scale;
+        m.region = Some(region);
+        m.settings.max_grad_norm = Some(10.0);
+        m.settings.scale_style = scale_style;
         m.alpha_scale = alpha;
-        m.name = format!("region{margin:?}-clip{clip:?}-scale{scale}-alpha{alpha}");
+        m.name = format!("{region:?}-sstyle{scale_style}-a{alpha}-{mags:?}");
+        m.alpha_magnitudes = mags;
         out.push(m);
     }
     out

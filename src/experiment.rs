@@ -129,33 +129,77 @@ pub struct PbMethod {
     pub name: String,
     /// Multiplier on the paper's alphas.
     pub alpha_scale: f64,
+    /// Magnitudes that replace the paper's alpha of a cost (the sign, min or
+    /// max, stays the condition's), applied before `alpha_scale`.
+    pub alpha_magnitudes: Vec<(StyleCost, f64)>,
     /// Base settings (term A and style filled per condition).
     pub settings: PbSettings,
-    /// Margin of the region around the `p_k` that `p` is kept in, if any.
-    pub region_margin: Option<f64>,
+    /// The region around the `p_k` that `p` is kept in, if any.
+    pub region: Option<RegionRule>,
 }
 
 impl PbMethod {
+    /// A condition's style terms with this method's alpha magnitudes and scale.
+    pub fn alphas_for(&self, style: &[StyleTerm]) -> Vec<StyleTerm> {
+        style
+            .iter()
+            .map(|t| {
+                let magnitude = self
+                    .alpha_magnitudes
+                    .iter()
+                    .find(|(c, _)| *c == t.cost)
+                    .map_or(t.alpha.abs(), |(_, m)| *m);
+                StyleTerm {
+                    cost: t.cost,
+                    alpha: t.alpha.signum() * magnitude * self.alpha_scale,
+                }
+            })
+            .collect()
+    }
+
     /// The paper: lr 0.01, momentum 0.9, 30 iterations, raw terms, no safeguards.
     pub fn literal() -> Self {
         Self {
             name: "literal".into(),
             alpha_scale: 1.0,
+            alpha_magnitudes: Vec::new(),
             settings: PbSettings::paper(false, Vec::new()),
-            region_margin: None,
+            region: None,
         }
     }
 
     /// kata's default (see ARCHITECTURE.md and the report for the evidence).
     pub fn robust() -> Self {
         let mut settings = PbSettings::paper(false, Vec::new());
-        settings.scale_terms = true;
-        settings.max_grad_norm = Some(1.0);
+        settings.max_grad_norm = Some(10.0);
         Self {
             name: "kata".into(),
-            alpha_scale: 1.0,
+            alpha_scale: 10.0,
+            alpha_magnitudes: Vec::new(),
             settings,
-            region_margin: Some(1.0),
+            region: Some(RegionRule::Ball(1.0)),
+        }
+    }
+}
+
+/// How the region `p` is kept in is built from the trained `p_k`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub enum RegionRule {
+    /// [`PbRegion::around`] with this margin.
+    Ball(f64),
+    /// [`PbRegion::near_demos`] with this margin.
+    NearDemos(f64),
+    /// [`PbRegion::hull`] with this margin.
+    Hull(f64),
+}
+
+impl RegionRule {
+    /// The region for these `p_k`.
+    pub fn build(self, pks: &[Vec<f64>]) -> Option<PbRegion> {
+        match self {
+            RegionRule::Ball(m) => PbRegion::around(pks, m),
+            RegionRule::NearDemos(m) => PbRegion::near_demos(pks, m),
+            RegionRule::Hull(m) => PbRegion::hull(pks, m),
         }
     }
 }
@@ -451,14 +495,11 @@ pub fn evaluate(
     for method in &opts.methods {
         let mut results = BTreeMap::new();
         results.insert("original".to_string(), original_result.clone());
-        for (ci, c) in paper_conditions(opts.kind, method.alpha_scale)
-            .into_iter()
-            .enumerate()
-        {
+        for (ci, c) in paper_conditions(opts.kind, 1.0).into_iter().enumerate() {
             let mut settings = method.settings.clone();
             settings.term_a = c.term_a;
-            settings.style = c.style.clone();
-            settings.region = method.region_margin.and_then(|m| PbRegion::around(pks, m));
+            settings.style = method.alphas_for(&c.style);
+            settings.region = method.region.and_then(|r| r.build(pks));
             let its = update_offline(
                 engine,
                 norm,

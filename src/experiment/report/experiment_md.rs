@@ -226,14 +226,24 @@ pub fn write(
             let s = &method.settings;
             let _ = writeln!(
                 md,
-                "Momentum SGD lr {}, momentum {}, {} iterations, alphas x{}, term scaling {}, gradient clip {}, region {}.\n",
+                "Momentum SGD lr {}, momentum {}, {} iterations, alphas x{}, term A scaled {}, style terms scaled {}, gradient clip {}, region {}.\n",
                 s.lr,
                 s.momentum,
                 s.iterations,
                 method.alpha_scale,
-                if s.scale_terms { "on" } else { "off" },
+                if s.scale_match { "yes" } else { "no" },
+                if s.scale_style { "yes" } else { "no" },
                 s.max_grad_norm.map_or("off".to_string(), |v| format!("{v}")),
-                method.region_margin.map_or("off".to_string(), |v| format!("ball of {v} x the p_k's spread")),
+                match method.region {
+                    None => "off".to_string(),
+                    Some(crate::experiment::RegionRule::Ball(m)) => format!("one ball around the p_k ({m} x their largest distance from the centroid)"),
+                    Some(crate::experiment::RegionRule::Hull(m)) => {
+                        format!("convex hull of the p_k, inflated by {m} about their centroid")
+                    }
+                    Some(crate::experiment::RegionRule::NearDemos(m)) => {
+                        format!("balls around each p_k ({m} x the median nearest-neighbour distance)")
+                    }
+                },
             );
         }
         let _ = writeln!(md, "{}", condition_table(results, &order));
