@@ -177,3 +177,72 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod loop_tests {
+    use super::*;
+    use crate::link::inproc::LockstepLink;
+    use crate::model::engine::Params;
+    use crate::model::pb::{Channels, PbSettings, StyleCost, StyleTerm};
+    use crate::model::rnnpb::RnnpbConfig;
+    use crate::sim::tendon::{body_image, TendonArm, TendonParams};
+
+    #[test]
+    fn closed_loop_records_every_tick_and_updates_p_online_after_the_threshold() {
+        let cfg = RnnpbConfig {
+            n_state: 4,
+            n_command: 3,
+            n_pb: 2,
+            pre: vec![16],
+            lstm: vec![8],
+            post: vec![16],
+        };
+        let engine = Engine::new(Params::init_pytorch(&cfg, 2));
+        let norm = Normalizer {
+            mean: vec![-0.8, 100.0, 100.0, 100.0, 0.3, 0.3, 0.3],
+            std: vec![0.5, 50.0, 50.0, 50.0, 0.01, 0.01, 0.01],
+        };
+        let params = TendonParams::default();
+        let mut link = LockstepLink::new(
+            TendonArm::new(params.clone(), Some(1)),
+            3,
+            params.control_period_s,
+        );
+        let channels = Channels {
+            state: vec![0, 1, 2, 3],
+            by_cost: [vec![1, 2, 3], vec![4, 5, 6], vec![0]],
+        };
+        let mut online = OnlinePb::new(
+            vec![0.0, 0.0],
+            PbSettings::paper(
+                true,
+                vec![StyleTerm {
+                    cost: StyleCost::Tension,
+                    alpha: 0.1,
+                }],
+            ),
+            channels,
+        );
+        let settings = RunSettings {
+            steps: 25,
+            settle_ticks: 10,
+            start_command: body_image(&params, 0.0, 10.0).to_vec(),
+        };
+        let rec = run_closed_loop(
+            &mut link,
+            &engine,
+            &norm,
+            &[0.0, 0.0],
+            Some(&mut online),
+            &settings,
+        )
+        .unwrap();
+        assert_eq!(rec.episode.len(), 25);
+        assert_eq!(rec.p_trail.len(), 25);
+        assert_eq!(rec.episode.command[0], settings.start_command);
+        // N_thre = 10: the first update happens at the 10th tick, one per tick after.
+        assert_eq!(rec.pb_iterations.len(), 25 - 9);
+        assert!(rec.p_trail[..10].iter().all(|p| p == &vec![0.0, 0.0]));
+        assert_ne!(rec.p_trail[24], vec![0.0, 0.0]);
+    }
+}

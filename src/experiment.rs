@@ -20,7 +20,7 @@ use crate::model::checkpoint::Checkpoint;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{
-    update_offline, Channels, PbIteration, PbRegion, PbSettings, StyleCost, StyleTerm,
+    update_offline, Channels, PbIteration, PbRegion, PbSettings, StyleCost, StyleTerm, ROBUST_ALPHA,
 };
 use crate::model::train::{TrainConfig, TrainProgress, Trainer};
 use crate::profile::RobotProfile;
@@ -168,16 +168,17 @@ impl PbMethod {
         }
     }
 
-    /// kata's default (see ARCHITECTURE.md and the report for the evidence).
+    /// kata's default ([`PbSettings::robust`]): style terms scaled by their
+    /// starting value with every |alpha| = [`ROBUST_ALPHA`], gradient clipping,
+    /// and `p` kept in the convex hull of the trained `p_k`. The evidence is in
+    /// README.md and each experiment's report.
     pub fn robust() -> Self {
-        let mut settings = PbSettings::paper(false, Vec::new());
-        settings.max_grad_norm = Some(10.0);
         Self {
             name: "kata".into(),
-            alpha_scale: 10.0,
-            alpha_magnitudes: Vec::new(),
-            settings,
-            region: Some(RegionRule::Ball(1.0)),
+            alpha_scale: 1.0,
+            alpha_magnitudes: StyleCost::ALL.iter().map(|&c| (c, ROBUST_ALPHA)).collect(),
+            settings: PbSettings::robust(false, Vec::new(), None),
+            region: Some(RegionRule::Hull(0.0)),
         }
     }
 }

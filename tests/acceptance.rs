@@ -43,10 +43,19 @@ fn failures(kind: ExperimentKind) -> Vec<(u64, Vec<Check>)> {
                 what: format!("replay mean force error {err:.1} N <= 40"),
                 pass: err <= 40.0,
             });
-            let conds = m.conditions.iter().map(|(k, v)| (k.clone(), v.metrics.clone())).collect();
+            let conds = m
+                .conditions
+                .iter()
+                .map(|(k, v)| (k.clone(), v.metrics.clone()))
+                .collect();
             checks.extend(acceptance(kind, &conds));
             for c in &checks {
-                eprintln!("{} seed {seed}: [{}] {}", kind.name(), if c.pass { "pass" } else { "FAIL" }, c.what);
+                eprintln!(
+                    "{} seed {seed}: [{}] {}",
+                    kind.name(),
+                    if c.pass { "pass" } else { "FAIL" },
+                    c.what
+                );
             }
             (seed, checks.into_iter().filter(|c| !c.pass).collect())
         })
@@ -77,5 +86,8 @@ fn experiment_2_meets_every_criterion_at_most_seeds() {
     }
     let passing = results.iter().filter(|(_, f)| f.is_empty()).count();
     let needed = if n >= 3 { (2 * n).div_ceil(3) } else { n };
-    assert!(passing >= needed, "{passing} of {n} seeds pass: {results:#?}");
+    assert!(
+        passing >= needed,
+        "{passing} of {n} seeds pass: {results:#?}"
+    );
 }

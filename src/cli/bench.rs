@@ -11,7 +11,8 @@ use crate::teleop::scripted::exp1_demos;
 /// `kata bench model`: Exp 1's data set (15 demonstrations x 60 ticks) on the
 /// built-in tendon arm.
 pub fn model(args: &super::BenchModelArgs) -> Result<ExitCode> {
-    let profile = RobotProfile::resolve("tendon-1dof").context("loading the tendon-1dof profile")?;
+    let profile =
+        RobotProfile::resolve("tendon-1dof").context("loading the tendon-1dof profile")?;
     let params = profile
         .tendon_params()
         .context("tendon-1dof has no [sim.tendon] table")?;

@@ -129,12 +129,10 @@ impl PbRegion {
     pub fn around(pks: &[Vec<f64>], margin: f64) -> Option<Self> {
         let d = pks.first()?.len();
         let n = pks.len() as f64;
-        let center: Vec<f64> = (0..d).map(|j| pks.iter().map(|p| p[j]).sum::<f64>() / n).collect();
-        let radius = pks
-            .iter()
-            .map(|p| dist(p, &center))
-            .fold(0.0, f64::max)
-            * margin;
+        let center: Vec<f64> = (0..d)
+            .map(|j| pks.iter().map(|p| p[j]).sum::<f64>() / n)
+            .collect();
+        let radius = pks.iter().map(|p| dist(p, &center)).fold(0.0, f64::max) * margin;
         (radius > 0.0).then_some(Self::Ball { center, radius })
     }
 
@@ -170,10 +168,17 @@ impl PbRegion {
     pub fn hull(pks: &[Vec<f64>], margin: f64) -> Option<Self> {
         let d = pks.first()?.len();
         let n = pks.len() as f64;
-        let center: Vec<f64> = (0..d).map(|j| pks.iter().map(|p| p[j]).sum::<f64>() / n).collect();
+        let center: Vec<f64> = (0..d)
+            .map(|j| pks.iter().map(|p| p[j]).sum::<f64>() / n)
+            .collect();
         let points = pks
             .iter()
-            .map(|p| p.iter().zip(&center).map(|(v, c)| c + (v - c) * (1.0 + margin)).collect())
+            .map(|p| {
+                p.iter()
+                    .zip(&center)
+                    .map(|(v, c)| c + (v - c) * (1.0 + margin))
+                    .collect()
+            })
             .collect();
         Some(Self::Hull { points })
     }
@@ -182,7 +187,9 @@ impl PbRegion {
     pub fn contains(&self, p: &[f64], tol: f64) -> bool {
         match self {
             PbRegion::Ball { center, radius } => dist(p, center) <= radius + tol,
-            PbRegion::NearDemos { points, radius } => points.iter().any(|c| dist(p, c) <= radius + tol),
+            PbRegion::NearDemos { points, radius } => {
+                points.iter().any(|c| dist(p, c) <= radius + tol)
+            }
             PbRegion::Hull { points } => dist(p, &project_onto_hull(points, p)) <= tol,
         }
     }
@@ -198,7 +205,10 @@ impl PbRegion {
             PbRegion::Hull { .. } => return,
             PbRegion::Ball { center, radius } => (center, *radius),
             PbRegion::NearDemos { points, radius } => {
-                let Some(nearest) = points.iter().min_by(|a, b| dist(p, a).total_cmp(&dist(p, b))) else {
+                let Some(nearest) = points
+                    .iter()
+                    .min_by(|a, b| dist(p, a).total_cmp(&dist(p, b)))
+                else {
                     return;
                 };
                 (nearest, *radius)
@@ -242,11 +252,17 @@ fn project_onto_hull(points: &[Vec<f64>], p: &[f64]) -> Vec<f64> {
         return p.to_vec();
     }
     let combo = |w: &[f64]| -> Vec<f64> {
-        (0..d).map(|j| w.iter().zip(points).map(|(wk, pk)| wk * pk[j]).sum()).collect()
+        (0..d)
+            .map(|j| w.iter().zip(points).map(|(wk, pk)| wk * pk[j]).sum())
+            .collect()
     };
     // Lipschitz constant of the gradient: the largest eigenvalue of the Gram
     // matrix, bounded by its trace.
-    let lipschitz: f64 = points.iter().map(|q| q.iter().map(|v| v * v).sum::<f64>()).sum::<f64>().max(1e-12);
+    let lipschitz: f64 = points
+        .iter()
+        .map(|q| q.iter().map(|v| v * v).sum::<f64>())
+        .sum::<f64>()
+        .max(1e-12);
     let mut w = vec![1.0 / k as f64; k];
     let mut y = w.clone();
     let mut t = 1.0f64;
@@ -258,7 +274,11 @@ fn project_onto_hull(points: &[Vec<f64>], p: &[f64]) -> Vec<f64> {
         project_onto_simplex(&mut next);
         let t_next = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
         let moved: f64 = next.iter().zip(&w).map(|(a, b)| (a - b).abs()).sum();
-        y = next.iter().zip(&w).map(|(n, o)| n + (t - 1.0) / t_next * (n - o)).collect();
+        y = next
+            .iter()
+            .zip(&w)
+            .map(|(n, o)| n + (t - 1.0) / t_next * (n - o))
+            .collect();
         w = next;
         t = t_next;
         if moved < 1e-13 {
@@ -328,6 +348,29 @@ impl PbSettings {
             scale_style: false,
             max_grad_norm: None,
             region: None,
+        }
+    }
+}
+
+/// The magnitude of a style term's alpha under [`PbSettings::robust`]: with
+/// style terms scaled by their starting value, `alpha = 3` weighs a relative
+/// change of the cost three times as much as term A's raw mismatch. The same
+/// value serves both of the paper's simulated experiments.
+pub const ROBUST_ALPHA: f64 = 3.0;
+
+impl PbSettings {
+    /// kata's robust settings: the paper's momentum SGD (lr 0.01, mu 0.9, 30
+    /// iterations), each style term divided by its value at the start (so an
+    /// alpha means the same on every robot), the gradient norm clipped to 10,
+    /// and `p` kept in `region` (normally [`PbRegion::hull`] of the trained
+    /// `p_k` with no margin), where the network interpolates between
+    /// demonstrated styles instead of extrapolating.
+    pub fn robust(term_a: bool, style: Vec<StyleTerm>, region: Option<PbRegion>) -> Self {
+        Self {
+            scale_style: true,
+            max_grad_norm: Some(10.0),
+            region,
+            ..Self::paper(term_a, style)
         }
     }
 }
@@ -613,7 +656,13 @@ impl PbOptimizer {
                 } else {
                     1.0
                 }];
-                s.extend(terms.style.iter().map(|(_, v)| if self.settings.scale_style { inv(*v) } else { 1.0 }));
+                s.extend(terms.style.iter().map(|(_, v)| {
+                    if self.settings.scale_style {
+                        inv(*v)
+                    } else {
+                        1.0
+                    }
+                }));
                 self.scales = Some(s);
             } else {
                 self.scales = Some(ones);

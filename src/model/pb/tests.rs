@@ -214,7 +214,13 @@ fn near_demos_region_projects_onto_the_nearest_ball() {
     let pks = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![3.0, 0.0]];
     let region = PbRegion::near_demos(&pks, 0.5).unwrap();
     // Nearest-neighbour distances 1, 1, 2: median 1, radius 0.5.
-    assert_eq!(region, PbRegion::NearDemos { points: pks.clone(), radius: 0.5 });
+    assert_eq!(
+        region,
+        PbRegion::NearDemos {
+            points: pks.clone(),
+            radius: 0.5
+        }
+    );
     let mut p = vec![2.0, 0.0];
     assert!(!region.contains(&p, 0.0));
     region.project(&mut p);
@@ -226,17 +232,32 @@ fn near_demos_region_projects_onto_the_nearest_ball() {
 
 #[test]
 fn hull_region_keeps_inside_points_and_projects_outside_ones_onto_the_boundary() {
-    let square = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![1.0, 1.0], vec![0.0, 1.0], vec![0.5, 0.5]];
+    let square = vec![
+        vec![0.0, 0.0],
+        vec![1.0, 0.0],
+        vec![1.0, 1.0],
+        vec![0.0, 1.0],
+        vec![0.5, 0.5],
+    ];
     let region = PbRegion::hull(&square, 0.0).unwrap();
     let mut inside = vec![0.3, 0.8];
     region.project(&mut inside);
-    assert!((inside[0] - 0.3).abs() < 1e-6 && (inside[1] - 0.8).abs() < 1e-6, "{inside:?}");
+    assert!(
+        (inside[0] - 0.3).abs() < 1e-6 && (inside[1] - 0.8).abs() < 1e-6,
+        "{inside:?}"
+    );
     let mut right = vec![2.0, 0.4];
     region.project(&mut right);
-    assert!((right[0] - 1.0).abs() < 1e-6 && (right[1] - 0.4).abs() < 1e-6, "{right:?}");
+    assert!(
+        (right[0] - 1.0).abs() < 1e-6 && (right[1] - 0.4).abs() < 1e-6,
+        "{right:?}"
+    );
     let mut corner = vec![-1.0, -2.0];
     region.project(&mut corner);
-    assert!(corner[0].abs() < 1e-6 && corner[1].abs() < 1e-6, "{corner:?}");
+    assert!(
+        corner[0].abs() < 1e-6 && corner[1].abs() < 1e-6,
+        "{corner:?}"
+    );
     assert!(region.contains(&[0.9, 0.1], 1e-6) && !region.contains(&[1.1, 0.1], 1e-6));
     // A margin inflates about the centroid (0.5, 0.5).
     let big = PbRegion::hull(&square, 0.2).unwrap();
