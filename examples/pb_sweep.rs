@@ -15,10 +15,30 @@ fn methods() -> Vec<PbMethod> {
     use StyleCost::{Lvelocity, Tension};
     let mut out = vec![PbMethod::literal()];
     for (region, scale_style, alpha, mags) in [
-        (RegionRule::Hull(0.0), true, 1.0, vec![(Tension, 3.0), (Lvelocity, 3.0)]),
-        (RegionRule::Hull(0.0), true, 1.0, vec![(Tension, 6.0), (Lvelocity, 3.0)]),
-        (RegionRule::Hull(0.0), true, 1.0, vec![(Tension, 5.0), (Lvelocity, 3.0)]),
-        (RegionRule::Hull(0.0), true, 1.0, vec![(Tension, 8.0), (Lvelocity, 3.0)]),
+        (
+            RegionRule::Hull(0.0),
+            true,
+            1.0,
+            vec![(Tension, 3.0), (Lvelocity, 3.0)],
+        ),
+        (
+            RegionRule::Hull(0.0),
+            true,
+            1.0,
+            vec![(Tension, 6.0), (Lvelocity, 3.0)],
+        ),
+        (
+            RegionRule::Hull(0.0),
+            true,
+            1.0,
+            vec![(Tension, 5.0), (Lvelocity, 3.0)],
+        ),
+        (
+            RegionRule::Hull(0.0),
+            true,
+            1.0,
+            vec![(Tension, 8.0), (Lvelocity, 3.0)],
+        ),
     ] {
         let mut m = PbMethod::literal();
         m.region = Some(region);

@@ -35,12 +35,7 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
         "trained in {:.1} s, final loss {:.3e}; R^2 {}; replay error {:.1} N",
         m.training.wall_s,
         m.training.final_loss,
-        m.training
-            .r2_quadratic
-            .iter()
-            .map(|(k, v)| format!("{k} {v:.3}"))
-            .collect::<Vec<_>>()
-            .join(", "),
+        crate::experiment::metrics::r2_summary(&m.training.r2_quadratic),
         m.training.replay_mean_force_abs_err_n
     );
     let metrics = m

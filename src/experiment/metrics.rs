@@ -116,6 +116,14 @@ pub fn r2_quadratic(ps: &[Vec<f64>], y: &[f64]) -> f64 {
     }
 }
 
+/// `label r2, label r2` for a report line.
+pub fn r2_summary(r2: &std::collections::BTreeMap<String, f64>) -> String {
+    r2.iter()
+        .map(|(k, v)| format!("{k} {v:.3}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Gaussian elimination with partial pivoting.
 #[allow(clippy::needless_range_loop)] // index arithmetic mirrors the textbook algorithm
 fn solve6(mut a: [[f64; 6]; 6], mut b: [f64; 6]) -> Option<[f64; 6]> {

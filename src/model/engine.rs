@@ -573,68 +573,11 @@ impl Engine {
     /// where the layer allows it.
     pub fn forward_seq(&self, ws: &mut Workspace, steps: usize) {
         let rows = ws.batch * steps;
-        let p = &self.params.data;
         for k in 0..ws.layers.len() {
-            let (before, rest) = ws.out.split_at_mut(k);
-            let input: &[f32] = if k == 0 { &ws.x0 } else { &before[k - 1] };
-            let out = &mut rest[0];
-            match ws.layers[k] {
-                Layer::Dense {
-                    n_in,
-                    n_out,
-                    w,
-                    b,
-                    tanh,
-                } => {
-                    let y = &mut out[..rows * n_out];
-                    x_wt(
-                        self.threads,
-                        rows,
-                        n_in,
-                        n_out,
-                        &input[..rows * n_in],
-                        &p[w..w + n_in * n_out],
-                        y,
-                        false,
-                    );
-                    add_bias(y, &p[b..b + n_out]);
-                    if tanh {
-                        tanh_in_place(y);
-                    }
-                }
-                Layer::Lstm {
-                    n_in,
-                    hidden,
-                    w_ih,
-                    b_ih,
-                    b_hh,
-                    ..
-                } => {
-                    let g = &mut ws.gates[k][..rows * 4 * hidden];
-                    x_wt(
-                        self.threads,
-                        rows,
-                        n_in,
-                        4 * hidden,
-                        &input[..rows * n_in],
-                        &p[w_ih..w_ih + 4 * hidden * n_in],
-                        g,
-                        false,
-                    );
-                    add_bias(g, &p[b_ih..b_ih + 4 * hidden]);
-                    add_bias(g, &p[b_hh..b_hh + 4 * hidden]);
-                    for t in 0..steps {
-                        lstm_cell_forward(
-                            &ws.layers[k],
-                            p,
-                            ws.batch,
-                            t,
-                            &mut ws.gates[k],
-                            &mut ws.cell[k],
-                            &mut ws.tanh_cell[k],
-                            out,
-                        );
-                    }
+            self.layer_forward_rows(ws, k, 0..rows, self.threads);
+            if matches!(ws.layers[k], Layer::Lstm { .. }) {
+                for t in 0..steps {
+                    self.lstm_tick_forward(ws, k, t);
                 }
             }
         }
@@ -644,268 +587,249 @@ impl Engine {
     /// LSTM state from tick `t - 1` of the same workspace. Used by closed-loop
     /// control and autoregressive rollouts.
     pub fn forward_step(&self, ws: &mut Workspace, t: usize) {
-        let bsz = ws.batch;
-        let p = &self.params.data;
+        let rows = t * ws.batch..(t + 1) * ws.batch;
         for k in 0..ws.layers.len() {
-            let (before, rest) = ws.out.split_at_mut(k);
-            let out = &mut rest[0];
-            let (input, in_w): (&[f32], usize) = if k == 0 {
-                (&ws.x0, ws.n_in)
-            } else {
-                (&before[k - 1], ws.layers[k - 1].n_out())
-            };
-            let x = &input[t * bsz * in_w..(t + 1) * bsz * in_w];
-            match ws.layers[k] {
-                Layer::Dense {
-                    n_in,
-                    n_out,
-                    w,
-                    b,
-                    tanh,
-                } => {
-                    let y = &mut out[t * bsz * n_out..(t + 1) * bsz * n_out];
-                    x_wt(
-                        Threads::Single,
-                        bsz,
-                        n_in,
-                        n_out,
-                        x,
-                        &p[w..w + n_in * n_out],
-                        y,
-                        false,
-                    );
-                    add_bias(y, &p[b..b + n_out]);
-                    if tanh {
-                        tanh_in_place(y);
-                    }
-                }
-                Layer::Lstm {
-                    n_in,
-                    hidden,
-                    w_ih,
-                    b_ih,
-                    b_hh,
-                    ..
-                } => {
-                    let g4 = 4 * hidden;
-                    let g = &mut ws.gates[k][t * bsz * g4..(t + 1) * bsz * g4];
-                    x_wt(
-                        Threads::Single,
-                        bsz,
-                        n_in,
-                        g4,
-                        x,
-                        &p[w_ih..w_ih + g4 * n_in],
-                        g,
-                        false,
-                    );
-                    add_bias(g, &p[b_ih..b_ih + g4]);
-                    add_bias(g, &p[b_hh..b_hh + g4]);
-                    lstm_cell_forward(
-                        &ws.layers[k],
-                        p,
-                        bsz,
-                        t,
-                        &mut ws.gates[k],
-                        &mut ws.cell[k],
-                        &mut ws.tanh_cell[k],
-                        out,
-                    );
-                }
+            self.layer_forward_rows(ws, k, rows.clone(), Threads::Single);
+            if matches!(ws.layers[k], Layer::Lstm { .. }) {
+                self.lstm_tick_forward(ws, k, t);
             }
         }
     }
 
     /// Backward of a [`Engine::forward_seq`] over `steps` ticks, from the
     /// output gradient in [`Workspace::d_output_mut`] (every row of the
-    /// `steps` ticks must be set; see [`Workspace::clear_output_grad`]). Leaves the input gradient
-    /// in `ws.dx0` and, when `grads` is given, adds the weight gradient to it
-    /// (same layout as [`Params::data`]).
+    /// `steps` ticks must be set; see [`Workspace::clear_output_grad`]).
+    /// Leaves the input gradient in `ws.dx0` and, when `grads` is given, adds
+    /// the weight gradient to it (same layout as [`Params::data`]).
     pub fn backward_seq(&self, ws: &mut Workspace, steps: usize, mut grads: Option<&mut [f32]>) {
         let rows = ws.batch * steps;
-        let bsz = ws.batch;
-        let p = &self.params.data;
         for k in (0..ws.layers.len()).rev() {
-            let (d_before, d_rest) = ws.d_out.split_at_mut(k);
-            let d_in: &mut [f32] = if k == 0 {
-                &mut ws.dx0
-            } else {
-                &mut d_before[k - 1]
-            };
-            let d_here = &mut d_rest[0];
-            let input: &[f32] = if k == 0 { &ws.x0 } else { &ws.out[k - 1] };
-            match ws.layers[k] {
-                Layer::Dense {
-                    n_in,
-                    n_out,
-                    w,
-                    b,
-                    tanh,
-                } => {
-                    let dy = &mut d_here[..rows * n_out];
-                    if tanh {
-                        for (d, y) in dy.iter_mut().zip(&ws.out[k][..rows * n_out]) {
-                            *d *= 1.0 - y * y;
-                        }
-                    }
-                    if let Some(g) = grads.as_deref_mut() {
-                        dyt_x(
-                            self.threads,
-                            rows,
-                            n_in,
-                            n_out,
-                            dy,
-                            &input[..rows * n_in],
-                            &mut g[w..w + n_in * n_out],
-                        );
-                        col_sum_into(dy, n_out, &mut g[b..b + n_out]);
-                    }
-                    dy_w(
-                        self.threads,
-                        rows,
-                        n_in,
-                        n_out,
-                        dy,
-                        &p[w..w + n_in * n_out],
-                        &mut d_in[..rows * n_in],
-                        false,
-                    );
-                }
-                Layer::Lstm {
-                    n_in,
-                    hidden,
-                    w_ih,
-                    w_hh,
-                    b_ih,
-                    b_hh,
-                } => {
-                    let g4 = 4 * hidden;
-                    let d_cell = &mut ws.d_cell[k];
-                    d_cell.fill(0.0);
-                    for t in (0..steps).rev() {
-                        lstm_cell_backward(
-                            &ws.layers[k],
-                            p,
-                            bsz,
-                            t,
-                            &mut ws.gates[k],
-                            &ws.cell[k],
-                            &ws.tanh_cell[k],
-                            d_here,
-                            d_cell,
-                        );
-                    }
-                    // ws.gates[k] now holds the pre-activation gradients.
-                    let dg = &ws.gates[k][..rows * g4];
-                    if let Some(g) = grads.as_deref_mut() {
-                        dyt_x(
-                            self.threads,
-                            rows,
-                            n_in,
-                            g4,
-                            dg,
-                            &input[..rows * n_in],
-                            &mut g[w_ih..w_ih + g4 * n_in],
-                        );
-                        if steps > 1 {
-                            let h = &ws.out[k];
-                            dyt_x(
-                                self.threads,
-                                rows - bsz,
-                                hidden,
-                                g4,
-                                &dg[bsz * g4..],
-                                &h[..(rows - bsz) * hidden],
-                                &mut g[w_hh..w_hh + g4 * hidden],
-                            );
-                        }
-                        col_sum_into(dg, g4, &mut g[b_ih..b_ih + g4]);
-                        col_sum_into(dg, g4, &mut g[b_hh..b_hh + g4]);
-                    }
-                    dy_w(
-                        self.threads,
-                        rows,
-                        n_in,
-                        g4,
-                        dg,
-                        &p[w_ih..w_ih + g4 * n_in],
-                        &mut d_in[..rows * n_in],
-                        false,
-                    );
+            if matches!(ws.layers[k], Layer::Lstm { .. }) {
+                ws.d_cell[k].fill(0.0);
+                for t in (0..steps).rev() {
+                    self.lstm_tick_backward(ws, k, t);
                 }
             }
+            // Every row of the layer below is written here first (its
+            // recurrent part, for an LSTM below, is added afterwards), so
+            // the input gradient is assigned, not accumulated.
+            self.layer_backward_rows(ws, k, 0..rows, self.threads, grads.as_deref_mut(), false);
         }
     }
 
     /// Backward of tick `t` alone (after [`Engine::forward_step`] of ticks
     /// `0..=t` and backward of the ticks after `t`), input gradients only:
     /// from the output gradient of tick `t` to `ws.dx0` rows of tick `t`,
-    /// carrying the LSTM gradients to tick `t - 1`.
+    /// carrying the LSTM gradients to tick `t - 1`. Needs
+    /// [`Workspace::zero_grads`] before the last tick's backward.
     pub fn backward_step(&self, ws: &mut Workspace, t: usize) {
-        let bsz = ws.batch;
-        let p = &self.params.data;
+        let rows = t * ws.batch..(t + 1) * ws.batch;
         for k in (0..ws.layers.len()).rev() {
-            let (d_before, d_rest) = ws.d_out.split_at_mut(k);
-            let (d_in, in_w): (&mut [f32], usize) = if k == 0 {
-                (&mut ws.dx0, ws.n_in)
-            } else {
-                (&mut d_before[k - 1], ws.layers[k - 1].n_out())
-            };
-            let d_in = &mut d_in[t * bsz * in_w..(t + 1) * bsz * in_w];
-            let d_here = &mut d_rest[0];
-            match ws.layers[k] {
-                Layer::Dense {
+            if matches!(ws.layers[k], Layer::Lstm { .. }) {
+                self.lstm_tick_backward(ws, k, t);
+            }
+            // An LSTM below already holds its recurrent part for these rows.
+            self.layer_backward_rows(ws, k, rows.clone(), Threads::Single, None, true);
+        }
+    }
+
+    /// The feed-forward part of layer `k` on `rows`: the whole dense layer,
+    /// or an LSTM's input projection `x W_ih^T + b_ih + b_hh` into its gates.
+    fn layer_forward_rows(
+        &self,
+        ws: &mut Workspace,
+        k: usize,
+        rows: std::ops::Range<usize>,
+        threads: Threads,
+    ) {
+        let p = &self.params.data;
+        let in_w = if k == 0 {
+            ws.n_in
+        } else {
+            ws.layers[k - 1].n_out()
+        };
+        let (before, rest) = ws.out.split_at_mut(k);
+        let input: &[f32] = if k == 0 { &ws.x0 } else { &before[k - 1] };
+        let x = &input[rows.start * in_w..rows.end * in_w];
+        let m = rows.len();
+        match ws.layers[k] {
+            Layer::Dense {
+                n_in,
+                n_out,
+                w,
+                b,
+                tanh,
+            } => {
+                let y = &mut rest[0][rows.start * n_out..rows.end * n_out];
+                x_wt(
+                    threads,
+                    m,
                     n_in,
                     n_out,
-                    w,
-                    tanh,
-                    ..
-                } => {
-                    let dy = &mut d_here[t * bsz * n_out..(t + 1) * bsz * n_out];
-                    if tanh {
-                        let y = &ws.out[k][t * bsz * n_out..(t + 1) * bsz * n_out];
-                        for (d, y) in dy.iter_mut().zip(y) {
-                            *d *= 1.0 - y * y;
-                        }
+                    x,
+                    &p[w..w + n_in * n_out],
+                    y,
+                    false,
+                );
+                add_bias(y, &p[b..b + n_out]);
+                if tanh {
+                    tanh_in_place(y);
+                }
+            }
+            Layer::Lstm {
+                n_in,
+                hidden,
+                w_ih,
+                b_ih,
+                b_hh,
+                ..
+            } => {
+                let g4 = 4 * hidden;
+                let g = &mut ws.gates[k][rows.start * g4..rows.end * g4];
+                x_wt(
+                    threads,
+                    m,
+                    n_in,
+                    g4,
+                    x,
+                    &p[w_ih..w_ih + g4 * n_in],
+                    g,
+                    false,
+                );
+                add_bias(g, &p[b_ih..b_ih + g4]);
+                add_bias(g, &p[b_hh..b_hh + g4]);
+            }
+        }
+    }
+
+    /// The recurrent part of LSTM layer `k` at tick `t`.
+    fn lstm_tick_forward(&self, ws: &mut Workspace, k: usize, t: usize) {
+        lstm_cell_forward(
+            &ws.layers[k],
+            &self.params.data,
+            ws.batch,
+            t,
+            &mut ws.gates[k],
+            &mut ws.cell[k],
+            &mut ws.tanh_cell[k],
+            &mut ws.out[k],
+        );
+    }
+
+    /// The recurrent backward of LSTM layer `k` at tick `t` (leaves the gate
+    /// gradients in place of the gates).
+    fn lstm_tick_backward(&self, ws: &mut Workspace, k: usize, t: usize) {
+        lstm_cell_backward(
+            &ws.layers[k],
+            &self.params.data,
+            ws.batch,
+            t,
+            &mut ws.gates[k],
+            &ws.cell[k],
+            &ws.tanh_cell[k],
+            &mut ws.d_out[k],
+            &mut ws.d_cell[k],
+        );
+    }
+
+    /// The feed-forward backward of layer `k` on `rows`: for a dense layer
+    /// through its tanh, for an LSTM from its gate gradients; the input
+    /// gradient into the layer below (added when `accumulate`), and the
+    /// weight gradient into `grads` when given.
+    fn layer_backward_rows(
+        &self,
+        ws: &mut Workspace,
+        k: usize,
+        rows: std::ops::Range<usize>,
+        threads: Threads,
+        grads: Option<&mut [f32]>,
+        accumulate: bool,
+    ) {
+        let p = &self.params.data;
+        let bsz = ws.batch;
+        let in_w = if k == 0 {
+            ws.n_in
+        } else {
+            ws.layers[k - 1].n_out()
+        };
+        let m = rows.len();
+        let (d_before, d_rest) = ws.d_out.split_at_mut(k);
+        let d_in: &mut [f32] = if k == 0 {
+            &mut ws.dx0
+        } else {
+            &mut d_before[k - 1]
+        };
+        let d_in = &mut d_in[rows.start * in_w..rows.end * in_w];
+        let input: &[f32] = if k == 0 { &ws.x0 } else { &ws.out[k - 1] };
+        let x = &input[rows.start * in_w..rows.end * in_w];
+        match ws.layers[k] {
+            Layer::Dense {
+                n_in,
+                n_out,
+                w,
+                b,
+                tanh,
+            } => {
+                let dy = &mut d_rest[0][rows.start * n_out..rows.end * n_out];
+                if tanh {
+                    let y = &ws.out[k][rows.start * n_out..rows.end * n_out];
+                    for (d, y) in dy.iter_mut().zip(y) {
+                        *d *= 1.0 - y * y;
                     }
-                    dy_w(
-                        Threads::Single,
-                        bsz,
-                        n_in,
-                        n_out,
-                        dy,
-                        &p[w..w + n_in * n_out],
-                        d_in,
-                        true,
-                    );
                 }
-                Layer::Lstm {
-                    n_in, hidden, w_ih, ..
-                } => {
-                    let g4 = 4 * hidden;
-                    lstm_cell_backward(
-                        &ws.layers[k],
-                        p,
-                        bsz,
-                        t,
-                        &mut ws.gates[k],
-                        &ws.cell[k],
-                        &ws.tanh_cell[k],
-                        d_here,
-                        &mut ws.d_cell[k],
-                    );
-                    let dg = &ws.gates[k][t * bsz * g4..(t + 1) * bsz * g4];
-                    dy_w(
-                        Threads::Single,
-                        bsz,
-                        n_in,
-                        g4,
-                        dg,
-                        &p[w_ih..w_ih + g4 * n_in],
-                        d_in,
-                        true,
-                    );
+                if let Some(g) = grads {
+                    dyt_x(threads, m, n_in, n_out, dy, x, &mut g[w..w + n_in * n_out]);
+                    col_sum_into(dy, n_out, &mut g[b..b + n_out]);
                 }
+                dy_w(
+                    threads,
+                    m,
+                    n_in,
+                    n_out,
+                    dy,
+                    &p[w..w + n_in * n_out],
+                    d_in,
+                    accumulate,
+                );
+            }
+            Layer::Lstm {
+                n_in,
+                hidden,
+                w_ih,
+                w_hh,
+                b_ih,
+                b_hh,
+            } => {
+                let g4 = 4 * hidden;
+                let dg = &ws.gates[k][rows.start * g4..rows.end * g4];
+                if let Some(g) = grads {
+                    dyt_x(threads, m, n_in, g4, dg, x, &mut g[w_ih..w_ih + g4 * n_in]);
+                    // dW_hh pairs the gate gradient of tick t with h of tick t - 1.
+                    if m > bsz {
+                        let h = &ws.out[k][rows.start * hidden..(rows.end - bsz) * hidden];
+                        dyt_x(
+                            threads,
+                            m - bsz,
+                            hidden,
+                            g4,
+                            &dg[bsz * g4..],
+                            h,
+                            &mut g[w_hh..w_hh + g4 * hidden],
+                        );
+                    }
+                    col_sum_into(dg, g4, &mut g[b_ih..b_ih + g4]);
+                    col_sum_into(dg, g4, &mut g[b_hh..b_hh + g4]);
+                }
+                dy_w(
+                    threads,
+                    m,
+                    n_in,
+                    g4,
+                    dg,
+                    &p[w_ih..w_ih + g4 * n_in],
+                    d_in,
+                    accumulate,
+                );
             }
         }
     }

@@ -142,12 +142,7 @@ pub fn write(
         "- final loss (MSE, z-space): {:.3e}\n- wall time: {:.1} s\n- R^2 of a quadratic fit p -> label: {}\n- replay mean-force error (own p_k, own r): {:.1} N\n",
         m.training.final_loss,
         m.training.wall_s,
-        m.training
-            .r2_quadratic
-            .iter()
-            .map(|(k, v)| format!("{k} {v:.3}"))
-            .collect::<Vec<_>>()
-            .join(", "),
+        crate::experiment::metrics::r2_summary(&m.training.r2_quadratic),
         m.training.replay_mean_force_abs_err_n
     );
     let _ = writeln!(md, "![training loss](loss.png)\n");
