@@ -20,7 +20,7 @@ use crate::model::checkpoint::Checkpoint;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{
-    update_offline, Channels, PbIteration, PbRegion, PbSettings, StyleCost, StyleTerm, ROBUST_ALPHA,
+    robust_alpha, update_offline, Channels, PbIteration, PbRegion, PbSettings, StyleCost, StyleTerm,
 };
 use crate::model::train::{TrainConfig, TrainProgress, Trainer};
 use crate::profile::RobotProfile;
@@ -169,14 +169,17 @@ impl PbMethod {
     }
 
     /// kata's default ([`PbSettings::robust`]): style terms scaled by their
-    /// starting value with every |alpha| = [`ROBUST_ALPHA`], gradient clipping,
+    /// starting value with |alpha| from [`robust_alpha`], gradient clipping,
     /// and `p` kept in the convex hull of the trained `p_k`. The evidence is in
     /// README.md and each experiment's report.
     pub fn robust() -> Self {
         Self {
             name: "kata".into(),
             alpha_scale: 1.0,
-            alpha_magnitudes: StyleCost::ALL.iter().map(|&c| (c, ROBUST_ALPHA)).collect(),
+            alpha_magnitudes: StyleCost::ALL
+                .iter()
+                .map(|&c| (c, robust_alpha(c)))
+                .collect(),
             settings: PbSettings::robust(false, Vec::new(), None),
             region: Some(RegionRule::Hull(0.0)),
         }

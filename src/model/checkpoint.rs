@@ -448,6 +448,13 @@ fn write_atomic(
     let tmp = dir.join(format!(".{name}.{}.{nanos}.tmp", std::process::id()));
     let result = (|| {
         write(&tmp)?;
+        // The safetensors writer creates owner-only files; a checkpoint is
+        // ordinary data that others on the machine may read.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            fs::set_permissions(&tmp, fs::Permissions::from_mode(0o644)).map_err(io_err(&tmp))?;
+        }
         let bytes = fs::read(&tmp).map_err(io_err(&tmp))?;
         let digest = hex_sha256(&bytes);
         let mut f = fs::OpenOptions::new()

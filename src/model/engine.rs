@@ -297,6 +297,130 @@ fn matmul(
     }
 }
 
+/// Row counts up to this use the hand-written small-batch kernels below
+/// (dot products and row updates over `W` as stored): `gemm` packs both
+/// operands on every call, which costs as much as the product itself when a
+/// few rows (one control tick, one LSTM step) meet a large weight matrix.
+const SMALL_M: usize = 16;
+
+/// `y[r, o] (+)= x[r, :] . W[o, :]` for the few rows of `x`.
+#[inline(always)]
+fn small_x_wt_body(
+    m: usize,
+    n_in: usize,
+    n_out: usize,
+    x: &[f32],
+    w: &[f32],
+    y: &mut [f32],
+    acc: bool,
+) {
+    for r in 0..m {
+        let xr = &x[r * n_in..(r + 1) * n_in];
+        let yr = &mut y[r * n_out..(r + 1) * n_out];
+        for (o, yo) in yr.iter_mut().enumerate() {
+            let wo = &w[o * n_in..(o + 1) * n_in];
+            let mut lanes = [0.0f32; 16];
+            let mut xc = xr.chunks_exact(16);
+            let mut wc = wo.chunks_exact(16);
+            for (xa, wa) in (&mut xc).zip(&mut wc) {
+                for l in 0..16 {
+                    lanes[l] += xa[l] * wa[l];
+                }
+            }
+            let mut sum: f32 = lanes.iter().sum();
+            for (a, b) in xc.remainder().iter().zip(wc.remainder()) {
+                sum += a * b;
+            }
+            *yo = if acc { *yo + sum } else { sum };
+        }
+    }
+}
+
+/// `dx[r, :] (+)= sum_o dy[r, o] W[o, :]` for the few rows of `dy`.
+#[inline(always)]
+fn small_dy_w_body(
+    m: usize,
+    n_in: usize,
+    n_out: usize,
+    dy: &[f32],
+    w: &[f32],
+    dx: &mut [f32],
+    acc: bool,
+) {
+    for r in 0..m {
+        let dxr = &mut dx[r * n_in..(r + 1) * n_in];
+        if !acc {
+            dxr.fill(0.0);
+        }
+        for (o, &g) in dy[r * n_out..(r + 1) * n_out].iter().enumerate() {
+            if g == 0.0 {
+                continue;
+            }
+            for (d, wv) in dxr.iter_mut().zip(&w[o * n_in..(o + 1) * n_in]) {
+                *d += g * wv;
+            }
+        }
+    }
+}
+
+/// Dispatch a small-batch kernel body to the widest vector unit the CPU has.
+macro_rules! small_kernel {
+    ($name:ident, $body:ident) => {
+        #[allow(clippy::too_many_arguments)]
+        fn $name(
+            m: usize,
+            n_in: usize,
+            n_out: usize,
+            a: &[f32],
+            w: &[f32],
+            out: &mut [f32],
+            acc: bool,
+        ) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                fn wide(
+                    m: usize,
+                    n_in: usize,
+                    n_out: usize,
+                    a: &[f32],
+                    w: &[f32],
+                    out: &mut [f32],
+                    acc: bool,
+                ) {
+                    $body(m, n_in, n_out, a, w, out, acc)
+                }
+                #[target_feature(enable = "avx2,fma")]
+                fn mid(
+                    m: usize,
+                    n_in: usize,
+                    n_out: usize,
+                    a: &[f32],
+                    w: &[f32],
+                    out: &mut [f32],
+                    acc: bool,
+                ) {
+                    $body(m, n_in, n_out, a, w, out, acc)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU has AVX-512F (checked just above).
+                    return unsafe { wide(m, n_in, n_out, a, w, out, acc) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: the CPU has AVX2 and FMA (checked just above).
+                    return unsafe { mid(m, n_in, n_out, a, w, out, acc) };
+                }
+            }
+            $body(m, n_in, n_out, a, w, out, acc)
+        }
+    };
+}
+
+small_kernel!(small_x_wt, small_x_wt_body);
+small_kernel!(small_dy_w, small_dy_w_body);
+
 /// `y[m, out] (+)= x[m, in] W^T` for a row-major `W[out, in]`.
 #[allow(clippy::too_many_arguments)]
 #[inline]
@@ -310,6 +434,9 @@ fn x_wt(
     y: &mut [f32],
     acc: bool,
 ) {
+    if m <= SMALL_M {
+        return small_x_wt(m, n_in, n_out, x, w, y, acc);
+    }
     matmul(
         threads, m, n_out, n_in, y, n_out, acc, x, n_in, 1, w, 1, n_in,
     );
@@ -328,6 +455,9 @@ fn dy_w(
     dx: &mut [f32],
     acc: bool,
 ) {
+    if m <= SMALL_M {
+        return small_dy_w(m, n_in, n_out, dy, w, dx, acc);
+    }
     matmul(
         threads, m, n_in, n_out, dx, n_in, acc, dy, n_out, 1, w, n_in, 1,
     );

@@ -352,11 +352,17 @@ impl PbSettings {
     }
 }
 
-/// The magnitude of a style term's alpha under [`PbSettings::robust`]: with
-/// style terms scaled by their starting value, `alpha = 3` weighs a relative
-/// change of the cost three times as much as term A's raw mismatch. The same
-/// value serves both of the paper's simulated experiments.
-pub const ROBUST_ALPHA: f64 = 3.0;
+/// The magnitude of a style term's alpha under [`PbSettings::robust`]. With
+/// style terms scaled by their starting value, an alpha weighs the relative
+/// change of its cost against term A's raw mismatch: 6 for tension, 3 for the
+/// velocities. Chosen over seeds 0-2 of both of the paper's simulated
+/// experiments (`examples/pb_sweep.rs`); the same values serve both.
+pub fn robust_alpha(cost: StyleCost) -> f64 {
+    match cost {
+        StyleCost::Tension => 6.0,
+        StyleCost::Lvelocity | StyleCost::Jvelocity => 3.0,
+    }
+}
 
 impl PbSettings {
     /// kata's robust settings: the paper's momentum SGD (lr 0.01, mu 0.9, 30

@@ -5,7 +5,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use super::engine::{Engine, Params, Workspace};
+use super::engine::{Engine, Params, Threads, Workspace};
 use super::norm::Normalizer;
 use super::rnnpb::RnnpbConfig;
 use crate::episode::dataset::{fit_normalizer, Batch};
@@ -79,6 +79,8 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Dimension of `p`.
     pub pb_dim: usize,
+    /// Threads (episode shards) to train on; `None` for every core.
+    pub threads: Option<usize>,
 }
 
 impl Default for TrainConfig {
@@ -88,6 +90,7 @@ impl Default for TrainConfig {
             lr: 1e-3,
             seed: 0,
             pb_dim: 2,
+            threads: None,
         }
     }
 }
@@ -126,9 +129,72 @@ pub struct Trainer {
     pub config: TrainConfig,
     /// Ids of the episodes, in batch order.
     pub episode_ids: Vec<String>,
+    shards: Vec<Shard>,
+    n_valid: usize,
+    grads: Vec<f32>,
+}
+
+/// A contiguous group of episodes with its own workspace and weight
+/// gradient, so groups train on separate cores without sharing anything
+/// mutable (sequences are independent; only the weight gradients are summed).
+#[derive(Debug, Clone)]
+struct Shard {
+    first: usize,
     batch: Batch,
     ws: Workspace,
     grads: Vec<f32>,
+}
+
+impl Shard {
+    /// Sum of squared errors / `count`, the weight gradient into `self.grads`,
+    /// and the gradient of this shard's `p_k`.
+    fn loss_and_grads(
+        &mut self,
+        engine: &Engine,
+        pb: &[f32],
+        d: usize,
+        count: f32,
+    ) -> (f64, Vec<f32>) {
+        let (bsz, steps, n_x) = (self.batch.batch, self.batch.steps, self.batch.n_x);
+        let n_in = n_x + d;
+        for t in 0..steps {
+            for b in 0..bsz {
+                let row = t * bsz + b;
+                let dst = &mut self.ws.x0[row * n_in..(row + 1) * n_in];
+                dst[..n_x].copy_from_slice(&self.batch.z[row * n_x..(row + 1) * n_x]);
+                let k = self.first + b;
+                dst[n_x..].copy_from_slice(&pb[k * d..(k + 1) * d]);
+            }
+        }
+        engine.forward_seq(&mut self.ws, steps);
+        self.ws.clear_output_grad();
+        let mut sse = 0.0f64;
+        let y = self.ws.output().to_vec();
+        let dy = self.ws.d_output_mut();
+        for b in 0..bsz {
+            for t in 0..self.batch.lengths[b].saturating_sub(1) {
+                let row = t * bsz + b;
+                let next = (row + bsz) * n_x;
+                for c in 0..n_x {
+                    let e = y[row * n_x + c] - self.batch.z[next + c];
+                    sse += (e as f64) * (e as f64);
+                    dy[row * n_x + c] = 2.0 * e / count;
+                }
+            }
+        }
+        self.grads.fill(0.0);
+        engine.backward_seq(&mut self.ws, steps, Some(&mut self.grads));
+        let mut g_pb = vec![0.0f32; bsz * d];
+        for t in 0..steps {
+            for b in 0..bsz {
+                let row = t * bsz + b;
+                for j in 0..d {
+                    g_pb[b * d + j] += self.ws.dx0[row * n_in + n_x + j];
+                }
+            }
+        }
+        (sse / count as f64, g_pb)
+    }
 }
 
 impl Trainer {
@@ -151,10 +217,31 @@ impl Trainer {
         normalizer: Normalizer,
         config: TrainConfig,
     ) -> Self {
-        let batch = Batch::new(episodes, &normalizer);
-        let engine = Engine::new(params);
-        let ws = engine.workspace(batch.batch, batch.steps);
+        let mut engine = Engine::new(params);
+        let cores = config
+            .threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let n_shards = cores.clamp(1, episodes.len().max(1));
+        if n_shards > 1 {
+            // Parallel over shards; each shard's products stay on its thread.
+            engine.threads = Threads::Single;
+        }
         let n = engine.params.data.len();
+        let per = episodes.len().div_ceil(n_shards).max(1);
+        let shards: Vec<Shard> = episodes
+            .chunks(per)
+            .enumerate()
+            .map(|(i, chunk)| {
+                let batch = Batch::new(chunk, &normalizer);
+                Shard {
+                    first: i * per,
+                    ws: engine.workspace(batch.batch, batch.steps),
+                    batch,
+                    grads: vec![0.0; n],
+                }
+            })
+            .collect();
+        let n_valid = shards.iter().map(|s| s.batch.n_valid_entries()).sum();
         Self {
             adam: Adam::new(n, config.lr),
             adam_pb: Adam::new(pb.len(), config.lr),
@@ -165,8 +252,8 @@ impl Trainer {
             loss_history: Vec::new(),
             config,
             episode_ids: episodes.iter().map(|e| e.id.clone()).collect(),
-            batch,
-            ws,
+            shards,
+            n_valid,
         }
     }
 
@@ -181,62 +268,40 @@ impl Trainer {
         &self.pb[k * d..(k + 1) * d]
     }
 
-    /// Fill the network input `(z_t, p_b)` for every row.
-    fn fill_input(&mut self) {
-        let (bsz, n_x, d) = (self.batch.batch, self.batch.n_x, self.config.pb_dim);
-        let n_in = n_x + d;
-        for t in 0..self.batch.steps {
-            for b in 0..bsz {
-                let row = t * bsz + b;
-                let dst = &mut self.ws.x0[row * n_in..(row + 1) * n_in];
-                dst[..n_x].copy_from_slice(&self.batch.z[row * n_x..(row + 1) * n_x]);
-                dst[n_x..].copy_from_slice(&self.pb[b * d..(b + 1) * d]);
-            }
-        }
-    }
-
-    /// Loss and gradients (weights into `self.grads`, `p_k` returned) at the current state.
+    /// Loss and gradients (weights into `self.grads`, `p_k` returned) at the
+    /// current state, one thread per shard.
     fn loss_and_grads(&mut self) -> (f64, Vec<f32>) {
-        let (bsz, steps, n_x, d) = (
-            self.batch.batch,
-            self.batch.steps,
-            self.batch.n_x,
-            self.config.pb_dim,
-        );
-        self.fill_input();
-        self.engine.forward_seq(&mut self.ws, steps);
-        let count = self.batch.n_valid_entries().max(1) as f32;
-        self.ws.clear_output_grad();
-        let mut sse = 0.0f64;
-        {
-            let y = self.ws.output().to_vec();
-            let dy = self.ws.d_output_mut();
-            for b in 0..bsz {
-                for t in 0..self.batch.lengths[b].saturating_sub(1) {
-                    let row = t * bsz + b;
-                    let next = (row + bsz) * n_x;
-                    for c in 0..n_x {
-                        let e = y[row * n_x + c] - self.batch.z[next + c];
-                        sse += (e as f64) * (e as f64);
-                        dy[row * n_x + c] = 2.0 * e / count;
-                    }
-                }
-            }
-        }
+        let count = self.n_valid.max(1) as f32;
+        let (engine, pb, d) = (&self.engine, &self.pb, self.config.pb_dim);
+        let results: Vec<(f64, Vec<f32>)> = if self.shards.len() == 1 {
+            self.shards
+                .iter_mut()
+                .map(|sh| sh.loss_and_grads(engine, pb, d, count))
+                .collect()
+        } else {
+            std::thread::scope(|scope| {
+                let handles: Vec<_> = self
+                    .shards
+                    .iter_mut()
+                    .map(|sh| scope.spawn(move || sh.loss_and_grads(engine, pb, d, count)))
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| {
+                        h.join()
+                            .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+                    })
+                    .collect()
+            })
+        };
         self.grads.fill(0.0);
-        self.engine
-            .backward_seq(&mut self.ws, steps, Some(&mut self.grads));
-        let n_in = n_x + d;
-        let mut g_pb = vec![0.0f32; bsz * d];
-        for t in 0..steps {
-            for b in 0..bsz {
-                let row = t * bsz + b;
-                for j in 0..d {
-                    g_pb[b * d + j] += self.ws.dx0[row * n_in + n_x + j];
-                }
+        for sh in &self.shards {
+            for (g, s) in self.grads.iter_mut().zip(&sh.grads) {
+                *g += s;
             }
         }
-        (sse / count as f64, g_pb)
+        let loss = results.iter().map(|(l, _)| l).sum();
+        (loss, results.into_iter().flat_map(|(_, g)| g).collect())
     }
 
     /// The loss at the current weights, without a step.

@@ -219,6 +219,7 @@ fn training_gradients_match_finite_differences() {
         lr: 1e-3,
         seed: 5,
         pb_dim: 2,
+        threads: None,
     };
     let mut trainer = Trainer::new(&episodes, 2, config);
     // Swap in the tiny network so finite differences are cheap and exact.
@@ -296,6 +297,7 @@ fn training_lowers_the_loss() {
             lr: 1e-3,
             seed: 1,
             pb_dim: 2,
+            threads: None,
         },
     );
     let first = trainer.loss();
@@ -304,4 +306,44 @@ fn training_lowers_the_loss() {
     let last = trainer.loss();
     assert!(last < 0.7 * first, "loss {first} -> {last}");
     assert_eq!(trainer.loss_history.len(), 60);
+}
+
+#[test]
+fn sharded_training_gradients_equal_single_thread_ones() {
+    let episodes = random_episodes(&[6, 4, 5, 6, 3], 8);
+    let grads = |threads| {
+        let config = TrainConfig {
+            epochs: 1,
+            lr: 1e-3,
+            seed: 2,
+            pb_dim: 2,
+            threads: Some(threads),
+        };
+        let mut trainer = Trainer::new(&episodes, 2, config);
+        trainer.gradients()
+    };
+    let (l1, w1, p1) = grads(1);
+    for threads in [2, 3, 5] {
+        let (l, w, p) = grads(threads);
+        assert!(
+            (l - l1).abs() <= 1e-6 * l1,
+            "{threads} threads: loss {l} vs {l1}"
+        );
+        let max = w1.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let diff = w
+            .iter()
+            .zip(&w1)
+            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            diff <= 1e-5 * max,
+            "{threads} threads: weight grads differ by {diff} (max {max})"
+        );
+        assert_eq!(p.len(), p1.len());
+        for (a, b) in p.iter().zip(&p1) {
+            assert!(
+                (a - b).abs() <= 1e-5 * b.abs().max(1e-3),
+                "{threads} threads: p grad {a} vs {b}"
+            );
+        }
+    }
 }
