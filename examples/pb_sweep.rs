@@ -1,5 +1,7 @@
 //! Developer tool: train (cached) the paper's experiments at several seeds,
-//! then compare PB-update methods on the acceptance criteria.
+//! then compare PB-update methods on the acceptance criteria. Edit
+//! `methods()` to try variants; trained models are cached in
+//! `$KATA_SWEEP_CACHE` (default /tmp/kata-cache), so only the PB part reruns.
 //!
 //! `cargo run --release --example pb_sweep -- [EPOCHS] [SEEDS...]`
 
@@ -7,49 +9,14 @@ use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 
 use kata::experiment::metrics::acceptance;
-use kata::experiment::{evaluate, train, ExperimentKind, ExperimentOptions, PbMethod, RegionRule};
-use kata::model::pb::StyleCost;
+use kata::experiment::{evaluate, train, ExperimentKind, ExperimentOptions, PbMethod};
 use kata::profile::RobotProfile;
 
 fn methods() -> Vec<PbMethod> {
-    use StyleCost::{Lvelocity, Tension};
-    let mut out = vec![PbMethod::literal()];
-    for (region, scale_style, alpha, mags) in [
-        (
-            RegionRule::Hull(0.0),
-            true,
-            1.0,
-            vec![(Tension, 3.0), (Lvelocity, 3.0)],
-        ),
-        (
-            RegionRule::Hull(0.0),
-            true,
-            1.0,
-            vec![(Tension, 6.0), (Lvelocity, 3.0)],
-        ),
-        (
-            RegionRule::Hull(0.0),
-            true,
-            1.0,
-            vec![(Tension, 5.0), (Lvelocity, 3.0)],
-        ),
-        (
-            RegionRule::Hull(0.0),
-            true,
-            1.0,
-            vec![(Tension, 8.0), (Lvelocity, 3.0)],
-        ),
-    ] {
-        let mut m = PbMethod::literal();
-        m.region = Some(region);
-        m.settings.max_grad_norm = Some(10.0);
-        m.settings.scale_style = scale_style;
-        m.alpha_scale = alpha;
-        m.name = format!("{region:?}-sstyle{scale_style}-a{alpha}-{mags:?}");
-        m.alpha_magnitudes = mags;
-        out.push(m);
-    }
-    out
+    let mut plain_start = PbMethod::robust();
+    plain_start.start_at_best_pk = false;
+    plain_start.name = "kata-from-p0".into();
+    vec![PbMethod::robust(), plain_start, PbMethod::literal()]
 }
 
 fn main() -> anyhow::Result<()> {
@@ -65,16 +32,14 @@ fn main() -> anyhow::Result<()> {
     };
     let profile = RobotProfile::resolve("tendon-1dof")?;
     let cancel = AtomicBool::new(false);
-    std::fs::create_dir_all("/tmp/kata-cache")?;
+    let cache_dir = std::env::var("KATA_SWEEP_CACHE").unwrap_or_else(|_| "/tmp/kata-cache".into());
+    std::fs::create_dir_all(&cache_dir)?;
     let mut tally: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for kind in [ExperimentKind::Tendon1, ExperimentKind::Tendon2] {
         for &seed in &seeds {
             let mut opts = ExperimentOptions::new(kind, epochs, seed);
             opts.methods = methods();
-            let cache = format!(
-                "/tmp/kata-cache/{}-s{seed}-e{epochs}.safetensors",
-                kind.name()
-            );
+            let cache = format!("{cache_dir}/{}-s{seed}-e{epochs}.safetensors", kind.name());
             let trained = train(&profile, &opts, Some(cache.as_ref()), &cancel, |_| {})?;
             let out = evaluate(&profile, &opts, &trained)?;
             let m = &out.metrics;

@@ -24,7 +24,7 @@ use crate::model::pb::{
 };
 use crate::model::train::{TrainConfig, TrainProgress, Trainer};
 use crate::profile::RobotProfile;
-use crate::sim::tendon::{body_image, TendonArm, TendonParams};
+use crate::sim::tendon::{body_image, TendonArm, TendonParams, N_MUSCLES};
 use crate::teleop::scripted::{episode_seed, exp1_demos, exp2_demos};
 
 pub mod metrics;
@@ -136,6 +136,8 @@ pub struct PbMethod {
     pub settings: PbSettings,
     /// The region around the `p_k` that `p` is kept in, if any.
     pub region: Option<RegionRule>,
+    /// Start each offline update from the best of `p = 0` and the `p_k`.
+    pub start_at_best_pk: bool,
 }
 
 impl PbMethod {
@@ -165,12 +167,14 @@ impl PbMethod {
             alpha_magnitudes: Vec::new(),
             settings: PbSettings::paper(false, Vec::new()),
             region: None,
+            start_at_best_pk: false,
         }
     }
 
     /// kata's default ([`PbSettings::robust`]): style terms scaled by their
     /// starting value with |alpha| from [`robust_alpha`], gradient clipping,
-    /// and `p` kept in the convex hull of the trained `p_k`. The evidence is in
+    /// `p` kept in the convex hull of the trained `p_k`, and each update
+    /// started from the best of `p = 0` and the `p_k`. The evidence is in
     /// README.md and each experiment's report.
     pub fn robust() -> Self {
         Self {
@@ -182,6 +186,7 @@ impl PbMethod {
                 .collect(),
             settings: PbSettings::robust(false, Vec::new(), None),
             region: Some(RegionRule::Hull(0.0)),
+            start_at_best_pk: true,
         }
     }
 }
@@ -315,21 +320,17 @@ impl TendonBench {
         r_m: f64,
         p: &[f64],
         noise_seed: u64,
-    ) -> RunRecord {
+    ) -> Result<RunRecord, ExperimentError> {
         let mut params = self.params.clone();
         params.r_m = r_m;
         let arm = TendonArm::new(params.clone(), Some(noise_seed));
-        let mut link = LockstepLink::new(arm, 3, params.control_period_s);
+        let mut link = LockstepLink::new(arm, N_MUSCLES, params.control_period_s);
         let settings = RunSettings {
             steps: self.steps,
             settle_ticks: (params.settle_s / params.control_period_s).round() as usize,
             start_command: body_image(&params, 0.0, params.f_ref_start_n).to_vec(),
         };
-        // The in-process lockstep link never fails.
-        match run_closed_loop(&mut link, engine, norm, p, None, &settings) {
-            Ok(r) => r,
-            Err(e) => unreachable!("lockstep link failed: {e}"),
-        }
+        run_closed_loop(&mut link, engine, norm, p, None, &settings).map_err(ExperimentError::Link)
     }
 }
 
@@ -465,7 +466,7 @@ pub fn evaluate(
     let mut err_sum = 0.0;
     for (k, demo) in demos.iter().enumerate() {
         let r = demo.label_f64("r").unwrap_or(params.r_m);
-        let rec = bench.run(engine, norm, r, &pks[k], run_seed(100 + k));
+        let rec = bench.run(engine, norm, r, &pks[k], run_seed(100 + k))?;
         let demo_f = metrics::mean_force_n(demo);
         let run_f = metrics::mean_force_n(&rec.episode);
         err_sum += (demo_f - run_f).abs();
@@ -483,7 +484,7 @@ pub fn evaluate(
     // The original run, p = 0 at r = 0.04: the data D of every offline update.
     let r_run = 0.04;
     let p0 = vec![0.0; profile.pb_dim];
-    let original = bench.run(engine, norm, r_run, &p0, run_seed(0));
+    let original = bench.run(engine, norm, r_run, &p0, run_seed(0))?;
     let window: Vec<Vec<f64>> = (0..original.episode.len())
         .map(|t| original.episode.x(t))
         .collect();
@@ -504,6 +505,9 @@ pub fn evaluate(
             settings.term_a = c.term_a;
             settings.style = method.alphas_for(&c.style);
             settings.region = method.region.and_then(|r| r.build(pks));
+            if method.start_at_best_pk {
+                settings.start_candidates = pks.clone();
+            }
             let its = update_offline(
                 engine,
                 norm,
@@ -517,7 +521,7 @@ pub fn evaluate(
                 .last()
                 .map(|i| i.p.clone())
                 .unwrap_or_else(|| p0.clone());
-            let rec = bench.run(engine, norm, r_run, &p, run_seed(1 + ci));
+            let rec = bench.run(engine, norm, r_run, &p, run_seed(1 + ci))?;
             results.insert(
                 c.name.clone(),
                 ConditionResult {
@@ -565,6 +569,9 @@ pub enum ExperimentError {
     /// Training was cancelled.
     #[error("cancelled")]
     Cancelled,
+    /// The simulated robot's link failed.
+    #[error("robot link: {0}")]
+    Link(#[from] crate::link::LinkError),
     /// Writing the report failed.
     #[error("{path}: {message}")]
     Write {

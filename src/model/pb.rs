@@ -330,8 +330,12 @@ pub struct PbSettings {
     pub scale_style: bool,
     /// Clip the gradient to this norm.
     pub max_grad_norm: Option<f64>,
-    /// Keep `p` inside this ball.
+    /// Keep `p` inside this region.
     pub region: Option<PbRegion>,
+    /// Offline only: start from whichever of `p0` and these (normally the
+    /// trained `p_k`) has the lowest loss.
+    #[serde(default)]
+    pub start_candidates: Vec<Vec<f64>>,
 }
 
 impl PbSettings {
@@ -348,6 +352,7 @@ impl PbSettings {
             scale_style: false,
             max_grad_norm: None,
             region: None,
+            start_candidates: Vec::new(),
         }
     }
 }
@@ -644,6 +649,68 @@ impl PbOptimizer {
         self.scales = None;
     }
 
+    /// Measure the term scales at the current `p`, if not done yet.
+    fn ensure_scales(&mut self, engine: &Engine, objective: &mut PbObjective) {
+        if self.scales.is_some() {
+            return;
+        }
+        let n_terms = 1 + self.settings.style.len();
+        let ones = vec![1.0; n_terms];
+        if !(self.settings.scale_match || self.settings.scale_style) {
+            self.scales = Some(ones);
+            return;
+        }
+        let (terms, _) = objective.evaluate(engine, &self.p, &self.settings, &ones);
+        let inv = |v: f64| if v > 1e-12 { 1.0 / v } else { 1.0 };
+        let mut scales = vec![if self.settings.scale_match {
+            terms.match_a.map_or(1.0, inv)
+        } else {
+            1.0
+        }];
+        scales.extend(terms.style.iter().map(|(_, v)| {
+            if self.settings.scale_style {
+                inv(*v)
+            } else {
+                1.0
+            }
+        }));
+        self.scales = Some(scales);
+    }
+
+    /// Move to whichever of the current `p` and `candidates` has the lowest
+    /// loss (terms scaled at the current `p`), before iterating: momentum SGD
+    /// on this non-convex loss then refines from the best demonstrated style
+    /// instead of from wherever it happened to start.
+    pub fn start_from_best(
+        &mut self,
+        engine: &Engine,
+        objective: &mut PbObjective,
+        candidates: &[Vec<f64>],
+    ) {
+        self.ensure_scales(engine, objective);
+        let scales = self.scales.clone().unwrap_or_default();
+        let mut best = (
+            objective
+                .evaluate(engine, &self.p, &self.settings, &scales)
+                .0
+                .total,
+            self.p.clone(),
+        );
+        for c in candidates {
+            if c.len() != self.p.len() {
+                continue;
+            }
+            let total = objective
+                .evaluate(engine, c, &self.settings, &scales)
+                .0
+                .total;
+            if total < best.0 {
+                best = (total, c.clone());
+            }
+        }
+        self.p = best.1;
+    }
+
     /// Iterations done.
     pub fn iterations_done(&self) -> usize {
         self.iteration
@@ -652,28 +719,7 @@ impl PbOptimizer {
     /// One step of momentum SGD on `objective`.
     pub fn iterate(&mut self, engine: &Engine, objective: &mut PbObjective) -> PbIteration {
         let n_terms = 1 + self.settings.style.len();
-        if self.scales.is_none() {
-            let ones = vec![1.0; n_terms];
-            if self.settings.scale_match || self.settings.scale_style {
-                let (terms, _) = objective.evaluate(engine, &self.p, &self.settings, &ones);
-                let inv = |v: f64| if v > 1e-12 { 1.0 / v } else { 1.0 };
-                let mut s = vec![if self.settings.scale_match {
-                    terms.match_a.map_or(1.0, inv)
-                } else {
-                    1.0
-                }];
-                s.extend(terms.style.iter().map(|(_, v)| {
-                    if self.settings.scale_style {
-                        inv(*v)
-                    } else {
-                        1.0
-                    }
-                }));
-                self.scales = Some(s);
-            } else {
-                self.scales = Some(ones);
-            }
-        }
+        self.ensure_scales(engine, objective);
         let scales = self.scales.clone().unwrap_or_else(|| vec![1.0; n_terms]);
         let (terms, mut grad) = objective.evaluate(engine, &self.p, &self.settings, &scales);
         let grad_norm = norm2(&grad);
@@ -716,6 +762,9 @@ pub fn update_offline(
 ) -> Vec<PbIteration> {
     let mut objective = PbObjective::new(engine, norm, channels.clone(), window);
     let mut opt = PbOptimizer::new(p0, settings.clone());
+    if !settings.start_candidates.is_empty() {
+        opt.start_from_best(engine, &mut objective, &settings.start_candidates);
+    }
     (0..settings.iterations)
         .map(|_| {
             let it = opt.iterate(engine, &mut objective);

@@ -221,11 +221,12 @@ pub fn write(
             let s = &method.settings;
             let _ = writeln!(
                 md,
-                "Momentum SGD lr {}, momentum {}, {} iterations, alphas x{}, term A scaled {}, style terms scaled {}, gradient clip {}, region {}.\n",
+                "Momentum SGD lr {}, momentum {}, {} iterations, alphas x{} {:?}, term A scaled {}, style terms scaled {}, gradient clip {}, region {}, start {}.\n",
                 s.lr,
                 s.momentum,
                 s.iterations,
                 method.alpha_scale,
+                method.alpha_magnitudes,
                 if s.scale_match { "yes" } else { "no" },
                 if s.scale_style { "yes" } else { "no" },
                 s.max_grad_norm.map_or("off".to_string(), |v| format!("{v}")),
@@ -239,6 +240,7 @@ pub fn write(
                         format!("balls around each p_k ({m} x the median nearest-neighbour distance)")
                     }
                 },
+                if method.start_at_best_pk { "best of p = 0 and the p_k" } else { "p = 0" },
             );
         }
         let _ = writeln!(md, "{}", condition_table(results, &order));
