@@ -1,0 +1,220 @@
+use super::*;
+
+fn sample(adam: bool) -> Checkpoint {
+    let config = RnnpbConfig {
+        n_state: 2,
+        n_command: 1,
+        n_pb: 2,
+        pre: vec![4],
+        lstm: vec![3, 3],
+        post: vec![4],
+    };
+    let params = Params::init_pytorch(&config, 7);
+    let n = params.data.len();
+    let pb = vec![
+        PbEntry {
+            episode_id: "ep-0".into(),
+            labels: BTreeMap::from([("style".into(), "fast".into())]),
+            p: vec![0.25, -0.5],
+        },
+        PbEntry {
+            episode_id: "ep-1".into(),
+            labels: BTreeMap::new(),
+            p: vec![1.0, 0.125],
+        },
+    ];
+    let adam = adam.then(|| AdamMoments {
+        step: 42,
+        m: (0..n).map(|i| i as f32 * 1e-3).collect(),
+        v: (0..n).map(|i| i as f32 * 1e-6).collect(),
+        pb_m: vec![0.1, 0.2, 0.3, 0.4],
+        pb_v: vec![0.01, 0.02, 0.03, 0.04],
+    });
+    Checkpoint {
+        meta: CheckpointMeta {
+            format_version: FORMAT_VERSION,
+            config,
+            profile_name: "tendon-2".into(),
+            profile_hash: "abc123".into(),
+            normalizer: Normalizer {
+                mean: vec![0.5, -1.0, 2.0],
+                std: vec![1.5, 0.25, 1e-8],
+            },
+            pb,
+            loss_history: vec![1.0, 0.5, 0.25],
+            seed: 9,
+            epochs_done: 3,
+            epochs_target: 3000,
+            wall_s: 1.75,
+        },
+        params,
+        adam,
+    }
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn sidecar_path_appends_json() {
+    assert_eq!(
+        sidecar_path(Path::new("out/model.safetensors")),
+        PathBuf::from("out/model.safetensors.json")
+    );
+}
+
+#[test]
+fn save_load_round_trip_with_and_without_adam() {
+    let dir = tempfile::tempdir().unwrap();
+    for adam in [true, false] {
+        let path = dir.path().join(format!("m{adam}.safetensors"));
+        let ck = sample(adam);
+        ck.save(&path).unwrap();
+        let back = Checkpoint::load(&path).unwrap();
+        assert_eq!(back, ck);
+    }
+}
+
+#[test]
+fn nan_loss_survives_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    let mut ck = sample(false);
+    ck.meta.loss_history = vec![1.0, f64::NAN];
+    ck.save(&path).unwrap();
+    let back = Checkpoint::load(&path).unwrap();
+    assert_eq!(back.meta.loss_history[0], 1.0);
+    assert!(back.meta.loss_history[1].is_nan());
+}
+
+#[test]
+fn truncated_weights_are_detected() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    sample(true).save(&path).unwrap();
+    let bytes = fs::read(&path).unwrap();
+    fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let err = Checkpoint::load(&path).unwrap_err();
+    assert!(matches!(err, CheckpointError::HashMismatch { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("m.safetensors") && msg.contains("SHA-256"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn corrupt_weights_with_matching_hash_give_safetensors_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    sample(false).save(&path).unwrap();
+    let garbage = b"not a safetensors file".to_vec();
+    fs::write(&path, &garbage).unwrap();
+    let side = sidecar_path(&path);
+    let mut v: serde_json::Value = serde_json::from_slice(&fs::read(&side).unwrap()).unwrap();
+    v["weights_sha256"] = serde_json::Value::String(hex_sha256(&garbage));
+    fs::write(&side, serde_json::to_vec(&v).unwrap()).unwrap();
+    let err = Checkpoint::load(&path).unwrap_err();
+    assert!(matches!(err, CheckpointError::Safetensors { .. }), "{err}");
+}
+
+fn tamper(path: &Path, f: impl FnOnce(&mut serde_json::Value)) -> CheckpointError {
+    let side = sidecar_path(path);
+    let mut v: serde_json::Value = serde_json::from_slice(&fs::read(&side).unwrap()).unwrap();
+    f(&mut v);
+    fs::write(&side, serde_json::to_vec(&v).unwrap()).unwrap();
+    Checkpoint::load(path).unwrap_err()
+}
+
+#[test]
+fn tampered_sidecar_gives_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    let ck = sample(true);
+
+    ck.save(&path).unwrap();
+    let err = tamper(&path, |v| v["format_version"] = 2.into());
+    assert!(matches!(err, CheckpointError::Version { .. }), "{err}");
+    assert!(err.to_string().contains("format_version 2"), "{err}");
+
+    ck.save(&path).unwrap();
+    let err = tamper(&path, |v| {
+        v.as_object_mut().unwrap().remove("seed");
+    });
+    assert!(matches!(err, CheckpointError::Json { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("seed") && msg.contains("m.safetensors.json"),
+        "{msg}"
+    );
+
+    ck.save(&path).unwrap();
+    let err = tamper(&path, |v| v["config"]["pre"] = serde_json::json!([5]));
+    assert!(matches!(err, CheckpointError::Tensor { .. }), "{err}");
+    assert!(err.to_string().contains("pre.0.weight"), "{err}");
+
+    ck.save(&path).unwrap();
+    let err = tamper(&path, |v| v["weights_sha256"] = "00".into());
+    assert!(matches!(err, CheckpointError::HashMismatch { .. }), "{err}");
+
+    ck.save(&path).unwrap();
+    let err = tamper(&path, |v| v["pb"][0]["p"] = serde_json::json!([1.0]));
+    assert!(matches!(err, CheckpointError::Invalid { .. }), "{err}");
+    assert!(err.to_string().contains("ep-0"), "{err}");
+
+    ck.save(&path).unwrap();
+    fs::write(sidecar_path(&path), b"{ not json").unwrap();
+    let err = Checkpoint::load(&path).unwrap_err();
+    assert!(matches!(err, CheckpointError::Json { .. }), "{err}");
+}
+
+#[test]
+fn missing_sidecar_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    sample(false).save(&path).unwrap();
+    fs::remove_file(sidecar_path(&path)).unwrap();
+    let err = Checkpoint::load(&path).unwrap_err();
+    assert!(
+        matches!(err, CheckpointError::MissingSidecar { .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("m.safetensors.json"), "{err}");
+}
+
+#[test]
+fn save_replaces_existing_checkpoint_and_leaves_no_temp_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    let first = sample(true);
+    first.save(&path).unwrap();
+    let mut second = sample(false);
+    second.params = Params::init_pytorch(&second.meta.config, 8);
+    second.meta.epochs_done = 10;
+    second.save(&path).unwrap();
+    assert_eq!(Checkpoint::load(&path).unwrap(), second);
+    assert_eq!(
+        files_in(dir.path()),
+        vec![
+            "m.safetensors".to_string(),
+            "m.safetensors.json".to_string()
+        ]
+    );
+}
+
+#[test]
+fn inconsistent_checkpoint_is_refused_on_save() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    let mut ck = sample(true);
+    ck.adam.as_mut().unwrap().pb_m.pop();
+    let err = ck.save(&path).unwrap_err();
+    assert!(err.to_string().contains("adam.pb_m"), "{err}");
+    assert!(files_in(dir.path()).is_empty());
+}
