@@ -1,13 +1,12 @@
 //! `kata experiment` writes metrics.json in the documented shape, report.md
 //! and the plots (a short run: the figures are checked in tests/acceptance.rs).
 
-use std::process::Command;
+use std::path::Path;
+use std::process::{Command, Output};
 
-#[test]
-fn experiment_writes_metrics_report_and_plots() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("exp");
-    let run = Command::new(env!("CARGO_BIN_EXE_kata"))
+/// `kata experiment tendon-1` with 40 epochs at seed 3 into `out`.
+fn short_experiment(out: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_kata"))
         .args([
             "experiment",
             "tendon-1",
@@ -17,9 +16,16 @@ fn experiment_writes_metrics_report_and_plots() {
             "3",
             "--out",
         ])
-        .arg(&out)
+        .arg(out)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+#[test]
+fn experiment_writes_metrics_report_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("exp");
+    let run = short_experiment(&out);
     assert!(
         run.status.success(),
         "{}",
@@ -65,19 +71,7 @@ fn experiment_writes_metrics_report_and_plots() {
         }
     }
     // A second run with the same seed and epochs reuses the saved model.
-    let again = Command::new(env!("CARGO_BIN_EXE_kata"))
-        .args([
-            "experiment",
-            "tendon-1",
-            "--epochs",
-            "40",
-            "--seed",
-            "3",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let again = short_experiment(&out);
     assert!(again.status.success());
     let m2: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
