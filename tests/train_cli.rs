@@ -100,33 +100,42 @@ fn a_killed_training_run_resumes_from_its_last_checkpoint() {
     let ckpt = dir.path().join("model.safetensors");
     let eps = dir.path().to_str().unwrap();
     let out = ckpt.to_str().unwrap();
-    let mut child = Command::new(KATA)
-        .args([
-            "train",
-            "--episodes",
-            eps,
-            "--epochs",
-            "100000",
-            "--checkpoint-every",
-            "3",
-            "--out",
-            out,
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while !sidecar_path(&ckpt).exists() {
-        assert!(Instant::now() < deadline, "no checkpoint written");
-        std::thread::sleep(Duration::from_millis(20));
+    // Kill it at several moments while it writes a checkpoint every epoch:
+    // whatever moment, what is on disk loads.
+    let mut saved = None;
+    for delay_ms in [0u64, 23, 71, 130, 257, 409] {
+        let mut child = Command::new(KATA)
+            .args([
+                "train",
+                "--episodes",
+                eps,
+                "--epochs",
+                "100000",
+                "--checkpoint-every",
+                "1",
+                "--resume",
+                "--out",
+                out,
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let deadline = Instant::now() + Duration::from_secs(120);
+        while !sidecar_path(&ckpt).exists() {
+            assert!(Instant::now() < deadline, "no checkpoint written");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let c =
+            Checkpoint::load(&ckpt).unwrap_or_else(|e| panic!("killed after {delay_ms} ms: {e}"));
+        saved = Some(c);
     }
-    std::thread::sleep(Duration::from_millis(300));
-    child.kill().unwrap();
-    child.wait().unwrap();
-    let saved = Checkpoint::load(&ckpt).expect("the checkpoint left by a killed run loads");
+    let saved = saved.unwrap();
     let done = saved.meta.epochs_done;
-    assert!(done >= 3 && done.is_multiple_of(3), "saved at epoch {done}");
+    assert!(done >= 1, "saved at epoch {done}");
     let target = (done + 4).to_string();
     kata(&[
         "train",

@@ -216,9 +216,13 @@ impl Checkpoint {
                 tensors.insert(name.to_string(), t);
             }
         }
-        let digest = write_atomic(path, |tmp| {
+        // Order, so that a crash anywhere leaves a loadable checkpoint: the
+        // new weights staged, their sidecar as `pending`, the weights renamed
+        // into place, the sidecar renamed into place.
+        let staged = stage(path, |tmp| {
             candle_core::safetensors::save(&tensors, tmp).map_err(candle_err)
         })?;
+        let digest = staged.digest.clone();
         let sidecar = Sidecar {
             meta: self.meta.clone(),
             optimizer: self.adam.as_ref().map(|a| OptimizerState { step: a.step }),
@@ -229,61 +233,51 @@ impl Checkpoint {
             path: side.clone(),
             source,
         })?;
-        write_atomic(&side, |tmp| {
+        let pending = pending_sidecar_path(path);
+        write_atomic(&pending, |tmp| {
             fs::write(tmp, &json).map_err(|source| CheckpointError::Io {
                 path: tmp.to_path_buf(),
                 source,
             })
         })?;
-        Ok(())
+        commit(staged, path)?;
+        commit(
+            Staged {
+                tmp: pending,
+                digest: String::new(),
+            },
+            &side,
+        )
     }
 
     /// Reads the checkpoint at `path` (weights) and its sidecar, checking the
     /// format version, the weights hash and every tensor's shape.
     pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
-        let side = sidecar_path(path);
-        let json = match fs::read(&side) {
-            Ok(j) => j,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                return Err(CheckpointError::MissingSidecar { path: side });
-            }
-            Err(source) => return Err(CheckpointError::Io { path: side, source }),
-        };
-        let json_err = |source| CheckpointError::Json {
-            path: side.clone(),
-            source,
-        };
-        // Check the version before the fields, so a newer format is reported as such.
-        let value: serde_json::Value = serde_json::from_slice(&json).map_err(json_err)?;
-        match value.get("format_version") {
-            Some(v) if v.as_u64() == Some(u64::from(FORMAT_VERSION)) => {}
-            Some(v) => {
-                return Err(CheckpointError::Version {
-                    path: side,
-                    found: v.to_string(),
-                })
-            }
-            None => {
-                return Err(CheckpointError::Invalid {
-                    path: side,
-                    reason: "bad checkpoint sidecar: missing field `format_version`".into(),
-                })
-            }
-        }
-        let sidecar: Sidecar = serde_json::from_value(value).map_err(json_err)?;
-
         let bytes = fs::read(path).map_err(|source| CheckpointError::Io {
             path: path.to_path_buf(),
             source,
         })?;
         let found = hex_sha256(&bytes);
-        if !found.eq_ignore_ascii_case(&sidecar.weights_sha256) {
-            return Err(CheckpointError::HashMismatch {
-                path: path.to_path_buf(),
-                expected: sidecar.weights_sha256,
-                found,
-            });
-        }
+        let sidecar = match read_sidecar(&sidecar_path(path)) {
+            Ok(sc) if found.eq_ignore_ascii_case(&sc.weights_sha256) => sc,
+            first => {
+                // A crash between renaming the weights and their sidecar
+                // leaves the matching sidecar pending.
+                match read_sidecar(&pending_sidecar_path(path)) {
+                    Ok(sc) if found.eq_ignore_ascii_case(&sc.weights_sha256) => sc,
+                    _ => match first {
+                        Ok(sc) => {
+                            return Err(CheckpointError::HashMismatch {
+                                path: path.to_path_buf(),
+                                expected: sc.weights_sha256,
+                                found,
+                            })
+                        }
+                        Err(e) => return Err(e),
+                    },
+                }
+            }
+        };
         let tensors =
             candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|source| {
                 CheckpointError::Safetensors {
@@ -314,7 +308,7 @@ impl Checkpoint {
             }
         };
         let ckpt = Checkpoint { meta, params, adam };
-        ckpt.validate(&side)?;
+        ckpt.validate(&sidecar_path(path))?;
         Ok(ckpt)
     }
 
@@ -422,10 +416,18 @@ fn hex_sha256(bytes: &[u8]) -> String {
 /// Writes `path` atomically: `write` fills a temp file in the same directory,
 /// which is fsynced and renamed over `path`, then the directory is fsynced.
 /// Returns the hex SHA-256 of what was written. The temp file is removed on error.
-fn write_atomic(
+/// A file written and fsynced under a temporary name beside its destination.
+struct Staged {
+    tmp: PathBuf,
+    digest: String,
+}
+
+/// Write a temporary file beside `path` with `write`, make it readable by
+/// others, fsync it; the caller commits it.
+fn stage(
     path: &Path,
     write: impl FnOnce(&Path) -> Result<(), CheckpointError>,
-) -> Result<String, CheckpointError> {
+) -> Result<Staged, CheckpointError> {
     let io_err = |p: &Path| {
         let p = p.to_path_buf();
         move |source| CheckpointError::Io { path: p, source }
@@ -463,16 +465,89 @@ fn write_atomic(
             .map_err(io_err(&tmp))?;
         f.flush().map_err(io_err(&tmp))?;
         f.sync_all().map_err(io_err(&tmp))?;
-        drop(f);
-        fs::rename(&tmp, path).map_err(io_err(path))?;
         Ok(digest)
     })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-        return result;
+    match result {
+        Ok(digest) => Ok(Staged { tmp, digest }),
+        Err(e) => {
+            let _ = fs::remove_file(&tmp);
+            Err(e)
+        }
     }
-    sync_dir(&dir).map_err(io_err(&dir))?;
-    result
+}
+
+/// Move a staged file to `path` and make the rename durable.
+fn commit(staged: Staged, path: &Path) -> Result<(), CheckpointError> {
+    if let Err(source) = fs::rename(&staged.tmp, path) {
+        let _ = fs::remove_file(&staged.tmp);
+        return Err(CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        });
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    sync_dir(&dir).map_err(|source| CheckpointError::Io { path: dir, source })
+}
+
+/// Write `path` atomically: a temp file beside it, fsync, rename, fsync the
+/// directory. Returns the SHA-256 of what was written.
+fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), CheckpointError>,
+) -> Result<String, CheckpointError> {
+    let staged = stage(path, write)?;
+    let digest = staged.digest.clone();
+    commit(staged, path)?;
+    Ok(digest)
+}
+
+/// Read and version-check one sidecar file.
+fn read_sidecar(side: &Path) -> Result<Sidecar, CheckpointError> {
+    let side = side.to_path_buf();
+    let json = match fs::read(&side) {
+        Ok(j) => j,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(CheckpointError::MissingSidecar { path: side });
+        }
+        Err(source) => return Err(CheckpointError::Io { path: side, source }),
+    };
+    let json_err = |source| CheckpointError::Json {
+        path: side.clone(),
+        source,
+    };
+    // Check the version before the fields, so a newer format is reported as such.
+    let value: serde_json::Value = serde_json::from_slice(&json).map_err(json_err)?;
+    match value.get("format_version") {
+        Some(v) if v.as_u64() == Some(u64::from(FORMAT_VERSION)) => {}
+        Some(v) => {
+            return Err(CheckpointError::Version {
+                path: side,
+                found: v.to_string(),
+            })
+        }
+        None => {
+            return Err(CheckpointError::Invalid {
+                path: side,
+                reason: "bad checkpoint sidecar: missing field `format_version`".into(),
+            })
+        }
+    }
+    serde_json::from_value(value).map_err(json_err)
+}
+
+/// Where the next sidecar waits while its weights are being put in place:
+/// after a crash between the two renames, [`Checkpoint::load`] finds the
+/// sidecar that matches the weights here.
+fn pending_sidecar_path(path: &Path) -> PathBuf {
+    let side = sidecar_path(path);
+    let name = side
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    side.with_file_name(format!(".{name}.pending"))
 }
 
 #[cfg(unix)]

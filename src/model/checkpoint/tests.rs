@@ -218,3 +218,32 @@ fn inconsistent_checkpoint_is_refused_on_save() {
     assert!(err.to_string().contains("adam.pb_m"), "{err}");
     assert!(files_in(dir.path()).is_empty());
 }
+
+#[test]
+fn a_crash_between_the_two_renames_leaves_a_loadable_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.safetensors");
+    let old = sample(true);
+    old.save(&path).unwrap();
+    let mut new = sample(true);
+    new.meta.epochs_done += 7;
+    new.params.data[0] += 1.0;
+    let other = dir.path().join("next.safetensors");
+    new.save(&other).unwrap();
+    // The state a kill leaves after the weights were renamed into place and
+    // before the sidecar was: new weights, old sidecar, new sidecar pending.
+    fs::copy(&other, &path).unwrap();
+    fs::copy(sidecar_path(&other), pending_sidecar_path(&path)).unwrap();
+    let back = Checkpoint::load(&path).unwrap();
+    assert_eq!(back, new);
+    // Without the pending sidecar the torn pair is refused, not misread.
+    fs::remove_file(pending_sidecar_path(&path)).unwrap();
+    assert!(matches!(
+        Checkpoint::load(&path),
+        Err(CheckpointError::HashMismatch { .. })
+    ));
+    // A crash before the weights were renamed leaves the old pair, which loads.
+    old.save(&path).unwrap();
+    fs::copy(sidecar_path(&other), pending_sidecar_path(&path)).unwrap();
+    assert_eq!(Checkpoint::load(&path).unwrap(), old);
+}
