@@ -363,63 +363,47 @@ fn small_dy_w_body(
     }
 }
 
-/// Dispatch a small-batch kernel body to the widest vector unit the CPU has.
-macro_rules! small_kernel {
-    ($name:ident, $body:ident) => {
-        #[allow(clippy::too_many_arguments)]
-        fn $name(
-            m: usize,
-            n_in: usize,
-            n_out: usize,
-            a: &[f32],
-            w: &[f32],
-            out: &mut [f32],
-            acc: bool,
-        ) {
+/// Define `$name` to run `$body` compiled for the widest vector unit the CPU
+/// has (AVX-512, AVX2 + FMA, or the baseline), chosen at run time. `$body`
+/// must be `#[inline(always)]` so each copy is compiled with its features.
+macro_rules! multiversion {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $body:ident) => {
+        $(#[$meta])*
+        $vis fn $name($($arg: $ty),*) {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f")]
-                fn wide(
-                    m: usize,
-                    n_in: usize,
-                    n_out: usize,
-                    a: &[f32],
-                    w: &[f32],
-                    out: &mut [f32],
-                    acc: bool,
-                ) {
-                    $body(m, n_in, n_out, a, w, out, acc)
+                fn wide($($arg: $ty),*) {
+                    $body($($arg),*)
                 }
                 #[target_feature(enable = "avx2,fma")]
-                fn mid(
-                    m: usize,
-                    n_in: usize,
-                    n_out: usize,
-                    a: &[f32],
-                    w: &[f32],
-                    out: &mut [f32],
-                    acc: bool,
-                ) {
-                    $body(m, n_in, n_out, a, w, out, acc)
+                fn mid($($arg: $ty),*) {
+                    $body($($arg),*)
                 }
                 if std::arch::is_x86_feature_detected!("avx512f") {
                     // SAFETY: the CPU has AVX-512F (checked just above).
-                    return unsafe { wide(m, n_in, n_out, a, w, out, acc) };
+                    return unsafe { wide($($arg),*) };
                 }
                 if std::arch::is_x86_feature_detected!("avx2")
                     && std::arch::is_x86_feature_detected!("fma")
                 {
                     // SAFETY: the CPU has AVX2 and FMA (checked just above).
-                    return unsafe { mid(m, n_in, n_out, a, w, out, acc) };
+                    return unsafe { mid($($arg),*) };
                 }
             }
-            $body(m, n_in, n_out, a, w, out, acc)
+            $body($($arg),*)
         }
     };
 }
 
-small_kernel!(small_x_wt, small_x_wt_body);
-small_kernel!(small_dy_w, small_dy_w_body);
+multiversion!(
+    #[allow(clippy::too_many_arguments)]
+    fn small_x_wt(m: usize, n_in: usize, n_out: usize, x: &[f32], w: &[f32], y: &mut [f32], acc: bool) => small_x_wt_body
+);
+multiversion!(
+    #[allow(clippy::too_many_arguments)]
+    fn small_dy_w(m: usize, n_in: usize, n_out: usize, dy: &[f32], w: &[f32], dx: &mut [f32], acc: bool) => small_dy_w_body
+);
 
 /// `y[m, out] (+)= x[m, in] W^T` for a row-major `W[out, in]`.
 #[allow(clippy::too_many_arguments)]
@@ -496,46 +480,28 @@ fn col_sum_into(dy: &[f32], width: usize, db: &mut [f32]) {
     }
 }
 
-/// Apply `f` to every element, compiled for the widest vector unit the CPU
-/// has (AVX-512, AVX2 + FMA, or the baseline), chosen at run time.
-macro_rules! elementwise {
-    ($name:ident, $f:ident) => {
-        #[doc = concat!("`", stringify!($f), "` over a slice, vectorised for this CPU.")]
-        pub fn $name(v: &mut [f32]) {
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f")]
-                fn wide(v: &mut [f32]) {
-                    for x in v {
-                        *x = $f(*x);
-                    }
-                }
-                #[target_feature(enable = "avx2,fma")]
-                fn mid(v: &mut [f32]) {
-                    for x in v {
-                        *x = $f(*x);
-                    }
-                }
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    // SAFETY: the CPU has AVX-512F (checked just above).
-                    return unsafe { wide(v) };
-                }
-                if std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-                {
-                    // SAFETY: the CPU has AVX2 and FMA (checked just above).
-                    return unsafe { mid(v) };
-                }
-            }
-            for x in v {
-                *x = $f(*x);
-            }
-        }
-    };
+#[inline(always)]
+fn tanh_body(v: &mut [f32]) {
+    for x in v {
+        *x = tanh_fast(*x);
+    }
 }
 
-elementwise!(tanh_slice, tanh_fast);
-elementwise!(sigmoid_slice, sigmoid_fast);
+#[inline(always)]
+fn sigmoid_body(v: &mut [f32]) {
+    for x in v {
+        *x = sigmoid_fast(*x);
+    }
+}
+
+multiversion!(
+    /// [`tanh_fast`] over a slice, vectorised for this CPU.
+    pub fn tanh_slice(v: &mut [f32]) => tanh_body
+);
+multiversion!(
+    /// [`sigmoid_fast`] over a slice, vectorised for this CPU.
+    pub fn sigmoid_slice(v: &mut [f32]) => sigmoid_body
+);
 
 fn tanh_in_place(v: &mut [f32]) {
     tanh_slice(v);
