@@ -455,6 +455,22 @@ impl PbObjective {
         }
     }
 
+    /// Replace the window (same model), reusing the workspaces while they
+    /// are large enough: the online update does this every control tick.
+    pub fn set_window(&mut self, engine: &Engine, norm: &Normalizer, window: &[Vec<f64>]) {
+        let n_x = self.n_x;
+        self.steps = window.len();
+        self.window_z.resize(self.steps * n_x, 0.0);
+        for (t, row) in window.iter().enumerate() {
+            norm.to_z(row, &mut self.window_z[t * n_x..(t + 1) * n_x]);
+        }
+        let n_pred = self.steps.saturating_sub(1).max(1);
+        if self.ws_match.steps() < n_pred {
+            self.ws_match = engine.workspace(1, n_pred);
+            self.ws_roll = engine.workspace(1, n_pred);
+        }
+    }
+
     /// Ticks in the window.
     pub fn steps(&self) -> usize {
         self.steps
@@ -788,6 +804,7 @@ pub struct OnlinePb {
     pub iterations_per_tick: usize,
     buffer: VecDeque<Vec<f64>>,
     channels: Channels,
+    objective: Option<PbObjective>,
 }
 
 impl OnlinePb {
@@ -800,6 +817,7 @@ impl OnlinePb {
             iterations_per_tick: 1,
             buffer: VecDeque::new(),
             channels,
+            objective: None,
         }
     }
 
@@ -824,11 +842,22 @@ impl OnlinePb {
             return Vec::new();
         }
         let window: Vec<Vec<f64>> = self.buffer.iter().cloned().collect();
-        let mut objective = PbObjective::new(engine, norm, self.channels.clone(), &window);
+        let objective = match &mut self.objective {
+            Some(o) => {
+                o.set_window(engine, norm, &window);
+                o
+            }
+            none => none.insert(PbObjective::new(
+                engine,
+                norm,
+                self.channels.clone(),
+                &window,
+            )),
+        };
         // The window moves every tick, so term scales are measured afresh.
         self.optimizer.scales = None;
         (0..self.iterations_per_tick)
-            .map(|_| self.optimizer.iterate(engine, &mut objective))
+            .map(|_| self.optimizer.iterate(engine, objective))
             .collect()
     }
 }

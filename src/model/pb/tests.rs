@@ -263,3 +263,22 @@ fn hull_region_keeps_inside_points_and_projects_outside_ones_onto_the_boundary()
     let big = PbRegion::hull(&square, 0.2).unwrap();
     assert!(big.contains(&[1.09, 0.5], 1e-6) && !big.contains(&[1.11, 0.5], 1e-6));
 }
+
+#[test]
+fn a_reused_objective_gives_what_a_fresh_one_gives() {
+    let (engine, norm, channels, window) = setup(5);
+    let settings = PbSettings::paper(true, vec![StyleTerm { cost: StyleCost::Lvelocity, alpha: 0.5 }]);
+    let ones = [1.0, 1.0];
+    let p = [0.1, -0.3];
+    let mut reused = PbObjective::new(&engine, &norm, channels.clone(), &window[..4]);
+    for len in [7, 12, 5] {
+        reused.set_window(&engine, &norm, &window[..len]);
+        let mut fresh = PbObjective::new(&engine, &norm, channels.clone(), &window[..len]);
+        assert_eq!(reused.steps(), len);
+        assert_eq!(
+            reused.evaluate(&engine, &p, &settings, &ones),
+            fresh.evaluate(&engine, &p, &settings, &ones),
+            "window of {len}"
+        );
+    }
+}
