@@ -581,12 +581,3 @@ pub enum ExperimentError {
         message: String,
     },
 }
-
-/// Write metrics.json, report.md and the plots into `dir`.
-pub fn write_outputs(
-    dir: &Path,
-    outcome: &ExperimentOutcome,
-    theta_task_deg: f64,
-) -> Result<Vec<PathBuf>, ExperimentError> {
-    report::write_experiment(dir, outcome, theta_task_deg)
-}

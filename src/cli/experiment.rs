@@ -7,7 +7,8 @@ use anyhow::{Context, Result};
 
 use super::progress::ProgressLine;
 use crate::experiment::metrics::acceptance;
-use crate::experiment::{run, write_outputs, ExperimentOptions};
+use crate::experiment::report::write_experiment;
+use crate::experiment::{run, ExperimentOptions};
 use crate::profile::RobotProfile;
 
 /// `kata experiment`.
@@ -29,7 +30,7 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
     let cache = args.out.join("model.safetensors");
     let outcome = run(&profile, &opts, Some(&cache), &cancel, |p| bar.update(p))?;
     bar.finish();
-    let files = write_outputs(&args.out, &outcome, theta_task_deg)?;
+    let files = write_experiment(&args.out, &outcome, theta_task_deg)?;
     let m = &outcome.metrics;
     eprintln!(
         "trained in {:.1} s, final loss {:.3e}; R^2 {}; replay error {:.1} N",

@@ -318,11 +318,6 @@ impl Trainer {
         loss
     }
 
-    /// The weight gradient of the last [`Trainer::step`] or [`Trainer::gradients`].
-    pub fn weight_grads(&self) -> &[f32] {
-        &self.grads
-    }
-
     /// Loss, weight gradient and `p_k` gradient at the current state (no step).
     pub fn gradients(&mut self) -> (f64, Vec<f32>, Vec<f32>) {
         let (loss, g_pb) = self.loss_and_grads();

@@ -267,7 +267,13 @@ fn hull_region_keeps_inside_points_and_projects_outside_ones_onto_the_boundary()
 #[test]
 fn a_reused_objective_gives_what_a_fresh_one_gives() {
     let (engine, norm, channels, window) = setup(5);
-    let settings = PbSettings::paper(true, vec![StyleTerm { cost: StyleCost::Lvelocity, alpha: 0.5 }]);
+    let settings = PbSettings::paper(
+        true,
+        vec![StyleTerm {
+            cost: StyleCost::Lvelocity,
+            alpha: 0.5,
+        }],
+    );
     let ones = [1.0, 1.0];
     let p = [0.1, -0.3];
     let mut reused = PbObjective::new(&engine, &norm, channels.clone(), &window[..4]);
