@@ -5,6 +5,7 @@
 //! `ARCHITECTURE.md` for the code map and its invariants.
 
 pub mod bench;
+pub mod clock;
 pub mod cli;
 pub mod control;
 pub mod episode;

@@ -69,6 +69,60 @@ pub struct Signal {
     pub max: f64,
     /// Largest allowed change of a command between two ticks, in `unit`; `None` for no limit.
     pub max_delta_per_tick: Option<f64>,
+    /// Where the signal travels on the wire.
+    pub wire: Wire,
+}
+
+/// Which field of a `sensor_msgs/msg/JointState` entry carries a state signal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointField {
+    /// `position`: joint angle [rad] or, for a muscle, its length [m].
+    Position,
+    /// `velocity` [rad/s].
+    Velocity,
+    /// `effort`: joint torque [N m] or, for a muscle, its tension [N].
+    Effort,
+}
+
+/// Where one signal travels on the wire. Topics are relative to the robot's
+/// name: topic `joint_states` of robot `arm` is the Zenoh key `arm/joint_states`,
+/// as `zenoh-bridge-ros2dds` lays out the ROS 2 topic `/arm/joint_states`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Wire {
+    /// A state signal: field `field` of the entry named `joint` of the
+    /// `sensor_msgs/msg/JointState` messages on `topic`.
+    JointState {
+        /// Topic, relative to the robot name.
+        topic: String,
+        /// Which array of the message.
+        field: JointField,
+        /// Entry name in the message's `name` array.
+        joint: String,
+    },
+    /// A command signal: element `index` of the `data` of the
+    /// `std_msgs/msg/Float64MultiArray` commands on `topic` (the ros2_control
+    /// forward-command convention).
+    ArrayElement {
+        /// Topic, relative to the robot name.
+        topic: String,
+        /// Index into `data`.
+        index: usize,
+    },
+    /// Not on the wire: computed by kata (an image autoencoder's latent).
+    Derived,
+}
+
+/// Optional topics of a robot beyond its state and commands, relative to its name.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct LinkTopics {
+    /// Liveliness token the robot declares while it runs; without one, the
+    /// robot counts as alive while its state is fresh.
+    pub liveliness: Option<String>,
+    /// `std_msgs/msg/Bool` the robot obeys as an e-stop: `true` stops, `false` resets.
+    pub estop: Option<String>,
+    /// `std_msgs/msg/String` with the robot's status as JSON (kata's simulators).
+    pub status: Option<String>,
 }
 
 /// The simulator a profile describes, if it is a simulated robot.
@@ -93,6 +147,8 @@ pub struct RobotProfile {
     pub state_timeout_s: f64,
     /// State signals first, then command signals, in file order within each role.
     pub signals: Vec<Signal>,
+    /// The robot's other topics.
+    pub link: LinkTopics,
     /// Simulator constants, for simulated robots.
     pub sim: Option<SimConfig>,
     /// Hex SHA-256 of the profile's source text.
@@ -246,6 +302,48 @@ impl RobotProfile {
     pub fn signal_index(&self, name: &str) -> Option<usize> {
         self.signals.iter().position(|s| s.name == name)
     }
+
+    /// The state signals.
+    pub fn state_signals(&self) -> &[Signal] {
+        &self.signals[..self.n_state()]
+    }
+
+    /// The command signals.
+    pub fn command_signals(&self) -> &[Signal] {
+        &self.signals[self.n_state()..]
+    }
+
+    /// Every topic that carries state, in order of first appearance.
+    pub fn state_topics(&self) -> Vec<&str> {
+        let mut topics: Vec<&str> = Vec::new();
+        for s in self.state_signals() {
+            if let Wire::JointState { topic, .. } = &s.wire {
+                if !topics.contains(&topic.as_str()) {
+                    topics.push(topic);
+                }
+            }
+        }
+        topics
+    }
+
+    /// Every command topic with its array width, in order of first appearance.
+    pub fn command_topics(&self) -> Vec<(&str, usize)> {
+        let mut topics: Vec<(&str, usize)> = Vec::new();
+        for s in self.command_signals() {
+            if let Wire::ArrayElement { topic, index } = &s.wire {
+                match topics.iter_mut().find(|(t, _)| t == topic) {
+                    Some((_, width)) => *width = (*width).max(index + 1),
+                    None => topics.push((topic, index + 1)),
+                }
+            }
+        }
+        topics
+    }
+}
+
+/// The Zenoh key of `topic` on robot `robot`: `robot/topic`.
+pub fn key_expr(robot: &str, topic: &str) -> String {
+    format!("{robot}/{topic}")
 }
 
 /// Hex SHA-256 of `text`.
@@ -272,7 +370,36 @@ struct RawProfile {
     state_timeout_s: f64,
     signals: Vec<RawSignal>,
     #[serde(default)]
+    link: RawLink,
+    #[serde(default)]
     sim: Option<RawSim>,
+}
+
+/// The `[link]` table as written.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLink {
+    #[serde(default)]
+    liveliness: Option<String>,
+    #[serde(default)]
+    estop: Option<String>,
+    #[serde(default)]
+    status: Option<String>,
+}
+
+/// A signal's `wire = { ... }` as written; every field optional, with
+/// defaults from the signal's kind and role.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawWire {
+    #[serde(default)]
+    topic: Option<String>,
+    #[serde(default)]
+    field: Option<JointField>,
+    #[serde(default)]
+    joint: Option<String>,
+    #[serde(default)]
+    index: Option<i64>,
 }
 
 /// One `[[signals]]` entry as written.
@@ -287,6 +414,8 @@ struct RawSignal {
     max: f64,
     #[serde(default)]
     max_delta_per_tick: Option<f64>,
+    #[serde(default)]
+    wire: Option<RawWire>,
 }
 
 /// The `[sim]` table as written.
@@ -405,6 +534,7 @@ impl RawProfile {
             if let Some(d) = s.max_delta_per_tick {
                 ck.positive(&f("max_delta_per_tick"), d)?;
             }
+            let wire = validate_wire(&ck, i, &s, commands.len())?;
             let sig = Signal {
                 name: s.name,
                 kind: s.kind,
@@ -413,12 +543,19 @@ impl RawProfile {
                 min: s.min,
                 max: s.max,
                 max_delta_per_tick: s.max_delta_per_tick,
+                wire,
             };
             match sig.role {
                 SignalRole::State => states.push(sig),
                 SignalRole::Command => commands.push(sig),
             }
         }
+        check_wire_layout(&ck, &states, &commands)?;
+        let link = LinkTopics {
+            liveliness: optional_topic(&ck, "link.liveliness", self.link.liveliness)?,
+            estop: optional_topic(&ck, "link.estop", self.link.estop)?,
+            status: optional_topic(&ck, "link.status", self.link.status)?,
+        };
         if states.is_empty() {
             return Err(ck.err(
                 "signals",
@@ -456,11 +593,178 @@ impl RawProfile {
             pb_dim,
             state_timeout_s: self.state_timeout_s,
             signals,
+            link,
             sim,
             source_hash: String::new(),
             origin: origin.to_path_buf(),
         })
     }
+}
+
+/// A topic name must be a relative Zenoh key without wildcards: non-empty
+/// `/`-separated chunks of anything but `* $ # ?`, no leading or trailing `/`.
+fn check_topic(ck: &Checker<'_>, field: &str, topic: &str) -> Result<(), ProfileError> {
+    let bad_char = topic.chars().find(|c| matches!(c, '*' | '$' | '#' | '?'));
+    if topic.is_empty() || topic.split('/').any(str::is_empty) || bad_char.is_some() {
+        return Err(ck.err(
+            field,
+            format!(
+                "expected a topic relative to the robot name, like `joint_states` or \
+                 `arm_controller/commands` (no leading `/`, no empty parts, no `* $ # ?`), found `{topic}`"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn optional_topic(
+    ck: &Checker<'_>,
+    field: &str,
+    topic: Option<String>,
+) -> Result<Option<String>, ProfileError> {
+    if let Some(t) = &topic {
+        check_topic(ck, field, t)?;
+    }
+    Ok(topic)
+}
+
+/// Validates signal `i`'s `wire` table, filling in defaults: joint angles and
+/// velocities on `joint_states`, muscles on `muscle_states` (length as
+/// `position`, tension as `effort`), the entry named like the signal;
+/// commands on `commands`, in file order. `n_commands_before` is how many
+/// command signals precede this one.
+fn validate_wire(
+    ck: &Checker<'_>,
+    i: usize,
+    s: &RawSignal,
+    n_commands_before: usize,
+) -> Result<Wire, ProfileError> {
+    let f = |name: &str| format!("signals[{i}].wire.{name}");
+    let raw = s.wire.as_ref();
+    let given = |field: &'static str| -> Option<&'static str> {
+        let raw = raw?;
+        let present = match field {
+            "topic" => raw.topic.is_some(),
+            "field" => raw.field.is_some(),
+            "joint" => raw.joint.is_some(),
+            _ => raw.index.is_some(),
+        };
+        present.then_some(field)
+    };
+    match s.role {
+        SignalRole::State if s.kind == SignalKind::ImageLatent => {
+            if raw.is_some() {
+                return Err(ck.err(
+                    format!("signals[{i}].wire"),
+                    "expected no `wire` on an `image_latent` signal: kata computes it from a camera",
+                ));
+            }
+            Ok(Wire::Derived)
+        }
+        SignalRole::State => {
+            if let Some(field) = given("index") {
+                return Err(ck.err(
+                    f(field),
+                    "expected `topic`, `field` and `joint` on a state signal; `index` is for commands",
+                ));
+            }
+            let (default_topic, default_field) = match s.kind {
+                SignalKind::JointAngle => ("joint_states", JointField::Position),
+                SignalKind::JointVelocity => ("joint_states", JointField::Velocity),
+                SignalKind::MuscleTension => ("muscle_states", JointField::Effort),
+                SignalKind::MuscleLength => ("muscle_states", JointField::Position),
+                SignalKind::ImageLatent => ("", JointField::Position),
+            };
+            let topic = raw
+                .and_then(|w| w.topic.clone())
+                .unwrap_or_else(|| default_topic.to_string());
+            check_topic(ck, &f("topic"), &topic)?;
+            let joint = raw
+                .and_then(|w| w.joint.clone())
+                .unwrap_or_else(|| s.name.clone());
+            if joint.is_empty() {
+                return Err(ck.err(f("joint"), "expected a non-empty joint name"));
+            }
+            Ok(Wire::JointState {
+                topic,
+                field: raw.and_then(|w| w.field).unwrap_or(default_field),
+                joint,
+            })
+        }
+        SignalRole::Command => {
+            if let Some(field) = given("field").or_else(|| given("joint")) {
+                return Err(ck.err(
+                    f(field),
+                    "expected `topic` and `index` on a command signal; `field` and `joint` are for state",
+                ));
+            }
+            let topic = raw
+                .and_then(|w| w.topic.clone())
+                .unwrap_or_else(|| "commands".to_string());
+            check_topic(ck, &f("topic"), &topic)?;
+            let index = match raw.and_then(|w| w.index) {
+                None => n_commands_before,
+                Some(ix) => usize::try_from(ix).map_err(|_| {
+                    ck.err(f("index"), format!("expected an index >= 0, found {ix}"))
+                })?,
+            };
+            Ok(Wire::ArrayElement { topic, index })
+        }
+    }
+}
+
+/// No two state signals read the same entry, no topic carries both state and
+/// commands, and each command topic's indices are exactly `0..width`.
+fn check_wire_layout(
+    ck: &Checker<'_>,
+    states: &[Signal],
+    commands: &[Signal],
+) -> Result<(), ProfileError> {
+    let mut read = HashSet::new();
+    let mut state_topics = HashSet::new();
+    for s in states {
+        if let Wire::JointState {
+            topic,
+            field,
+            joint,
+        } = &s.wire
+        {
+            if !read.insert((topic, *field, joint)) {
+                return Err(ck.err(
+                    format!("signals.{}.wire", s.name),
+                    format!("expected each state entry once, found `{joint}` {field:?} on `{topic}` a second time"),
+                ));
+            }
+            state_topics.insert(topic.as_str());
+        }
+    }
+    let mut by_topic: std::collections::BTreeMap<&str, Vec<(usize, &str)>> = Default::default();
+    for s in commands {
+        if let Wire::ArrayElement { topic, index } = &s.wire {
+            if state_topics.contains(topic.as_str()) {
+                return Err(ck.err(
+                    format!("signals.{}.wire.topic", s.name),
+                    format!("expected a topic that carries no state, found `{topic}`, a state topic"),
+                ));
+            }
+            by_topic.entry(topic).or_default().push((*index, &s.name));
+        }
+    }
+    for (topic, mut entries) in by_topic {
+        entries.sort();
+        for (want, (index, name)) in entries.iter().enumerate() {
+            if *index != want {
+                return Err(ck.err(
+                    format!("signals.{name}.wire.index"),
+                    format!(
+                        "expected the commands on `{topic}` to use each index 0..{} once, found index {index}",
+                        entries.len()
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Checks the `[sim.tendon]` constants and that the signals fit the arm.

@@ -94,3 +94,128 @@ fn sim_constants_are_checked() {
         .to_string();
     assert!(err.contains("sim.tendon.control_period_s"), "{err}");
 }
+
+#[test]
+fn tendon_profile_wire_layout() {
+    let p = RobotProfile::builtin("tendon-1dof").unwrap().unwrap();
+    assert_eq!(p.state_topics(), ["joint_states", "muscle_states"]);
+    assert_eq!(p.command_topics(), [("muscle_controller/commands", 3)]);
+    assert_eq!(
+        p.signals[1].wire,
+        Wire::JointState {
+            topic: "muscle_states".into(),
+            field: JointField::Effort,
+            joint: "muscle0".into()
+        }
+    );
+    assert_eq!(p.link.liveliness.as_deref(), Some("alive"));
+    assert_eq!(key_expr("arm2", "joint_states"), "arm2/joint_states");
+}
+
+/// A minimal profile with one state and two command signals; `extra` is
+/// appended to the first command signal's table.
+fn wire_profile(state_wire: &str, command_wire: &str) -> String {
+    format!(
+        r#"
+format_version = 1
+name = "w"
+control_rate_hz = 10.0
+pb_dim = 1
+state_timeout_s = 0.5
+[[signals]]
+name = "q"
+kind = "joint_angle"
+unit = "rad"
+role = "state"
+min = -1.0
+max = 1.0
+{state_wire}
+[[signals]]
+name = "t"
+kind = "muscle_tension"
+unit = "N"
+role = "state"
+min = 0.0
+max = 1.0
+[[signals]]
+name = "u0"
+kind = "joint_angle"
+unit = "rad"
+role = "command"
+min = -1.0
+max = 1.0
+{command_wire}
+[[signals]]
+name = "u1"
+kind = "joint_angle"
+unit = "rad"
+role = "command"
+min = -1.0
+max = 1.0
+"#
+    )
+}
+
+#[test]
+fn wire_defaults_follow_kind_and_order() {
+    let p = RobotProfile::from_toml_str(&wire_profile("", ""), Path::new("w.toml")).unwrap();
+    assert_eq!(p.state_topics(), ["joint_states", "muscle_states"]);
+    assert_eq!(
+        p.signals[0].wire,
+        Wire::JointState {
+            topic: "joint_states".into(),
+            field: JointField::Position,
+            joint: "q".into()
+        }
+    );
+    assert_eq!(p.command_topics(), [("commands", 2)]);
+    assert_eq!(
+        p.signals[3].wire,
+        Wire::ArrayElement {
+            topic: "commands".into(),
+            index: 1
+        }
+    );
+}
+
+#[test]
+fn wire_errors_name_the_field() {
+    let cases = [
+        (
+            wire_profile(r#"wire = { topic = "/joint_states" }"#, ""),
+            "signals[0].wire.topic",
+        ),
+        (
+            wire_profile(r#"wire = { topic = "a/*" }"#, ""),
+            "signals[0].wire.topic",
+        ),
+        (
+            wire_profile(r#"wire = { index = 0 }"#, ""),
+            "signals[0].wire.index",
+        ),
+        (
+            wire_profile("", r#"wire = { field = "effort" }"#),
+            "signals[2].wire.field",
+        ),
+        (
+            wire_profile("", r#"wire = { index = 1 }"#),
+            "signals.u0.wire.index",
+        ),
+        (
+            wire_profile("", r#"wire = { topic = "joint_states" }"#),
+            "signals.u0.wire.topic",
+        ),
+        (
+            wire_profile(r#"wire = { joint = "t", topic = "muscle_states", field = "effort" }"#, ""),
+            "signals.t.wire",
+        ),
+    ];
+    for (text, field) in cases {
+        let err = RobotProfile::from_toml_str(&text, Path::new("w.toml")).unwrap_err();
+        match &err {
+            ProfileError::Invalid { field: f, .. } => assert_eq!(f, field, "{err}"),
+            other => panic!("expected Invalid for {field}, got {other}"),
+        }
+        assert!(err.to_string().starts_with("w.toml: field"), "{err}");
+    }
+}
