@@ -9,6 +9,7 @@ use clap::{Args, Parser, Subcommand};
 
 mod bench;
 mod experiment;
+mod logging;
 mod progress;
 mod sim;
 mod train;
@@ -64,6 +65,64 @@ pub struct TendonArgs {
 pub enum TendonAction {
     /// Run the scripted demonstrator for one episode and write it as CSV.
     Demo(DemoArgs),
+    /// Run the arm as a robot on the network: it publishes its state at the
+    /// profile's rate, obeys commands, and keeps its own watchdog and e-stop.
+    Serve(ServeArgs),
+}
+
+/// How to reach the Zenoh network (shared by every networked command).
+#[derive(Debug, Clone, Args)]
+pub struct ZenohArgs {
+    /// Zenoh endpoint to connect to, e.g. `tcp/192.168.1.20:7447` (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447` (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// A Zenoh configuration file (Zenoh's JSON5 format) for everything else:
+    /// routers, TLS, user/password, access control.
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+impl ZenohArgs {
+    /// As library options.
+    pub fn options(&self) -> crate::link::zenoh::ZenohOptions {
+        crate::link::zenoh::ZenohOptions {
+            connect: self.connect.clone(),
+            listen: self.listen.clone(),
+            config_file: self.zenoh_config.clone(),
+        }
+    }
+}
+
+/// `kata sim tendon serve`
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// Robot name: the namespace of its topics (default: the profile's name).
+    #[arg(long)]
+    pub robot: Option<String>,
+    /// Robot profile (a built-in name or a TOML path); must be a tendon arm.
+    #[arg(long, default_value = "tendon-1dof")]
+    pub profile: String,
+    /// Pulley radius r [m] (the robot configuration).
+    #[arg(long, default_value_t = 0.04)]
+    pub r: f64,
+    /// Simulated seconds per wall-clock second (1: real time; more for tests).
+    #[arg(long = "rate-scale", default_value_t = 1.0)]
+    pub rate_scale: f64,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 0, conflicts_with = "no_noise")]
+    pub seed: u64,
+    /// Turn sensor noise off.
+    #[arg(long = "no-noise")]
+    pub no_noise: bool,
+    /// Stop after this many seconds of wall time (default: until Ctrl-C).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Network options.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
 }
 
 /// `kata sim tendon demo`
@@ -180,6 +239,10 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Some(Command::Sim(args)) => match args.robot {
             SimRobot::Tendon(t) => match t.action {
                 TendonAction::Demo(d) => sim::demo(&d),
+                TendonAction::Serve(a) => {
+                    logging::init("sim-serve", true);
+                    sim::serve(&a)
+                }
             },
         },
         Some(Command::Train(args)) => train::run(&args),

@@ -2,6 +2,8 @@
 //! read `s_t`, feed `(s_t, u_t, p)` with the carried LSTM state, send the
 //! predicted `u_{t+1}`, and optionally update `p` online.
 
+use std::time::Duration;
+
 use crate::episode::Episode;
 use crate::link::{LinkError, RobotLink};
 use crate::model::engine::{Engine, Workspace};
@@ -59,6 +61,8 @@ pub struct RunSettings {
     pub settle_ticks: usize,
     /// Command held while settling, and `u_0`.
     pub start_command: Vec<f64>,
+    /// Longest wait for the next state before the run fails [s].
+    pub state_timeout_s: f64,
 }
 
 /// What a closed-loop run did.
@@ -82,7 +86,20 @@ pub fn run_closed_loop(
     mut online: Option<&mut OnlinePb>,
     settings: &RunSettings,
 ) -> Result<RunRecord, LinkError> {
+    let timeout = Duration::from_secs_f64(settings.state_timeout_s.max(0.0));
+    let mut last_seq = None;
+    let mut next_state = |link: &mut dyn RobotLink| -> Result<Vec<f64>, LinkError> {
+        let sample = link.next_state(last_seq, timeout)?.ok_or_else(|| {
+            LinkError::Down(format!(
+                "no new state from the robot within {:.2} s",
+                settings.state_timeout_s
+            ))
+        })?;
+        last_seq = Some(sample.seq);
+        Ok(sample.values)
+    };
     for _ in 0..settings.settle_ticks {
+        next_state(link)?;
         link.send_command(&settings.start_command)?;
     }
     let n_state = normalizer.len() - settings.start_command.len();
@@ -100,10 +117,7 @@ pub fn run_closed_loop(
         pb_iterations: Vec::new(),
     };
     for _ in 0..settings.steps {
-        let s = link
-            .latest_state()?
-            .ok_or_else(|| LinkError::Down("no state from the robot".into()))?
-            .values;
+        let s = next_state(link)?;
         let mut x = s.clone();
         x.extend_from_slice(&u);
         let next = policy.step(engine, &x, &p);

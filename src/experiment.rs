@@ -329,6 +329,7 @@ impl TendonBench {
             steps: self.steps,
             settle_ticks: (params.settle_s / params.control_period_s).round() as usize,
             start_command: body_image(&params, 0.0, params.f_ref_start_n).to_vec(),
+            state_timeout_s: 1.0,
         };
         run_closed_loop(&mut link, engine, norm, p, None, &settings).map_err(ExperimentError::Link)
     }

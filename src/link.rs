@@ -1,16 +1,33 @@
 //! The robot link: how the station reads state from and sends commands to a
 //! robot, real or simulated. Device and network I/O live only in adapters
-//! behind [`RobotLink`].
+//! behind [`RobotLink`]: [`inproc`] (a simulator in the station's process) and
+//! [`zenoh`] (ROS 2 messages over Zenoh).
 
+use std::time::{Duration, Instant};
+
+pub mod codec;
 pub mod inproc;
+pub mod msg;
+pub mod zenoh;
 
 /// One state reading.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StateSample {
     /// State `s`, profile order and units.
     pub values: Vec<f64>,
-    /// Robot time at which it was measured [s].
+    /// Robot time at which it was measured [s] (the message stamps).
     pub stamp_s: f64,
+    /// Station clock time at which it was received [s] (see [`RobotLink::now_s`]).
+    pub received_s: f64,
+    /// Counts up by one for every new state the link assembles.
+    pub seq: u64,
+}
+
+impl StateSample {
+    /// How old this state is at station time `now_s` [s].
+    pub fn age_s(&self, now_s: f64) -> f64 {
+        (now_s - self.received_s).max(0.0)
+    }
 }
 
 /// A link that failed.
@@ -27,14 +44,47 @@ pub enum LinkError {
     /// The robot is gone.
     #[error("robot link is down: {0}")]
     Down(String),
+    /// The transport could not be set up (bad configuration, no network).
+    #[error("cannot open the robot link: {0}")]
+    Setup(String),
 }
 
 /// A connection to one robot.
 pub trait RobotLink {
     /// The latest state, if any has arrived.
     fn latest_state(&mut self) -> Result<Option<StateSample>, LinkError>;
+    /// Wait up to `timeout` for a state newer than `after_seq` (any state when
+    /// `None`); `None` if none came in time.
+    fn next_state(
+        &mut self,
+        after_seq: Option<u64>,
+        timeout: Duration,
+    ) -> Result<Option<StateSample>, LinkError>;
     /// Send one command `u` (profile order and units).
     fn send_command(&mut self, command: &[f64]) -> Result<(), LinkError>;
-    /// Whether the robot is alive (its liveliness token is present).
+    /// Whether the robot is alive (its liveliness token is present, or its
+    /// state is fresh when it declares none).
     fn is_alive(&self) -> bool;
+    /// The link's clock [s]: what [`StateSample::received_s`] is measured on.
+    fn now_s(&self) -> f64;
+    /// Tell the robot to stop (its own e-stop), where it has one; the
+    /// station's safety filter latches independently.
+    fn estop(&mut self, engaged: bool) -> Result<(), LinkError> {
+        let _ = engaged;
+        Ok(())
+    }
 }
+
+/// The robot's end of a link: what a robot (or its simulator) does with it.
+pub trait RobotPort {
+    /// Publish state `s` measured at robot time `stamp_s` [s].
+    fn publish_state(&mut self, state: &[f64], stamp_s: f64) -> Result<(), LinkError>;
+    /// Wait until `deadline` for a command newer than `after_seq`:
+    /// `(seq, command)`, or `None` if none came (or an e-stop is waiting).
+    fn wait_command(&mut self, after_seq: u64, deadline: Instant) -> Option<(u64, Vec<f64>)>;
+    /// The e-stop message received since the last call (`true`: stop, `false`: reset).
+    fn take_estop(&mut self) -> Option<bool>;
+    /// Publish the node's status as JSON.
+    fn publish_status(&mut self, json: &str) -> Result<(), LinkError>;
+}
+

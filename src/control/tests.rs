@@ -98,6 +98,7 @@ mod loop_tests {
             steps: 25,
             settle_ticks: 10,
             start_command: body_image(&params, 0.0, 10.0).to_vec(),
+            state_timeout_s: 1.0,
         };
         let rec = run_closed_loop(
             &mut link,

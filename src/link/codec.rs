@@ -1,0 +1,366 @@
+//! Between the profile's signals and ROS 2 messages: which value sits in which
+//! `JointState` entry or `Float64MultiArray` element (the profile's `wire`
+//! tables). Pure data mapping, no I/O; the Zenoh adapter and the episode
+//! reader both use it.
+
+use crate::link::msg::{Float64MultiArray, Header, JointState, MultiArrayLayout, Time};
+use crate::profile::{JointField, RobotProfile, Wire};
+
+/// A message that does not carry what the profile says it should.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CodecError {
+    /// A JointState lacks an entry the profile reads.
+    #[error("`{topic}`: no joint `{joint}` in the message's name list")]
+    MissingJoint {
+        /// Topic.
+        topic: String,
+        /// Entry name.
+        joint: String,
+    },
+    /// A JointState has the entry but not the field.
+    #[error("`{topic}`: joint `{joint}` has no {field:?} (array has {len} of {names} entries)")]
+    MissingField {
+        /// Topic.
+        topic: String,
+        /// Entry name.
+        joint: String,
+        /// Field.
+        field: JointField,
+        /// Length of that array.
+        len: usize,
+        /// Length of `name`.
+        names: usize,
+    },
+    /// A command array is shorter than the profile's width for its topic.
+    #[error("`{topic}`: command has {got} values, the profile takes {expected}")]
+    CommandWidth {
+        /// Topic.
+        topic: String,
+        /// Width the profile gives the topic.
+        expected: usize,
+        /// Values in the message.
+        got: usize,
+    },
+}
+
+/// One JointState topic's entries: `(state index, field, joint name)`.
+#[derive(Debug, Clone)]
+struct StateTopic {
+    topic: String,
+    entries: Vec<(usize, JointField, String)>,
+    /// Position of each entry's joint in the last message's `name` list, cached
+    /// while the list stays the same.
+    lookup: Option<(Vec<String>, Vec<Option<usize>>)>,
+}
+
+/// Reads state `s` out of JointState messages, and writes it into them (for
+/// simulated robots), as the profile lays it out.
+#[derive(Debug, Clone)]
+pub struct StateCodec {
+    topics: Vec<StateTopic>,
+    n_state: usize,
+}
+
+impl StateCodec {
+    /// The state layout of `profile`.
+    pub fn new(profile: &RobotProfile) -> Self {
+        let mut topics: Vec<StateTopic> = Vec::new();
+        for (i, s) in profile.state_signals().iter().enumerate() {
+            if let Wire::JointState {
+                topic,
+                field,
+                joint,
+            } = &s.wire
+            {
+                let entry = (i, *field, joint.clone());
+                match topics.iter_mut().find(|t| &t.topic == topic) {
+                    Some(t) => t.entries.push(entry),
+                    None => topics.push(StateTopic {
+                        topic: topic.clone(),
+                        entries: vec![entry],
+                        lookup: None,
+                    }),
+                }
+            }
+        }
+        Self {
+            topics,
+            n_state: profile.n_state(),
+        }
+    }
+
+    /// The state topics, in the order of [`RobotProfile::state_topics`].
+    pub fn topics(&self) -> impl Iterator<Item = &str> {
+        self.topics.iter().map(|t| t.topic.as_str())
+    }
+
+    /// Number of state topics.
+    pub fn n_topics(&self) -> usize {
+        self.topics.len()
+    }
+
+    /// Index of `topic` among [`Self::topics`].
+    pub fn topic_index(&self, topic: &str) -> Option<usize> {
+        self.topics.iter().position(|t| t.topic == topic)
+    }
+
+    /// Write the signals carried by topic `topic_index` from `msg` into
+    /// `state` (length `n_state`); other entries are left alone.
+    pub fn decode_into(
+        &mut self,
+        topic_index: usize,
+        msg: &JointState,
+        state: &mut [f64],
+    ) -> Result<(), CodecError> {
+        let Some(t) = self.topics.get_mut(topic_index) else {
+            return Ok(());
+        };
+        let stale = t.lookup.as_ref().is_none_or(|(names, _)| names != &msg.name);
+        if stale {
+            let positions = t
+                .entries
+                .iter()
+                .map(|(_, _, joint)| msg.name.iter().position(|n| n == joint))
+                .collect();
+            t.lookup = Some((msg.name.clone(), positions));
+        }
+        let Some((_, positions)) = &t.lookup else {
+            return Ok(());
+        };
+        for ((state_index, field, joint), pos) in t.entries.iter().zip(positions) {
+            let Some(pos) = *pos else {
+                return Err(CodecError::MissingJoint {
+                    topic: t.topic.clone(),
+                    joint: joint.clone(),
+                });
+            };
+            let array = match field {
+                JointField::Position => &msg.position,
+                JointField::Velocity => &msg.velocity,
+                JointField::Effort => &msg.effort,
+            };
+            let value = array.get(pos).ok_or_else(|| CodecError::MissingField {
+                topic: t.topic.clone(),
+                joint: joint.clone(),
+                field: *field,
+                len: array.len(),
+                names: msg.name.len(),
+            })?;
+            if let Some(slot) = state.get_mut(*state_index) {
+                *slot = *value;
+            }
+        }
+        Ok(())
+    }
+
+    /// The JointState messages that carry `state` measured at robot time
+    /// `stamp_s`, one per topic: `(topic, message)`. Fields the profile does
+    /// not use are left empty, as ROS allows.
+    pub fn encode(&self, state: &[f64], stamp_s: f64) -> Vec<(&str, JointState)> {
+        self.topics
+            .iter()
+            .map(|t| {
+                let mut msg = JointState {
+                    header: Header {
+                        stamp: Time::from_secs_f64(stamp_s),
+                        frame_id: String::new(),
+                    },
+                    name: Vec::new(),
+                    position: Vec::new(),
+                    velocity: Vec::new(),
+                    effort: Vec::new(),
+                };
+                let uses = |f: JointField| t.entries.iter().any(|(_, g, _)| *g == f);
+                for (_, _, joint) in &t.entries {
+                    if !msg.name.contains(joint) {
+                        msg.name.push(joint.clone());
+                    }
+                }
+                let n = msg.name.len();
+                for (field, array) in [
+                    (JointField::Position, &mut msg.position),
+                    (JointField::Velocity, &mut msg.velocity),
+                    (JointField::Effort, &mut msg.effort),
+                ] {
+                    if uses(field) {
+                        *array = vec![f64::NAN; n];
+                    }
+                }
+                for (state_index, field, joint) in &t.entries {
+                    let pos = msg.name.iter().position(|n| n == joint).unwrap_or(0);
+                    let array = match field {
+                        JointField::Position => &mut msg.position,
+                        JointField::Velocity => &mut msg.velocity,
+                        JointField::Effort => &mut msg.effort,
+                    };
+                    array[pos] = state.get(*state_index).copied().unwrap_or(f64::NAN);
+                }
+                (t.topic.as_str(), msg)
+            })
+            .collect()
+    }
+
+    /// Number of state channels.
+    pub fn n_state(&self) -> usize {
+        self.n_state
+    }
+}
+
+/// Writes command `u` into Float64MultiArray messages and reads it back.
+#[derive(Debug, Clone)]
+pub struct CommandCodec {
+    /// `(topic, width, [(command index, element index)])`.
+    topics: Vec<(String, usize, Vec<(usize, usize)>)>,
+    n_command: usize,
+}
+
+impl CommandCodec {
+    /// The command layout of `profile`.
+    pub fn new(profile: &RobotProfile) -> Self {
+        let mut topics: Vec<(String, usize, Vec<(usize, usize)>)> = Vec::new();
+        for (i, s) in profile.command_signals().iter().enumerate() {
+            if let Wire::ArrayElement { topic, index } = &s.wire {
+                match topics.iter_mut().find(|(t, _, _)| t == topic) {
+                    Some((_, width, entries)) => {
+                        *width = (*width).max(index + 1);
+                        entries.push((i, *index));
+                    }
+                    None => topics.push((topic.clone(), index + 1, vec![(i, *index)])),
+                }
+            }
+        }
+        Self {
+            topics,
+            n_command: profile.n_command(),
+        }
+    }
+
+    /// The command topics.
+    pub fn topics(&self) -> impl Iterator<Item = &str> {
+        self.topics.iter().map(|(t, _, _)| t.as_str())
+    }
+
+    /// Index of `topic` among [`Self::topics`].
+    pub fn topic_index(&self, topic: &str) -> Option<usize> {
+        self.topics.iter().position(|(t, _, _)| t == topic)
+    }
+
+    /// Number of command channels.
+    pub fn n_command(&self) -> usize {
+        self.n_command
+    }
+
+    /// One message per topic carrying `command` (profile order).
+    pub fn encode(&self, command: &[f64]) -> Vec<(&str, Float64MultiArray)> {
+        self.topics
+            .iter()
+            .map(|(topic, width, entries)| {
+                let mut data = vec![0.0; *width];
+                for (ci, ei) in entries {
+                    data[*ei] = command.get(*ci).copied().unwrap_or(f64::NAN);
+                }
+                (
+                    topic.as_str(),
+                    Float64MultiArray {
+                        layout: MultiArrayLayout::default(),
+                        data,
+                    },
+                )
+            })
+            .collect()
+    }
+
+    /// Write the channels carried on topic `topic_index` from `msg` into `command`.
+    pub fn decode_into(
+        &self,
+        topic_index: usize,
+        msg: &Float64MultiArray,
+        command: &mut [f64],
+    ) -> Result<(), CodecError> {
+        let Some((topic, width, entries)) = self.topics.get(topic_index) else {
+            return Ok(());
+        };
+        if msg.data.len() < *width {
+            return Err(CodecError::CommandWidth {
+                topic: topic.clone(),
+                expected: *width,
+                got: msg.data.len(),
+            });
+        }
+        for (ci, ei) in entries {
+            if let Some(slot) = command.get_mut(*ci) {
+                *slot = msg.data[*ei];
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tendon() -> RobotProfile {
+        RobotProfile::builtin("tendon-1dof").unwrap().unwrap()
+    }
+
+    #[test]
+    fn state_round_trips_through_joint_states() {
+        let profile = tendon();
+        let mut codec = StateCodec::new(&profile);
+        let state = [-0.5, 10.0, 20.0, 30.0];
+        let msgs = codec.encode(&state, 1.25);
+        assert_eq!(msgs.len(), 2);
+        assert_eq!(msgs[0].0, "joint_states");
+        assert_eq!(msgs[0].1.name, ["theta"]);
+        assert_eq!(msgs[1].1.name, ["muscle0", "muscle1", "muscle2"]);
+        assert_eq!(msgs[1].1.effort, [10.0, 20.0, 30.0]);
+        assert!(msgs[1].1.position.is_empty());
+        let msgs: Vec<(String, JointState)> =
+            msgs.into_iter().map(|(t, m)| (t.to_string(), m)).collect();
+        let mut back = [0.0; 4];
+        for (topic, msg) in &msgs {
+            let i = codec.topic_index(topic).unwrap();
+            codec.decode_into(i, msg, &mut back).unwrap();
+        }
+        assert_eq!(back, state);
+    }
+
+    #[test]
+    fn decoding_finds_joints_by_name_in_any_order() {
+        let profile = tendon();
+        let mut codec = StateCodec::new(&profile);
+        let mut msg = codec.encode(&[0.0, 1.0, 2.0, 3.0], 0.0)[1].1.clone();
+        msg.name = vec!["muscle2".into(), "extra".into(), "muscle0".into(), "muscle1".into()];
+        msg.effort = vec![3.0, 99.0, 1.0, 2.0];
+        let mut s = [0.0; 4];
+        codec.decode_into(1, &msg, &mut s).unwrap();
+        assert_eq!(s, [0.0, 1.0, 2.0, 3.0]);
+        msg.name.truncate(2);
+        assert!(matches!(
+            codec.decode_into(1, &msg, &mut s),
+            Err(CodecError::MissingJoint { joint, .. }) if joint == "muscle0"
+        ));
+        msg.name = vec!["muscle0".into(), "muscle1".into(), "muscle2".into()];
+        msg.effort = vec![1.0];
+        assert!(matches!(
+            codec.decode_into(1, &msg, &mut s),
+            Err(CodecError::MissingField { joint, .. }) if joint == "muscle1"
+        ));
+    }
+
+    #[test]
+    fn commands_round_trip_and_short_arrays_are_refused() {
+        let profile = tendon();
+        let codec = CommandCodec::new(&profile);
+        let msgs = codec.encode(&[0.31, 0.29, 0.30]);
+        assert_eq!(msgs.len(), 1);
+        assert_eq!(msgs[0].0, "muscle_controller/commands");
+        let mut u = [0.0; 3];
+        codec.decode_into(0, &msgs[0].1, &mut u).unwrap();
+        assert_eq!(u, [0.31, 0.29, 0.30]);
+        let mut short = msgs[0].1.clone();
+        short.data.pop();
+        assert!(codec.decode_into(0, &short, &mut u).is_err());
+    }
+}
