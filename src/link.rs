@@ -3,6 +3,7 @@
 //! behind [`RobotLink`].
 
 pub mod inproc;
+pub mod msg;
 
 /// One state reading.
 #[derive(Debug, Clone, PartialEq)]
