@@ -4,6 +4,8 @@
 
 use std::time::Instant;
 
+pub mod link;
+
 use serde::Serialize;
 
 use crate::control::Policy;
@@ -60,7 +62,15 @@ fn median_min(mut v: Vec<f64>) -> MedianMin {
     }
 }
 
-fn percentiles(mut v: Vec<f64>) -> Percentiles {
+/// Percentiles of `v` (empty: all NaN).
+pub fn percentiles(mut v: Vec<f64>) -> Percentiles {
+    if v.is_empty() {
+        return Percentiles {
+            p50: f64::NAN,
+            p99: f64::NAN,
+            max: f64::NAN,
+        };
+    }
     v.sort_by(f64::total_cmp);
     let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
     Percentiles {

@@ -216,6 +216,28 @@ pub struct BenchArgs {
 pub enum BenchKind {
     /// Training epoch, inference step and PB update timings.
     Model(BenchModelArgs),
+    /// State-to-command round trip over loopback Zenoh, between two processes.
+    Link(BenchLinkArgs),
+}
+
+/// `kata bench link`
+#[derive(Debug, Args)]
+pub struct BenchLinkArgs {
+    /// Length of the measurement [s].
+    #[arg(long, default_value_t = 60.0)]
+    pub duration: f64,
+    /// States per second.
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Channels per JointState.
+    #[arg(long, default_value_t = 25)]
+    pub channels: usize,
+    /// Run only the answering side (the benchmark starts it as a second process).
+    #[arg(long, hide = true)]
+    pub echo: bool,
+    /// Network options (the answering side connects, the robot side listens).
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
 }
 
 /// `kata bench model`
@@ -249,6 +271,10 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Some(Command::Experiment(args)) => experiment::run_cmd(&args),
         Some(Command::Bench(args)) => match args.which {
             BenchKind::Model(m) => bench::model(&m),
+            BenchKind::Link(l) => {
+                logging::init("bench", true);
+                bench::link(&l)
+            }
         },
     }
 }

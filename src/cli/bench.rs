@@ -22,3 +22,61 @@ pub fn model(args: &super::BenchModelArgs) -> Result<ExitCode> {
     println!("{}", serde_json::to_string_pretty(&result)?);
     Ok(ExitCode::SUCCESS)
 }
+
+/// `kata bench link`: start the answering side as a second `kata` process,
+/// run the robot side here, print JSON.
+pub fn link(args: &super::BenchLinkArgs) -> Result<ExitCode> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    use anyhow::bail;
+
+    if args.echo {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+            .context("cannot install the Ctrl-C handler")?;
+        crate::bench::link::run_echo(&args.zenoh.options(), &stop)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    if !(args.duration.is_finite() && args.duration > 0.0) {
+        bail!("--duration must be > 0 s, got {}", args.duration);
+    }
+    if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 100_000.0) {
+        bail!("--rate must be in (0, 100000] Hz, got {}", args.rate);
+    }
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .context("cannot find a free loopback port")?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let exe = std::env::current_exe().context("cannot find the kata executable")?;
+    let mut echo = std::process::Command::new(exe)
+        .args(["bench", "link", "--echo", "--connect", &endpoint])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .context("cannot start the answering process")?;
+    eprintln!(
+        "kata: bench link: {} Hz x {} channels for {} s over {endpoint} (answering process pid {})",
+        args.rate,
+        args.channels,
+        args.duration,
+        echo.id()
+    );
+    let robot = super::ZenohArgs {
+        listen: vec![endpoint],
+        ..args.zenoh.clone()
+    };
+    let result = crate::bench::link::run_robot(
+        &robot.options(),
+        args.rate,
+        args.channels,
+        Duration::from_secs_f64(args.duration),
+    );
+    let _ = echo.kill();
+    let _ = echo.wait();
+    println!("{}", serde_json::to_string_pretty(&result?)?);
+    Ok(ExitCode::SUCCESS)
+}

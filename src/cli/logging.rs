@@ -45,6 +45,7 @@ pub fn init(command: &str, warnings_to_stderr: bool) -> Option<PathBuf> {
     let stderr_layer = (warnings_to_stderr || file.is_none()).then(|| {
         fmt::layer()
             .with_writer(std::io::stderr)
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
             .without_time()
             .with_target(false)
             .with_filter(EnvFilter::new("warn,zenoh=error"))
