@@ -4,6 +4,7 @@
 
 pub mod inproc;
 pub mod msg;
+pub mod safety;
 
 /// One state reading.
 #[derive(Debug, Clone, PartialEq)]
