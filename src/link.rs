@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 pub mod codec;
 pub mod inproc;
 pub mod msg;
+pub mod safety;
 pub mod zenoh;
 
 /// One state reading.
