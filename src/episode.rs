@@ -1,9 +1,21 @@
 //! Episodes: one demonstration (or policy run) of a robot, and data sets of them.
+//!
+//! On disk an episode is one MCAP file (ROS 2 profile) in an episode
+//! directory with an index: [`recording`] writes it crash-safely, [`recover`]
+//! salvages what a crash left, [`reading`] reads it back, [`store`] manages
+//! the directory and its index, [`meta`] holds the metadata types.
 
 use std::collections::BTreeMap;
 
 pub mod csv;
 pub mod dataset;
+pub mod meta;
+pub mod reading;
+pub mod recording;
+pub mod recover;
+pub mod store;
+#[cfg(test)]
+pub(crate) mod test_util;
 
 /// One recorded episode in memory: the state and command of every control tick.
 #[derive(Debug, Clone, PartialEq)]
