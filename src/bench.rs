@@ -1,6 +1,8 @@
 //! Benchmarks that print JSON: model speed (training epoch, inference step,
-//! PB updates). Plain timed loops over the real code paths, run from the CLI,
-//! never from tests.
+//! PB updates) and recorder throughput ([`record`]). Plain timed loops over
+//! the real code paths, run from the CLI, never from tests.
+
+pub mod record;
 
 use std::time::Instant;
 
