@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand};
 
 mod bench;
+mod episodes;
 mod experiment;
 mod logging;
 mod progress;
@@ -35,6 +36,8 @@ pub enum Command {
     Experiment(ExperimentArgs),
     /// Benchmarks that print JSON.
     Bench(BenchArgs),
+    /// Recorded episodes: list, show, label, remove, verify, recover.
+    Episodes(EpisodesArgs),
 }
 
 /// `kata sim ...`
@@ -248,6 +251,72 @@ pub struct BenchModelArgs {
     pub reps: usize,
 }
 
+/// `kata episodes ...`
+#[derive(Debug, Args)]
+pub struct EpisodesArgs {
+    /// Episode directory [default: the station's data directory,
+    /// `$KATA_DATA_DIR/<robot>/episodes` or `~/.local/share/kata/<robot>/episodes`].
+    #[arg(long, global = true)]
+    pub dir: Option<PathBuf>,
+    /// Robot whose episodes to use (names the default directory).
+    #[arg(long, global = true, default_value = "tendon-1dof")]
+    pub robot: String,
+    /// What to do.
+    #[command(subcommand)]
+    pub action: EpisodesAction,
+}
+
+/// Episode actions.
+#[derive(Debug, Subcommand)]
+pub enum EpisodesAction {
+    /// A table of the episodes: id, start time, duration, size, status, labels.
+    List {
+        /// Print the index as JSON instead.
+        #[arg(long)]
+        json: bool,
+    },
+    /// One episode: metadata, channels, message counts.
+    Show {
+        /// Episode id.
+        id: String,
+        /// Print JSON instead.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Set or remove labels, the outcome or the notes (index and file).
+    Label {
+        /// Episode id.
+        id: String,
+        /// Labels to set, as key=value.
+        labels: Vec<String>,
+        /// Label keys to remove.
+        #[arg(long = "rm-label", value_name = "KEY")]
+        rm_label: Vec<String>,
+        /// New outcome: success, failure, aborted or unknown.
+        #[arg(long, value_parser = |s: &str| s.parse::<crate::episode::meta::Outcome>())]
+        outcome: Option<crate::episode::meta::Outcome>,
+        /// New notes.
+        #[arg(long)]
+        notes: Option<String>,
+    },
+    /// Delete episodes (asks on the terminal unless --yes).
+    Rm {
+        /// Episode ids.
+        #[arg(required = true)]
+        ids: Vec<String>,
+        /// Do not ask.
+        #[arg(long)]
+        yes: bool,
+    },
+    /// Read every message of the episodes (all when none are named) and check them.
+    Verify {
+        /// Episode ids.
+        ids: Vec<String>,
+    },
+    /// Salvage recordings a crash left as `ID.mcap.part`, and tidy the index.
+    Recover,
+}
+
 /// Parse the process arguments and run. Returns the exit code on success.
 pub fn run() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
@@ -276,5 +345,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
                 bench::link(&l)
             }
         },
+        Some(Command::Episodes(args)) => episodes::run(&args),
     }
 }

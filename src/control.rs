@@ -5,6 +5,7 @@
 use std::time::Duration;
 
 use crate::episode::Episode;
+use crate::link::safety::{SafetyCounts, SafetyFilter};
 use crate::link::{LinkError, RobotLink};
 use crate::model::engine::{Engine, Workspace};
 use crate::model::norm::Normalizer;
@@ -74,12 +75,17 @@ pub struct RunRecord {
     pub p_trail: Vec<Vec<f64>>,
     /// Every online PB iteration, in order.
     pub pb_iterations: Vec<PbIteration>,
+    /// What the safety filter passed, clamped and refused during the run.
+    pub safety: SafetyCounts,
 }
 
 /// Run the network on `link` for `settings.steps` ticks with `p0`, updating `p`
-/// online after each command when `online` is given.
+/// online after each command when `online` is given. Every command, settling
+/// included, goes through `filter`; a refused command is not sent (the robot
+/// holds the last one), and the network's next input is what the robot got.
 pub fn run_closed_loop(
     link: &mut dyn RobotLink,
+    filter: &mut SafetyFilter,
     engine: &Engine,
     normalizer: &Normalizer,
     p0: &[f64],
@@ -88,7 +94,7 @@ pub fn run_closed_loop(
 ) -> Result<RunRecord, LinkError> {
     let timeout = Duration::from_secs_f64(settings.state_timeout_s.max(0.0));
     let mut last_seq = None;
-    let mut next_state = |link: &mut dyn RobotLink| -> Result<Vec<f64>, LinkError> {
+    let mut next_state = |link: &mut dyn RobotLink| -> Result<(Vec<f64>, f64), LinkError> {
         let sample = link.next_state(last_seq, timeout)?.ok_or_else(|| {
             LinkError::Down(format!(
                 "no new state from the robot within {:.2} s",
@@ -96,11 +102,25 @@ pub fn run_closed_loop(
             ))
         })?;
         last_seq = Some(sample.seq);
-        Ok(sample.values)
+        let age_s = sample.age_s(link.now_s());
+        Ok((sample.values, age_s))
+    };
+    // The command that left the filter last: what the robot holds.
+    let mut held = settings.start_command.clone();
+    let mut send = |link: &mut dyn RobotLink,
+                    filter: &mut SafetyFilter,
+                    command: &[f64],
+                    age_s: f64|
+     -> Result<Vec<f64>, LinkError> {
+        if let Ok(passed) = filter.filter(command, Some(age_s)) {
+            link.send_command(&passed.command)?;
+            held = passed.command;
+        }
+        Ok(held.clone())
     };
     for _ in 0..settings.settle_ticks {
-        next_state(link)?;
-        link.send_command(&settings.start_command)?;
+        let (_, age_s) = next_state(link)?;
+        send(link, filter, &settings.start_command, age_s)?;
     }
     let n_state = normalizer.len() - settings.start_command.len();
     let mut policy = Policy::new(engine, normalizer.clone());
@@ -115,14 +135,14 @@ pub fn run_closed_loop(
         },
         p_trail: Vec::new(),
         pb_iterations: Vec::new(),
+        safety: SafetyCounts::default(),
     };
     for _ in 0..settings.steps {
-        let s = next_state(link)?;
+        let (s, age_s) = next_state(link)?;
         let mut x = s.clone();
         x.extend_from_slice(&u);
         let next = policy.step(engine, &x, &p);
-        let u_next = next[n_state..].to_vec();
-        link.send_command(&u_next)?;
+        let u_next = send(link, filter, &next[n_state..], age_s)?;
         record.episode.state.push(s);
         record.episode.command.push(u);
         record.p_trail.push(p.clone());
@@ -134,6 +154,7 @@ pub fn run_closed_loop(
         }
         u = u_next;
     }
+    record.safety = filter.counts().clone();
     Ok(record)
 }
 

@@ -16,6 +16,7 @@ use crate::control::{run_closed_loop, RunRecord, RunSettings};
 use crate::episode::dataset::fit_normalizer;
 use crate::episode::Episode;
 use crate::link::inproc::LockstepLink;
+use crate::link::safety::SafetyFilter;
 use crate::model::checkpoint::Checkpoint;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
@@ -310,6 +311,7 @@ pub struct ExperimentOutcome {
 struct TendonBench {
     params: TendonParams,
     steps: usize,
+    filter: SafetyFilter,
 }
 
 impl TendonBench {
@@ -331,7 +333,9 @@ impl TendonBench {
             start_command: body_image(&params, 0.0, params.f_ref_start_n).to_vec(),
             state_timeout_s: 1.0,
         };
-        run_closed_loop(&mut link, engine, norm, p, None, &settings).map_err(ExperimentError::Link)
+        let mut filter = self.filter.clone();
+        run_closed_loop(&mut link, &mut filter, engine, norm, p, None, &settings)
+            .map_err(ExperimentError::Link)
     }
 }
 
@@ -458,6 +462,7 @@ pub fn evaluate(
     let bench = TendonBench {
         params: params.clone(),
         steps: opts.steps,
+        filter: SafetyFilter::new(profile)?,
     };
     let theta_task_deg = params.theta_task_deg;
     let run_seed = |i: usize| episode_seed(opts.seed.wrapping_add(1_000_003), i);
@@ -573,6 +578,9 @@ pub enum ExperimentError {
     /// The simulated robot's link failed.
     #[error("robot link: {0}")]
     Link(#[from] crate::link::LinkError),
+    /// The profile's command limits cannot be enforced.
+    #[error("safety filter: {0}")]
+    Safety(#[from] crate::link::safety::SafetyError),
     /// Writing the report failed.
     #[error("{path}: {message}")]
     Write {

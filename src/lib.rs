@@ -4,9 +4,10 @@
 //! The library holds everything; `main.rs` only calls [`cli::run`]. See
 //! `ARCHITECTURE.md` for the code map and its invariants.
 
+pub mod app;
 pub mod bench;
-pub mod clock;
 pub mod cli;
+pub mod clock;
 pub mod control;
 pub mod episode;
 pub mod experiment;

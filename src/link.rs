@@ -88,4 +88,3 @@ pub trait RobotPort {
     /// Publish the node's status as JSON.
     fn publish_status(&mut self, json: &str) -> Result<(), LinkError>;
 }
-

@@ -744,7 +744,9 @@ fn check_wire_layout(
             if state_topics.contains(topic.as_str()) {
                 return Err(ck.err(
                     format!("signals.{}.wire.topic", s.name),
-                    format!("expected a topic that carries no state, found `{topic}`, a state topic"),
+                    format!(
+                        "expected a topic that carries no state, found `{topic}`, a state topic"
+                    ),
                 ));
             }
             by_topic.entry(topic).or_default().push((*index, &s.name));

@@ -36,12 +36,19 @@ fn a_python_ros2_station_reads_and_commands_the_sim_node() {
     assert_eq!(v["identical_reencoding"]["joint_states"], true, "{v}");
     assert_eq!(v["identical_reencoding"]["muscle_states"], true, "{v}");
     let first = &v["first"]["muscle_states"];
-    assert_eq!(first["name"], serde_json::json!(["muscle0", "muscle1", "muscle2"]));
+    assert_eq!(
+        first["name"],
+        serde_json::json!(["muscle0", "muscle1", "muscle2"])
+    );
     assert_eq!(first["effort"].as_array().unwrap().len(), 3);
     let theta = v["first"]["joint_states"]["position"][0].as_f64().unwrap();
     assert!(theta.abs() < 0.2, "the arm starts near 0 rad: {theta}");
     let status = &v["status_after_command"];
-    assert_eq!(status["held_command"], serde_json::json!([0.31, 0.29, 0.30]), "{v}");
+    assert_eq!(
+        status["held_command"],
+        serde_json::json!([0.31, 0.29, 0.30]),
+        "{v}"
+    );
     assert!(status["commands_applied"].as_u64().unwrap() >= 1);
 }
 
@@ -53,15 +60,21 @@ fn kata_reads_and_commands_a_python_ros2_robot() {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let script = python::script("zenoh_peer.py");
     let (py2, ep2) = (py.clone(), endpoint.clone());
-    let robot = std::thread::spawn(move || python::run(&py2, &script, &["robot", &ep2, "pyrobot"], ""));
+    let robot =
+        std::thread::spawn(move || python::run(&py2, &script, &["robot", &ep2, "pyrobot"], ""));
 
     let profile = RobotProfile::builtin("tendon-1dof").unwrap().unwrap();
     let options = ZenohOptions {
         connect: vec![endpoint],
         ..Default::default()
     };
-    let mut link =
-        ZenohLink::open(&profile, "pyrobot", &options, Arc::new(MonotonicClock::new())).unwrap();
+    let mut link = ZenohLink::open(
+        &profile,
+        "pyrobot",
+        &options,
+        Arc::new(MonotonicClock::new()),
+    )
+    .unwrap();
     let state = link
         .next_state(None, Duration::from_secs(30))
         .unwrap()
@@ -72,7 +85,10 @@ fn kata_reads_and_commands_a_python_ros2_robot() {
     while !link.is_alive() && std::time::Instant::now() < until {
         std::thread::sleep(Duration::from_millis(20));
     }
-    assert!(link.is_alive(), "the Python robot's liveliness token is seen");
+    assert!(
+        link.is_alive(),
+        "the Python robot's liveliness token is seen"
+    );
     let command = [0.31, 0.29, 0.30];
     let out = loop {
         link.send_command(&command).unwrap();

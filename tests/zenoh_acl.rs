@@ -23,7 +23,13 @@ fn link(config: Option<std::path::PathBuf>, endpoint: &str) -> ZenohLink {
         listen: vec!["tcp/127.0.0.1:0".to_string()],
         config_file: config,
     };
-    ZenohLink::open(&profile, "secure", &options, Arc::new(MonotonicClock::new())).unwrap()
+    ZenohLink::open(
+        &profile,
+        "secure",
+        &options,
+        Arc::new(MonotonicClock::new()),
+    )
+    .unwrap()
 }
 
 fn status(link: &ZenohLink) -> Option<NodeStatus> {
@@ -43,12 +49,19 @@ fn only_the_operator_can_command_the_secured_robot() {
     let node = SimNode::start(
         "secure",
         5.0,
-        &["--zenoh-config", "configs/zenoh/robot-secure.json5", "--no-noise"],
+        &[
+            "--zenoh-config",
+            "configs/zenoh/robot-secure.json5",
+            "--no-noise",
+        ],
     );
     let operator_cfg = std::path::PathBuf::from("configs/zenoh/station-operator.json5");
     let mut operator = link(Some(operator_cfg.clone()), &node.endpoint);
     assert!(
-        operator.next_state(None, Duration::from_secs(20)).unwrap().is_some(),
+        operator
+            .next_state(None, Duration::from_secs(20))
+            .unwrap()
+            .is_some(),
         "the operator receives the robot's state"
     );
 
@@ -61,12 +74,18 @@ fn only_the_operator_can_command_the_secured_robot() {
     std::fs::write(&observer_cfg, text).unwrap();
     let mut observer = link(Some(observer_cfg), &node.endpoint);
     assert!(
-        observer.next_state(None, Duration::from_secs(20)).unwrap().is_some(),
+        observer
+            .next_state(None, Duration::from_secs(20))
+            .unwrap()
+            .is_some(),
         "an authenticated observer receives the state"
     );
     let mut stranger = link(None, &node.endpoint);
     assert!(
-        stranger.next_state(None, Duration::from_secs(3)).unwrap().is_none(),
+        stranger
+            .next_state(None, Duration::from_secs(3))
+            .unwrap()
+            .is_none(),
         "a peer without credentials receives nothing"
     );
 

@@ -100,8 +100,13 @@ mod loop_tests {
             start_command: body_image(&params, 0.0, 10.0).to_vec(),
             state_timeout_s: 1.0,
         };
+        let profile = crate::profile::RobotProfile::builtin("tendon-1dof")
+            .unwrap()
+            .unwrap();
+        let mut filter = crate::link::safety::SafetyFilter::new(&profile).unwrap();
         let rec = run_closed_loop(
             &mut link,
+            &mut filter,
             &engine,
             &norm,
             &[0.0, 0.0],

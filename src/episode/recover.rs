@@ -69,8 +69,8 @@ pub struct RecoverReport {
     pub reindexed: Vec<String>,
     /// Files rewritten because their metadata lagged the index.
     pub refreshed: Vec<String>,
-    /// Stale temporary files removed.
-    pub removed_temps: Vec<PathBuf>,
+    /// Leftovers removed: stale temporary files, and part files next to their complete file.
+    pub removed_leftovers: Vec<PathBuf>,
     /// Other problems (a file that cannot be read, an index entry without a file, ...).
     pub problems: Vec<String>,
 }
@@ -97,7 +97,7 @@ pub fn recover_dir(dir: &Path) -> Result<RecoverReport, StoreError> {
     };
     for t in temps {
         match fs::remove_file(&t) {
-            Ok(()) => report.removed_temps.push(t),
+            Ok(()) => report.removed_leftovers.push(t),
             Err(e) => report.problems.push(format!("{}: {e}", t.display())),
         }
     }
@@ -117,13 +117,7 @@ pub fn recover_dir(dir: &Path) -> Result<RecoverReport, StoreError> {
             // next run finds the closed file and indexes it from its metadata.
             Ok(PartOutcome::Recovered(r)) => report.recovered.push(r),
             Ok(PartOutcome::Busy) => report.busy.push(id),
-            Ok(PartOutcome::AlreadyClosed) => {
-                report.problems.push(format!(
-                    "{}: removed, {} was already complete",
-                    part.display(),
-                    meta::file_name(&id)
-                ));
-            }
+            Ok(PartOutcome::AlreadyClosed) => report.removed_leftovers.push(part),
             Err(reason) => report
                 .unsalvageable
                 .push(Unsalvageable { id, part, reason }),
@@ -261,7 +255,12 @@ fn recover_part(
         let info = closed.info().map_err(|e| e.to_string())?;
         fs::remove_file(&part).map_err(|e| format!("{}: {e}", part.display()))?;
         sync_dir(store.dir()).map_err(|e| e.to_string())?;
-        upsert(entries, info);
+        if entries
+            .iter()
+            .all(|e| e.id != id || e.status == Status::Recording)
+        {
+            upsert(entries, info);
+        }
         return Ok(PartOutcome::AlreadyClosed);
     }
     let known = entries.iter().find(|e| e.id == id).cloned();

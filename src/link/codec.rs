@@ -115,7 +115,10 @@ impl StateCodec {
         let Some(t) = self.topics.get_mut(topic_index) else {
             return Ok(());
         };
-        let stale = t.lookup.as_ref().is_none_or(|(names, _)| names != &msg.name);
+        let stale = t
+            .lookup
+            .as_ref()
+            .is_none_or(|(names, _)| names != &msg.name);
         if stale {
             let positions = t
                 .entries
@@ -331,7 +334,12 @@ mod tests {
         let profile = tendon();
         let mut codec = StateCodec::new(&profile);
         let mut msg = codec.encode(&[0.0, 1.0, 2.0, 3.0], 0.0)[1].1.clone();
-        msg.name = vec!["muscle2".into(), "extra".into(), "muscle0".into(), "muscle1".into()];
+        msg.name = vec![
+            "muscle2".into(),
+            "extra".into(),
+            "muscle0".into(),
+            "muscle1".into(),
+        ];
         msg.effort = vec![3.0, 99.0, 1.0, 2.0];
         let mut s = [0.0; 4];
         codec.decode_into(1, &msg, &mut s).unwrap();

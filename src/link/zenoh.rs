@@ -194,7 +194,11 @@ impl Assembler {
         self.latest = Some(StateSample {
             values: self.values.clone(),
             stamp_s: oldest,
-            received_s: self.received_s.iter().copied().fold(f64::INFINITY, f64::min),
+            received_s: self
+                .received_s
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min),
             seq: self.seq,
         });
         Ok(true)
@@ -268,7 +272,10 @@ impl ZenohLink {
                 .declare_subscriber(key.clone())
                 .callback(move |sample: Sample| {
                     let now_s = clock.now_s();
-                    shared.counters.state_messages.fetch_add(1, Ordering::Relaxed);
+                    shared
+                        .counters
+                        .state_messages
+                        .fetch_add(1, Ordering::Relaxed);
                     let decoded = msg::decode::<JointState>(&sample.payload().to_bytes())
                         .map_err(|e| e.to_string());
                     let mut asm = shared.lock();
@@ -276,7 +283,10 @@ impl ZenohLink {
                         Ok(true) => shared.fresh.notify_all(),
                         Ok(false) => {}
                         Err(e) => {
-                            shared.counters.decode_errors.fetch_add(1, Ordering::Relaxed);
+                            shared
+                                .counters
+                                .decode_errors
+                                .fetch_add(1, Ordering::Relaxed);
                             if asm.last_error.as_ref() != Some(&e) {
                                 tracing::warn!(key = %sample.key_expr(), "bad state message: {e}");
                             }
@@ -415,7 +425,11 @@ impl RobotLink for ZenohLink {
             .zip(&self.command_pubs)
         {
             publisher
-                .put(msg::encode(&message).map_err(|e| LinkError::Down(format!("cannot encode for `{topic}`: {e}")))?)
+                .put(
+                    msg::encode(&message).map_err(|e| {
+                        LinkError::Down(format!("cannot encode for `{topic}`: {e}"))
+                    })?,
+                )
                 .wait()
                 .map_err(|e| LinkError::Down(format!("cannot publish on `{topic}`: {e}")))?;
         }
@@ -445,11 +459,10 @@ impl RobotLink for ZenohLink {
     fn estop(&mut self, engaged: bool) -> Result<(), LinkError> {
         if let Some(p) = &self.estop_pub {
             p.put(
-                msg::encode(&Bool { data: engaged })
-                    .map_err(|e| LinkError::Down(e.to_string()))?,
+                msg::encode(&Bool { data: engaged }).map_err(|e| LinkError::Down(e.to_string()))?,
             )
-                .wait()
-                .map_err(|e| LinkError::Down(format!("cannot send the e-stop: {e}")))?;
+            .wait()
+            .map_err(|e| LinkError::Down(format!("cannot send the e-stop: {e}")))?;
         }
         Ok(())
     }

@@ -206,7 +206,10 @@ fn wire_errors_name_the_field() {
             "signals.u0.wire.topic",
         ),
         (
-            wire_profile(r#"wire = { joint = "t", topic = "muscle_states", field = "effort" }"#, ""),
+            wire_profile(
+                r#"wire = { joint = "t", topic = "muscle_states", field = "effort" }"#,
+                "",
+            ),
             "signals.t.wire",
         ),
     ];

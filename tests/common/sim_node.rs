@@ -27,7 +27,9 @@ impl SimNode {
         let endpoint = format!("tcp/127.0.0.1:{}", free_port());
         let log_dir = std::env::temp_dir().join("kata-test-logs");
         let child = Command::new(env!("CARGO_BIN_EXE_kata"))
-            .args(["sim", "tendon", "serve", "--robot", robot, "--listen", &endpoint])
+            .args([
+                "sim", "tendon", "serve", "--robot", robot, "--listen", &endpoint,
+            ])
             .args(["--rate-scale", &rate_scale.to_string()])
             .args(extra)
             .env("KATA_LOG_DIR", log_dir)

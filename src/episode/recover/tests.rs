@@ -179,7 +179,7 @@ fn a_part_next_to_its_closed_file_is_removed() {
     fs::write(dir.path().join(".a.mcap.tmp"), b"leftover").unwrap();
     let report = recover_dir(dir.path()).unwrap();
     assert!(!part.exists());
-    assert_eq!(report.removed_temps.len(), 1);
+    assert_eq!(report.removed_leftovers.len(), 2);
     assert!(report.unsalvageable.is_empty(), "{report:?}");
     assert_prefix(&dir.path().join("a.mcap"), 30);
 }

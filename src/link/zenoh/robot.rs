@@ -168,7 +168,11 @@ impl ZenohRobotPort {
             .zip(&self.state_pubs)
         {
             publisher
-                .put(msg::encode(&message).map_err(|e| LinkError::Down(format!("cannot encode for `{topic}`: {e}")))?)
+                .put(
+                    msg::encode(&message).map_err(|e| {
+                        LinkError::Down(format!("cannot encode for `{topic}`: {e}"))
+                    })?,
+                )
                 .wait()
                 .map_err(|e| LinkError::Down(format!("cannot publish on `{topic}`: {e}")))?;
         }
@@ -219,8 +223,8 @@ impl ZenohRobotPort {
             })
             .map_err(|e| LinkError::Down(e.to_string()))?;
             p.put(bytes)
-            .wait()
-            .map_err(|e| LinkError::Down(format!("cannot publish the status: {e}")))?;
+                .wait()
+                .map_err(|e| LinkError::Down(format!("cannot publish the status: {e}")))?;
         }
         Ok(())
     }

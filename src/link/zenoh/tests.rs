@@ -60,7 +60,13 @@ fn state_commands_estop_and_liveliness_cross_loopback() {
     assert_eq!(s1.values, vec![-0.25, 10.0, 20.0, 30.0]);
     assert_eq!(s1.stamp_s, 1.0);
     assert!(s1.age_s(link.now_s()) < 1.0);
-    let s2 = deliver(&port, &mut link, &[-0.5, 11.0, 21.0, 31.0], 1.2, Some(s1.seq));
+    let s2 = deliver(
+        &port,
+        &mut link,
+        &[-0.5, 11.0, 21.0, 31.0],
+        1.2,
+        Some(s1.seq),
+    );
     assert!(s2.seq > s1.seq);
     assert_eq!(s2.values[0], -0.5);
     // An older stamp is not a new state.
@@ -77,7 +83,10 @@ fn state_commands_estop_and_liveliness_cross_loopback() {
     assert_eq!((seq, command), (1, vec![0.31, 0.29, 0.30]));
     assert!(matches!(
         link.send_command(&[0.3]),
-        Err(LinkError::CommandWidth { expected: 3, got: 1 })
+        Err(LinkError::CommandWidth {
+            expected: 3,
+            got: 1
+        })
     ));
 
     link.estop(true).unwrap();

@@ -47,7 +47,13 @@ fn setup(max_ticks: u64) -> (TendonArm, NodeSettings) {
 fn node_publishes_every_tick_and_applies_commands_clamped() {
     let (mut arm, settings) = setup(4);
     let mut port = ScriptedPort {
-        replies: vec![Some(vec![0.30, 0.31, 0.5]), None, Some(vec![0.3, 0.3, 0.3]), None].into(),
+        replies: vec![
+            Some(vec![0.30, 0.31, 0.5]),
+            None,
+            Some(vec![0.3, 0.3, 0.3]),
+            None,
+        ]
+        .into(),
         ..Default::default()
     };
     let status = run_node(&mut arm, &mut port, &settings, &AtomicBool::new(false)).unwrap();
@@ -74,7 +80,11 @@ fn watchdog_trips_without_commands_and_holds_the_last_safe_command() {
     assert_eq!(status.watchdog_trips, 1);
     assert_eq!(status.held_command, vec![0.31, 0.29, 0.30]);
     // The trip was reported when it happened, not only at the end.
-    let first = port.statuses.iter().position(|s| s.watchdog_tripped).unwrap();
+    let first = port
+        .statuses
+        .iter()
+        .position(|s| s.watchdog_tripped)
+        .unwrap();
     assert!(port.statuses[first].ticks < 10);
     assert!(!port.statuses[..first].iter().any(|s| s.watchdog_tripped));
 }

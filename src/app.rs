@@ -1,0 +1,7 @@
+//! The session: what the station does, shared by its front ends (the
+//! command-line tools now, the TUI and headless station next). It wires the
+//! link, the teleoperation source, the safety filter, the recorder and the
+//! model together; the pieces themselves live in their own modules.
+
+pub mod capture;
+pub mod paths;

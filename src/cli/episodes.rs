@@ -1,0 +1,441 @@
+//! `kata episodes` glue: list, show, label, rm, verify, recover over an
+//! episode directory ([`EpisodeStore`]).
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, IsTerminal, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+
+use super::{EpisodesAction, EpisodesArgs};
+use crate::episode::meta::{self, EpisodeInfo, IndexEntryV1, IndexFileV1, Status};
+use crate::episode::reading::{verify, EpisodeFile};
+use crate::episode::recover::recover_dir;
+use crate::episode::store::{EpisodeStore, MetaEdit};
+
+/// The episode directory: `--dir`, else [`crate::app::paths::episodes_dir`].
+pub fn episode_dir(dir: Option<&PathBuf>, robot: &str) -> Result<PathBuf> {
+    if let Some(d) = dir {
+        return Ok(d.clone());
+    }
+    meta::validate_id(robot).with_context(|| format!("--robot `{robot}`"))?;
+    Ok(crate::app::paths::episodes_dir(robot))
+}
+
+/// `kata episodes`.
+pub fn run(args: &EpisodesArgs) -> Result<ExitCode> {
+    let dir = episode_dir(args.dir.as_ref(), &args.robot)?;
+    let store = EpisodeStore::new(&dir);
+    match &args.action {
+        EpisodesAction::List { json } => list(&store, *json),
+        EpisodesAction::Show { id, json } => show(&store, id, *json),
+        EpisodesAction::Label {
+            id,
+            labels,
+            rm_label,
+            outcome,
+            notes,
+        } => {
+            let mut edit = MetaEdit {
+                remove_labels: rm_label.clone(),
+                outcome: *outcome,
+                notes: notes.clone(),
+                ..MetaEdit::default()
+            };
+            for l in labels {
+                let (k, v) = meta::parse_label(l)?;
+                edit.set_labels.insert(k, v);
+            }
+            if edit.is_empty() {
+                bail!("nothing to change: give key=value labels, --rm-label, --outcome or --notes");
+            }
+            let info = store.relabel(id, &edit)?;
+            println!(
+                "{}: labels {}; outcome {}; notes {:?}",
+                info.id,
+                labels_text(&info.meta.labels),
+                info.outcome,
+                info.notes
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        EpisodesAction::Rm { ids, yes } => rm(&store, ids, *yes),
+        EpisodesAction::Verify { ids } => verify_cmd(&store, ids),
+        EpisodesAction::Recover => recover(&store),
+    }
+}
+
+fn labels_text(labels: &BTreeMap<String, String>) -> String {
+    if labels.is_empty() {
+        return "-".into();
+    }
+    labels
+        .iter()
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// `1.5 KiB`, `12.0 MiB`, ...
+fn size_text(bytes: u64) -> String {
+    const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut v = bytes as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u + 1 < UNITS.len() {
+        v /= 1024.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{bytes} B")
+    } else {
+        format!("{v:.1} {}", UNITS[u])
+    }
+}
+
+fn duration_text(s: Option<f64>) -> String {
+    match s {
+        None => "-".into(),
+        Some(s) if s < 60.0 => format!("{s:.1} s"),
+        Some(s) => {
+            let t = s.round() as u64;
+            format!("{}:{:02}:{:02}", t / 3600, t / 60 % 60, t % 60)
+        }
+    }
+}
+
+/// Start time to the second, UTC.
+fn start_text(info: &EpisodeInfo) -> String {
+    humantime::format_rfc3339_seconds(info.start_time).to_string()
+}
+
+fn index_json(entries: &[EpisodeInfo]) -> Result<String> {
+    let file = IndexFileV1 {
+        format_version: meta::FORMAT_VERSION,
+        episodes: entries.iter().map(EpisodeInfo::to_disk).collect(),
+    };
+    Ok(serde_json::to_string_pretty(&file)?)
+}
+
+fn list(store: &EpisodeStore, json: bool) -> Result<ExitCode> {
+    let entries = store.list()?;
+    if json {
+        println!("{}", index_json(&entries)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    if entries.is_empty() {
+        eprintln!("no episodes in {}", store.dir().display());
+        return Ok(ExitCode::SUCCESS);
+    }
+    let header = ["ID", "START (UTC)", "DURATION", "SIZE", "STATUS", "LABELS"];
+    let rows: Vec<[String; 6]> = entries
+        .iter()
+        .map(|e| {
+            [
+                e.id.clone(),
+                start_text(e),
+                duration_text(e.duration_s),
+                size_text(e.size_bytes),
+                e.status.to_string(),
+                labels_text(&e.meta.labels),
+            ]
+        })
+        .collect();
+    let mut width = header.map(str::len);
+    for r in &rows {
+        for (w, c) in width.iter_mut().zip(r) {
+            *w = (*w).max(c.chars().count());
+        }
+    }
+    let line = |cells: &[&str]| {
+        let mut s = String::new();
+        for (i, c) in cells.iter().enumerate() {
+            if i + 1 == cells.len() {
+                s.push_str(c);
+            } else {
+                s.push_str(&format!("{c:<w$}  ", w = width[i]));
+            }
+        }
+        println!("{}", s.trim_end());
+    };
+    line(&header);
+    for r in &rows {
+        line(&r.each_ref().map(String::as_str));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Serialize)]
+struct ShowJson<'a> {
+    episode: IndexEntryV1,
+    file: Option<FileJson<'a>>,
+}
+
+#[derive(Serialize)]
+struct FileJson<'a> {
+    path: String,
+    size_bytes: u64,
+    profile: &'a str,
+    library: &'a str,
+    closed: bool,
+    has_summary: bool,
+    chunks: u64,
+    messages: u64,
+    log_time_start_ns: Option<u64>,
+    log_time_end_ns: Option<u64>,
+    channels: Vec<ChannelJson<'a>>,
+    metadata: Vec<&'a str>,
+}
+
+#[derive(Serialize)]
+struct ChannelJson<'a> {
+    id: u16,
+    topic: &'a str,
+    schema: &'a str,
+    message_encoding: &'a str,
+    messages: u64,
+}
+
+fn show(store: &EpisodeStore, id: &str, json: bool) -> Result<ExitCode> {
+    let info = store.get(id)?;
+    let path = if info.status == Status::Recording {
+        store.part_path(id)
+    } else {
+        store.file_path(id)
+    };
+    let file = EpisodeFile::open(&path);
+    if json {
+        let file_json = file.as_ref().ok().map(|f| FileJson {
+            path: f.path.display().to_string(),
+            size_bytes: f.size_bytes,
+            profile: &f.profile,
+            library: &f.library,
+            closed: f.closed,
+            has_summary: f.has_summary,
+            chunks: f.chunk_count,
+            messages: f.message_count,
+            log_time_start_ns: f.log_range.map(|r| r.0),
+            log_time_end_ns: f.log_range.map(|r| r.1),
+            channels: f
+                .channels
+                .iter()
+                .map(|c| ChannelJson {
+                    id: c.id,
+                    topic: &c.topic,
+                    schema: &c.schema_name,
+                    message_encoding: &c.message_encoding,
+                    messages: c.message_count,
+                })
+                .collect(),
+            metadata: f.metadata.iter().map(|(n, _)| n.as_str()).collect(),
+        });
+        let out = ShowJson {
+            episode: info.to_disk(),
+            file: file_json,
+        };
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(if file.is_ok() {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        });
+    }
+    let m = &info.meta;
+    println!("episode   {}", info.id);
+    println!("status    {}", info.status);
+    println!("kind      {}", m.kind);
+    println!("start     {}", meta::format_time(info.start_time));
+    if let Some(t) = info.end_time {
+        println!("end       {}", meta::format_time(t));
+    }
+    println!("duration  {}", duration_text(info.duration_s));
+    println!("operator  {}", m.operator);
+    println!(
+        "robot     {} (profile {} {})",
+        m.robot, m.robot_profile, m.robot_profile_hash
+    );
+    println!("device    {}", m.device);
+    println!("outcome   {}", info.outcome);
+    println!("notes     {}", info.notes);
+    println!("labels    {}", labels_text(&m.labels));
+    match file {
+        Ok(f) => {
+            println!(
+                "file      {} ({}, profile {}, {} chunks{})",
+                f.path.display(),
+                size_text(f.size_bytes),
+                f.profile,
+                f.chunk_count,
+                if f.closed { "" } else { ", not closed" }
+            );
+            println!("messages  {}", f.message_count);
+            let tw = f.channels.iter().map(|c| c.topic.len()).max().unwrap_or(0);
+            for c in &f.channels {
+                println!(
+                    "  {:<tw$}  {:>9}  {}",
+                    c.topic, c.message_count, c.schema_name
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e) => {
+            println!("file      unreadable: {e}");
+            Ok(ExitCode::FAILURE)
+        }
+    }
+}
+
+fn rm(store: &EpisodeStore, ids: &[String], yes: bool) -> Result<ExitCode> {
+    let known: Vec<String> = store.list()?.into_iter().map(|e| e.id).collect();
+    for id in ids {
+        let on_disk = store.file_path(id).exists() || store.part_path(id).exists();
+        if !known.contains(id) && !on_disk {
+            bail!("{}: no episode `{id}`", store.dir().display());
+        }
+    }
+    if !yes {
+        if !std::io::stdin().is_terminal() {
+            bail!(
+                "refusing to remove {} episode(s) without asking: no terminal to ask on; pass --yes",
+                ids.len()
+            );
+        }
+        eprint!(
+            "remove {} episode(s) from {}: {}? [y/N] ",
+            ids.len(),
+            store.dir().display(),
+            ids.join(", ")
+        );
+        std::io::stderr().flush()?;
+        let mut answer = String::new();
+        std::io::stdin().lock().read_line(&mut answer)?;
+        if !matches!(answer.trim(), "y" | "Y" | "yes") {
+            eprintln!("nothing removed");
+            return Ok(ExitCode::FAILURE);
+        }
+    }
+    for id in ids {
+        store.remove(id)?;
+        println!("removed {id}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn verify_cmd(store: &EpisodeStore, ids: &[String]) -> Result<ExitCode> {
+    let entries = store.list()?;
+    let chosen: Vec<&EpisodeInfo> = if ids.is_empty() {
+        entries.iter().collect()
+    } else {
+        ids.iter()
+            .map(|id| {
+                entries
+                    .iter()
+                    .find(|e| &e.id == id)
+                    .with_context(|| format!("{}: no episode `{id}`", store.dir().display()))
+            })
+            .collect::<Result<_>>()?
+    };
+    let mut failed = 0;
+    for e in &chosen {
+        if e.status == Status::Recording {
+            println!(
+                "{}: skipped (recording, or waiting for `kata episodes recover`)",
+                e.id
+            );
+            continue;
+        }
+        let path = store.file_path(&e.id);
+        let report = match verify(&path) {
+            Ok(r) => r,
+            Err(err) => {
+                failed += 1;
+                println!("{}: FAILED: {err}", e.id);
+                continue;
+            }
+        };
+        let mut problem = report.error.clone();
+        if problem.is_none() && report.messages != e.message_count {
+            problem = Some(format!(
+                "index says {} messages, the file has {}",
+                e.message_count, report.messages
+            ));
+        }
+        let topics = report
+            .per_topic
+            .iter()
+            .map(|(t, n)| format!("{t} {n}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        match problem {
+            None => println!("{}: ok, {} messages ({topics})", e.id, report.messages),
+            Some(p) => {
+                failed += 1;
+                println!("{}: FAILED: {}: {p}", e.id, path.display());
+            }
+        }
+    }
+    if failed > 0 {
+        eprintln!(
+            "{failed} of {} episode(s) failed verification",
+            chosen.len()
+        );
+        Ok(ExitCode::FAILURE)
+    } else {
+        Ok(ExitCode::SUCCESS)
+    }
+}
+
+fn recover(store: &EpisodeStore) -> Result<ExitCode> {
+    if !store.dir().is_dir() {
+        bail!("{}: no such directory", store.dir().display());
+    }
+    let report = recover_dir(store.dir())?;
+    for r in &report.recovered {
+        println!(
+            "recovered {}: {} messages in {} chunks from {} ({} read; stopped at: {})",
+            r.id,
+            r.messages,
+            r.chunks,
+            meta::part_name(&r.id),
+            size_text(r.part_bytes),
+            r.stopped
+        );
+    }
+    for u in &report.unsalvageable {
+        println!(
+            "NOT recovered {}: {}: {} (left in place)",
+            u.id,
+            u.part.display(),
+            u.reason
+        );
+    }
+    for id in &report.busy {
+        println!("skipped {id}: being recorded");
+    }
+    for id in &report.reindexed {
+        println!("indexed {id} from its file's metadata");
+    }
+    for id in &report.refreshed {
+        println!("rewrote {id}: its metadata now matches the index");
+    }
+    for t in &report.removed_leftovers {
+        println!("removed leftover {}", t.display());
+    }
+    for p in &report.problems {
+        println!("problem: {p}");
+    }
+    let nothing = report.recovered.is_empty()
+        && report.unsalvageable.is_empty()
+        && report.reindexed.is_empty()
+        && report.refreshed.is_empty()
+        && report.problems.is_empty();
+    if nothing {
+        println!("nothing to recover in {}", store.dir().display());
+    }
+    if report.unsalvageable.is_empty() && report.problems.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        Ok(ExitCode::FAILURE)
+    }
+}
