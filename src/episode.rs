@@ -7,6 +7,7 @@
 
 use std::collections::BTreeMap;
 
+pub mod align;
 pub mod csv;
 pub mod dataset;
 pub mod meta;

@@ -3,6 +3,7 @@
 //! tables). Pure data mapping, no I/O; the Zenoh adapter and the episode
 //! reader both use it.
 
+use crate::link::StateSample;
 use crate::link::msg::{Float64MultiArray, Header, JointState, MultiArrayLayout, Time};
 use crate::profile::{JointField, RobotProfile, Wire};
 
@@ -370,5 +371,85 @@ mod tests {
         let mut short = msgs[0].1.clone();
         short.data.pop();
         assert!(codec.decode_into(0, &short, &mut u).is_err());
+    }
+}
+
+/// Assembles state samples from the state topics: a new sample when every
+/// topic has caught up to a newer stamp than the last sample's.
+#[derive(Debug)]
+pub struct StateAssembler {
+    codec: StateCodec,
+    values: Vec<f64>,
+    stamps_s: Vec<Option<f64>>,
+    received_s: Vec<f64>,
+    last_stamp_s: f64,
+    latest: Option<StateSample>,
+    seq: u64,
+    /// The last decode error, for display (set by the caller).
+    pub last_error: Option<String>,
+}
+
+impl StateAssembler {
+    /// An assembler for the topics of `codec`.
+    pub fn new(codec: StateCodec) -> Self {
+        let n = codec.n_topics();
+        Self {
+            values: vec![f64::NAN; codec.n_state()],
+            stamps_s: vec![None; n],
+            received_s: vec![0.0; n],
+            last_stamp_s: f64::NEG_INFINITY,
+            latest: None,
+            seq: 0,
+            last_error: None,
+            codec,
+        }
+    }
+
+    /// Take one message of topic `i`; `true` when it completed a new sample.
+    pub fn on_message(
+        &mut self,
+        i: usize,
+        msg: &JointState,
+        now_s: f64,
+    ) -> Result<bool, CodecError> {
+        self.codec
+            .decode_into(i, msg, &mut self.values)?;
+        self.stamps_s[i] = Some(msg.header.stamp.as_secs_f64());
+        self.received_s[i] = now_s;
+        let mut oldest = f64::INFINITY;
+        for s in &self.stamps_s {
+            match s {
+                Some(s) => oldest = oldest.min(*s),
+                None => return Ok(false),
+            }
+        }
+        if oldest <= self.last_stamp_s {
+            return Ok(false);
+        }
+        self.last_stamp_s = oldest;
+        self.seq += 1;
+        self.latest = Some(StateSample {
+            values: self.values.clone(),
+            stamp_s: oldest,
+            received_s: self
+                .received_s
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min),
+            seq: self.seq,
+        });
+        Ok(true)
+    }
+}
+
+impl StateAssembler {
+    /// The latest complete sample.
+    pub fn latest(&self) -> Option<&StateSample> {
+        self.latest.as_ref()
+    }
+
+    /// The codec it decodes with.
+    pub fn codec(&self) -> &StateCodec {
+        &self.codec
     }
 }

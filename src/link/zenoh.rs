@@ -14,7 +14,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Wait;
 
-use super::codec::{CommandCodec, StateCodec};
+use super::codec::{CommandCodec, StateAssembler, StateCodec};
 use super::msg::{self, Bool, JointState, RosMessage};
 use super::{LinkError, RobotLink, StateSample};
 use crate::clock::Clock;
@@ -143,70 +143,8 @@ pub struct LinkCounters {
     pub commands_sent: AtomicU64,
 }
 
-/// Assembles state samples from the state topics: a new sample when every
-/// topic has caught up to a newer stamp than the last sample's.
-#[derive(Debug)]
-struct Assembler {
-    codec: StateCodec,
-    values: Vec<f64>,
-    stamps_s: Vec<Option<f64>>,
-    received_s: Vec<f64>,
-    last_stamp_s: f64,
-    latest: Option<StateSample>,
-    seq: u64,
-    last_error: Option<String>,
-}
-
-impl Assembler {
-    fn new(codec: StateCodec) -> Self {
-        let n = codec.n_topics();
-        Self {
-            values: vec![f64::NAN; codec.n_state()],
-            stamps_s: vec![None; n],
-            received_s: vec![0.0; n],
-            last_stamp_s: f64::NEG_INFINITY,
-            latest: None,
-            seq: 0,
-            last_error: None,
-            codec,
-        }
-    }
-
-    /// Take one message of topic `i`; `true` when it completed a new sample.
-    fn on_message(&mut self, i: usize, msg: &JointState, now_s: f64) -> Result<bool, String> {
-        self.codec
-            .decode_into(i, msg, &mut self.values)
-            .map_err(|e| e.to_string())?;
-        self.stamps_s[i] = Some(msg.header.stamp.as_secs_f64());
-        self.received_s[i] = now_s;
-        let mut oldest = f64::INFINITY;
-        for s in &self.stamps_s {
-            match s {
-                Some(s) => oldest = oldest.min(*s),
-                None => return Ok(false),
-            }
-        }
-        if oldest <= self.last_stamp_s {
-            return Ok(false);
-        }
-        self.last_stamp_s = oldest;
-        self.seq += 1;
-        self.latest = Some(StateSample {
-            values: self.values.clone(),
-            stamp_s: oldest,
-            received_s: self
-                .received_s
-                .iter()
-                .copied()
-                .fold(f64::INFINITY, f64::min),
-            seq: self.seq,
-        });
-        Ok(true)
-    }
-}
-
 struct Shared {
-    assembler: Mutex<Assembler>,
+    assembler: Mutex<StateAssembler>,
     fresh: Condvar,
     token_alive: AtomicBool,
     counters: LinkCounters,
@@ -214,7 +152,7 @@ struct Shared {
 }
 
 impl Shared {
-    fn lock(&self) -> MutexGuard<'_, Assembler> {
+    fn lock(&self) -> MutexGuard<'_, StateAssembler> {
         // A panic in a callback while holding the lock leaves plain data
         // behind; keep using it.
         self.assembler.lock().unwrap_or_else(|e| e.into_inner())
@@ -258,7 +196,7 @@ impl ZenohLink {
         let codec = StateCodec::new(profile);
         let topics: Vec<String> = codec.topics().map(str::to_string).collect();
         let shared = Arc::new(Shared {
-            assembler: Mutex::new(Assembler::new(codec)),
+            assembler: Mutex::new(StateAssembler::new(codec)),
             fresh: Condvar::new(),
             token_alive: AtomicBool::new(false),
             counters: LinkCounters::default(),
@@ -279,7 +217,7 @@ impl ZenohLink {
                     let decoded = msg::decode::<JointState>(&sample.payload().to_bytes())
                         .map_err(|e| e.to_string());
                     let mut asm = shared.lock();
-                    match decoded.and_then(|m| asm.on_message(i, &m, now_s)) {
+                    match decoded.and_then(|m| asm.on_message(i, &m, now_s).map_err(|e| e.to_string())) {
                         Ok(true) => shared.fresh.notify_all(),
                         Ok(false) => {}
                         Err(e) => {
@@ -382,7 +320,7 @@ impl ZenohLink {
 
 impl RobotLink for ZenohLink {
     fn latest_state(&mut self) -> Result<Option<StateSample>, LinkError> {
-        Ok(self.shared.lock().latest.clone())
+        Ok(self.shared.lock().latest().cloned())
     }
 
     fn next_state(
@@ -393,7 +331,7 @@ impl RobotLink for ZenohLink {
         let deadline = Instant::now() + timeout;
         let mut asm = self.shared.lock();
         loop {
-            if let Some(s) = &asm.latest {
+            if let Some(s) = asm.latest() {
                 if after_seq.is_none_or(|after| s.seq > after) {
                     return Ok(Some(s.clone()));
                 }
@@ -447,8 +385,7 @@ impl RobotLink for ZenohLink {
         let now = self.clock.now_s();
         self.shared
             .lock()
-            .latest
-            .as_ref()
+            .latest()
             .is_some_and(|s| s.age_s(now) <= self.state_timeout_s)
     }
 
