@@ -4,4 +4,6 @@
 //! model together; the pieces themselves live in their own modules.
 
 pub mod capture;
+pub mod drive;
 pub mod paths;
+pub mod policy;

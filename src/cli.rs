@@ -11,7 +11,9 @@ mod bench;
 mod episodes;
 mod experiment;
 mod logging;
+mod play;
 mod progress;
+mod record;
 mod sim;
 mod train;
 
@@ -38,6 +40,131 @@ pub enum Command {
     Bench(BenchArgs),
     /// Recorded episodes: list, show, label, remove, verify, recover.
     Episodes(EpisodesArgs),
+    /// Record one episode from a robot over the link.
+    Record(RecordArgs),
+    /// Run a trained policy on a robot over the link (recorded as an episode).
+    Play(PlayArgs),
+}
+
+/// Which robot, and how to reach it (shared by `record` and `play`).
+#[derive(Debug, Clone, Args)]
+pub struct RobotArgs {
+    /// Robot name: the namespace of its topics [default: the profile's name].
+    #[arg(long)]
+    pub robot: Option<String>,
+    /// Robot profile (a built-in name or a TOML path).
+    #[arg(long, default_value = "tendon-1dof")]
+    pub profile: String,
+    /// Seconds to wait for the robot's first state.
+    #[arg(long, default_value_t = 10.0)]
+    pub wait: f64,
+    /// Network options.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// Where the commands of a recorded episode come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TeleopKind {
+    /// The scripted tendon demonstrator (`--f-style`, `--beta`).
+    Scripted,
+    /// None: only record what the robot and others publish.
+    None,
+}
+
+/// `kata record`
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// The robot.
+    #[command(flatten)]
+    pub robot: RobotArgs,
+    /// Episode directory [default: `<data dir>/<robot>/episodes`].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// A label as key=value (repeatable), e.g. `--label task=reach`.
+    #[arg(long = "label", value_name = "KEY=VALUE")]
+    pub labels: Vec<String>,
+    /// Who demonstrates [default: $USER].
+    #[arg(long)]
+    pub operator: Option<String>,
+    /// Where commands come from.
+    #[arg(long, value_enum, default_value_t = TeleopKind::Scripted)]
+    pub teleop: TeleopKind,
+    /// Scripted demonstrator: force style f_style [N].
+    #[arg(long = "f-style", default_value_t = 100.0)]
+    pub f_style: f64,
+    /// Scripted demonstrator: gain beta (speed style) [1].
+    #[arg(long, default_value_t = 0.1)]
+    pub beta: f64,
+    /// Ticks to record [default with --teleop scripted: 60].
+    #[arg(long, conflicts_with = "duration")]
+    pub ticks: Option<u64>,
+    /// Seconds to record [default without --ticks: until Enter or Ctrl-C].
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Skip homing (holding the source's start command before recording).
+    #[arg(long = "no-home")]
+    pub no_home: bool,
+    /// Episode id [default: the start time, e.g. `20261215-143012-123`].
+    #[arg(long)]
+    pub id: Option<String>,
+    /// Outcome: success, failure, aborted or unknown.
+    #[arg(long, default_value = "unknown", value_parser = |s: &str| s.parse::<crate::episode::meta::Outcome>())]
+    pub outcome: crate::episode::meta::Outcome,
+    /// Free-text notes.
+    #[arg(long, default_value = "")]
+    pub notes: String,
+    /// Print events as JSON lines on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `kata play`
+#[derive(Debug, Args)]
+pub struct PlayArgs {
+    /// The robot.
+    #[command(flatten)]
+    pub robot: RobotArgs,
+    /// Checkpoint [default: `<data dir>/<robot>/checkpoints/current.safetensors`].
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Starting p, comma separated (default: the origin).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        conflicts_with = "episode"
+    )]
+    pub p: Option<Vec<f64>>,
+    /// Start from the trained p_k of this training episode.
+    #[arg(long)]
+    pub episode: Option<String>,
+    /// Style weights as cost=alpha, e.g. `tension=0.1,lvelocity=-0.3`
+    /// (costs: tension, lvelocity, jvelocity; > 0 minimises, < 0 maximises).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub alpha: Vec<String>,
+    /// Update p online while running.
+    #[arg(long)]
+    pub online: bool,
+    /// Online update without term A (style terms only).
+    #[arg(long = "no-term-a")]
+    pub no_term_a: bool,
+    /// Ticks to run.
+    #[arg(long, default_value_t = 60)]
+    pub ticks: usize,
+    /// Episode directory to record into and to find `--episode` in
+    /// [default: `<data dir>/<robot>/episodes`].
+    #[arg(long)]
+    pub episodes: Option<PathBuf>,
+    /// Do not record the run.
+    #[arg(long = "no-record")]
+    pub no_record: bool,
+    /// A label for the recorded run as key=value (repeatable).
+    #[arg(long = "label", value_name = "KEY=VALUE")]
+    pub labels: Vec<String>,
+    /// Print the result as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `kata sim ...`
@@ -160,18 +287,24 @@ pub struct DemoArgs {
 /// `kata train`
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Directory of episodes (CSV files as `kata sim tendon demo` writes them).
+    /// Directory of episodes: recorded MCAP episodes (`kata record`; policy
+    /// runs and episodes labelled `exclude=true` are left out), or CSV files
+    /// as `kata sim tendon demo` writes them [default: `<data dir>/<robot>/episodes`].
     #[arg(long)]
-    pub episodes: PathBuf,
+    pub episodes: Option<PathBuf>,
+    /// Robot name, for the default directories [default: the profile's name].
+    #[arg(long)]
+    pub robot: Option<String>,
     /// Robot profile (a name of a built-in one or a TOML path).
     #[arg(long, default_value = "tendon-1dof")]
     pub profile: String,
     /// Training epochs (one epoch = one Adam step on the whole batch).
     #[arg(long, default_value_t = crate::model::train::DEFAULT_EPOCHS)]
     pub epochs: usize,
-    /// Checkpoint path: weights as `CKPT` (safetensors), metadata as `CKPT.json`.
+    /// Checkpoint path: weights as `CKPT` (safetensors), metadata as `CKPT.json`
+    /// [default: `<data dir>/<robot>/checkpoints/current.safetensors`, what `kata play` runs].
     #[arg(long)]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// Dimension of p (default: the profile's).
     #[arg(long = "pb-dim")]
     pub pb_dim: Option<usize>,
@@ -346,5 +479,13 @@ pub fn run() -> anyhow::Result<ExitCode> {
             }
         },
         Some(Command::Episodes(args)) => episodes::run(&args),
+        Some(Command::Record(args)) => {
+            logging::init("record", true);
+            record::run(&args)
+        }
+        Some(Command::Play(args)) => {
+            logging::init("play", true);
+            play::run(&args)
+        }
     }
 }

@@ -18,3 +18,10 @@ pub fn data_dir(robot: &str) -> PathBuf {
 pub fn episodes_dir(robot: &str) -> PathBuf {
     data_dir(robot).join("episodes")
 }
+
+/// The current policy of robot `robot`: `<data dir>/checkpoints/current.safetensors`.
+pub fn current_checkpoint(robot: &str) -> PathBuf {
+    data_dir(robot)
+        .join("checkpoints")
+        .join("current.safetensors")
+}

@@ -8,7 +8,10 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 
 use super::progress::ProgressLine;
+use crate::app::paths;
+use crate::episode::align::load_training_set;
 use crate::episode::csv::read_dir;
+use crate::episode::Episode;
 use crate::model::checkpoint::{sidecar_path, Checkpoint};
 use crate::model::train::{TrainConfig, Trainer};
 use crate::profile::RobotProfile;
@@ -16,17 +19,34 @@ use crate::profile::RobotProfile;
 /// `kata train`.
 pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
     let profile = RobotProfile::resolve(&args.profile).context("loading the robot profile")?;
-    let episodes = read_dir(&args.episodes, &profile)?;
-    if episodes.is_empty() {
-        bail!("{}: no episodes (*.csv) found", args.episodes.display());
+    let robot = args.robot.clone().unwrap_or_else(|| profile.name.clone());
+    let dir = args
+        .episodes
+        .clone()
+        .unwrap_or_else(|| paths::episodes_dir(&robot));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| paths::current_checkpoint(&robot));
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create directory {}", parent.display()))?;
     }
+    let episodes = read_episodes(&dir, &profile)?;
+    if episodes.is_empty() {
+        bail!(
+            "{}: no training episodes (recorded demonstrations or *.csv); record some with `kata record`",
+            dir.display()
+        );
+    }
+    let out = &out;
     let mut wall_before = 0.0;
-    let mut trainer = if args.resume && sidecar_path(&args.out).exists() {
-        let ckpt = Checkpoint::load(&args.out)?;
+    let mut trainer = if args.resume && sidecar_path(out).exists() {
+        let ckpt = Checkpoint::load(out)?;
         if ckpt.meta.profile_hash != profile.source_hash {
             bail!(
                 "{}: trained for profile `{}` ({}), not `{}` ({})",
-                args.out.display(),
+                out.display(),
                 ckpt.meta.profile_name,
                 ckpt.meta.profile_hash,
                 profile.name,
@@ -34,7 +54,7 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
             );
         }
         let t = Trainer::resume(&ckpt, &episodes, args.epochs)
-            .with_context(|| format!("resuming from {}", args.out.display()))?;
+            .with_context(|| format!("resuming from {}", out.display()))?;
         eprintln!("resuming at epoch {} of {}", t.epoch(), args.epochs);
         wall_before = ckpt.meta.wall_s;
         t
@@ -52,7 +72,7 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         episodes.len(),
         episodes.iter().map(|e| e.len()).sum::<usize>(),
         trainer.engine.params.data.len(),
-        args.out.display()
+        out.display()
     );
     let start = Instant::now();
     let cancel = AtomicBool::new(false);
@@ -68,7 +88,7 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
                 &profile.source_hash,
                 wall_before + start.elapsed().as_secs_f64(),
             );
-            if let Err(e) = ckpt.save(&args.out) {
+            if let Err(e) = ckpt.save(out) {
                 save_error = Some(e);
                 return false;
             }
@@ -85,13 +105,12 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         &profile.source_hash,
         wall_before + start.elapsed().as_secs_f64(),
     );
-    ckpt.save(&args.out)
-        .context("writing the final checkpoint")?;
+    ckpt.save(out).context("writing the final checkpoint")?;
     eprintln!(
         "done: {} epochs, final loss {:.3e}; checkpoint {} (+ .json)",
         trainer.epoch(),
         trainer.loss_history.last().copied().unwrap_or(f64::NAN),
-        args.out.display()
+        out.display()
     );
     for e in &ckpt.meta.pb {
         eprintln!(
@@ -103,4 +122,44 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Recorded MCAP episodes when `dir` has any (an index or `.mcap` files),
+/// else CSV files.
+fn read_episodes(dir: &std::path::Path, profile: &RobotProfile) -> Result<Vec<Episode>> {
+    let has_mcap = dir.join("episodes.json").exists()
+        || std::fs::read_dir(dir)
+            .map(|rd| {
+                rd.flatten()
+                    .any(|e| e.path().extension().is_some_and(|x| x == "mcap"))
+            })
+            .unwrap_or(false);
+    if !has_mcap {
+        return Ok(read_dir(dir, profile)?);
+    }
+    let loaded = load_training_set(dir, profile)?;
+    for l in &loaded {
+        let r = &l.report;
+        eprintln!(
+            "  {}: {} ticks ({} states, {} commands{}{})",
+            l.info.id,
+            r.ticks,
+            r.states,
+            r.commands,
+            if r.held_ticks > 0 {
+                format!(", {} ticks held a late state", r.held_ticks)
+            } else {
+                String::new()
+            },
+            if r.skipped_leading > 0 {
+                format!(
+                    ", {} leading states before the first command skipped",
+                    r.skipped_leading
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok(loaded.into_iter().map(|l| l.episode).collect())
 }

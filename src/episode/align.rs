@@ -164,14 +164,16 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
             }
         }
     }
-    let (episode, report) = align(&info, &states, &sent, profile.control_period_s())
-        .ok_or_else(|| AlignError::TooShort {
-            path: path.to_path_buf(),
-            what: format!(
-                "{} states and {} commands do not make two ticks with a command before them",
-                states.len(),
-                sent.len()
-            ),
+    let (episode, report) =
+        align(&info, &states, &sent, profile.control_period_s()).ok_or_else(|| {
+            AlignError::TooShort {
+                path: path.to_path_buf(),
+                what: format!(
+                    "{} states and {} commands do not make two ticks with a command before them",
+                    states.len(),
+                    sent.len()
+                ),
+            }
         })?;
     Ok(LoadedEpisode {
         info,

@@ -3,8 +3,8 @@
 //! tables). Pure data mapping, no I/O; the Zenoh adapter and the episode
 //! reader both use it.
 
-use crate::link::StateSample;
 use crate::link::msg::{Float64MultiArray, Header, JointState, MultiArrayLayout, Time};
+use crate::link::StateSample;
 use crate::profile::{JointField, RobotProfile, Wire};
 
 /// A message that does not carry what the profile says it should.
@@ -412,8 +412,7 @@ impl StateAssembler {
         msg: &JointState,
         now_s: f64,
     ) -> Result<bool, CodecError> {
-        self.codec
-            .decode_into(i, msg, &mut self.values)?;
+        self.codec.decode_into(i, msg, &mut self.values)?;
         self.stamps_s[i] = Some(msg.header.stamp.as_secs_f64());
         self.received_s[i] = now_s;
         let mut oldest = f64::INFINITY;

@@ -217,7 +217,9 @@ impl ZenohLink {
                     let decoded = msg::decode::<JointState>(&sample.payload().to_bytes())
                         .map_err(|e| e.to_string());
                     let mut asm = shared.lock();
-                    match decoded.and_then(|m| asm.on_message(i, &m, now_s).map_err(|e| e.to_string())) {
+                    match decoded
+                        .and_then(|m| asm.on_message(i, &m, now_s).map_err(|e| e.to_string()))
+                    {
                         Ok(true) => shared.fresh.notify_all(),
                         Ok(false) => {}
                         Err(e) => {

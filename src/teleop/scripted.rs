@@ -77,6 +77,33 @@ impl TendonDemonstrator {
     }
 }
 
+impl crate::teleop::CommandSource for TendonDemonstrator {
+    fn device(&self) -> String {
+        "scripted-tendon".into()
+    }
+
+    fn labels(&self) -> Vec<(String, String)> {
+        vec![
+            ("f_style".into(), format!("{}", self.f_style_n)),
+            ("beta".into(), format!("{}", self.beta)),
+        ]
+    }
+
+    fn start_command(&self) -> Vec<f64> {
+        TendonDemonstrator::start_command(self).to_vec()
+    }
+
+    fn reset(&mut self) {
+        *self = TendonDemonstrator::new(&self.params, self.f_style_n, self.beta);
+    }
+
+    /// The angle is state entry 0 (the tendon profile's `theta`).
+    fn next_command(&mut self, state: &[f64]) -> Vec<f64> {
+        let theta = state.first().copied().unwrap_or(f64::NAN);
+        TendonDemonstrator::next_command(self, theta).to_vec()
+    }
+}
+
 /// The id of a demo episode, e.g. `demo_r0.04_f100_b0.10`.
 pub fn tendon_demo_id(r_m: f64, f_style_n: f64, beta: f64) -> String {
     format!("demo_r{r_m}_f{f_style_n}_b{beta:.2}")

@@ -47,8 +47,13 @@ fn record(dir: &Path, n: u64, first_cmd: u64, missing: &[u64]) -> PathBuf {
         if k >= first_cmd {
             let u = [k as f64 / 100.0; 3];
             let (_, a) = &commands.encode(&u)[0];
-            rec.write(cmd_ch, log + 50 * MS, log + 50 * MS, &msg::encode(a).unwrap())
-                .unwrap();
+            rec.write(
+                cmd_ch,
+                log + 50 * MS,
+                log + 50 * MS,
+                &msg::encode(a).unwrap(),
+            )
+            .unwrap();
         }
     }
     rec.finish(Outcome::Success, "").unwrap();
@@ -98,7 +103,10 @@ fn too_few_ticks_and_other_profiles_are_errors_naming_the_file() {
     let mut other = tendon();
     other.name = "pr2-arm".into();
     let err = load_episode(&path, &other).unwrap_err();
-    assert!(err.to_string().contains("`tendon-1dof`, not `pr2-arm`"), "{err}");
+    assert!(
+        err.to_string().contains("`tendon-1dof`, not `pr2-arm`"),
+        "{err}"
+    );
 }
 
 #[test]

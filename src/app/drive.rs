@@ -1,0 +1,97 @@
+//! Driving a robot tick by tick through the safety filter: waiting for it,
+//! homing it, and one teleoperation tick. Shared by `kata record`, `kata
+//! play` and the station's control loop.
+
+use std::time::{Duration, Instant};
+
+use crate::link::safety::SafetyFilter;
+use crate::link::{LinkError, RobotLink, StateSample};
+use crate::teleop::CommandSource;
+
+/// Wait up to `timeout` for the robot to be alive and to have sent a state.
+/// The error says which keys were watched, for the message to the user.
+pub fn wait_for_robot(
+    link: &mut dyn RobotLink,
+    timeout: Duration,
+    what: &str,
+) -> Result<StateSample, LinkError> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if let Some(s) = link.next_state(None, left.min(Duration::from_millis(100)))? {
+            if link.is_alive() {
+                return Ok(s);
+            }
+        }
+        if left.is_zero() {
+            return Err(LinkError::Down(format!(
+                "no state from {what} within {:.0} s",
+                timeout.as_secs_f64()
+            )));
+        }
+    }
+}
+
+/// The next state newer than `after_seq`, or an error after `timeout`.
+pub fn next_state(
+    link: &mut dyn RobotLink,
+    after_seq: Option<u64>,
+    timeout: Duration,
+) -> Result<StateSample, LinkError> {
+    link.next_state(after_seq, timeout)?.ok_or_else(|| {
+        LinkError::Down(format!(
+            "no new state from the robot within {:.2} s",
+            timeout.as_secs_f64()
+        ))
+    })
+}
+
+/// Send `command` through `filter` on the state `state`; what the robot now
+/// holds is returned (`None` if the filter refused and nothing was sent).
+pub fn send_filtered(
+    link: &mut dyn RobotLink,
+    filter: &mut SafetyFilter,
+    state: &StateSample,
+    command: &[f64],
+) -> Result<Option<Vec<f64>>, LinkError> {
+    match filter.filter(command, Some(state.age_s(link.now_s()))) {
+        Ok(passed) => {
+            link.send_command(&passed.command)?;
+            Ok(Some(passed.command))
+        }
+        Err(_) => Ok(None),
+    }
+}
+
+/// Hold `command` for `ticks` fresh states (homing, settling); the last state
+/// is returned. The filter's rate limit walks the robot there gradually.
+pub fn hold(
+    link: &mut dyn RobotLink,
+    filter: &mut SafetyFilter,
+    command: &[f64],
+    ticks: usize,
+    timeout: Duration,
+) -> Result<Option<StateSample>, LinkError> {
+    let mut last: Option<StateSample> = None;
+    for _ in 0..ticks {
+        let s = next_state(link, last.as_ref().map(|s| s.seq), timeout)?;
+        send_filtered(link, filter, &s, command)?;
+        last = Some(s);
+    }
+    Ok(last)
+}
+
+/// One teleoperation tick: wait for the state after `after_seq`, ask `source`
+/// for the next command, and send it through `filter`.
+pub fn teleop_tick(
+    link: &mut dyn RobotLink,
+    filter: &mut SafetyFilter,
+    source: &mut dyn CommandSource,
+    after_seq: Option<u64>,
+    timeout: Duration,
+) -> Result<(StateSample, Option<Vec<f64>>), LinkError> {
+    let s = next_state(link, after_seq, timeout)?;
+    let command = source.next_command(&s.values);
+    let sent = send_filtered(link, filter, &s, &command)?;
+    Ok((s, sent))
+}

@@ -1,0 +1,267 @@
+//! A trained policy ready to run: checkpoint, network, normaliser, the
+//! trained `p_k`, and the choices a run needs (starting `p`, style weights,
+//! the command the robot starts from).
+
+use std::path::{Path, PathBuf};
+
+use crate::episode::align::load_episode;
+use crate::episode::store::EpisodeStore;
+use crate::model::checkpoint::{Checkpoint, CheckpointError, PbEntry};
+use crate::model::engine::Engine;
+use crate::model::norm::Normalizer;
+use crate::model::pb::{Channels, PbRegion, PbSettings, StyleCost, StyleTerm};
+use crate::profile::RobotProfile;
+use crate::sim::tendon::body_image;
+
+/// Why a policy could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    /// The checkpoint could not be read.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// The checkpoint belongs to another robot profile.
+    #[error("{path}: trained for robot profile `{trained}`, not `{profile}`")]
+    Profile {
+        /// Checkpoint.
+        path: PathBuf,
+        /// Its profile.
+        trained: String,
+        /// The profile in use.
+        profile: String,
+    },
+    /// The checkpoint's network does not take this profile's signals.
+    #[error("{path}: the network takes {trained} signals, profile `{profile}` has {has}")]
+    Width {
+        /// Checkpoint.
+        path: PathBuf,
+        /// Signals the network takes.
+        trained: usize,
+        /// Profile name.
+        profile: String,
+        /// Signals the profile has.
+        has: usize,
+    },
+    /// A `p` of the wrong length.
+    #[error("p has {got} values, the policy's p has {expected}")]
+    PDim {
+        /// `N_p` of the policy.
+        expected: usize,
+        /// Values given.
+        got: usize,
+    },
+    /// No such training episode in the checkpoint.
+    #[error("episode `{id}` is not one the policy was trained on (it knows: {known})")]
+    UnknownEpisode {
+        /// Asked for.
+        id: String,
+        /// The ones it has, comma separated.
+        known: String,
+    },
+    /// A style weight that does not parse or does not apply.
+    #[error("style weight `{text}`: {problem}")]
+    Alpha {
+        /// As given.
+        text: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// No command to start the robot from.
+    #[error("no start command for profile `{0}`: it is not a simulated tendon arm and no training episode was found to start like")]
+    NoStartCommand(String),
+}
+
+/// A loaded policy.
+#[derive(Debug, Clone)]
+pub struct LoadedPolicy {
+    /// Where it was loaded from.
+    pub path: PathBuf,
+    /// The network.
+    pub engine: Engine,
+    /// The normaliser it was trained with.
+    pub normalizer: Normalizer,
+    /// The trained `p_k`, one per training episode.
+    pub pb: Vec<PbEntry>,
+    /// `N_p`.
+    pub pb_dim: usize,
+    /// Final training loss.
+    pub final_loss: Option<f64>,
+}
+
+impl LoadedPolicy {
+    /// Load checkpoint `path` for `profile`.
+    pub fn load(path: &Path, profile: &RobotProfile) -> Result<Self, PolicyError> {
+        let ckpt = Checkpoint::load(path)?;
+        if ckpt.meta.profile_name != profile.name {
+            return Err(PolicyError::Profile {
+                path: path.to_path_buf(),
+                trained: ckpt.meta.profile_name,
+                profile: profile.name.clone(),
+            });
+        }
+        let n_x = profile.n_state() + profile.n_command();
+        if ckpt.meta.normalizer.len() != n_x {
+            return Err(PolicyError::Width {
+                path: path.to_path_buf(),
+                trained: ckpt.meta.normalizer.len(),
+                profile: profile.name.clone(),
+                has: n_x,
+            });
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            pb_dim: ckpt.meta.config.n_pb,
+            final_loss: ckpt.meta.loss_history.last().copied(),
+            engine: Engine::new(ckpt.params),
+            normalizer: ckpt.meta.normalizer,
+            pb: ckpt.meta.pb,
+        })
+    }
+
+    /// The trained `p_k` of episode `id`.
+    pub fn p_of(&self, id: &str) -> Result<Vec<f64>, PolicyError> {
+        self.pb
+            .iter()
+            .find(|e| e.episode_id == id)
+            .map(|e| e.p.clone())
+            .ok_or_else(|| PolicyError::UnknownEpisode {
+                id: id.to_string(),
+                known: self
+                    .pb
+                    .iter()
+                    .map(|e| e.episode_id.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+
+    /// Check a starting `p` given by hand.
+    pub fn check_p(&self, p: &[f64]) -> Result<(), PolicyError> {
+        if p.len() != self.pb_dim || p.iter().any(|v| !v.is_finite()) {
+            return Err(PolicyError::PDim {
+                expected: self.pb_dim,
+                got: p.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The origin of the PB space.
+    pub fn origin(&self) -> Vec<f64> {
+        vec![0.0; self.pb_dim]
+    }
+
+    /// Every trained `p_k`.
+    pub fn pks(&self) -> Vec<Vec<f64>> {
+        self.pb.iter().map(|e| e.p.clone()).collect()
+    }
+
+    /// kata's robust PB settings for a run: style terms scaled by their
+    /// starting value, `p` kept in the hull of the trained `p_k`.
+    pub fn pb_settings(&self, term_a: bool, style: Vec<StyleTerm>) -> PbSettings {
+        PbSettings::robust(term_a, style, PbRegion::hull(&self.pks(), 0.0))
+    }
+}
+
+/// Parse style weights `cost=alpha` (`tension=0.1`, `lvelocity=-0.3`) and
+/// check that `profile` has signals for each cost.
+pub fn parse_alphas(
+    items: &[String],
+    profile: &RobotProfile,
+) -> Result<Vec<StyleTerm>, PolicyError> {
+    let channels = Channels::from_profile(profile);
+    let mut out: Vec<StyleTerm> = Vec::new();
+    for text in items.iter().filter(|t| !t.trim().is_empty()) {
+        let bad = |problem: String| PolicyError::Alpha {
+            text: text.clone(),
+            problem,
+        };
+        let (name, value) = text
+            .split_once('=')
+            .ok_or_else(|| bad("expected cost=alpha, e.g. tension=0.1".into()))?;
+        let cost = StyleCost::parse(name.trim()).ok_or_else(|| {
+            bad(format!(
+                "unknown cost `{}` (costs: {})",
+                name.trim(),
+                StyleCost::ALL.map(StyleCost::name).join(", ")
+            ))
+        })?;
+        let alpha: f64 = value
+            .trim()
+            .parse()
+            .ok()
+            .filter(|a: &f64| a.is_finite())
+            .ok_or_else(|| bad(format!("`{}` is not a number", value.trim())))?;
+        if channels.of(cost).is_empty() {
+            return Err(bad(format!(
+                "profile `{}` has no {:?} signals",
+                profile.name,
+                cost.kind()
+            )));
+        }
+        match out.iter_mut().find(|t| t.cost == cost) {
+            Some(t) => t.alpha = alpha,
+            None => out.push(StyleTerm { cost, alpha }),
+        }
+    }
+    Ok(out)
+}
+
+/// The command a run starts from: the body image at rest for a simulated
+/// tendon arm, else the first command of the first training episode found in
+/// `episodes`.
+pub fn start_command(
+    profile: &RobotProfile,
+    policy: &LoadedPolicy,
+    episodes: &EpisodeStore,
+) -> Result<Vec<f64>, PolicyError> {
+    if let Some(params) = profile.tendon_params() {
+        return Ok(body_image(params, 0.0, params.f_ref_start_n).to_vec());
+    }
+    policy
+        .pb
+        .iter()
+        .find_map(|e| {
+            load_episode(&episodes.file_path(&e.episode_id), profile)
+                .ok()
+                .and_then(|l| l.episode.command.first().cloned())
+        })
+        .ok_or_else(|| PolicyError::NoStartCommand(profile.name.clone()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn alphas_parse_and_errors_name_the_item() {
+        let profile = RobotProfile::resolve("tendon-1dof").unwrap();
+        let terms = parse_alphas(
+            &[
+                "tension=0.1".into(),
+                "lvelocity=-0.3".into(),
+                "tension=2".into(),
+            ],
+            &profile,
+        )
+        .unwrap();
+        assert_eq!(
+            terms,
+            vec![
+                StyleTerm {
+                    cost: StyleCost::Tension,
+                    alpha: 2.0
+                },
+                StyleTerm {
+                    cost: StyleCost::Lvelocity,
+                    alpha: -0.3
+                }
+            ]
+        );
+        let err = parse_alphas(&["force=1".into()], &profile).unwrap_err();
+        assert!(err.to_string().contains("unknown cost `force`"), "{err}");
+        let err = parse_alphas(&["tension=x".into()], &profile).unwrap_err();
+        assert!(err.to_string().contains("`x` is not a number"), "{err}");
+        let err = parse_alphas(&["tension".into()], &profile).unwrap_err();
+        assert!(err.to_string().contains("cost=alpha"), "{err}");
+    }
+}
