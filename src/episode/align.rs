@@ -9,8 +9,9 @@
 //! the last complete command received (log time) before that state arrived:
 //! the command the robot was executing while `s_t` was measured, as in the
 //! closed loop (`x_t = (s_t, u_t) -> x_{t+1}`). Leading states with no command
-//! before them are skipped; a tick whose state is missing holds the previous
-//! one and is counted.
+//! before them are skipped, and the episode ends at the first state after the
+//! last command (the robot only held it after that); a tick whose state is
+//! missing holds the previous one and is counted.
 
 use std::path::{Path, PathBuf};
 
@@ -91,6 +92,9 @@ pub struct AlignReport {
     pub held_ticks: usize,
     /// Leading states dropped because no command had been sent yet.
     pub skipped_leading: usize,
+    /// Trailing states dropped: after the first state that followed the last
+    /// command, the robot was only holding it.
+    pub skipped_trailing: usize,
 }
 
 /// One episode read for training.
@@ -197,7 +201,13 @@ fn align(
     let first_cmd_ns = sent.first()?.0;
     let start = states.iter().position(|s| s.1 > first_cmd_ns)?;
     report.skipped_leading = start;
-    let states = &states[start..];
+    let last_cmd_ns = sent.last()?.0;
+    let end = states
+        .iter()
+        .position(|s| s.1 > last_cmd_ns)
+        .map_or(states.len(), |i| i + 1);
+    report.skipped_trailing = states.len() - end;
+    let states = states.get(start..end)?;
     let t0 = states[0].0;
     let t_end = states.last()?.0;
     let n_ticks = ((t_end - t0) / period_s + 0.5).floor() as usize + 1;

@@ -11,6 +11,14 @@ const MS: u64 = 1_000_000;
 /// at `k * 200 + 50` ms, from state `first_cmd` on. States in `missing`
 /// are not sent.
 fn record(dir: &Path, n: u64, first_cmd: u64, missing: &[u64]) -> PathBuf {
+    record_with(dir, n, first_cmd, u64::MAX, missing)
+}
+
+fn record_until(dir: &Path, n: u64, first_cmd: u64, last_cmd: u64) -> PathBuf {
+    record_with(dir, n, first_cmd, last_cmd, &[])
+}
+
+fn record_with(dir: &Path, n: u64, first_cmd: u64, last_cmd: u64, missing: &[u64]) -> PathBuf {
     let profile = tendon();
     let mut m = meta();
     m.robot = "arm".into();
@@ -44,7 +52,7 @@ fn record(dir: &Path, n: u64, first_cmd: u64, missing: &[u64]) -> PathBuf {
                     .unwrap();
             }
         }
-        if k >= first_cmd {
+        if (first_cmd..=last_cmd).contains(&k) {
             let u = [k as f64 / 100.0; 3];
             let (_, a) = &commands.encode(&u)[0];
             rec.write(
@@ -75,6 +83,7 @@ fn each_state_gets_the_command_sent_before_it() {
         assert_eq!(u, &vec![(k - 1) as f64 / 100.0; 3], "tick {t}");
     }
     assert_eq!(loaded.report.held_ticks, 0);
+    assert_eq!(loaded.report.skipped_trailing, 0);
     assert_eq!(ep.labels.get("task").map(String::as_str), Some("reach"));
 }
 
@@ -126,4 +135,16 @@ fn policy_runs_and_excluded_episodes_are_not_training_data() {
 
 fn tendon() -> RobotProfile {
     RobotProfile::resolve("tendon-1dof").unwrap()
+}
+
+#[test]
+fn states_after_the_last_command_end_the_episode() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Commands after states 0..=5 only; states 6..=9 follow.
+    let path = record_until(tmp.path(), 10, 0, 5);
+    let loaded = load_episode(&path, &tendon()).unwrap();
+    // Ticks: states 1..=6 (6 is the first after the last command).
+    assert_eq!(loaded.episode.len(), 6);
+    assert_eq!(loaded.episode.state.last().unwrap()[0], 6.0);
+    assert_eq!(loaded.report.skipped_trailing, 3);
 }

@@ -1,0 +1,142 @@
+//! The whole cycle over the link, as a user runs it in two terminals: a
+//! simulated robot node (`kata sim tendon serve`, sped up), then `kata record`
+//! twice at two force styles, `kata train` on the recorded MCAP episodes, and
+//! `kata play` from each trained `p_k`, every step a real kata process.
+
+#[path = "common/sim_node.rs"]
+mod sim_node;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use kata::episode::align::load_episode;
+use kata::episode::meta::EpisodeKind;
+use kata::episode::store::EpisodeStore;
+use kata::profile::RobotProfile;
+use sim_node::SimNode;
+
+fn kata(data: &Path, args: &[&str]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_kata"))
+        .args(args)
+        .env("KATA_DATA_DIR", data)
+        .env("KATA_LOG_DIR", data.join("logs"))
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("run kata");
+    assert!(
+        out.status.success(),
+        "kata {args:?} failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn json_lines(out: &Output) -> Vec<serde_json::Value> {
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect()
+}
+
+#[test]
+fn record_train_and_play_over_zenoh() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path();
+    let node = SimNode::start("arm-rtp", 20.0, &["--seed", "3"]);
+    let link = ["--robot", "arm-rtp", "--connect", node.endpoint.as_str()];
+
+    let mut ids = Vec::new();
+    for f_style in ["10", "200"] {
+        let mut args = vec![
+            "record",
+            "--json",
+            "--f-style",
+            f_style,
+            "--label",
+            "task=reach",
+        ];
+        args.extend(link);
+        let events = json_lines(&kata(data, &args));
+        let finished = events
+            .iter()
+            .find(|e| e["event"] == "finished")
+            .expect("a finished event");
+        assert_eq!(finished["status"], "complete");
+        assert_eq!(finished["ticks"], 60);
+        ids.push(finished["id"].as_str().unwrap().to_string());
+    }
+    let dir = data.join("arm-rtp").join("episodes");
+    let profile = RobotProfile::resolve("tendon-1dof").unwrap();
+    for id in &ids {
+        let l = load_episode(&dir.join(format!("{id}.mcap")), &profile).unwrap();
+        assert!(
+            (59..=61).contains(&l.episode.len()),
+            "{id}: {} ticks",
+            l.episode.len()
+        );
+        assert_eq!(l.report.held_ticks, 0, "{id}: {:?}", l.report);
+    }
+
+    let train = kata(
+        data,
+        &[
+            "train", "--robot", "arm-rtp", "--epochs", "1200", "--seed", "1",
+        ],
+    );
+    let err = String::from_utf8_lossy(&train.stderr);
+    assert!(err.contains("training on 2 episodes"), "{err}");
+
+    let mut tension = Vec::new();
+    for id in &ids {
+        let mut args = vec!["play", "--json", "--episode", id.as_str(), "--ticks", "40"];
+        args.extend(link);
+        let run = &json_lines(&kata(data, &args))[0];
+        tension.push(run["mean_tension_n"].as_f64().unwrap());
+        // The recorded run holds what the loop saw, tick for tick.
+        let run_id = run["episode"].as_str().unwrap();
+        let l = load_episode(&dir.join(format!("{run_id}.mcap")), &profile).unwrap();
+        let last: Vec<f64> = serde_json::from_value(run["final_state"].clone()).unwrap();
+        assert!(l.episode.state.contains(&last), "{run_id}");
+        assert!(
+            (39..=41).contains(&l.episode.len()),
+            "{run_id}: {}",
+            l.episode.len()
+        );
+        assert_eq!(run["safety"]["refused_stale"], 0);
+    }
+    eprintln!(
+        "mean tension: weak p_k {:.1} N, strong p_k {:.1} N",
+        tension[0], tension[1]
+    );
+    // The policy plays each demonstrator's force style back.
+    assert!(
+        tension[1] > tension[0] + 100.0,
+        "mean tension with the weak p_k {:.1} N, with the strong {:.1} N",
+        tension[0],
+        tension[1]
+    );
+
+    // Policy runs sit beside the demonstrations but are not training data.
+    let all = EpisodeStore::new(&dir).list().unwrap();
+    let runs = all
+        .iter()
+        .filter(|e| e.meta.kind == EpisodeKind::PolicyRun)
+        .count();
+    assert_eq!((all.len(), runs), (4, 2));
+    let out = data.join("again.safetensors");
+    let again = kata(
+        data,
+        &[
+            "train",
+            "--robot",
+            "arm-rtp",
+            "--epochs",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(err.contains("training on 2 episodes"), "{err}");
+}
