@@ -183,6 +183,13 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
             r.id, r.messages
         );
     }
+    for u in &report.unsalvageable {
+        eprintln!(
+            "kata: could not salvage episode {} left by an earlier crash: {} (left in place; \
+             `kata episodes rm {}` removes it)",
+            u.id, u.reason, u.id
+        );
+    }
     let mut filter = SafetyFilter::new(&profile)?;
     let period = Duration::from_secs_f64(profile.control_period_s());
     let timeout = Duration::from_secs_f64(profile.state_timeout_s.max(3.0 * period.as_secs_f64()));
