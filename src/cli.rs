@@ -354,6 +354,41 @@ pub enum BenchKind {
     Model(BenchModelArgs),
     /// State-to-command round trip over loopback Zenoh, between two processes.
     Link(BenchLinkArgs),
+    /// Recorder throughput: a 96x96 RGB camera plus fast joint states into a
+    /// real episode file, with its periodic syncs.
+    Record(BenchRecordArgs),
+}
+
+/// `kata bench record`
+#[derive(Debug, Args)]
+pub struct BenchRecordArgs {
+    /// Recorded time [s].
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Image rate [Hz] (default: 10 times a 30 Hz camera).
+    #[arg(long = "image-hz", default_value_t = 300.0)]
+    pub image_hz: f64,
+    /// Joint-state rate [Hz] (default: 10 times 1 kHz).
+    #[arg(long = "joint-hz", default_value_t = 10_000.0)]
+    pub joint_hz: f64,
+    /// Write at the real rate (in 1 ms batches) instead of as fast as possible.
+    #[arg(long)]
+    pub paced: bool,
+    /// Chunk compression: `none` or `zstd-N`.
+    #[arg(long, default_value = "zstd-1")]
+    pub compression: String,
+    /// zstd worker threads (0: compress on the writing thread).
+    #[arg(long, default_value_t = 0)]
+    pub threads: u32,
+    /// Target chunk size [bytes].
+    #[arg(long, default_value_t = 1 << 20)]
+    pub chunk: u64,
+    /// Longest time between syncs [ms].
+    #[arg(long = "sync-ms", default_value_t = 1000.0)]
+    pub sync_ms: f64,
+    /// Episode directory to record into (default: a temporary one, removed afterwards).
+    #[arg(long)]
+    pub dir: Option<PathBuf>,
 }
 
 /// `kata bench link`
@@ -477,6 +512,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
                 logging::init("bench", true);
                 bench::link(&l)
             }
+            BenchKind::Record(r) => bench::record(&r),
         },
         Some(Command::Episodes(args)) => episodes::run(&args),
         Some(Command::Record(args)) => {

@@ -18,44 +18,18 @@ use serde::Serialize;
 use super::Percentiles;
 use crate::episode::meta::{time_to_ns, EpisodeKind, EpisodeMeta, Outcome};
 use crate::episode::recording::{ChunkCompression, RecordError, RecordOptions, Recorder};
+use crate::link::msg::{self, Header, Image, JointState, RosMessage, Time, WireError};
 
-/// `sensor_msgs/msg/Image` with its dependencies, `ros2msg` style.
-pub const IMAGE_SCHEMA: &str = "std_msgs/Header header
-uint32 height
-uint32 width
-string encoding
-uint8 is_bigendian
-uint32 step
-uint8[] data
-
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-";
-
-/// `sensor_msgs/msg/JointState` with its dependencies, `ros2msg` style.
-pub const JOINT_STATE_SCHEMA: &str = "std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-";
+/// Why the benchmark failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordBenchError {
+    /// The recorder failed.
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    /// A message did not encode.
+    #[error("encoding a benchmark message: {0}")]
+    Encode(#[from] WireError),
+}
 
 /// What to record.
 #[derive(Debug, Clone, PartialEq)]
@@ -140,76 +114,51 @@ pub struct RecordBench {
     pub finish_ms: f64,
 }
 
-/// A little-endian CDR writer (alignment relative to the data after the 4-byte encapsulation header).
-struct Cdr(Vec<u8>);
-
-impl Cdr {
-    fn new() -> Self {
-        Cdr(vec![0, 1, 0, 0])
-    }
-    fn align(&mut self, n: usize) {
-        while !(self.0.len() - 4).is_multiple_of(n) {
-            self.0.push(0);
-        }
-    }
-    fn u32(&mut self, v: u32) {
-        self.align(4);
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn f64(&mut self, v: f64) {
-        self.align(8);
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn string(&mut self, s: &str) {
-        self.u32(s.len() as u32 + 1);
-        self.0.extend_from_slice(s.as_bytes());
-        self.0.push(0);
-    }
-    fn header(&mut self, t_ns: u64, frame: &str) {
-        self.u32((t_ns / 1_000_000_000) as u32);
-        self.u32((t_ns % 1_000_000_000) as u32);
-        self.string(frame);
+fn header(t_ns: u64, frame: &str) -> Header {
+    Header {
+        stamp: Time::from_secs_f64(t_ns as f64 * 1e-9),
+        frame_id: frame.into(),
     }
 }
 
-fn image(t_ns: u64, w: u32, h: u32, frame: u64) -> Vec<u8> {
-    let mut c = Cdr::new();
-    c.header(t_ns, "camera");
-    c.u32(h);
-    c.u32(w);
-    c.string("rgb8");
-    c.0.push(0);
-    c.u32(w * 3);
+fn image(t_ns: u64, w: u32, h: u32, frame: u64) -> Result<Vec<u8>, WireError> {
     let n = (w * h * 3) as usize;
-    c.u32(n as u32);
     // A smooth moving gradient with a few bits of sensor noise: compresses
     // somewhat, like a camera image, not like zeros or white noise.
     let mut x = 0x9e37_79b9_7f4a_7c15u64 ^ frame;
-    for i in 0..n {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        let px = i / 3;
-        let v = ((px % w as usize) + (px / w as usize) + frame as usize * 3) as u64;
-        c.0.push(((v & 0xff) ^ (x & 0x0f)) as u8);
-    }
-    c.0
+    let data = (0..n)
+        .map(|i| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let px = i / 3;
+            let v = ((px % w as usize) + (px / w as usize) + frame as usize * 3) as u64;
+            ((v & 0xff) ^ (x & 0x0f)) as u8
+        })
+        .collect();
+    let msg = Image {
+        header: header(t_ns, "camera"),
+        height: h,
+        width: w,
+        encoding: "rgb8".into(),
+        is_bigendian: 0,
+        step: w * 3,
+        data,
+    };
+    msg::encode(&msg)
 }
 
-fn joint_state(t_ns: u64, joints: usize) -> Vec<u8> {
-    let mut c = Cdr::new();
-    c.header(t_ns, "base");
-    c.u32(joints as u32);
-    for j in 0..joints {
-        c.string(&format!("joint{j}"));
-    }
-    for k in 0..3 {
-        c.u32(joints as u32);
-        for j in 0..joints {
-            c.f64((t_ns as f64 * 1e-9 + j as f64 + k as f64).sin());
-        }
-    }
-    c.0
+fn joint_state(t_ns: u64, joints: usize) -> Result<Vec<u8>, WireError> {
+    let t = t_ns as f64 * 1e-9;
+    let wave = |k: f64| (0..joints).map(|j| (t + j as f64 + k).sin()).collect();
+    let msg = JointState {
+        header: header(t_ns, "base"),
+        name: (0..joints).map(|j| format!("joint{j}")).collect(),
+        position: wave(0.0),
+        velocity: wave(1.0),
+        effort: wave(2.0),
+    };
+    msg::encode(&msg)
 }
 
 /// Process CPU time [s] from `/proc/self/task/*/schedstat` (Linux).
@@ -223,7 +172,7 @@ fn process_cpu_s() -> Option<f64> {
 }
 
 /// Record `cfg` into episode directory `dir` (episode id `bench-<time>`) and time it.
-pub fn record(dir: &Path, cfg: &RecordBenchConfig) -> Result<RecordBench, RecordError> {
+pub fn record(dir: &Path, cfg: &RecordBenchConfig) -> Result<RecordBench, RecordBenchError> {
     let start_wall = SystemTime::now();
     let id = format!("bench-{}", crate::episode::meta::episode_id_at(start_wall));
     let meta = EpisodeMeta {
@@ -237,18 +186,14 @@ pub fn record(dir: &Path, cfg: &RecordBenchConfig) -> Result<RecordBench, Record
     // no chunk's compressor sees a frame twice.
     let images: Vec<Vec<u8>> = (0..64)
         .map(|f| image(t0_ns, cfg.image_width, cfg.image_height, f))
-        .collect();
+        .collect::<Result<_, _>>()?;
     let joints: Vec<Vec<u8>> = (0..64)
         .map(|k| joint_state(t0_ns + k, cfg.joints))
-        .collect();
+        .collect::<Result<_, _>>()?;
 
     let mut rec = Recorder::create(dir, &id, meta, cfg.options.clone())?;
-    let cam = rec.add_channel("/camera/image_raw", "sensor_msgs/msg/Image", IMAGE_SCHEMA)?;
-    let js = rec.add_channel(
-        "/joint_states",
-        "sensor_msgs/msg/JointState",
-        JOINT_STATE_SCHEMA,
-    )?;
+    let cam = rec.add_channel("/camera/image_raw", Image::TYPE_NAME, Image::SCHEMA)?;
+    let js = rec.add_channel("/joint_states", JointState::TYPE_NAME, JointState::SCHEMA)?;
     let image_dt = 1e9 / cfg.image_hz.max(1e-9);
     let joint_dt = 1e9 / cfg.joint_hz.max(1e-9);
     let end_ns = cfg.seconds * 1e9;

@@ -80,3 +80,62 @@ pub fn link(args: &super::BenchLinkArgs) -> Result<ExitCode> {
     println!("{}", serde_json::to_string_pretty(&result?)?);
     Ok(ExitCode::SUCCESS)
 }
+
+/// `kata bench record`: recorder throughput, as JSON.
+pub fn record(args: &super::BenchRecordArgs) -> Result<ExitCode> {
+    use anyhow::bail;
+    use std::time::Duration;
+
+    use crate::bench::record::{record, RecordBenchConfig};
+    use crate::episode::recording::{ChunkCompression, RecordOptions};
+
+    let positive = |v: f64, name: &str| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(anyhow::anyhow!("--{name} must be > 0, got {v}"))
+        }
+    };
+    positive(args.seconds, "seconds")?;
+    positive(args.image_hz, "image-hz")?;
+    positive(args.joint_hz, "joint-hz")?;
+    positive(args.sync_ms, "sync-ms")?;
+    let compression = match args.compression.strip_prefix("zstd-") {
+        _ if args.compression == "none" => ChunkCompression::None,
+        Some(level) => ChunkCompression::Zstd(
+            level
+                .parse()
+                .with_context(|| format!("--compression `{}`: bad level", args.compression))?,
+        ),
+        None => bail!(
+            "--compression: `none` or `zstd-N`, not `{}`",
+            args.compression
+        ),
+    };
+    let cfg = RecordBenchConfig {
+        seconds: args.seconds,
+        image_hz: args.image_hz,
+        joint_hz: args.joint_hz,
+        paced: args.paced,
+        options: RecordOptions {
+            sync_interval: Duration::from_secs_f64(args.sync_ms / 1e3),
+            chunk_size: args.chunk,
+            compression,
+            compression_threads: args.threads,
+        },
+        ..RecordBenchConfig::default()
+    };
+    let (dir, temp) = match &args.dir {
+        Some(d) => (d.clone(), false),
+        None => (
+            std::env::temp_dir().join(format!("kata-bench-record-{}", std::process::id())),
+            true,
+        ),
+    };
+    let result = record(&dir, &cfg);
+    if temp {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    println!("{}", serde_json::to_string_pretty(&result?)?);
+    Ok(ExitCode::SUCCESS)
+}
