@@ -84,11 +84,20 @@ pub enum CaptureError {
     Thread,
 }
 
+/// A capture that failed, with the recorder (when there still is one) so
+/// the caller can close the file as far as it got.
+pub struct CaptureFailure {
+    /// The recorder, to finish or discard.
+    pub recorder: Option<Recorder>,
+    /// What went wrong.
+    pub error: CaptureError,
+}
+
 /// A running capture.
 pub struct Capture {
     stop: Arc<AtomicBool>,
     progress: Arc<Mutex<CaptureProgress>>,
-    handle: JoinHandle<Result<Recorder, (Option<Recorder>, RecordError)>>,
+    handle: JoinHandle<Result<Recorder, Box<(Recorder, RecordError)>>>,
 }
 
 impl Capture {
@@ -146,7 +155,7 @@ impl Capture {
                 })();
                 match result {
                     Ok(()) => Ok(recorder),
-                    Err(e) => Err((Some(recorder), e)),
+                    Err(e) => Err(Box::new((recorder, e))),
                 }
             })
             .map_err(|e| CaptureError::Link(LinkError::Setup(e.to_string())))?;
@@ -170,12 +179,21 @@ impl Capture {
     /// Stop capturing, write what is queued, and hand the recorder back to be
     /// finished or discarded. On a write error, the recorder (if any) is
     /// handed back with it so the caller can still close it.
-    pub fn stop(self) -> Result<Recorder, (Option<Recorder>, CaptureError)> {
+    pub fn stop(self) -> Result<Recorder, Box<CaptureFailure>> {
         self.stop.store(true, Ordering::Relaxed);
         match self.handle.join() {
             Ok(Ok(recorder)) => Ok(recorder),
-            Ok(Err((recorder, e))) => Err((recorder, CaptureError::Record(e))),
-            Err(_) => Err((None, CaptureError::Thread)),
+            Ok(Err(failed)) => {
+                let (recorder, e) = *failed;
+                Err(Box::new(CaptureFailure {
+                    recorder: Some(recorder),
+                    error: CaptureError::Record(e),
+                }))
+            }
+            Err(_) => Err(Box::new(CaptureFailure {
+                recorder: None,
+                error: CaptureError::Thread,
+            })),
         }
     }
 }

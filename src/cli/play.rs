@@ -193,11 +193,11 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
             };
             Some(rec.finish(outcome, "")?)
         }
-        Some(Err((rec, e))) => {
-            if let Some(r) = rec {
+        Some(Err(failed)) => {
+            if let Some(r) = failed.recorder {
                 let _ = r.finish(Outcome::Aborted, "");
             }
-            return Err(e).context("recording the run failed");
+            return Err(failed.error).context("recording the run failed");
         }
     };
     let record = result.context("the robot link failed while playing")?;

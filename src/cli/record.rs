@@ -11,7 +11,7 @@ use anyhow::{bail, Context, Result};
 use serde_json::json;
 
 use super::{RecordArgs, RobotArgs, TeleopKind};
-use crate::app::capture::{robot_topics, Capture};
+use crate::app::capture::{robot_topics, Capture, CaptureFailure};
 use crate::app::drive::{hold, next_state, send_filtered, teleop_tick, wait_for_robot};
 use crate::app::paths;
 use crate::clock::MonotonicClock;
@@ -300,17 +300,16 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
     };
     let recorder = match capture.stop() {
         Ok(r) => r,
-        Err((Some(r), e)) => {
-            let info = r.finish(Outcome::Aborted, &args.notes);
-            return Err(anyhow::Error::new(e)).context(format!(
-                "recording {id} failed; {}",
-                match info {
-                    Ok(i) => format!("kept what was written as {} ({})", i.id, i.status),
-                    Err(e2) => format!("and closing it failed too: {e2}"),
-                }
-            ));
+        Err(failed) => {
+            let CaptureFailure { recorder, error } = *failed;
+            let closed = match recorder.map(|r| r.finish(Outcome::Aborted, &args.notes)) {
+                Some(Ok(i)) => format!("; kept what was written as {} ({})", i.id, i.status),
+                Some(Err(e2)) => format!("; closing it failed too: {e2}"),
+                None => String::new(),
+            };
+            return Err(anyhow::Error::new(error))
+                .context(format!("recording {id} failed{closed}"));
         }
-        Err((None, e)) => return Err(e).context(format!("recording {id} failed")),
     };
     if ending == Ending::Discard {
         recorder.discard()?;

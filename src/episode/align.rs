@@ -45,7 +45,7 @@ pub enum AlignError {
         /// Message number in the file (0-based).
         index: u64,
         /// What was wrong.
-        source: WireError,
+        source: Box<WireError>,
     },
     /// A message did not carry what the profile says.
     #[error("{path}: message {index} on `{topic}`: {source}")]
@@ -57,7 +57,7 @@ pub enum AlignError {
         /// Message number in the file (0-based).
         index: u64,
         /// What was missing.
-        source: CodecError,
+        source: Box<CodecError>,
     },
     /// The episode was recorded for another robot profile.
     #[error("{path}: recorded with robot profile `{recorded}`, not `{expected}`")]
@@ -142,13 +142,13 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
             path: path.to_path_buf(),
             topic: m.channel.topic.clone(),
             index,
-            source,
+            source: Box::new(source),
         };
         let codec = |source| AlignError::Codec {
             path: path.to_path_buf(),
             topic: m.channel.topic.clone(),
             index,
-            source,
+            source: Box::new(source),
         };
         if let Some(i) = assembler.codec().topic_index(topic) {
             let js = msg::decode::<JointState>(&m.data).map_err(wire)?;

@@ -158,8 +158,8 @@ pub fn recover_dir(dir: &Path) -> Result<RecoverReport, StoreError> {
     }
 
     // Files whose final record lags the index.
-    for i in 0..entries.len() {
-        let info = entries[i].clone();
+    for entry in entries.iter_mut() {
+        let info = entry.clone();
         let path = store.file_path(&info.id);
         if info.status == Status::Recording {
             if !path.exists() && !store.part_path(&info.id).exists() {
@@ -194,7 +194,7 @@ pub fn recover_dir(dir: &Path) -> Result<RecoverReport, StoreError> {
             Ok(size) => {
                 fs::rename(&tmp, &path).map_err(io_err(&path))?;
                 sync_dir(dir)?;
-                entries[i].size_bytes = size;
+                entry.size_bytes = size;
                 report.refreshed.push(info.id.clone());
             }
             Err(e) => {

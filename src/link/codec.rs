@@ -210,18 +210,20 @@ impl StateCodec {
     }
 }
 
+/// One command topic: `(topic, width, [(command index, element index)])`.
+type CommandTopic = (String, usize, Vec<(usize, usize)>);
+
 /// Writes command `u` into Float64MultiArray messages and reads it back.
 #[derive(Debug, Clone)]
 pub struct CommandCodec {
-    /// `(topic, width, [(command index, element index)])`.
-    topics: Vec<(String, usize, Vec<(usize, usize)>)>,
+    topics: Vec<CommandTopic>,
     n_command: usize,
 }
 
 impl CommandCodec {
     /// The command layout of `profile`.
     pub fn new(profile: &RobotProfile) -> Self {
-        let mut topics: Vec<(String, usize, Vec<(usize, usize)>)> = Vec::new();
+        let mut topics: Vec<CommandTopic> = Vec::new();
         for (i, s) in profile.command_signals().iter().enumerate() {
             if let Wire::ArrayElement { topic, index } = &s.wire {
                 match topics.iter_mut().find(|(t, _, _)| t == topic) {

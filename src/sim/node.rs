@@ -132,9 +132,10 @@ pub fn run_node<R: SimRobot>(
         }
         if let Some((seq, command)) = arrived {
             last_seq = seq;
-            if status.estopped || command.len() != settings.home_command.len() {
-                status.commands_ignored += 1;
-            } else if command.iter().any(|v| !v.is_finite()) {
+            if status.estopped
+                || command.len() != settings.home_command.len()
+                || command.iter().any(|v| !v.is_finite())
+            {
                 status.commands_ignored += 1;
             } else {
                 let mut clamped = false;
