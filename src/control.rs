@@ -79,6 +79,92 @@ pub struct RunRecord {
     pub safety: SafetyCounts,
 }
 
+/// The network driving a robot tick by tick: the [`Policy`], the command in
+/// force `u_t`, the current `p` and, when on, the online PB update. Both
+/// [`run_closed_loop`] and the station's control thread step it.
+#[derive(Debug, Clone)]
+pub struct ClosedLoop {
+    policy: Policy,
+    n_state: usize,
+    /// The command the robot holds (`u_t` of the next step).
+    pub held: Vec<f64>,
+    /// The current `p`.
+    pub p: Vec<f64>,
+    /// The online PB update, when on.
+    pub online: Option<OnlinePb>,
+}
+
+/// What one step of a [`ClosedLoop`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopStep {
+    /// `x_t = (s_t, u_t)`, physical.
+    pub x: Vec<f64>,
+    /// The network's `u_{t+1}`, before the safety filter.
+    pub proposed: Vec<f64>,
+    /// `p` used for this step.
+    pub p: Vec<f64>,
+}
+
+impl ClosedLoop {
+    /// A loop starting from command `start_command` with `p0`.
+    pub fn new(
+        engine: &Engine,
+        normalizer: &Normalizer,
+        start_command: Vec<f64>,
+        p0: Vec<f64>,
+        online: Option<OnlinePb>,
+    ) -> Self {
+        Self {
+            policy: Policy::new(engine, normalizer.clone()),
+            n_state: normalizer.len() - start_command.len(),
+            held: start_command,
+            p: p0,
+            online,
+        }
+    }
+
+    /// Step on state `s_t`: the network's proposed `u_{t+1}`.
+    pub fn propose(&mut self, engine: &Engine, s: &[f64]) -> LoopStep {
+        let mut x = s.to_vec();
+        x.extend_from_slice(&self.held);
+        let next = self.policy.step(engine, &x, &self.p);
+        LoopStep {
+            proposed: next[self.n_state..].to_vec(),
+            p: self.p.clone(),
+            x,
+        }
+    }
+
+    /// After the proposal went through the filter: `held` is what the robot
+    /// now holds (the proposal as sent, or the previous command if it was
+    /// refused). Runs the online PB update on `step.x` and returns its iterations.
+    pub fn commit(
+        &mut self,
+        engine: &Engine,
+        normalizer: &Normalizer,
+        step: LoopStep,
+        held: Vec<f64>,
+    ) -> Vec<PbIteration> {
+        self.held = held;
+        match self.online.as_mut() {
+            Some(online) => {
+                let its = online.tick(engine, normalizer, step.x);
+                self.p = online.p().to_vec();
+                its
+            }
+            None => Vec::new(),
+        }
+    }
+
+    /// Set `p` (and the online update's, when on).
+    pub fn set_p(&mut self, p: Vec<f64>) {
+        if let Some(online) = self.online.as_mut() {
+            online.optimizer.reset_to(p.clone());
+        }
+        self.p = p;
+    }
+}
+
 /// Run the network on `link` for `settings.steps` ticks with `p0`, updating `p`
 /// online after each command when `online` is given. Every command, settling
 /// included, goes through `filter`; a refused command is not sent (the robot
@@ -89,7 +175,7 @@ pub fn run_closed_loop(
     engine: &Engine,
     normalizer: &Normalizer,
     p0: &[f64],
-    mut online: Option<&mut OnlinePb>,
+    online: Option<&mut OnlinePb>,
     settings: &RunSettings,
 ) -> Result<RunRecord, LinkError> {
     let timeout = Duration::from_secs_f64(settings.state_timeout_s.max(0.0));
@@ -122,10 +208,14 @@ pub fn run_closed_loop(
         let (_, age_s) = next_state(link)?;
         send(link, filter, &settings.start_command, age_s)?;
     }
-    let n_state = normalizer.len() - settings.start_command.len();
-    let mut policy = Policy::new(engine, normalizer.clone());
-    let mut u = settings.start_command.clone();
-    let mut p = p0.to_vec();
+    let online_owned = online.as_ref().map(|o| (*o).clone());
+    let mut cl = ClosedLoop::new(
+        engine,
+        normalizer,
+        settings.start_command.clone(),
+        p0.to_vec(),
+        online_owned,
+    );
     let mut record = RunRecord {
         episode: Episode {
             id: String::new(),
@@ -139,20 +229,17 @@ pub fn run_closed_loop(
     };
     for _ in 0..settings.steps {
         let (s, age_s) = next_state(link)?;
-        let mut x = s.clone();
-        x.extend_from_slice(&u);
-        let next = policy.step(engine, &x, &p);
-        let u_next = send(link, filter, &next[n_state..], age_s)?;
+        let step = cl.propose(engine, &s);
+        let u_next = send(link, filter, &step.proposed, age_s)?;
         record.episode.state.push(s);
-        record.episode.command.push(u);
-        record.p_trail.push(p.clone());
-        if let Some(online) = online.as_deref_mut() {
-            record
-                .pb_iterations
-                .extend(online.tick(engine, normalizer, x));
-            p = online.p().to_vec();
-        }
-        u = u_next;
+        record.episode.command.push(cl.held.clone());
+        record.p_trail.push(step.p.clone());
+        record
+            .pb_iterations
+            .extend(cl.commit(engine, normalizer, step, u_next));
+    }
+    if let (Some(online), Some(done)) = (online, cl.online) {
+        *online = done;
     }
     record.safety = filter.counts().clone();
     Ok(record)

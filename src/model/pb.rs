@@ -659,6 +659,13 @@ impl PbOptimizer {
         self.scales = None;
     }
 
+    /// Move to `p`, forgetting the momentum.
+    pub fn reset_to(&mut self, p: Vec<f64>) {
+        self.velocity = vec![0.0; p.len()];
+        self.p = p;
+        self.scales = None;
+    }
+
     /// Turn term A on or off (term scales are measured again).
     pub fn set_term_a(&mut self, on: bool) {
         self.settings.term_a = on;
