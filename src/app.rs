@@ -4,6 +4,15 @@
 //! model together; the pieces themselves live in their own modules.
 
 pub mod capture;
+pub mod control;
 pub mod drive;
+pub mod event;
 pub mod paths;
 pub mod policy;
+pub mod session;
+pub mod settings;
+pub mod state;
+pub mod trainer;
+
+pub use event::{Action, Effect, Event};
+pub use state::App;

@@ -2,6 +2,7 @@
 //! VIVE + IK and leader-arm mirroring later. Each is a [`CommandSource`], so
 //! the recorder and the station's control loop drive them all alike.
 
+pub mod keyboard;
 pub mod scripted;
 
 /// Something that produces the robot's next command from its state, once per

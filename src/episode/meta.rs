@@ -111,6 +111,11 @@ macro_rules! string_enum {
                 f.write_str(self.as_str())
             }
         }
+        impl serde::Serialize for $name {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.serialize_str(self.as_str())
+            }
+        }
         impl FromStr for $name {
             type Err = MetaError;
             fn from_str(s: &str) -> Result<Self, MetaError> {

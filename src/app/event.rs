@@ -1,0 +1,574 @@
+//! The station's one closed set of events, the actions keys and commands
+//! map to, and the effects [`super::App::update`] asks the runtime to carry
+//! out. All plain data: the state machine is tested without threads.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use crate::episode::meta::{EpisodeInfo, Outcome};
+use crate::link::safety::SafetyCounts;
+use crate::model::pb::{PbTerms, StyleCost, StyleTerm};
+
+/// Everything that happens to the station.
+#[derive(Debug, Clone)]
+pub enum Event {
+    /// A key pressed in the terminal.
+    Key(crossterm::event::KeyEvent),
+    /// An action from a headless command line (or a test).
+    Action(Action),
+    /// One control tick: the robot's state and what was sent.
+    Robot(Box<RobotTick>),
+    /// The control thread changed mode or hit a problem.
+    Control(ControlNotice),
+    /// The recorder started, synced, or stopped.
+    Recording(RecordingNotice),
+    /// The trainer's progress.
+    Trainer(TrainerEvent),
+    /// The episode index, after any change.
+    Episodes(Vec<EpisodeInfo>),
+    /// The current policy changed (trained, or loaded at start).
+    Policy(Option<PolicyInfo>),
+    /// Something to tell the user.
+    Notice(Notice),
+    /// The UI clock: redraw, age the link health.
+    Tick,
+}
+
+/// Severity of a notice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Level {
+    /// For information.
+    Info,
+    /// Something went wrong but the station goes on.
+    Warn,
+    /// An action failed.
+    Error,
+}
+
+/// A message for the user (log pane, headless output).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Notice {
+    /// How bad.
+    pub level: Level,
+    /// What happened, in words.
+    pub text: String,
+}
+
+impl Notice {
+    /// An information notice.
+    pub fn info(text: impl Into<String>) -> Self {
+        Self {
+            level: Level::Info,
+            text: text.into(),
+        }
+    }
+    /// A warning.
+    pub fn warn(text: impl Into<String>) -> Self {
+        Self {
+            level: Level::Warn,
+            text: text.into(),
+        }
+    }
+    /// An error.
+    pub fn error(text: impl Into<String>) -> Self {
+        Self {
+            level: Level::Error,
+            text: text.into(),
+        }
+    }
+}
+
+/// The screens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Tab {
+    /// Live signals, teleoperation, recording.
+    Capture,
+    /// The recorded episodes.
+    Episodes,
+    /// Background training.
+    Train,
+    /// Running the policy with live alpha.
+    Play,
+}
+
+impl Tab {
+    /// Every tab, in order (number keys 1..4).
+    pub const ALL: [Tab; 4] = [Tab::Capture, Tab::Episodes, Tab::Train, Tab::Play];
+    /// Title shown in the tab bar.
+    pub fn title(self) -> &'static str {
+        match self {
+            Tab::Capture => "Capture",
+            Tab::Episodes => "Episodes",
+            Tab::Train => "Train",
+            Tab::Play => "Play",
+        }
+    }
+    /// Position in [`Tab::ALL`].
+    pub fn index(self) -> usize {
+        Tab::ALL.iter().position(|t| *t == self).unwrap_or(0)
+    }
+}
+
+/// Where teleoperation commands come from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceSpec {
+    /// The scripted tendon demonstrator.
+    Scripted {
+        /// Force style [N].
+        f_style_n: f64,
+        /// Gain (speed style) [1].
+        beta: f64,
+    },
+    /// Keyboard jog: arrow keys move the angle and force references.
+    Jog,
+}
+
+/// Which `p` a play run starts from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PStart {
+    /// The origin.
+    Origin,
+    /// A training episode's `p_k`.
+    Episode(String),
+    /// Given values.
+    Values(Vec<f64>),
+}
+
+/// How an alpha changes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AlphaChange {
+    /// Add this (may cross zero to the other sign).
+    By(f64),
+    /// Set to this.
+    To(f64),
+    /// One step up (the configured step).
+    StepUp,
+    /// One step down.
+    StepDown,
+}
+
+/// What the user asks for, from a key or a command line.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Show a tab.
+    ShowTab(Tab),
+    /// The next tab.
+    NextTab,
+    /// The previous tab.
+    PrevTab,
+    /// Show or hide every key.
+    ToggleHelp,
+    /// Close the open popup.
+    ClosePopup,
+    /// Quit (asks first while recording or training).
+    Quit,
+    /// Quit without asking.
+    QuitNow,
+    /// Latch the e-stop.
+    EStop,
+    /// Release the e-stop.
+    ResetEStop,
+    /// Start recording an episode with the current source (`ticks`: stop after).
+    RecordStart {
+        /// Ticks to record; `None`: until stopped.
+        ticks: Option<usize>,
+    },
+    /// Stop recording and keep the episode (`labels`: skip the form).
+    RecordStop {
+        /// Labels, outcome and notes; `None` opens the form (TUI) or keeps
+        /// the pre-filled values (headless).
+        labels: Option<LabelForm>,
+    },
+    /// Stop recording and throw the episode away.
+    RecordDiscard,
+    /// Throw away the last kept episode and record it again.
+    ReRecord,
+    /// Change the scripted demonstrator's force style by this [N].
+    ForceStyle(f64),
+    /// Change the scripted demonstrator's gain by this.
+    BetaStyle(f64),
+    /// Switch the teleoperation source (scripted, jog).
+    CycleSource,
+    /// Keyboard jog: angle [deg] and force [N] reference changes.
+    Jog {
+        /// Angle change [deg].
+        theta_deg: f64,
+        /// Force change [N].
+        force_n: f64,
+    },
+    /// Move the episode selection.
+    SelectEpisode(i32),
+    /// Toggle the selected episode's `exclude=true` label.
+    ToggleExclude,
+    /// Delete the selected episode (asks first).
+    DeleteEpisode,
+    /// The answer to a confirmation.
+    Confirm(bool),
+    /// Read every message of the selected episode.
+    VerifyEpisode,
+    /// Open the label form for the selected episode.
+    RelabelEpisode,
+    /// Start training on the included episodes.
+    TrainStart {
+        /// Epochs (default: the settings').
+        epochs: Option<usize>,
+    },
+    /// Stop training, keeping the last checkpoint.
+    TrainCancel,
+    /// Colour the PB plot by the next label.
+    CycleColourLabel,
+    /// Start playing the policy.
+    PlayStart {
+        /// Starting `p` (default: the chosen one).
+        p: Option<PStart>,
+        /// Ticks to run; `None`: until stopped.
+        ticks: Option<usize>,
+    },
+    /// Stop playing.
+    PlayStop,
+    /// Pause or resume the control loop (the robot holds its command).
+    TogglePause,
+    /// Toggle the online PB update.
+    ToggleOnline,
+    /// Toggle term A of the PB update.
+    ToggleTermA,
+    /// Put `p` back at the starting `p`.
+    ResetP,
+    /// Choose the starting `p`: origin, then each `p_k`.
+    CycleStartP(i32),
+    /// Nudge an alpha.
+    Alpha(StyleCost, AlphaChange),
+    /// Nudge the force alpha (tension).
+    AlphaForce(AlphaChange),
+    /// Nudge the speed alpha (lvelocity or jvelocity, as the profile has).
+    AlphaSpeed(AlphaChange),
+    /// Form editing: a typed character.
+    FormChar(char),
+    /// Form editing: delete the last character.
+    FormBackspace,
+    /// Form editing: next field.
+    FormNext,
+    /// Form editing: previous field.
+    FormPrev,
+    /// Form editing: save.
+    FormSubmit,
+    /// Print the state (headless).
+    Status,
+}
+
+/// Labels, outcome and notes of an episode (the label form's fields).
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct LabelForm {
+    /// The `task` label.
+    pub task: String,
+    /// Other labels, `key=value`, comma separated.
+    pub labels: String,
+    /// Outcome.
+    pub outcome: Option<Outcome>,
+    /// Free text.
+    pub notes: String,
+}
+
+impl LabelForm {
+    /// The labels as a map (`task` included when set); a bad item is an error
+    /// naming it.
+    pub fn label_map(&self) -> Result<BTreeMap<String, String>, String> {
+        let mut m = BTreeMap::new();
+        if !self.task.trim().is_empty() {
+            m.insert("task".to_string(), self.task.trim().to_string());
+        }
+        for item in self.labels.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let (k, v) =
+                crate::episode::meta::parse_label(item).map_err(|e| format!("`{item}`: {e}"))?;
+            m.insert(k, v);
+        }
+        Ok(m)
+    }
+}
+
+/// What the control thread is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModeKind {
+    /// Sending nothing; the robot holds its last command.
+    Idle,
+    /// Walking the robot to the start command (unrecorded).
+    Homing,
+    /// Teleoperation.
+    Teleop,
+    /// The policy drives.
+    Play,
+}
+
+/// One control tick as the control thread reports it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RobotTick {
+    /// The state's sequence number.
+    pub seq: u64,
+    /// Robot time of the state [s].
+    pub stamp_s: f64,
+    /// State `s_t` (profile order and units).
+    pub state: Vec<f64>,
+    /// The command the robot holds after this tick (profile order and units).
+    pub command: Option<Vec<f64>>,
+    /// Mode of this tick.
+    pub mode: ModeKind,
+    /// Whether the loop is paused.
+    pub paused: bool,
+    /// Ticks in this mode so far.
+    pub ticks_in_mode: usize,
+    /// `p` in use (play).
+    pub p: Option<Vec<f64>>,
+    /// The PB update's terms this tick (online play).
+    pub pb_terms: Option<PbTerms>,
+    /// The safety filter's counts so far.
+    pub safety: SafetyCounts,
+    /// The filter's e-stop latch.
+    pub estopped: bool,
+    /// Age of the state when the command was computed [s].
+    pub state_age_s: f64,
+    /// How far this tick came from its period after the previous one [s]
+    /// (the loop's jitter).
+    pub jitter_s: f64,
+}
+
+/// Control thread notices.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "notice")]
+pub enum ControlNotice {
+    /// Homing ended; the mode proper starts on the next tick.
+    Homed {
+        /// Mode that follows.
+        mode: ModeKind,
+    },
+    /// A mode ran its ticks and the loop went idle.
+    Done {
+        /// Mode that ended.
+        mode: ModeKind,
+        /// Ticks it ran.
+        ticks: usize,
+    },
+    /// No state came in time.
+    LinkDown {
+        /// In words.
+        reason: String,
+    },
+    /// States flow again.
+    LinkUp,
+    /// A command could not be carried out.
+    Failed {
+        /// In words.
+        reason: String,
+    },
+}
+
+/// Recorder notices.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "notice")]
+pub enum RecordingNotice {
+    /// Recording started.
+    Started {
+        /// Episode id.
+        id: String,
+    },
+    /// Everything up to here is on disk.
+    Synced {
+        /// Messages durable.
+        messages: u64,
+    },
+    /// Kept.
+    Kept {
+        /// The index entry.
+        id: String,
+        /// Messages.
+        messages: u64,
+        /// Length [s].
+        duration_s: Option<f64>,
+    },
+    /// Thrown away.
+    Discarded {
+        /// Episode id.
+        id: String,
+    },
+    /// Writing failed (the file is closed as far as it got).
+    Failed {
+        /// In words.
+        reason: String,
+    },
+}
+
+/// Trainer events.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "notice")]
+pub enum TrainerEvent {
+    /// Training started on these episodes.
+    Started {
+        /// Episode ids, in batch order.
+        episodes: Vec<String>,
+        /// Their labels.
+        labels: Vec<BTreeMap<String, String>>,
+        /// Epochs asked for.
+        epochs: usize,
+    },
+    /// Progress (a few times per second).
+    Progress {
+        /// Epochs done.
+        epoch: usize,
+        /// Epochs in all.
+        epochs: usize,
+        /// Loss of the last epoch.
+        loss: f64,
+        /// Estimated time left [s].
+        eta_s: f64,
+        /// Every `p_k` now.
+        pks: Vec<Vec<f64>>,
+    },
+    /// Done: the checkpoint is the current policy.
+    Finished {
+        /// Checkpoint.
+        checkpoint: PathBuf,
+        /// Final loss.
+        final_loss: f64,
+        /// Wall time [s].
+        wall_s: f64,
+    },
+    /// Cancelled; the last checkpoint stays.
+    Cancelled,
+    /// Failed.
+    Failed {
+        /// In words.
+        reason: String,
+    },
+}
+
+/// The current policy, as the UI shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PolicyInfo {
+    /// Checkpoint.
+    pub path: PathBuf,
+    /// Training episodes' ids, labels and `p_k`.
+    pub pks: Vec<(String, BTreeMap<String, String>, Vec<f64>)>,
+    /// Final training loss.
+    pub final_loss: Option<f64>,
+}
+
+/// What the control thread is told to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControlCmd {
+    /// Stop sending.
+    Idle,
+    /// Teleoperate from `source`, homing first.
+    Teleop {
+        /// The source.
+        source: SourceSpec,
+        /// Homing ticks before the first recorded one.
+        home_ticks: usize,
+        /// Stop after this many ticks.
+        ticks: Option<usize>,
+    },
+    /// Pause (hold) or resume.
+    Pause(bool),
+    /// New style terms for the running policy.
+    SetStyle(Vec<StyleTerm>),
+    /// Online PB update on or off.
+    SetOnline(bool),
+    /// Term A on or off.
+    SetTermA(bool),
+    /// Move `p`.
+    SetP(Vec<f64>),
+    /// New scripted demonstrator styles.
+    SetSourceStyle {
+        /// Force style [N].
+        f_style_n: f64,
+        /// Gain [1].
+        beta: f64,
+    },
+    /// Jog the references.
+    Jog {
+        /// Angle change [deg].
+        theta_deg: f64,
+        /// Force change [N].
+        force_n: f64,
+    },
+    /// Latch (true) or release (false) the e-stop.
+    EStop(bool),
+    /// End the thread.
+    Quit,
+}
+
+/// What [`super::App::update`] asks the runtime to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Effect {
+    /// Tell the control thread.
+    Control(ControlCmd),
+    /// Start writing an episode.
+    StartRecording {
+        /// Labels at the start (the source's styles).
+        labels: BTreeMap<String, String>,
+        /// Device name.
+        device: String,
+        /// Demonstration or policy run.
+        policy_run: bool,
+    },
+    /// Stop writing the episode: keep it with these labels, or discard it.
+    FinishRecording {
+        /// Keep (true) or discard.
+        keep: bool,
+        /// Labels to set when kept.
+        labels: BTreeMap<String, String>,
+        /// Outcome.
+        outcome: Outcome,
+        /// Notes.
+        notes: String,
+    },
+    /// Remove an episode.
+    DeleteEpisode(String),
+    /// Set labels, outcome and notes of an episode.
+    Relabel {
+        /// Episode id.
+        id: String,
+        /// Labels to set.
+        set: BTreeMap<String, String>,
+        /// Label keys to remove.
+        remove: Vec<String>,
+        /// New outcome.
+        outcome: Option<Outcome>,
+        /// New notes.
+        notes: Option<String>,
+    },
+    /// Read an episode through.
+    VerifyEpisode(String),
+    /// Train on the episode directory's training episodes.
+    StartTraining {
+        /// Epochs.
+        epochs: usize,
+    },
+    /// Cancel training.
+    CancelTraining,
+    /// Start playing: resolve `p`, load the policy, home, run.
+    StartPlay {
+        /// Starting `p`.
+        p: PStart,
+        /// Online update.
+        online: bool,
+        /// Term A.
+        term_a: bool,
+        /// Style terms.
+        style: Vec<StyleTerm>,
+        /// Ticks (`None`: until stopped).
+        ticks: Option<usize>,
+    },
+    /// Persist the demonstrator's settings.
+    SaveSettings,
+    /// Tell the user (headless: a JSON line).
+    Emit(Notice),
+    /// Leave.
+    Quit,
+}

@@ -1,0 +1,171 @@
+//! The trainer worker: trains on the episode directory's training episodes
+//! on its own thread, reports progress a few times per second, writes an
+//! intermediate checkpoint every few hundred epochs, and at the end writes
+//! the checkpoint that becomes the current policy. Cancel leaves the current
+//! policy as it was.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use super::event::{Event, TrainerEvent};
+use crate::episode::align::load_training_set;
+use crate::model::train::{TrainConfig, Trainer};
+use crate::profile::RobotProfile;
+
+/// Epochs between intermediate checkpoints.
+const CHECKPOINT_EVERY: usize = 500;
+/// Shortest time between progress events.
+const PROGRESS_EVERY: Duration = Duration::from_millis(200);
+
+/// What to train.
+#[derive(Debug, Clone)]
+pub struct TrainJob {
+    /// Episode directory.
+    pub episodes: PathBuf,
+    /// Checkpoint to write (the current policy).
+    pub checkpoint: PathBuf,
+    /// Epochs.
+    pub epochs: usize,
+    /// Weight seed.
+    pub seed: u64,
+}
+
+impl TrainJob {
+    /// Where the intermediate checkpoints of this run go
+    /// (`training.safetensors` beside the current policy), so that a
+    /// cancelled run leaves the current policy as it was.
+    pub fn in_progress(&self) -> PathBuf {
+        self.checkpoint.with_file_name("training.safetensors")
+    }
+}
+
+/// A running training job.
+pub struct TrainerWorker {
+    cancel: Arc<AtomicBool>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl TrainerWorker {
+    /// Start `job` for `profile`, reporting to `events`.
+    pub fn spawn(job: TrainJob, profile: Arc<RobotProfile>, events: Sender<Event>) -> Self {
+        let cancel = Arc::new(AtomicBool::new(false));
+        let flag = cancel.clone();
+        let handle = std::thread::Builder::new()
+            .name("kata-trainer".into())
+            .spawn(move || {
+                let result = train(&job, &profile, &flag, &events);
+                let event = match result {
+                    Ok(Some(e)) => e,
+                    Ok(None) => TrainerEvent::Cancelled,
+                    Err(reason) => TrainerEvent::Failed { reason },
+                };
+                let _ = events.send(Event::Trainer(event));
+            })
+            .ok();
+        Self { cancel, handle }
+    }
+
+    /// Ask it to stop (it keeps the last checkpoint).
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    /// Whether it has ended.
+    pub fn is_finished(&self) -> bool {
+        self.handle.as_ref().is_none_or(JoinHandle::is_finished)
+    }
+}
+
+impl Drop for TrainerWorker {
+    fn drop(&mut self) {
+        self.cancel();
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn pks_of(t: &Trainer) -> Vec<Vec<f64>> {
+    let dim = t.config.pb_dim.max(1);
+    t.pb.chunks(dim)
+        .map(|c| c.iter().map(|&v| v as f64).collect())
+        .collect()
+}
+
+fn train(
+    job: &TrainJob,
+    profile: &RobotProfile,
+    cancel: &AtomicBool,
+    events: &Sender<Event>,
+) -> Result<Option<TrainerEvent>, String> {
+    let loaded = load_training_set(&job.episodes, profile).map_err(|e| e.to_string())?;
+    if loaded.is_empty() {
+        return Err(format!(
+            "{}: no training episodes (record demonstrations first)",
+            job.episodes.display()
+        ));
+    }
+    let episodes: Vec<_> = loaded.iter().map(|l| l.episode.clone()).collect();
+    let _ = events.send(Event::Trainer(TrainerEvent::Started {
+        episodes: episodes.iter().map(|e| e.id.clone()).collect(),
+        labels: episodes.iter().map(|e| e.labels.clone()).collect(),
+        epochs: job.epochs,
+    }));
+    let config = TrainConfig {
+        epochs: job.epochs,
+        seed: job.seed,
+        pb_dim: profile.pb_dim,
+        ..TrainConfig::default()
+    };
+    let mut trainer = Trainer::new(&episodes, profile.n_state(), config);
+    if let Some(dir) = job.checkpoint.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    let start = Instant::now();
+    let mut last_sent = Instant::now() - PROGRESS_EVERY;
+    let mut save_error = None;
+    let finished = trainer.run(cancel, |t, p| {
+        if last_sent.elapsed() >= PROGRESS_EVERY || p.epoch == p.epochs {
+            last_sent = Instant::now();
+            let _ = events.send(Event::Trainer(TrainerEvent::Progress {
+                epoch: p.epoch,
+                epochs: p.epochs,
+                loss: p.loss,
+                eta_s: p.eta_s,
+                pks: pks_of(t),
+            }));
+        }
+        if p.epoch.is_multiple_of(CHECKPOINT_EVERY) && p.epoch < p.epochs {
+            let ckpt = t.to_checkpoint(
+                &episodes,
+                &profile.name,
+                &profile.source_hash,
+                start.elapsed().as_secs_f64(),
+            );
+            if let Err(e) = ckpt.save(&job.in_progress()) {
+                save_error = Some(e.to_string());
+                return false;
+            }
+        }
+        true
+    });
+    if let Some(e) = save_error {
+        return Err(format!("writing a checkpoint: {e}"));
+    }
+    if !finished {
+        return Ok(None);
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    let ckpt = trainer.to_checkpoint(&episodes, &profile.name, &profile.source_hash, wall_s);
+    ckpt.save(&job.checkpoint)
+        .map_err(|e| format!("writing the checkpoint: {e}"))?;
+    Ok(Some(TrainerEvent::Finished {
+        checkpoint: job.checkpoint.clone(),
+        final_loss: trainer.loss_history.last().copied().unwrap_or(f64::NAN),
+        wall_s,
+    }))
+}
