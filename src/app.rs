@@ -4,6 +4,7 @@
 //! model together; the pieces themselves live in their own modules.
 
 pub mod capture;
+pub mod command;
 pub mod control;
 pub mod drive;
 pub mod event;

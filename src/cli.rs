@@ -15,6 +15,7 @@ mod play;
 mod progress;
 mod record;
 mod sim;
+mod station;
 mod train;
 
 /// kata: teleoperation and teaching station for imitation learning with
@@ -44,6 +45,59 @@ pub enum Command {
     Record(RecordArgs),
     /// Run a trained policy on a robot over the link (recorded as an episode).
     Play(PlayArgs),
+    /// The station: capture, label, train and play in one terminal UI (or
+    /// headless). `kata` alone opens it on the simulated arm in-process.
+    Station(StationArgs),
+}
+
+/// `kata station`
+#[derive(Debug, Clone, Args)]
+pub struct StationArgs {
+    /// Robot name: the namespace of its topics [default: the profile's name].
+    #[arg(long)]
+    pub robot: Option<String>,
+    /// Robot profile (a built-in name or a TOML path).
+    #[arg(long, default_value = "tendon-1dof")]
+    pub profile: String,
+    /// Data directory: episodes, checkpoints, the station's settings
+    /// [default: `~/.local/share/kata/<robot>`, or `$KATA_DATA_DIR/<robot>`].
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// No terminal UI: commands on stdin, JSON lines of events on stdout.
+    #[arg(long)]
+    pub headless: bool,
+    /// Run the profile's simulator in this process instead of connecting to a robot.
+    #[arg(long)]
+    pub embedded: bool,
+    /// Embedded simulator: simulated seconds per wall second.
+    #[arg(long = "rate-scale", default_value_t = 1.0)]
+    pub rate_scale: f64,
+    /// Embedded simulator: sensor noise seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Network options (ignored with --embedded).
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+impl StationArgs {
+    /// What `kata` with no arguments runs: the simulated tendon arm in-process.
+    pub fn embedded_default() -> Self {
+        Self {
+            robot: None,
+            profile: "tendon-1dof".into(),
+            data: None,
+            headless: false,
+            embedded: true,
+            rate_scale: 1.0,
+            seed: 0,
+            zenoh: ZenohArgs {
+                connect: Vec::new(),
+                listen: Vec::new(),
+                zenoh_config: None,
+            },
+        }
+    }
 }
 
 /// Which robot, and how to reach it (shared by `record` and `play`).
@@ -490,10 +544,12 @@ pub fn run() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
         None => {
-            use clap::CommandFactory;
-            Cli::command().print_help()?;
-            println!();
-            Ok(ExitCode::SUCCESS)
+            logging::init("station", false);
+            station::run(&StationArgs::embedded_default())
+        }
+        Some(Command::Station(args)) => {
+            logging::init("station", args.headless);
+            station::run(&args)
         }
         Some(Command::Sim(args)) => match args.robot {
             SimRobot::Tendon(t) => match t.action {

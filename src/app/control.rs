@@ -130,6 +130,11 @@ impl ControlThread {
         Ok(Self { tx, handle })
     }
 
+    /// A sender for messages from other threads.
+    pub fn sender(&self) -> Sender<ControlMsg> {
+        self.tx.clone()
+    }
+
     /// Send a message (ignored once the thread has ended).
     pub fn send(&self, msg: ControlMsg) {
         let _ = self.tx.send(msg);
@@ -193,7 +198,14 @@ fn run(
             match msg {
                 ControlMsg::Cmd(ControlCmd::Quit) => return,
                 ControlMsg::Cmd(cmd) => {
-                    if let Err(reason) = apply(cmd, &mut mode, &mut paused, &mut filter, &mut *link, &profile) {
+                    if let Err(reason) = apply(
+                        cmd,
+                        &mut mode,
+                        &mut paused,
+                        &mut filter,
+                        &mut *link,
+                        &profile,
+                    ) {
                         emit(Event::Control(ControlNotice::Failed { reason }));
                     }
                 }
@@ -267,14 +279,14 @@ fn run(
             emit(Event::Control(ControlNotice::LinkUp));
         }
         let age_s = sample.age_s(link.now_s());
-        let send = |link: &mut dyn RobotLink, filter: &mut SafetyFilter, u: &[f64]| {
-            match filter.filter(u, Some(age_s)) {
-                Ok(passed) => match link.send_command(&passed.command) {
-                    Ok(()) => Some(passed.command),
-                    Err(_) => None,
-                },
+        let send = |link: &mut dyn RobotLink, filter: &mut SafetyFilter, u: &[f64]| match filter
+            .filter(u, Some(age_s))
+        {
+            Ok(passed) => match link.send_command(&passed.command) {
+                Ok(()) => Some(passed.command),
                 Err(_) => None,
-            }
+            },
+            Err(_) => None,
         };
         let mut p = None;
         let mut pb_terms = None;
@@ -324,11 +336,7 @@ fn run(
                         next_mode = Some(Mode::Idle);
                     }
                 }
-                Mode::Play {
-                    state,
-                    ticks,
-                    done,
-                } => {
+                Mode::Play { state, ticks, done } => {
                     let PlayState { policy, cl } = state.as_mut();
                     if *done == 0 {
                         let start = cl.held.clone();

@@ -30,6 +30,8 @@ pub enum Event {
     Episodes(Vec<EpisodeInfo>),
     /// The current policy changed (trained, or loaded at start).
     Policy(Option<PolicyInfo>),
+    /// An episode's ticks, for the preview plot.
+    Preview(Box<Preview>),
     /// Something to tell the user.
     Notice(Notice),
     /// The UI clock: redraw, age the link health.
@@ -196,6 +198,15 @@ pub enum Action {
     BetaStyle(f64),
     /// Switch the teleoperation source (scripted, jog).
     CycleSource,
+    /// Use keyboard jog (true) or the scripted demonstrator (false).
+    SetJog(bool),
+    /// Set the scripted demonstrator's styles.
+    SetStyle {
+        /// Force style [N], if changed.
+        f_style_n: Option<f64>,
+        /// Gain, if changed.
+        beta: Option<f64>,
+    },
     /// Keyboard jog: angle [deg] and force [N] reference changes.
     Jog {
         /// Angle change [deg].
@@ -239,6 +250,10 @@ pub enum Action {
     ToggleOnline,
     /// Toggle term A of the PB update.
     ToggleTermA,
+    /// Online PB update on or off.
+    SetOnline(bool),
+    /// Term A on or off.
+    SetTermA(bool),
     /// Put `p` back at the starting `p`.
     ResetP,
     /// Choose the starting `p`: origin, then each `p_k`.
@@ -284,7 +299,12 @@ impl LabelForm {
         if !self.task.trim().is_empty() {
             m.insert("task".to_string(), self.task.trim().to_string());
         }
-        for item in self.labels.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        for item in self
+            .labels
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+        {
             let (k, v) =
                 crate::episode::meta::parse_label(item).map_err(|e| format!("`{item}`: {e}"))?;
             m.insert(k, v);
@@ -448,6 +468,17 @@ pub enum TrainerEvent {
     },
 }
 
+/// An episode's aligned ticks, for plots.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Preview {
+    /// Episode id.
+    pub id: String,
+    /// State per tick.
+    pub state: Vec<Vec<f64>>,
+    /// Command per tick.
+    pub command: Vec<Vec<f64>>,
+}
+
 /// The current policy, as the UI shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PolicyInfo {
@@ -545,6 +576,8 @@ pub enum Effect {
     },
     /// Read an episode through.
     VerifyEpisode(String),
+    /// Load an episode's ticks for a plot.
+    LoadPreview(String),
     /// Train on the episode directory's training episodes.
     StartTraining {
         /// Epochs.

@@ -13,9 +13,7 @@ use std::time::{Duration, SystemTime};
 
 use super::capture::{robot_topics, Capture, CaptureFailure};
 use super::control::{ControlMsg, ControlThread, LoopTiming, PlayRequest};
-use super::event::{
-    Effect, Event, Notice, PStart, PolicyInfo, RecordingNotice, TrainerEvent,
-};
+use super::event::{Effect, Event, Notice, PStart, PolicyInfo, RecordingNotice, TrainerEvent};
 use super::paths;
 use super::policy::{start_command, LoadedPolicy};
 use super::settings::StationSettingsV1;
@@ -29,6 +27,7 @@ use crate::episode::recover::recover_dir;
 use crate::episode::store::{EpisodeStore, MetaEdit};
 use crate::link::zenoh::robot::ZenohRobotPort;
 use crate::link::zenoh::{ZenohLink, ZenohOptions};
+use crate::model::pb::{update_offline, Channels};
 use crate::profile::RobotProfile;
 use crate::sim::node::{run_node, NodeSettings};
 use crate::sim::tendon::{body_image, TendonArm};
@@ -182,7 +181,8 @@ impl Session {
                 rate_scale,
                 noise_seed,
             } => {
-                let (sim, opts) = start_embedded(&profile, &config.robot, *rate_scale, *noise_seed)?;
+                let (sim, opts) =
+                    start_embedded(&profile, &config.robot, *rate_scale, *noise_seed)?;
                 (Some(sim), opts, *rate_scale)
             }
             RobotChoice::Network(opts) => (None, opts.clone(), 1.0),
@@ -202,13 +202,7 @@ impl Session {
         })?;
         let settings_path = StationSettingsV1::path(&config.data_dir);
         let settings = StationSettingsV1::load(&settings_path)?;
-        let app = App::new(
-            &config.robot,
-            profile,
-            clock,
-            settings,
-            config.interactive,
-        );
+        let app = App::new(&config.robot, profile, clock, settings, config.interactive);
         let mut session = Self {
             app,
             tx,
@@ -252,7 +246,10 @@ impl Session {
 
     /// The current checkpoint path.
     pub fn checkpoint_path(&self) -> PathBuf {
-        self.config.data_dir.join("checkpoints").join("current.safetensors")
+        self.config
+            .data_dir
+            .join("checkpoints")
+            .join("current.safetensors")
     }
 
     fn push_notice(&mut self, n: Notice) {
@@ -365,6 +362,19 @@ impl Session {
                 };
                 self.push_notice(n);
             }
+            Effect::LoadPreview(id) => {
+                let path = self.store.file_path(&id);
+                match crate::episode::align::load_episode(&path, &self.config.profile) {
+                    Ok(l) => {
+                        let _ = self.tx.send(Event::Preview(Box::new(super::event::Preview {
+                            id,
+                            state: l.episode.state,
+                            command: l.episode.command,
+                        })));
+                    }
+                    Err(e) => tracing::debug!("no preview of {id}: {e}"),
+                }
+            }
             Effect::StartTraining { epochs } => {
                 if self.trainer.as_ref().is_some_and(|t| !t.is_finished()) {
                     self.push_notice(Notice::warn("already training"));
@@ -395,9 +405,11 @@ impl Session {
                 ticks,
             } => {
                 if let Err(reason) = self.start_play(p, online, term_a, style, ticks) {
-                    let _ = self.tx.send(Event::Control(
-                        super::event::ControlNotice::Failed { reason },
-                    ));
+                    let _ = self
+                        .tx
+                        .send(Event::Control(super::event::ControlNotice::Failed {
+                            reason,
+                        }));
                     self.app.play.running = false;
                     self.app.pending = None;
                 }
@@ -407,13 +419,11 @@ impl Session {
                     self.push_notice(Notice::warn(e.to_string()));
                 }
             }
-            Effect::Emit(n) => {
-                match n.level {
-                    super::event::Level::Error => tracing::error!("{}", n.text),
-                    super::event::Level::Warn => tracing::warn!("{}", n.text),
-                    super::event::Level::Info => tracing::info!("{}", n.text),
-                }
-            }
+            Effect::Emit(n) => match n.level {
+                super::event::Level::Error => tracing::error!("{}", n.text),
+                super::event::Level::Warn => tracing::warn!("{}", n.text),
+                super::event::Level::Info => tracing::info!("{}", n.text),
+            },
             Effect::Quit => {
                 if let Some(c) = self.control.take() {
                     c.stop();
@@ -442,19 +452,81 @@ impl Session {
                 v
             }
         };
-        let start = start_command(&self.config.profile, &policy, &self.store)
-            .map_err(|e| e.to_string())?;
-        self.control(ControlMsg::Play(Box::new(PlayRequest {
-            policy,
-            start_command: start,
-            p0,
-            online,
-            term_a,
-            style,
-            home_ticks: super::state::home_ticks(&self.config.profile),
-            ticks,
-        })));
+        let start =
+            start_command(&self.config.profile, &policy, &self.store).map_err(|e| e.to_string())?;
+        let home_ticks = super::state::home_ticks(&self.config.profile);
+        let Some(control) = self.control.as_ref().map(ControlThread::sender) else {
+            return Err("the control loop has stopped".into());
+        };
+        // With style terms and no online update, p comes from an offline
+        // update over the latest run (or the nearest demonstration), as in
+        // the paper's offline experiments; it runs beside the UI.
+        let window = if style.is_empty() || online {
+            None
+        } else {
+            self.offline_window()
+        };
+        let profile = self.config.profile.clone();
+        let tx = self.tx.clone();
+        let run = move || {
+            let mut p0 = p0;
+            if let Some(window) = window {
+                let mut settings = policy.pb_settings(term_a, style.clone());
+                settings.start_candidates = policy.pks();
+                let its = update_offline(
+                    &policy.engine,
+                    &policy.normalizer,
+                    &Channels::from_profile(&profile),
+                    &window,
+                    p0.clone(),
+                    &settings,
+                    |_| {},
+                );
+                if let Some(last) = its.last() {
+                    p0 = last.p.clone();
+                }
+                let _ = tx.send(Event::Notice(Notice::info(format!(
+                    "offline PB update ({} iterations): p = {:?}",
+                    its.len(),
+                    p0.iter()
+                        .map(|v| (v * 1e3).round() / 1e3)
+                        .collect::<Vec<_>>()
+                ))));
+            }
+            let _ = control.send(ControlMsg::Play(Box::new(PlayRequest {
+                policy,
+                start_command: start,
+                p0,
+                online,
+                term_a,
+                style,
+                home_ticks,
+                ticks,
+            })));
+        };
+        std::thread::Builder::new()
+            .name("kata-pb-offline".into())
+            .spawn(run)
+            .map_err(|e| format!("cannot start the PB update: {e}"))?;
         Ok(())
+    }
+
+    /// The data of an offline PB update: the latest policy run, else the
+    /// selected (nearest) demonstration, as rows of `x = (s, u)`.
+    fn offline_window(&self) -> Option<Vec<Vec<f64>>> {
+        let list = self.store.list().ok()?;
+        let latest_run = list
+            .iter()
+            .rev()
+            .find(|e| e.meta.kind == EpisodeKind::PolicyRun && e.status != meta::Status::Recording);
+        let id = latest_run
+            .map(|e| e.id.clone())
+            .or_else(|| self.app.preview.as_ref().map(|p| p.id.clone()))?;
+        let l =
+            crate::episode::align::load_episode(&self.store.file_path(&id), &self.config.profile)
+                .ok()?;
+        let rows: Vec<Vec<f64>> = (0..l.episode.len()).map(|t| l.episode.x(t)).collect();
+        (rows.len() >= 3).then_some(rows)
     }
 
     fn start_recording(
@@ -487,22 +559,27 @@ impl Session {
                 EpisodeKind::Demonstration
             },
         };
-        let started = Recorder::create(self.store.dir(), &id, episode_meta, RecordOptions::default())
+        let started = Recorder::create(
+            self.store.dir(),
+            &id,
+            episode_meta,
+            RecordOptions::default(),
+        )
+        .map_err(|e| e.to_string())
+        .and_then(|rec| {
+            let tx = self.tx.clone();
+            Capture::start(
+                &self.zenoh,
+                &robot_topics(profile, &self.config.robot),
+                rec,
+                move |s| {
+                    let _ = tx.send(Event::Recording(RecordingNotice::Synced {
+                        messages: s.messages,
+                    }));
+                },
+            )
             .map_err(|e| e.to_string())
-            .and_then(|rec| {
-                let tx = self.tx.clone();
-                Capture::start(
-                    &self.zenoh,
-                    &robot_topics(profile, &self.config.robot),
-                    rec,
-                    move |s| {
-                        let _ = tx.send(Event::Recording(RecordingNotice::Synced {
-                            messages: s.messages,
-                        }));
-                    },
-                )
-                .map_err(|e| e.to_string())
-            });
+        });
         match started {
             Ok(capture) => {
                 self.recording = Some(ActiveRecording {

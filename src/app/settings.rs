@@ -167,6 +167,9 @@ mod tests {
         assert_eq!(StationSettingsV1::load(&path).unwrap(), s);
         std::fs::write(&path, "alpha_stepp = 1.0\n").unwrap();
         let err = StationSettingsV1::load(&path).unwrap_err().to_string();
-        assert!(err.contains("alpha_stepp") && err.contains("station.toml"), "{err}");
+        assert!(
+            err.contains("alpha_stepp") && err.contains("station.toml"),
+            "{err}"
+        );
     }
 }

@@ -201,6 +201,9 @@ pub struct App {
     pub episodes: Vec<EpisodeInfo>,
     /// Selected row of the Episodes tab.
     pub selected: usize,
+    /// The selected episode's ticks (or the demonstration a play run is
+    /// compared with).
+    pub preview: Option<super::event::Preview>,
     /// Trainer.
     pub trainer: TrainerView,
     /// The current policy.
@@ -289,12 +292,13 @@ impl App {
             last_kept: None,
             episodes: Vec::new(),
             selected: 0,
+            preview: None,
             trainer: TrainerView::default(),
             policy: None,
             play: PlayView {
                 start: 0,
-                online: true,
-                term_a: true,
+                online: false,
+                term_a: false,
                 alpha_force: 0.0,
                 alpha_speed: 0.0,
                 speed_cost,
@@ -369,6 +373,38 @@ impl App {
         })
     }
 
+    /// Ask for the selected episode's ticks if the preview shows another
+    /// (not while playing: then it shows the reference demonstration).
+    fn want_preview(&self) -> Vec<Effect> {
+        if self.play.running {
+            return Vec::new();
+        }
+        match self.selected_episode() {
+            Some(e) if self.preview.as_ref().is_none_or(|p| p.id != e.id) => {
+                vec![Effect::LoadPreview(e.id.clone())]
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// The training episode whose `p_k` is nearest the starting `p`.
+    fn nearest_demo(&self, p: &PStart) -> Option<String> {
+        let policy = self.policy.as_ref()?;
+        if let PStart::Episode(id) = p {
+            return Some(id.clone());
+        }
+        let p0 = match p {
+            PStart::Values(v) => v.clone(),
+            _ => vec![0.0; policy.pks.first().map_or(0, |(_, _, p)| p.len())],
+        };
+        let dist = |q: &[f64]| -> f64 { q.iter().zip(&p0).map(|(a, b)| (a - b) * (a - b)).sum() };
+        policy
+            .pks
+            .iter()
+            .min_by(|a, b| dist(&a.2).total_cmp(&dist(&b.2)))
+            .map(|(id, _, _)| id.clone())
+    }
+
     fn notice(&mut self, n: Notice) -> Effect {
         self.log.push_back(n.clone());
         while self.log.len() > LOG_LINES {
@@ -403,6 +439,10 @@ impl App {
             Event::Episodes(list) => {
                 self.episodes = list;
                 self.selected = self.selected.min(self.episodes.len().saturating_sub(1));
+                self.want_preview()
+            }
+            Event::Preview(p) => {
+                self.preview = Some(*p);
                 Vec::new()
             }
             Event::Policy(p) => {
@@ -665,7 +705,10 @@ impl App {
         self.settings.beta = beta;
         let mut out = vec![Effect::SaveSettings];
         if self.mode == ModeKind::Teleop || self.pending.is_some() {
-            out.push(Effect::Control(ControlCmd::SetSourceStyle { f_style_n, beta }));
+            out.push(Effect::Control(ControlCmd::SetSourceStyle {
+                f_style_n,
+                beta,
+            }));
         }
         out
     }
@@ -689,6 +732,11 @@ impl App {
             "alpha: force {:+.2}, speed {:+.2}",
             self.play.alpha_force, self.play.alpha_speed
         );
+        let text = if self.play.running && !self.play.online {
+            format!("{text} (applies from the next run; o turns the online update on)")
+        } else {
+            text
+        };
         let mut out = vec![self.notice(Notice::info(text))];
         if self.play.running {
             out.push(Effect::Control(ControlCmd::SetStyle(self.play.style())));
@@ -760,7 +808,9 @@ impl App {
             },
             Action::EStop => {
                 self.estopped = true;
-                let n = self.notice(Notice::warn("E-STOP latched: commands are refused until reset"));
+                let n = self.notice(Notice::warn(
+                    "E-STOP latched: commands are refused until reset",
+                ));
                 let mut out = vec![n, Effect::Control(ControlCmd::EStop(true))];
                 if self.play.running {
                     out.extend(self.finish_play());
@@ -886,7 +936,9 @@ impl App {
                     self.set_source_style(f_style_n + d, beta)
                 }
                 SourceSpec::Jog => {
-                    vec![self.notice(Notice::warn("force style: switch to the scripted demonstrator (s)"))]
+                    vec![self.notice(Notice::warn(
+                        "force style: switch to the scripted demonstrator (s)",
+                    ))]
                 }
             },
             Action::BetaStyle(d) => match self.source {
@@ -894,9 +946,43 @@ impl App {
                     self.set_source_style(f_style_n, beta + d)
                 }
                 SourceSpec::Jog => {
-                    vec![self.notice(Notice::warn("beta: switch to the scripted demonstrator (s)"))]
+                    vec![self.notice(Notice::warn(
+                        "beta: switch to the scripted demonstrator (s)",
+                    ))]
                 }
             },
+            Action::SetJog(jog) => {
+                if (self.source == SourceSpec::Jog) != jog {
+                    self.act(Action::CycleSource)
+                } else {
+                    Vec::new()
+                }
+            }
+            Action::SetStyle { f_style_n, beta } => match self.source {
+                SourceSpec::Scripted {
+                    f_style_n: f0,
+                    beta: b0,
+                } => self.set_source_style(f_style_n.unwrap_or(f0), beta.unwrap_or(b0)),
+                SourceSpec::Jog => {
+                    vec![self.notice(Notice::warn(
+                        "styles: switch to the scripted demonstrator (s)",
+                    ))]
+                }
+            },
+            Action::SetOnline(on) => {
+                if self.play.online != on {
+                    self.act(Action::ToggleOnline)
+                } else {
+                    Vec::new()
+                }
+            }
+            Action::SetTermA(on) => {
+                if self.play.term_a != on {
+                    self.act(Action::ToggleTermA)
+                } else {
+                    Vec::new()
+                }
+            }
             Action::CycleSource => {
                 if self.busy_control().is_some() {
                     return vec![self.notice(Notice::warn("stop first to change the source"))];
@@ -913,10 +999,7 @@ impl App {
                 };
                 Vec::new()
             }
-            Action::Jog {
-                theta_deg,
-                force_n,
-            } => {
+            Action::Jog { theta_deg, force_n } => {
                 if self.source != SourceSpec::Jog {
                     return vec![self.notice(Notice::warn("jog: switch to keyboard jog (s)"))];
                 }
@@ -925,9 +1008,10 @@ impl App {
             Action::SelectEpisode(d) => {
                 let n = self.episodes.len();
                 if n > 0 {
-                    self.selected = (self.selected as i64 + d as i64).clamp(0, n as i64 - 1) as usize;
+                    self.selected =
+                        (self.selected as i64 + d as i64).clamp(0, n as i64 - 1) as usize;
                 }
-                Vec::new()
+                self.want_preview()
             }
             Action::ToggleExclude => {
                 let Some(e) = self.selected_episode() else {
@@ -1011,7 +1095,11 @@ impl App {
                     .trainer
                     .labels
                     .iter()
-                    .chain(self.policy.iter().flat_map(|p| p.pks.iter().map(|(_, l, _)| l)))
+                    .chain(
+                        self.policy
+                            .iter()
+                            .flat_map(|p| p.pks.iter().map(|(_, l, _)| l)),
+                    )
                     .flat_map(|l| l.keys().cloned())
                     .collect();
                 keys.sort();
@@ -1030,7 +1118,9 @@ impl App {
                     return vec![self.notice(Notice::warn(format!("already {busy}")))];
                 }
                 if self.policy.is_none() {
-                    return vec![self.notice(Notice::warn("no policy yet: train one first (Train tab)"))];
+                    return vec![
+                        self.notice(Notice::warn("no policy yet: train one first (Train tab)"))
+                    ];
                 }
                 if self.estopped {
                     return vec![self.notice(Notice::warn("e-stop latched: reset it first (E)"))];
@@ -1057,13 +1147,18 @@ impl App {
                 self.play.terms.clear();
                 self.play.tension.clear();
                 self.mode = ModeKind::Homing;
-                vec![Effect::StartPlay {
+                let reference = self.nearest_demo(&p);
+                let mut out = vec![Effect::StartPlay {
                     p,
                     online: self.play.online,
                     term_a: self.play.term_a,
                     style,
                     ticks,
-                }]
+                }];
+                if let Some(id) = reference {
+                    out.push(Effect::LoadPreview(id));
+                }
+                out
             }
             Action::PlayStop => {
                 if !self.play.running {
@@ -1086,6 +1181,10 @@ impl App {
                 )))];
                 if self.play.running {
                     out.push(Effect::Control(ControlCmd::SetOnline(self.play.online)));
+                    if self.play.online {
+                        out.push(Effect::Control(ControlCmd::SetStyle(self.play.style())));
+                        out.push(Effect::Control(ControlCmd::SetTermA(self.play.term_a)));
+                    }
                 }
                 out
             }
@@ -1199,7 +1298,10 @@ impl App {
                                     .keys()
                                     .filter(|k| {
                                         !set.contains_key(*k)
-                                            && !matches!(k.as_str(), "f_style" | "beta" | EXCLUDE_LABEL)
+                                            && !matches!(
+                                                k.as_str(),
+                                                "f_style" | "beta" | EXCLUDE_LABEL
+                                            )
                                     })
                                     .cloned()
                                     .collect()
@@ -1273,53 +1375,241 @@ pub struct Binding {
 /// Every key binding, for the help popup and the tests. [`App::key_action`]
 /// implements exactly these.
 pub const KEYS: &[Binding] = &[
-    Binding { scope: Scope::Global, key: "1-4", what: "switch tab" },
-    Binding { scope: Scope::Global, key: "Tab", what: "next tab" },
-    Binding { scope: Scope::Global, key: "BackTab", what: "previous tab" },
-    Binding { scope: Scope::Global, key: "?", what: "help: every key" },
-    Binding { scope: Scope::Global, key: "q", what: "quit (asks while recording or training)" },
-    Binding { scope: Scope::Global, key: "x", what: "E-STOP (latches)" },
-    Binding { scope: Scope::Global, key: "X", what: "release the e-stop" },
-    Binding { scope: Scope::Global, key: "Space", what: "pause / resume the control loop" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "r", what: "record (homes first)" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "Enter", what: "stop and keep (label form)" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "d", what: "stop and discard" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "R", what: "re-record the last episode" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "s", what: "source: scripted / keyboard jog" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "f", what: "force style -" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "F", what: "force style +" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "b", what: "beta (speed style) -" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "B", what: "beta (speed style) +" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "Left", what: "jog: angle -5 deg" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "Right", what: "jog: angle +5 deg" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "Up", what: "jog: force +10 N" },
-    Binding { scope: Scope::Tab(Tab::Capture), key: "Down", what: "jog: force -10 N" },
-    Binding { scope: Scope::Tab(Tab::Episodes), key: "Up", what: "select previous" },
-    Binding { scope: Scope::Tab(Tab::Episodes), key: "Down", what: "select next" },
-    Binding { scope: Scope::Tab(Tab::Episodes), key: "l", what: "relabel" },
-    Binding { scope: Scope::Tab(Tab::Episodes), key: "e", what: "exclude from / include in training" },
-    Binding { scope: Scope::Tab(Tab::Episodes), key: "Delete", what: "delete (asks)" },
-    Binding { scope: Scope::Tab(Tab::Episodes), key: "v", what: "verify (read every message)" },
-    Binding { scope: Scope::Tab(Tab::Train), key: "t", what: "train on the included episodes" },
-    Binding { scope: Scope::Tab(Tab::Train), key: "c", what: "cancel (keeps the last checkpoint)" },
-    Binding { scope: Scope::Tab(Tab::Train), key: "g", what: "colour the PB plot by the next label" },
-    Binding { scope: Scope::Tab(Tab::Play), key: "p", what: "play / stop" },
-    Binding { scope: Scope::Tab(Tab::Play), key: "F", what: "force: stronger (tension alpha -)" },
-    Binding { scope: Scope::Tab(Tab::Play), key: "f", what: "force: gentler (tension alpha +)" },
-    Binding { scope: Scope::Tab(Tab::Play), key: "V", what: "speed: faster (velocity alpha -)" },
-    Binding { scope: Scope::Tab(Tab::Play), key: "v", what: "speed: slower (velocity alpha +)" },
-    Binding { scope: Scope::Tab(Tab::Play), key: "o", what: "online PB update on / off" },
-    Binding { scope: Scope::Tab(Tab::Play), key: "a", what: "term A on / off" },
-    Binding { scope: Scope::Tab(Tab::Play), key: "z", what: "reset p to the start" },
-    Binding { scope: Scope::Tab(Tab::Play), key: "[", what: "start p: previous (origin, p_k)" },
-    Binding { scope: Scope::Tab(Tab::Play), key: "]", what: "start p: next" },
-    Binding { scope: Scope::Form, key: "Tab", what: "next field" },
-    Binding { scope: Scope::Form, key: "BackTab", what: "previous field" },
-    Binding { scope: Scope::Form, key: "Space", what: "outcome field: next outcome" },
-    Binding { scope: Scope::Form, key: "Enter", what: "save" },
-    Binding { scope: Scope::Form, key: "Esc", what: "skip (keep as is)" },
-    Binding { scope: Scope::Confirm, key: "y", what: "yes" },
-    Binding { scope: Scope::Confirm, key: "n", what: "no (also Esc)" },
+    Binding {
+        scope: Scope::Global,
+        key: "1-4",
+        what: "switch tab",
+    },
+    Binding {
+        scope: Scope::Global,
+        key: "Tab",
+        what: "next tab",
+    },
+    Binding {
+        scope: Scope::Global,
+        key: "BackTab",
+        what: "previous tab",
+    },
+    Binding {
+        scope: Scope::Global,
+        key: "?",
+        what: "help: every key",
+    },
+    Binding {
+        scope: Scope::Global,
+        key: "q",
+        what: "quit (asks while recording or training)",
+    },
+    Binding {
+        scope: Scope::Global,
+        key: "x",
+        what: "E-STOP (latches)",
+    },
+    Binding {
+        scope: Scope::Global,
+        key: "X",
+        what: "release the e-stop",
+    },
+    Binding {
+        scope: Scope::Global,
+        key: "Space",
+        what: "pause / resume the control loop",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "r",
+        what: "record (homes first)",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "Enter",
+        what: "stop and keep (label form)",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "d",
+        what: "stop and discard",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "R",
+        what: "re-record the last episode",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "s",
+        what: "source: scripted / keyboard jog",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "f",
+        what: "force style -",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "F",
+        what: "force style +",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "b",
+        what: "beta (speed style) -",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "B",
+        what: "beta (speed style) +",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "Left",
+        what: "jog: angle -5 deg",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "Right",
+        what: "jog: angle +5 deg",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "Up",
+        what: "jog: force +10 N",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Capture),
+        key: "Down",
+        what: "jog: force -10 N",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Episodes),
+        key: "Up",
+        what: "select previous",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Episodes),
+        key: "Down",
+        what: "select next",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Episodes),
+        key: "l",
+        what: "relabel",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Episodes),
+        key: "e",
+        what: "exclude from / include in training",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Episodes),
+        key: "Delete",
+        what: "delete (asks)",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Episodes),
+        key: "v",
+        what: "verify (read every message)",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Train),
+        key: "t",
+        what: "train on the included episodes",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Train),
+        key: "c",
+        what: "cancel (keeps the last checkpoint)",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Train),
+        key: "g",
+        what: "colour the PB plot by the next label",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "p",
+        what: "play / stop",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "F",
+        what: "force: stronger (tension alpha -)",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "f",
+        what: "force: gentler (tension alpha +)",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "V",
+        what: "speed: faster (velocity alpha -)",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "v",
+        what: "speed: slower (velocity alpha +)",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "o",
+        what: "online PB update on / off",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "a",
+        what: "term A on / off",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "z",
+        what: "reset p to the start",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "[",
+        what: "start p: previous (origin, p_k)",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "]",
+        what: "start p: next",
+    },
+    Binding {
+        scope: Scope::Form,
+        key: "Tab",
+        what: "next field",
+    },
+    Binding {
+        scope: Scope::Form,
+        key: "BackTab",
+        what: "previous field",
+    },
+    Binding {
+        scope: Scope::Form,
+        key: "Space",
+        what: "outcome field: next outcome",
+    },
+    Binding {
+        scope: Scope::Form,
+        key: "Enter",
+        what: "save",
+    },
+    Binding {
+        scope: Scope::Form,
+        key: "Esc",
+        what: "skip (keep as is)",
+    },
+    Binding {
+        scope: Scope::Confirm,
+        key: "y",
+        what: "yes",
+    },
+    Binding {
+        scope: Scope::Confirm,
+        key: "n",
+        what: "no (also Esc)",
+    },
 ];
 
 impl App {

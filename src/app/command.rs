@@ -1,0 +1,305 @@
+//! The headless station's command language: one command per line, turned
+//! into the same [`Action`]s the keys give. Pure parsing; errors say what
+//! was expected.
+
+use crate::episode::meta::Outcome;
+use crate::model::pb::StyleCost;
+
+use super::event::{Action, AlphaChange, LabelForm, PStart, Tab};
+
+/// What a headless script waits for before its next command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitFor {
+    /// No recording (nor homing for one).
+    Record,
+    /// No training.
+    Train,
+    /// No play run.
+    Play,
+    /// The robot's first state.
+    Robot,
+}
+
+/// One parsed line.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// Do this.
+    Action(Action),
+    /// Hold the next commands until this is over.
+    Wait(WaitFor),
+    /// Hold the next commands this long [s].
+    Sleep(f64),
+    /// Nothing (blank line or comment).
+    Nothing,
+}
+
+/// Every command, for `help`.
+pub const COMMANDS: &str = "\
+record start [--ticks N] | record stop [--task T] [--label k=v]... [--outcome O] [--notes TEXT] | record discard | record redo
+style force +25|-25|=100 | style beta +0.01|=0.1 | source scripted|jog | jog DEG NEWTON
+train start [--epochs N] | train cancel
+play start [--origin | --episode ID | --p X,Y] [--ticks N] | play stop | pause
+alpha force|speed|tension|lvelocity|jvelocity +0.5|-0.5|=2 | online on|off | terma on|off | reset-p
+estop | reset-estop | status | wait record|train|play|robot | sleep SECONDS | quit";
+
+fn number(s: &str, what: &str) -> Result<f64, String> {
+    s.parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .ok_or_else(|| format!("{what}: `{s}` is not a number"))
+}
+
+fn change(s: &str) -> Result<AlphaChange, String> {
+    if let Some(v) = s.strip_prefix('=') {
+        Ok(AlphaChange::To(number(v, "value")?))
+    } else if s.starts_with('+') || s.starts_with('-') {
+        Ok(AlphaChange::By(number(s, "change")?))
+    } else {
+        Err(format!("`{s}`: give +D, -D or =V"))
+    }
+}
+
+fn count(s: Option<&&str>, what: &str) -> Result<usize, String> {
+    let s = s.ok_or_else(|| format!("{what} needs a value"))?;
+    s.parse()
+        .map_err(|_| format!("{what}: `{s}` is not a whole number"))
+}
+
+/// Split a line into words, keeping "quoted text" together.
+fn words(line: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut quoted = false;
+    for c in line.chars() {
+        match c {
+            '"' => quoted = !quoted,
+            c if c.is_whitespace() && !quoted => {
+                if !cur.is_empty() {
+                    out.push(std::mem::take(&mut cur));
+                }
+            }
+            c => cur.push(c),
+        }
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
+/// Parse one line.
+pub fn parse(line: &str) -> Result<Command, String> {
+    let line = line.trim();
+    if line.is_empty() || line.starts_with('#') {
+        return Ok(Command::Nothing);
+    }
+    let owned = words(line);
+    let w: Vec<&str> = owned.iter().map(String::as_str).collect();
+    let act = |a| Ok(Command::Action(a));
+    match w.as_slice() {
+        ["record", "start", rest @ ..] => {
+            let ticks = match rest {
+                [] => None,
+                ["--ticks", n] => Some(count(Some(n), "--ticks")?),
+                _ => return Err("record start [--ticks N]".into()),
+            };
+            act(Action::RecordStart { ticks })
+        }
+        ["record", "stop", rest @ ..] => {
+            let mut form = LabelForm::default();
+            let mut labels = Vec::new();
+            let mut it = rest.iter();
+            while let Some(flag) = it.next() {
+                let mut value = || {
+                    it.next()
+                        .map(|s| s.to_string())
+                        .ok_or_else(|| format!("{flag} needs a value"))
+                };
+                match *flag {
+                    "--task" => form.task = value()?,
+                    "--label" => labels.push(value()?),
+                    "--notes" => form.notes = value()?,
+                    "--outcome" => {
+                        form.outcome = Some(
+                            value()?
+                                .parse::<Outcome>()
+                                .map_err(|e| format!("--outcome: {e}"))?,
+                        )
+                    }
+                    other => return Err(format!("record stop: unknown flag `{other}`")),
+                }
+            }
+            form.labels = labels.join(",");
+            form.label_map()?;
+            act(Action::RecordStop { labels: Some(form) })
+        }
+        ["record", "discard"] => act(Action::RecordDiscard),
+        ["record", "redo"] => act(Action::ReRecord),
+        ["style", "force", c] => match change(c)? {
+            AlphaChange::To(v) => act(Action::SetStyle {
+                f_style_n: Some(v),
+                beta: None,
+            }),
+            AlphaChange::By(d) => act(Action::ForceStyle(d)),
+            _ => Err("style force +D|-D|=V".into()),
+        },
+        ["style", "beta", c] => match change(c)? {
+            AlphaChange::To(v) => act(Action::SetStyle {
+                f_style_n: None,
+                beta: Some(v),
+            }),
+            AlphaChange::By(d) => act(Action::BetaStyle(d)),
+            _ => Err("style beta +D|-D|=V".into()),
+        },
+        ["source", which @ ("scripted" | "jog")] => act(Action::SetJog(*which == "jog")),
+        ["jog", deg, newton] => act(Action::Jog {
+            theta_deg: number(deg, "angle")?,
+            force_n: number(newton, "force")?,
+        }),
+        ["train", "start", rest @ ..] => {
+            let epochs = match rest {
+                [] => None,
+                ["--epochs", n] => Some(count(Some(n), "--epochs")?),
+                _ => return Err("train start [--epochs N]".into()),
+            };
+            act(Action::TrainStart { epochs })
+        }
+        ["train", "cancel"] => act(Action::TrainCancel),
+        ["play", "start", rest @ ..] => {
+            let mut p = None;
+            let mut ticks = None;
+            let mut it = rest.iter();
+            while let Some(flag) = it.next() {
+                match *flag {
+                    "--origin" => p = Some(PStart::Origin),
+                    "--episode" => {
+                        p = Some(PStart::Episode(
+                            it.next().ok_or("--episode needs an id")?.to_string(),
+                        ))
+                    }
+                    "--p" => {
+                        let v = it.next().ok_or("--p needs values, e.g. --p 0.1,-0.2")?;
+                        p = Some(PStart::Values(
+                            v.split(',')
+                                .map(|x| number(x.trim(), "--p"))
+                                .collect::<Result<_, _>>()?,
+                        ));
+                    }
+                    "--ticks" => ticks = Some(count(it.next(), "--ticks")?),
+                    other => return Err(format!("play start: unknown flag `{other}`")),
+                }
+            }
+            act(Action::PlayStart { p, ticks })
+        }
+        ["play", "stop"] => act(Action::PlayStop),
+        ["pause"] => act(Action::TogglePause),
+        ["alpha", which, c] => {
+            let c = change(c)?;
+            match *which {
+                "force" => act(Action::AlphaForce(c)),
+                "speed" => act(Action::AlphaSpeed(c)),
+                name => match StyleCost::parse(name) {
+                    Some(cost) => act(Action::Alpha(cost, c)),
+                    None => Err(format!(
+                        "alpha: `{name}` is not force, speed, tension, lvelocity or jvelocity"
+                    )),
+                },
+            }
+        }
+        ["online", v @ ("on" | "off")] => act(Action::SetOnline(*v == "on")),
+        ["terma", v @ ("on" | "off")] => act(Action::SetTermA(*v == "on")),
+        ["reset-p"] => act(Action::ResetP),
+        ["estop"] => act(Action::EStop),
+        ["reset-estop"] => act(Action::ResetEStop),
+        ["status"] => act(Action::Status),
+        ["tab", name] => match Tab::ALL
+            .iter()
+            .find(|t| t.title().eq_ignore_ascii_case(name))
+        {
+            Some(t) => act(Action::ShowTab(*t)),
+            None => Err(format!(
+                "tab: `{name}` is not capture, episodes, train or play"
+            )),
+        },
+        ["wait", what] => Ok(Command::Wait(match *what {
+            "record" => WaitFor::Record,
+            "train" => WaitFor::Train,
+            "play" => WaitFor::Play,
+            "robot" => WaitFor::Robot,
+            other => {
+                return Err(format!(
+                    "wait: `{other}` is not record, train, play or robot"
+                ))
+            }
+        })),
+        ["sleep", s] => Ok(Command::Sleep(number(s, "sleep")?.max(0.0))),
+        ["quit"] => act(Action::QuitNow),
+        _ => Err(format!("unknown command `{line}`; commands:\n{COMMANDS}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn commands_parse_to_actions() {
+        assert_eq!(
+            parse("record start --ticks 30").unwrap(),
+            Command::Action(Action::RecordStart { ticks: Some(30) })
+        );
+        let Command::Action(Action::RecordStop { labels: Some(f) }) =
+            parse(r#"record stop --task reach --label style=strong --outcome success --notes "two words""#)
+                .unwrap()
+        else {
+            panic!("not a stop")
+        };
+        assert_eq!(f.task, "reach");
+        assert_eq!(f.labels, "style=strong");
+        assert_eq!(f.outcome, Some(Outcome::Success));
+        assert_eq!(f.notes, "two words");
+        assert_eq!(
+            parse("alpha force +0.5").unwrap(),
+            Command::Action(Action::AlphaForce(AlphaChange::By(0.5)))
+        );
+        assert_eq!(
+            parse("alpha lvelocity =-2").unwrap(),
+            Command::Action(Action::Alpha(StyleCost::Lvelocity, AlphaChange::To(-2.0)))
+        );
+        assert_eq!(
+            parse("play start --episode ep1 --ticks 40").unwrap(),
+            Command::Action(Action::PlayStart {
+                p: Some(PStart::Episode("ep1".into())),
+                ticks: Some(40)
+            })
+        );
+        assert_eq!(parse("wait train").unwrap(), Command::Wait(WaitFor::Train));
+        assert_eq!(parse("  # comment").unwrap(), Command::Nothing);
+        assert_eq!(
+            parse("online off").unwrap(),
+            Command::Action(Action::SetOnline(false))
+        );
+        assert_eq!(
+            parse("style force =150").unwrap(),
+            Command::Action(Action::SetStyle {
+                f_style_n: Some(150.0),
+                beta: None
+            })
+        );
+    }
+
+    #[test]
+    fn bad_commands_say_what_was_expected() {
+        assert!(parse("record stop --label nokey")
+            .unwrap_err()
+            .contains("nokey"));
+        assert!(parse("alpha force 0.5")
+            .unwrap_err()
+            .contains("+D, -D or =V"));
+        assert!(parse("alpha grip +1").unwrap_err().contains("`grip`"));
+        assert!(parse("train start --epochs many")
+            .unwrap_err()
+            .contains("many"));
+        assert!(parse("fly").unwrap_err().contains("commands:"));
+    }
+}

@@ -1,0 +1,49 @@
+//! `kata station` glue (and `kata` alone): open the session, then the TUI or
+//! the headless front end.
+
+use std::io::IsTerminal;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use anyhow::{bail, Context, Result};
+
+use super::StationArgs;
+use crate::app::session::{data_dir_for, RobotChoice, Session, SessionConfig};
+use crate::profile::RobotProfile;
+
+/// `kata station`.
+pub fn run(args: &StationArgs) -> Result<ExitCode> {
+    let profile = RobotProfile::resolve(&args.profile).context("loading the robot profile")?;
+    let robot = args.robot.clone().unwrap_or_else(|| profile.name.clone());
+    crate::episode::meta::validate_id(&robot).with_context(|| format!("--robot `{robot}`"))?;
+    if !(args.rate_scale.is_finite() && args.rate_scale > 0.0) {
+        bail!("--rate-scale must be > 0, got {}", args.rate_scale);
+    }
+    if !args.headless && !std::io::stdout().is_terminal() {
+        bail!("stdout is not a terminal: run `kata station --headless` to drive the station from stdin");
+    }
+    let choice = if args.embedded {
+        RobotChoice::Embedded {
+            rate_scale: args.rate_scale,
+            noise_seed: Some(args.seed),
+        }
+    } else {
+        RobotChoice::Network(args.zenoh.options())
+    };
+    let data_dir = data_dir_for(&robot, args.data.as_deref());
+    let session = Session::open(SessionConfig {
+        robot,
+        profile: Arc::new(profile),
+        data_dir,
+        choice,
+        interactive: !args.headless,
+        seed: args.seed,
+    })
+    .context("opening the station")?;
+    if args.headless {
+        crate::headless::run(session);
+    } else {
+        crate::tui::run(session).context("the terminal UI")?;
+    }
+    Ok(ExitCode::SUCCESS)
+}

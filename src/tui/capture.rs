@@ -1,0 +1,204 @@
+//! The Capture tab: live signals, the teleoperation source, recording.
+
+use ratatui::layout::{Constraint, Layout, Rect};
+use ratatui::style::{Color, Modifier};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Block, Paragraph};
+use ratatui::Frame;
+
+use super::widgets::{chart, Series};
+use super::{log_lines, Theme};
+use crate::app::event::SourceSpec;
+use crate::app::state::App;
+use crate::profile::{SignalKind, SignalRole};
+
+/// Chart groups of a profile: (title, signal indices into `x = (s, u)`, scale, unit).
+pub(crate) fn signal_groups(app: &App) -> Vec<(String, Vec<usize>, f64, String)> {
+    let p = &app.profile;
+    let mut groups: Vec<(String, Vec<usize>, f64, String)> = Vec::new();
+    let kinds = [
+        (SignalKind::JointAngle, "joint angles", "deg"),
+        (SignalKind::JointVelocity, "joint velocities", "rad/s"),
+        (SignalKind::MuscleTension, "muscle tensions", "N"),
+        (SignalKind::MuscleLength, "muscle lengths", "m"),
+    ];
+    for (kind, title, unit) in kinds {
+        let idx: Vec<usize> = p
+            .signals
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.kind == kind && s.role == SignalRole::State)
+            .map(|(i, _)| i)
+            .collect();
+        if !idx.is_empty() {
+            let scale = if kind == SignalKind::JointAngle {
+                180.0 / std::f64::consts::PI
+            } else {
+                1.0
+            };
+            groups.push((title.to_string(), idx, scale, unit.to_string()));
+        }
+    }
+    let n_state = p.n_state();
+    let cmd: Vec<usize> = (n_state..n_state + p.n_command()).collect();
+    if !cmd.is_empty() {
+        let unit = p
+            .signals
+            .get(n_state)
+            .map_or(String::new(), |s| s.unit.clone());
+        groups.push(("commands".to_string(), cmd, 1.0, unit));
+    }
+    groups
+}
+
+/// Series of signal `indices` over the app's history.
+pub(crate) fn history_series(
+    app: &App,
+    theme: &Theme,
+    indices: &[usize],
+    scale: f64,
+) -> Vec<Series> {
+    let n_state = app.profile.n_state();
+    indices
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| {
+            let points = app
+                .history
+                .iter()
+                .enumerate()
+                .filter_map(|(t, tick)| {
+                    let v = if i < n_state {
+                        tick.state.get(i).copied()
+                    } else {
+                        tick.command
+                            .as_ref()
+                            .and_then(|c| c.get(i - n_state).copied())
+                    };
+                    v.map(|v| (t as f64, v * scale))
+                })
+                .collect();
+            let name = app
+                .profile
+                .signals
+                .get(i)
+                .map_or("?".into(), |s| s.name.clone());
+            Series::line(name, points, theme, k)
+        })
+        .collect()
+}
+
+pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
+    let [charts, side] =
+        Layout::horizontal([Constraint::Percentage(64), Constraint::Percentage(36)]).areas(area);
+    let groups = signal_groups(app);
+    let rows = Layout::vertical(vec![
+        Constraint::Ratio(1, groups.len().max(1) as u32);
+        groups.len().max(1)
+    ])
+    .split(charts);
+    for ((title, idx, scale, unit), row) in groups.iter().zip(rows.iter()) {
+        let series = history_series(app, theme, idx, *scale);
+        chart(
+            frame,
+            *row,
+            &format!("{title} [{unit}]"),
+            &series,
+            "waiting for the robot's state...",
+        );
+    }
+    let [source, rec, log] = Layout::vertical([
+        Constraint::Length(7),
+        Constraint::Length(7),
+        Constraint::Min(3),
+    ])
+    .areas(side);
+    let key = |k: &str| {
+        Span::styled(
+            k.to_string(),
+            theme.fg(Color::Yellow).add_modifier(Modifier::BOLD),
+        )
+    };
+    let source_lines = match app.source {
+        SourceSpec::Scripted { f_style_n, beta } => vec![
+            Line::from("scripted demonstrator"),
+            Line::from(vec![
+                Span::raw(format!("force style {f_style_n:>6.0} N  ")),
+                key("f/F"),
+            ]),
+            Line::from(vec![
+                Span::raw(format!("beta        {beta:>6.2}    ")),
+                key("b/B"),
+            ]),
+            Line::from(format!(
+                "episode     {}",
+                if app.settings.episode_ticks > 0 {
+                    format!("{} ticks", app.settings.episode_ticks)
+                } else {
+                    "until stopped".into()
+                }
+            )),
+            Line::from(vec![key("s"), Span::raw(" keyboard jog instead")]),
+        ],
+        SourceSpec::Jog => vec![
+            Line::from("keyboard jog"),
+            Line::from(vec![key("Left/Right"), Span::raw(" angle -/+ 5 deg")]),
+            Line::from(vec![key("Up/Down"), Span::raw(" force +/- 10 N")]),
+            Line::from(vec![key("s"), Span::raw(" scripted demonstrator instead")]),
+        ],
+    };
+    frame.render_widget(
+        Paragraph::new(source_lines).block(Block::bordered().title(" Source ")),
+        source,
+    );
+    let mut rec_lines = match (&app.recording, &app.pending) {
+        (Some(r), _) => vec![
+            Line::from(Span::styled(
+                format!("REC {}", r.id.as_deref().unwrap_or("starting")),
+                theme.fg(Color::Red).add_modifier(Modifier::BOLD),
+            )),
+            Line::from(format!(
+                "{:.1} s, {} ticks, {} messages on disk",
+                app.now_s - r.started_s,
+                app.history.back().map_or(0, |t| t.ticks_in_mode),
+                r.synced_messages
+            )),
+            Line::from(vec![
+                key("Enter"),
+                Span::raw(" keep  "),
+                key("d"),
+                Span::raw(" discard"),
+            ]),
+        ],
+        (None, Some(_)) => vec![Line::from("homing the robot (not recorded)...")],
+        (None, None) => vec![
+            Line::from(vec![key("r"), Span::raw(" record an episode")]),
+            Line::from(match &app.last_kept {
+                Some(id) => format!("last: {id}  (R records it again)"),
+                None => "no episode yet".into(),
+            }),
+        ],
+    };
+    let s = &app.safety;
+    rec_lines.push(Line::from(format!(
+        "safety: {} sent, {} clamped, {} refused",
+        s.passed,
+        s.clamped_range + s.clamped_rate,
+        s.refused()
+    )));
+    let jitter_ms = app.jitter_s.iter().copied().fold(0.0, f64::max) * 1e3;
+    rec_lines.push(Line::from(format!(
+        "{} episodes ({} for training); loop jitter max {jitter_ms:.1} ms",
+        app.episodes.len(),
+        app.training_episodes()
+    )));
+    frame.render_widget(
+        Paragraph::new(rec_lines).block(Block::bordered().title(" Recording ")),
+        rec,
+    );
+    let n = log.height.saturating_sub(2) as usize;
+    frame.render_widget(
+        Paragraph::new(log_lines(app, theme, n)).block(Block::bordered().title(" Log ")),
+        log,
+    );
+}

@@ -1,0 +1,154 @@
+//! The Episodes tab: the table of episodes and a preview of the selected one.
+
+use ratatui::layout::{Constraint, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::text::Line;
+use ratatui::widgets::{Block, Paragraph, Row, Table, TableState};
+use ratatui::Frame;
+
+use super::widgets::{chart, Series};
+use super::Theme;
+use crate::app::state::App;
+use crate::episode::align::EXCLUDE_LABEL;
+use crate::episode::meta::EpisodeKind;
+
+fn labels_text(l: &std::collections::BTreeMap<String, String>) -> String {
+    l.iter()
+        .filter(|(k, _)| k.as_str() != EXCLUDE_LABEL)
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
+    let [table_area, preview] =
+        Layout::vertical([Constraint::Percentage(55), Constraint::Percentage(45)]).areas(area);
+    if app.episodes.is_empty() {
+        frame.render_widget(
+            Paragraph::new(vec![
+                Line::from("No episodes yet."),
+                Line::from("Record demonstrations on the Capture tab (1, then r)."),
+            ])
+            .block(Block::bordered().title(" Episodes ")),
+            table_area,
+        );
+    } else {
+        let rows: Vec<Row> = app
+            .episodes
+            .iter()
+            .map(|e| {
+                let excluded = e.meta.labels.get(EXCLUDE_LABEL).map(String::as_str) == Some("true");
+                let time = crate::episode::meta::format_time(e.start_time);
+                let style = if excluded {
+                    Style::default().add_modifier(Modifier::DIM)
+                } else {
+                    Style::default()
+                };
+                Row::new(vec![
+                    e.id.clone(),
+                    time.get(11..19).unwrap_or(&time).to_string(),
+                    e.duration_s.map_or("-".into(), |d| format!("{d:.1} s")),
+                    match e.meta.kind {
+                        EpisodeKind::Demonstration => "demo".into(),
+                        EpisodeKind::PolicyRun => "policy".into(),
+                    },
+                    e.status.to_string(),
+                    if excluded {
+                        "excl".into()
+                    } else {
+                        String::new()
+                    },
+                    labels_text(&e.meta.labels),
+                ])
+                .style(style)
+            })
+            .collect();
+        let table = Table::new(
+            rows,
+            [
+                Constraint::Length(25),
+                Constraint::Length(8),
+                Constraint::Length(7),
+                Constraint::Length(6),
+                Constraint::Length(9),
+                Constraint::Length(4),
+                Constraint::Min(10),
+            ],
+        )
+        .header(
+            Row::new(vec!["id", "time", "length", "kind", "status", "", "labels"])
+                .style(theme.fg(Color::Cyan).add_modifier(Modifier::BOLD)),
+        )
+        .row_highlight_style(Style::default().add_modifier(Modifier::REVERSED))
+        .block(Block::bordered().title(format!(
+            " Episodes: {} ({} for training) ",
+            app.episodes.len(),
+            app.training_episodes()
+        )));
+        let mut state = TableState::default().with_selected(Some(app.selected));
+        frame.render_stateful_widget(table, table_area, &mut state);
+    }
+    let selected = app.selected_episode();
+    let shown = app
+        .preview
+        .as_ref()
+        .filter(|p| selected.is_some_and(|e| e.id == p.id));
+    match shown {
+        Some(p) => {
+            let [left, right] =
+                Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)])
+                    .areas(preview);
+            let groups = super::capture::signal_groups(app);
+            let n_state = app.profile.n_state();
+            for (area, group) in [left, right].into_iter().zip(groups.iter()) {
+                let (title, idx, scale, unit) = group;
+                let series: Vec<Series> = idx
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &i)| {
+                        let pts = p
+                            .state
+                            .iter()
+                            .zip(&p.command)
+                            .enumerate()
+                            .filter_map(|(t, (s, u))| {
+                                let v = if i < n_state {
+                                    s.get(i)
+                                } else {
+                                    u.get(i - n_state)
+                                };
+                                v.map(|v| (t as f64, v * scale))
+                            })
+                            .collect();
+                        let name = app
+                            .profile
+                            .signals
+                            .get(i)
+                            .map_or("?".into(), |s| s.name.clone());
+                        Series::line(name, pts, theme, k)
+                    })
+                    .collect();
+                chart(
+                    frame,
+                    area,
+                    &format!("{} {title} [{unit}]", p.id),
+                    &series,
+                    "",
+                );
+            }
+        }
+        None => {
+            let text = match selected {
+                Some(e) => format!(
+                    "{}: {} messages, device {}, outcome {}, notes {:?}",
+                    e.id, e.message_count, e.meta.device, e.outcome, e.notes
+                ),
+                None => String::new(),
+            };
+            frame.render_widget(
+                Paragraph::new(text).block(Block::bordered().title(" Preview ")),
+                preview,
+            );
+        }
+    }
+}
