@@ -82,6 +82,10 @@ pub fn run(mut session: Session) {
     let mut stdin_open = true;
     let mut was_playing = false;
     loop {
+        if session.app.should_quit {
+            print(json!({"event": "bye"}));
+            return;
+        }
         while let Some(ev) = session.next_event(Duration::from_millis(10)) {
             if let Some(v) = event_json(&ev, &mut last_progress) {
                 print(v);

@@ -427,3 +427,6 @@ pub fn run(mut session: Session) -> std::io::Result<()> {
     restore_terminal();
     result
 }
+
+#[cfg(test)]
+mod tests;

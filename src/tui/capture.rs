@@ -158,7 +158,7 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
                 theme.fg(Color::Red).add_modifier(Modifier::BOLD),
             )),
             Line::from(format!(
-                "{:.1} s, {} ticks, {} messages on disk",
+                "{:.1} s  {} ticks  {} msgs synced",
                 app.now_s - r.started_s,
                 app.history.back().map_or(0, |t| t.ticks_in_mode),
                 r.synced_messages
@@ -181,14 +181,14 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     };
     let s = &app.safety;
     rec_lines.push(Line::from(format!(
-        "safety: {} sent, {} clamped, {} refused",
+        "safety: {} sent {} clamped {} refused",
         s.passed,
         s.clamped_range + s.clamped_rate,
         s.refused()
     )));
     let jitter_ms = app.jitter_s.iter().copied().fold(0.0, f64::max) * 1e3;
     rec_lines.push(Line::from(format!(
-        "{} episodes ({} for training); loop jitter max {jitter_ms:.1} ms",
+        "{} episodes, {} to train; jitter {jitter_ms:.1} ms",
         app.episodes.len(),
         app.training_episodes()
     )));

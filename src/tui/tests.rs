@@ -1,0 +1,187 @@
+//! Snapshots of every screen in the states that matter, on ratatui's
+//! `TestBackend`, and a resize sweep that must never panic.
+
+use ratatui::backend::TestBackend;
+use ratatui::Terminal;
+
+use super::{draw, Theme};
+use crate::app::event::{Event, ModeKind, Preview, RecordingNotice, RobotTick, Tab, TrainerEvent};
+use crate::app::state::tests::{episode, policy, test_app};
+use crate::app::state::App;
+use crate::link::safety::SafetyCounts;
+use crate::model::pb::{PbTerms, StyleCost};
+
+fn render(app: &App, w: u16, h: u16) -> String {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| draw(f, app, &Theme { colour: false })).unwrap();
+    t.backend().to_string()
+}
+
+fn tick(k: usize, mode: ModeKind, p: Option<Vec<f64>>) -> Event {
+    let theta = -(k as f64 * 0.05).min(1.57);
+    let f = 10.0 + 4.0 * k as f64;
+    Event::Robot(Box::new(RobotTick {
+        seq: k as u64,
+        stamp_s: k as f64 * 0.2,
+        state: vec![theta, f, f * 0.8, f * 0.5],
+        command: Some(vec![0.3 - 0.001 * k as f64, 0.28, 0.3]),
+        mode,
+        paused: false,
+        ticks_in_mode: k,
+        p,
+        pb_terms: (mode == ModeKind::Play).then(|| PbTerms {
+            total: 1.0 / (1.0 + k as f64),
+            match_a: Some(0.5 / (1.0 + k as f64)),
+            style: vec![(StyleCost::Tension, 100.0 + k as f64)],
+            p_norm: 0.1,
+        }),
+        safety: SafetyCounts {
+            passed: k as u64,
+            clamped_rate: 2,
+            ..SafetyCounts::default()
+        },
+        estopped: false,
+        state_age_s: 0.002,
+        jitter_s: 0.0015,
+    }))
+}
+
+#[test]
+fn capture_empty() {
+    let (app, _) = test_app();
+    insta::assert_snapshot!(render(&app, 100, 30));
+}
+
+#[test]
+fn capture_recording() {
+    let (mut app, clock) = test_app();
+    app.update(Event::Action(crate::app::Action::RecordStart {
+        ticks: None,
+    }));
+    app.update(Event::Control(crate::app::event::ControlNotice::Homed {
+        mode: ModeKind::Teleop,
+    }));
+    app.update(Event::Recording(RecordingNotice::Started {
+        id: "20261215-120000-000".into(),
+    }));
+    for k in 0..40 {
+        clock.advance(0.2);
+        app.update(tick(k, ModeKind::Teleop, None));
+    }
+    app.update(Event::Recording(RecordingNotice::Synced { messages: 110 }));
+    insta::assert_snapshot!(render(&app, 100, 30));
+}
+
+#[test]
+fn episodes_with_preview() {
+    let (mut app, _) = test_app();
+    app.tab = Tab::Episodes;
+    app.update(Event::Episodes(vec![
+        episode("demo-a", "20"),
+        episode("demo-b", "200"),
+    ]));
+    app.update(Event::Preview(Box::new(Preview {
+        id: "demo-a".into(),
+        state: (0..30)
+            .map(|k| vec![-(k as f64) * 0.05, 10.0 + k as f64, 8.0, 5.0])
+            .collect(),
+        command: (0..30).map(|_| vec![0.3, 0.28, 0.3]).collect(),
+    })));
+    insta::assert_snapshot!(render(&app, 100, 30));
+}
+
+#[test]
+fn training_with_a_loss_curve() {
+    let (mut app, _) = test_app();
+    app.tab = Tab::Train;
+    app.update(Event::Episodes(vec![
+        episode("demo-a", "20"),
+        episode("demo-b", "200"),
+    ]));
+    app.update(Event::Trainer(TrainerEvent::Started {
+        episodes: vec!["demo-a".into(), "demo-b".into()],
+        labels: vec![
+            [("f_style".to_string(), "20".to_string())].into(),
+            [("f_style".to_string(), "200".to_string())].into(),
+        ],
+        epochs: 1500,
+    }));
+    for e in (10..=600).step_by(10) {
+        let s = e as f64 / 600.0;
+        app.update(Event::Trainer(TrainerEvent::Progress {
+            epoch: e,
+            epochs: 1500,
+            loss: 0.9 * (-(e as f64) / 120.0).exp() + 1e-4,
+            eta_s: 45.0,
+            pks: vec![vec![0.2 * s, 0.1 * s], vec![-0.2 * s, -0.15 * s]],
+        }));
+    }
+    insta::assert_snapshot!(render(&app, 100, 30));
+}
+
+#[test]
+fn playing_with_online_pb() {
+    let (mut app, clock) = test_app();
+    app.tab = Tab::Play;
+    app.update(Event::Policy(Some(policy())));
+    app.update(Event::Action(crate::app::Action::ToggleOnline));
+    app.update(Event::Action(crate::app::Action::AlphaForce(
+        crate::app::event::AlphaChange::StepDown,
+    )));
+    app.update(Event::Action(crate::app::Action::PlayStart {
+        p: None,
+        ticks: None,
+    }));
+    app.update(Event::Control(crate::app::event::ControlNotice::Homed {
+        mode: ModeKind::Play,
+    }));
+    for k in 0..50 {
+        clock.advance(0.2);
+        let p = vec![0.2 - 0.008 * k as f64, 0.1 - 0.004 * k as f64];
+        app.update(tick(k, ModeKind::Play, Some(p)));
+    }
+    insta::assert_snapshot!(render(&app, 100, 30));
+}
+
+#[test]
+fn help_and_label_form() {
+    let (mut app, _) = test_app();
+    app.update(Event::Action(crate::app::Action::ToggleHelp));
+    insta::assert_snapshot!("help", render(&app, 100, 30));
+    let (mut app, _) = test_app();
+    app.tab = Tab::Episodes;
+    app.update(Event::Episodes(vec![episode("demo-a", "20")]));
+    app.update(Event::Action(crate::app::Action::RelabelEpisode));
+    insta::assert_snapshot!("label_form", render(&app, 100, 30));
+}
+
+#[test]
+fn small_terminal_and_estop() {
+    let (mut app, _) = test_app();
+    app.update(Event::Action(crate::app::Action::EStop));
+    insta::assert_snapshot!(render(&app, 80, 24));
+}
+
+#[test]
+fn any_size_draws_without_panicking() {
+    let (mut app, clock) = test_app();
+    app.update(Event::Policy(Some(policy())));
+    for k in 0..20 {
+        clock.advance(0.2);
+        app.update(tick(k, ModeKind::Teleop, None));
+    }
+    for tab in Tab::ALL {
+        app.tab = tab;
+        for (w, h) in [
+            (1, 1),
+            (10, 3),
+            (20, 6),
+            (40, 12),
+            (80, 24),
+            (100, 30),
+            (250, 70),
+        ] {
+            render(&app, w, h);
+        }
+    }
+}

@@ -1,0 +1,171 @@
+//! The whole station cycle headless, as a script drives it: `kata station
+//! --headless` on the embedded simulated arm (sped up), two demonstrations
+//! at two force styles, training, then play runs while the force alpha is
+//! nudged up and down. The measured mean tension must go up and then down,
+//! in the station's own report and in the recorded episode files.
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{self, Receiver};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+use kata::episode::align::load_episode;
+use kata::episode::meta::EpisodeKind;
+use kata::episode::store::EpisodeStore;
+use kata::profile::{RobotProfile, SignalKind};
+
+struct Station {
+    child: Child,
+    stdin: ChildStdin,
+    events: Receiver<Value>,
+    seen: Vec<Value>,
+}
+
+impl Station {
+    fn start(data: &std::path::Path) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_kata"))
+            .args(["station", "--headless", "--embedded", "--rate-scale", "10"])
+            .arg("--data")
+            .arg(data)
+            .env("KATA_LOG_DIR", data.join("logs"))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start kata station --headless");
+        let stdin = child.stdin.take().unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let (tx, events) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                let Ok(line) = line else { break };
+                let v: Value = serde_json::from_str(&line)
+                    .unwrap_or_else(|e| panic!("not a JSON line: {line}: {e}"));
+                if tx.send(v).is_err() {
+                    break;
+                }
+            }
+        });
+        Self {
+            child,
+            stdin,
+            events,
+            seen: Vec::new(),
+        }
+    }
+
+    fn send(&mut self, line: &str) {
+        writeln!(self.stdin, "{line}").unwrap();
+        self.stdin.flush().unwrap();
+    }
+
+    /// Wait for an event matching `pred`, failing after `secs`.
+    fn expect(&mut self, secs: u64, what: &str, pred: impl Fn(&Value) -> bool) -> Value {
+        let until = Instant::now() + Duration::from_secs(secs);
+        loop {
+            let left = until.saturating_duration_since(Instant::now());
+            match self.events.recv_timeout(left) {
+                Ok(v) => {
+                    assert_ne!(v["event"], "error", "the station refused a command: {v}");
+                    self.seen.push(v.clone());
+                    if pred(&v) {
+                        return v;
+                    }
+                }
+                Err(_) => panic!("no {what} within {secs} s; seen: {:#?}", self.seen),
+            }
+        }
+    }
+
+    fn kept(&mut self) -> String {
+        let v = self.expect(60, "a kept episode", |v| v["detail"]["notice"] == "kept");
+        v["detail"]["id"].as_str().unwrap().to_string()
+    }
+
+    fn played(&mut self) -> f64 {
+        let v = self.expect(60, "a finished play run", |v| v["event"] == "played");
+        v["mean_tension_n"].as_f64().unwrap()
+    }
+}
+
+impl Drop for Station {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[test]
+fn headless_record_train_play_with_force_alpha_up_and_down() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path();
+    let mut st = Station::start(data);
+    st.expect(30, "ready", |v| v["event"] == "ready");
+    st.send("wait robot");
+    st.expect(30, "the robot", |v| v["event"] == "waited");
+
+    st.send("style force =20");
+    st.send("record start");
+    let weak = st.kept();
+    st.send("style force =200");
+    st.send("record start");
+    let strong = st.kept();
+
+    st.send("train start --epochs 1500");
+    let policy = st.expect(300, "a trained policy", |v| v["event"] == "policy");
+    assert_eq!(policy["pks"].as_array().map(Vec::len), Some(2), "{policy}");
+
+    st.send(&format!("play start --episode {weak} --ticks 60"));
+    let t0 = st.played();
+    st.send("alpha force -3");
+    st.send("play start --ticks 60");
+    let t1 = st.played();
+    st.send("alpha force +6");
+    st.send("play start --ticks 60");
+    let t2 = st.played();
+    st.send("quit");
+    st.expect(30, "bye", |v| v["event"] == "bye");
+    assert!(
+        t1 > t0 + 100.0 && t2 < t1 - 100.0,
+        "mean tension {t0:.1} N -> (force up) {t1:.1} N -> (force down) {t2:.1} N"
+    );
+
+    // The episode files say the same.
+    let dir = data.join("episodes");
+    let profile = RobotProfile::resolve("tendon-1dof").unwrap();
+    let idx = profile.indices_of_kind(SignalKind::MuscleTension);
+    let all = EpisodeStore::new(&dir).list().unwrap();
+    let demos: Vec<_> = all
+        .iter()
+        .filter(|e| e.meta.kind == EpisodeKind::Demonstration)
+        .collect();
+    assert_eq!(
+        demos.iter().map(|e| e.id.as_str()).collect::<Vec<_>>(),
+        [weak.as_str(), strong.as_str()]
+    );
+    assert_eq!(
+        demos[1].meta.labels.get("f_style").map(String::as_str),
+        Some("200")
+    );
+    let runs: Vec<f64> = all
+        .iter()
+        .filter(|e| e.meta.kind == EpisodeKind::PolicyRun)
+        .map(|e| {
+            let l = load_episode(&dir.join(format!("{}.mcap", e.id)), &profile).unwrap();
+            let n = l.episode.len() as f64;
+            l.episode
+                .state
+                .iter()
+                .map(|s| idx.iter().map(|&i| s[i]).sum::<f64>())
+                .sum::<f64>()
+                / n
+        })
+        .collect();
+    assert_eq!(runs.len(), 3);
+    assert!(
+        runs[1] > runs[0] + 100.0 && runs[2] < runs[1] - 100.0,
+        "recorded mean tension {runs:?}"
+    );
+}
