@@ -3,6 +3,7 @@
 //! the real code paths, run from the CLI, never from tests.
 
 pub mod record;
+pub mod station;
 
 use std::time::Instant;
 

@@ -411,6 +411,22 @@ pub enum BenchKind {
     /// Recorder throughput: a 96x96 RGB camera plus fast joint states into a
     /// real episode file, with its periodic syncs.
     Record(BenchRecordArgs),
+    /// Control-loop jitter of the station while it trains on both cores.
+    Station(BenchStationArgs),
+}
+
+/// `kata bench station`
+#[derive(Debug, Args)]
+pub struct BenchStationArgs {
+    /// Seconds measured while training runs.
+    #[arg(long, default_value_t = 30.0)]
+    pub seconds: f64,
+    /// Simulated seconds per wall second (1: the profile's real rate).
+    #[arg(long = "rate-scale", default_value_t = 1.0)]
+    pub rate_scale: f64,
+    /// Epochs of the training run (it is cancelled at the end).
+    #[arg(long, default_value_t = 100_000)]
+    pub epochs: usize,
 }
 
 /// `kata bench record`
@@ -569,6 +585,10 @@ pub fn run() -> anyhow::Result<ExitCode> {
                 bench::link(&l)
             }
             BenchKind::Record(r) => bench::record(&r),
+            BenchKind::Station(s) => {
+                logging::init("bench", true);
+                bench::station(&s)
+            }
         },
         Some(Command::Episodes(args)) => episodes::run(&args),
         Some(Command::Record(args)) => {

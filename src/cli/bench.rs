@@ -139,3 +139,29 @@ pub fn record(args: &super::BenchRecordArgs) -> Result<ExitCode> {
     println!("{}", serde_json::to_string_pretty(&result?)?);
     Ok(ExitCode::SUCCESS)
 }
+
+/// `kata bench station`: control-loop jitter while training, as JSON.
+pub fn station(args: &super::BenchStationArgs) -> Result<ExitCode> {
+    use crate::bench::station::{run, StationBenchConfig};
+
+    if !(args.seconds.is_finite() && args.seconds > 0.0) {
+        anyhow::bail!("--seconds must be > 0, got {}", args.seconds);
+    }
+    if !(args.rate_scale.is_finite() && args.rate_scale > 0.0) {
+        anyhow::bail!("--rate-scale must be > 0, got {}", args.rate_scale);
+    }
+    let profile = crate::profile::RobotProfile::resolve("tendon-1dof")?;
+    let dir = std::env::temp_dir().join(format!("kata-bench-station-{}", std::process::id()));
+    let result = run(
+        &dir,
+        profile,
+        &StationBenchConfig {
+            rate_scale: args.rate_scale,
+            seconds: args.seconds,
+            epochs: args.epochs.max(1),
+        },
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    println!("{}", serde_json::to_string_pretty(&result?)?);
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,153 @@
+//! Control-loop jitter of the station while it trains: the embedded
+//! simulated arm, the scripted demonstrator driving it through the control
+//! thread (recording, as a demonstrator would), and a training run on both
+//! cores at the same time. Jitter is how far each tick comes from one
+//! period after the previous one.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use super::Percentiles;
+use crate::app::event::{Action, ControlNotice, Event, ModeKind, RecordingNotice, TrainerEvent};
+use crate::app::session::{RobotChoice, Session, SessionConfig, SessionError};
+use crate::profile::RobotProfile;
+
+/// What to run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StationBenchConfig {
+    /// Simulated seconds per wall second (1: the profile's real rate).
+    pub rate_scale: f64,
+    /// Seconds of measurement with training running.
+    pub seconds: f64,
+    /// Epochs of the training run (long enough to outlast the measurement).
+    pub epochs: usize,
+}
+
+/// Result of `kata bench station`.
+#[derive(Debug, Clone, Serialize)]
+pub struct StationBench {
+    /// Control period [ms].
+    pub period_ms: f64,
+    /// Ticks measured while training ran.
+    pub ticks: usize,
+    /// Jitter [ms].
+    pub jitter_ms: Percentiles,
+    /// Jitter as a share of the period [%].
+    pub jitter_pct_of_period: Percentiles,
+    /// Training epochs done during the measurement.
+    pub epochs_during: usize,
+    /// Training was running for the whole measurement.
+    pub trained_throughout: bool,
+}
+
+/// Why the benchmark failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StationBenchError {
+    /// The session.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    /// Something did not happen in time.
+    #[error("{0}")]
+    Timeout(String),
+}
+
+fn pump_until(
+    session: &mut Session,
+    secs: f64,
+    what: &str,
+    mut done: impl FnMut(&Event, &Session) -> bool,
+) -> Result<(), StationBenchError> {
+    let until = Instant::now() + Duration::from_secs_f64(secs);
+    while Instant::now() < until {
+        if let Some(ev) = session.next_event(Duration::from_millis(20)) {
+            let hit = done(&ev, session);
+            session.handle(ev);
+            if hit {
+                return Ok(());
+            }
+        }
+    }
+    Err(StationBenchError::Timeout(format!(
+        "no {what} within {secs:.0} s"
+    )))
+}
+
+/// Run the benchmark with data under `data_dir` (two short demonstrations
+/// are recorded first to train on).
+pub fn run(
+    data_dir: &Path,
+    profile: RobotProfile,
+    cfg: &StationBenchConfig,
+) -> Result<StationBench, StationBenchError> {
+    let period_s = profile.control_period_s() / cfg.rate_scale;
+    let robot = profile.name.clone();
+    let mut session = Session::open(SessionConfig {
+        robot,
+        profile: Arc::new(profile),
+        data_dir: data_dir.to_path_buf(),
+        choice: RobotChoice::Embedded {
+            rate_scale: cfg.rate_scale,
+            noise_seed: Some(0),
+        },
+        interactive: false,
+        seed: 0,
+    })?;
+    let slack = 30.0 + 200.0 * period_s;
+    for f_style in [30.0, 150.0] {
+        session.handle(Event::Action(Action::SetStyle {
+            f_style_n: Some(f_style),
+            beta: None,
+        }));
+        session.handle(Event::Action(Action::RecordStart { ticks: Some(20) }));
+        pump_until(&mut session, slack, "recorded demonstration", |e, _| {
+            matches!(e, Event::Recording(RecordingNotice::Kept { .. }))
+        })?;
+    }
+    // Teleoperate (recording) while training runs.
+    session.handle(Event::Action(Action::RecordStart {
+        ticks: Some(usize::MAX),
+    }));
+    pump_until(&mut session, slack, "homed robot", |e, _| {
+        matches!(e, Event::Control(ControlNotice::Homed { .. }))
+    })?;
+    session.handle(Event::Action(Action::TrainStart {
+        epochs: Some(cfg.epochs),
+    }));
+    pump_until(&mut session, 60.0, "training start", |e, _| {
+        matches!(e, Event::Trainer(TrainerEvent::Started { .. }))
+    })?;
+    let first_epoch = session.app.trainer.epoch;
+    let mut jitter = Vec::new();
+    let until = Instant::now() + Duration::from_secs_f64(cfg.seconds);
+    let mut first = true;
+    while Instant::now() < until {
+        if let Some(ev) = session.next_event(Duration::from_millis(20)) {
+            if let Event::Robot(t) = &ev {
+                // The first tick's interval spans the start of the measurement.
+                if t.mode == ModeKind::Teleop && !first {
+                    jitter.push(t.jitter_s * 1e3);
+                }
+                first = false;
+            }
+            session.handle(ev);
+        }
+    }
+    let trained_throughout = session.app.trainer.running;
+    let epochs_during = session.app.trainer.epoch.saturating_sub(first_epoch);
+    session.handle(Event::Action(Action::TrainCancel));
+    session.handle(Event::Action(Action::RecordDiscard));
+    session.shutdown();
+    let period_ms = period_s * 1e3;
+    let pct: Vec<f64> = jitter.iter().map(|j| j / period_ms * 100.0).collect();
+    Ok(StationBench {
+        period_ms,
+        ticks: jitter.len(),
+        jitter_ms: super::percentiles(jitter),
+        jitter_pct_of_period: super::percentiles(pct),
+        epochs_during,
+        trained_throughout,
+    })
+}
