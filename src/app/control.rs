@@ -85,7 +85,7 @@ enum Mode {
         then: Box<Mode>,
     },
     Teleop {
-        source: Source,
+        source: Box<Source>,
         ticks: Option<usize>,
         done: usize,
     },
@@ -408,7 +408,7 @@ fn apply(
                 command,
                 left: home_ticks.max(1),
                 then: Box::new(Mode::Teleop {
-                    source: src,
+                    source: Box::new(src),
                     ticks,
                     done: 0,
                 }),
@@ -475,9 +475,9 @@ fn play_state(mode: &mut Mode) -> Option<&mut PlayState> {
 
 fn teleop_source(mode: &mut Mode) -> Option<&mut Source> {
     match mode {
-        Mode::Teleop { source, .. } => Some(source),
+        Mode::Teleop { source, .. } => Some(source.as_mut()),
         Mode::Homing { then, .. } => match then.as_mut() {
-            Mode::Teleop { source, .. } => Some(source),
+            Mode::Teleop { source, .. } => Some(source.as_mut()),
             _ => None,
         },
         _ => None,
