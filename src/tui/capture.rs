@@ -181,14 +181,14 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     };
     let s = &app.safety;
     rec_lines.push(Line::from(format!(
-        "safety: {} sent {} clamped {} refused",
+        "safety {} ok {} clamp {} refused",
         s.passed,
         s.clamped_range + s.clamped_rate,
         s.refused()
     )));
     let jitter_ms = app.jitter_s.iter().copied().fold(0.0, f64::max) * 1e3;
     rec_lines.push(Line::from(format!(
-        "{} episodes, {} to train; jitter {jitter_ms:.1} ms",
+        "{} eps ({} train), jitter {jitter_ms:.1} ms",
         app.episodes.len(),
         app.training_episodes()
     )));
