@@ -256,8 +256,10 @@ pub enum Action {
     SetTermA(bool),
     /// Put `p` back at the starting `p`.
     ResetP,
-    /// Choose the starting `p`: origin, then each `p_k`.
+    /// Choose the starting `p`: origin, then each `p_k`, then the picked one.
     CycleStartP(i32),
+    /// Move the starting `p` picked in the PB plot by this (first two dimensions).
+    MovePick(f64, f64),
     /// Nudge an alpha.
     Alpha(StyleCost, AlphaChange),
     /// Nudge the force alpha (tension).

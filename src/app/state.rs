@@ -25,6 +25,8 @@ pub const HISTORY_TICKS: usize = 300;
 pub const TRAIL_POINTS: usize = 200;
 /// Log lines kept.
 pub const LOG_LINES: usize = 200;
+/// Step of the start-`p` pick in the PB plot (per key press).
+pub const PICK_STEP: f64 = 0.02;
 
 /// A popup over the tabs.
 #[derive(Debug, Clone, PartialEq)]
@@ -129,6 +131,8 @@ pub struct PlayView {
     pub tension: VecDeque<f64>,
     /// Mean tension of the last finished run [N].
     pub last_mean_tension_n: Option<f64>,
+    /// A starting `p` picked in the PB plot.
+    pub picked: Option<Vec<f64>>,
 }
 
 impl PlayView {
@@ -308,6 +312,7 @@ impl App {
                 terms: VecDeque::new(),
                 tension: VecDeque::new(),
                 last_mean_tension_n: None,
+                picked: None,
             },
             safety: SafetyCounts::default(),
             estopped: false,
@@ -347,6 +352,12 @@ impl App {
 
     /// The starting `p` chosen on the Play tab, as a request.
     pub fn start_p(&self) -> PStart {
+        let n = self.policy.as_ref().map_or(0, |p| p.pks.len());
+        if self.play.start == n + 1 {
+            if let Some(v) = &self.play.picked {
+                return PStart::Values(v.clone());
+            }
+        }
         match self
             .policy
             .as_ref()
@@ -1210,8 +1221,24 @@ impl App {
                     Vec::new()
                 }
             }
+            Action::MovePick(dx, dy) => {
+                let Some(mut p) = self.start_p_values() else {
+                    return vec![self.notice(Notice::warn("no policy yet"))];
+                };
+                if let Some(v) = p.get_mut(0) {
+                    *v += dx;
+                }
+                if let Some(v) = p.get_mut(1) {
+                    *v += dy;
+                }
+                self.play.picked = Some(p);
+                self.play.start = self.policy.as_ref().map_or(0, |p| p.pks.len()) + 1;
+                Vec::new()
+            }
             Action::CycleStartP(d) => {
-                let n = self.policy.as_ref().map_or(0, |p| p.pks.len()) + 1;
+                let n = self.policy.as_ref().map_or(0, |p| p.pks.len())
+                    + 1
+                    + usize::from(self.play.picked.is_some());
                 self.play.start = (self.play.start as i64 + d as i64).rem_euclid(n as i64) as usize;
                 Vec::new()
             }
@@ -1576,6 +1603,26 @@ pub const KEYS: &[Binding] = &[
         what: "start p: next",
     },
     Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "Left",
+        what: "pick the start p in the PB plot: left",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "Right",
+        what: "pick the start p: right",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "Up",
+        what: "pick the start p: up",
+    },
+    Binding {
+        scope: Scope::Tab(Tab::Play),
+        key: "Down",
+        what: "pick the start p: down",
+    },
+    Binding {
         scope: Scope::Form,
         key: "Tab",
         what: "next field",
@@ -1723,6 +1770,10 @@ impl App {
             (Tab::Play, KeyCode::Char('z')) => Some(Action::ResetP),
             (Tab::Play, KeyCode::Char('[')) => Some(Action::CycleStartP(-1)),
             (Tab::Play, KeyCode::Char(']')) => Some(Action::CycleStartP(1)),
+            (Tab::Play, KeyCode::Left) => Some(Action::MovePick(-PICK_STEP, 0.0)),
+            (Tab::Play, KeyCode::Right) => Some(Action::MovePick(PICK_STEP, 0.0)),
+            (Tab::Play, KeyCode::Up) => Some(Action::MovePick(0.0, PICK_STEP)),
+            (Tab::Play, KeyCode::Down) => Some(Action::MovePick(0.0, -PICK_STEP)),
             _ => None,
         }
     }

@@ -41,7 +41,13 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     let start = match app.start_p() {
         PStart::Origin => "origin".to_string(),
         PStart::Episode(id) => format!("p_k of {id}"),
-        PStart::Values(v) => format!("{v:?}"),
+        PStart::Values(v) => format!(
+            "picked ({})",
+            v.iter()
+                .map(|x| format!("{x:.2}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
     };
     let recent: Vec<f64> = pl.tension.iter().rev().take(10).copied().collect();
     let recent_mean =
@@ -139,7 +145,24 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
         scatter: false,
         style: theme.fg(Color::White).add_modifier(Modifier::BOLD),
     });
-    chart(frame, pb_area, "p over the p_k", &pb, "no policy yet");
+    if let PStart::Values(v) = app.start_p() {
+        pb.push(Series {
+            name: "start".into(),
+            points: vec![(
+                v.first().copied().unwrap_or(0.0),
+                v.get(1).copied().unwrap_or(0.0),
+            )],
+            scatter: true,
+            style: theme.fg(Color::Red).add_modifier(Modifier::BOLD),
+        });
+    }
+    chart(
+        frame,
+        pb_area,
+        "p over the p_k (arrows pick the start)",
+        &pb,
+        "no policy yet",
+    );
 
     let mut terms = vec![Series::line(
         "loss",

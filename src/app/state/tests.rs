@@ -405,3 +405,24 @@ fn excluding_an_episode_labels_it_and_the_link_ages() {
     app.update(Event::Tick);
     assert!(!app.link_ok());
 }
+
+#[test]
+fn the_start_p_can_be_picked_in_the_pb_plot() {
+    let (mut app, _) = test_app();
+    app.update(Event::Policy(Some(policy())));
+    app.tab = Tab::Play;
+    app.update(key(KeyCode::Right));
+    app.update(key(KeyCode::Up));
+    let PStart::Values(v) = app.start_p() else {
+        panic!("{:?}", app.start_p())
+    };
+    assert!(
+        (v[0] - 0.02).abs() < 1e-12 && (v[1] - 0.02).abs() < 1e-12,
+        "{v:?}"
+    );
+    // Cycling goes origin, p_k..., picked.
+    app.update(key(KeyCode::Char(']')));
+    assert_eq!(app.start_p(), PStart::Origin);
+    app.update(key(KeyCode::Char('[')));
+    assert!(matches!(app.start_p(), PStart::Values(_)));
+}
