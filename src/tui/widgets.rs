@@ -1,6 +1,6 @@
 //! Chart helpers shared by the tabs.
 
-use ratatui::layout::Rect;
+use ratatui::layout::{Constraint, Rect};
 use ratatui::style::Style;
 use ratatui::symbols::Marker;
 use ratatui::text::Span;
@@ -108,6 +108,7 @@ pub fn chart(frame: &mut Frame, area: Rect, title: &str, series: &[Series], empt
         .collect();
     let chart = Chart::new(datasets)
         .block(block)
+        .hidden_legend_constraints((Constraint::Ratio(1, 2), Constraint::Ratio(1, 2)))
         .x_axis(Axis::default().bounds(x).labels([label(x[0]), label(x[1])]))
         .y_axis(Axis::default().bounds(y).labels([label(y[0]), label(y[1])]));
     frame.render_widget(chart, area);
