@@ -29,6 +29,15 @@ fn kata(data: &Path) -> Command {
     c
 }
 
+/// `kata episodes rm --yes ID`: what a user does with a part that holds nothing.
+fn remove(data: &Path, id: &str) {
+    let rm = kata(data)
+        .args(["episodes", "rm", "--robot", "arm-kill", "--yes", id])
+        .output()
+        .unwrap();
+    assert!(rm.status.success(), "{rm:?}");
+}
+
 #[test]
 fn sigkilled_kata_record_loses_no_synced_message() {
     let tmp = tempfile::tempdir().unwrap();
@@ -83,11 +92,7 @@ fn sigkilled_kata_record_loses_no_synced_message() {
             if synced == 0 && text.contains(&format!("NOT recovered {id}")) {
                 // Killed before its first sync: nothing was promised.
                 eprintln!("round {round}: killed before the first sync");
-                let rm = kata(data)
-                    .args(["episodes", "rm", "--robot", "arm-kill", "--yes", &id])
-                    .output()
-                    .unwrap();
-                assert!(rm.status.success(), "{rm:?}");
+                remove(data, &id);
                 continue;
             }
             assert!(out.status.success(), "round {round}: {text}");
@@ -104,11 +109,7 @@ fn sigkilled_kata_record_loses_no_synced_message() {
             assert!(out.status.success(), "round {round}: {err}");
             if synced == 0 && !err.contains(&format!("recovered episode {id}")) {
                 eprintln!("round {round}: killed before the first sync");
-                let rm = kata(data)
-                    .args(["episodes", "rm", "--robot", "arm-kill", "--yes", &id])
-                    .output()
-                    .unwrap();
-                assert!(rm.status.success(), "{rm:?}");
+                remove(data, &id);
                 continue;
             }
             assert!(err.contains(&format!("recovered episode {id}")), "{err}");

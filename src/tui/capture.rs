@@ -51,29 +51,28 @@ pub(crate) fn signal_groups(app: &App) -> Vec<(String, Vec<usize>, f64, String)>
     groups
 }
 
-/// Series of signal `indices` over the app's history.
-pub(crate) fn history_series(
+/// One series per signal of `indices` (into `x = (s, u)`, scaled by
+/// `scale`) over `rows` of (state, command), one row per tick.
+pub(crate) fn signal_series<'a>(
     app: &App,
     theme: &Theme,
     indices: &[usize],
     scale: f64,
+    rows: impl Iterator<Item = (&'a [f64], Option<&'a [f64]>)> + Clone,
 ) -> Vec<Series> {
     let n_state = app.profile.n_state();
     indices
         .iter()
         .enumerate()
         .map(|(k, &i)| {
-            let points = app
-                .history
-                .iter()
+            let points = rows
+                .clone()
                 .enumerate()
-                .filter_map(|(t, tick)| {
+                .filter_map(|(t, (s, u))| {
                     let v = if i < n_state {
-                        tick.state.get(i).copied()
+                        s.get(i).copied()
                     } else {
-                        tick.command
-                            .as_ref()
-                            .and_then(|c| c.get(i - n_state).copied())
+                        u.and_then(|c| c.get(i - n_state).copied())
                     };
                     v.map(|v| (t as f64, v * scale))
                 })
@@ -98,7 +97,11 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     ])
     .split(charts);
     for ((title, idx, scale, unit), row) in groups.iter().zip(rows.iter()) {
-        let series = history_series(app, theme, idx, *scale);
+        let ticks = app
+            .history
+            .iter()
+            .map(|t| (t.state.as_slice(), t.command.as_deref()));
+        let series = signal_series(app, theme, idx, *scale, ticks);
         chart(
             frame,
             *row,

@@ -6,7 +6,7 @@ use ratatui::text::Line;
 use ratatui::widgets::{Block, Paragraph, Row, Table, TableState};
 use ratatui::Frame;
 
-use super::widgets::{chart, Series};
+use super::widgets::chart;
 use super::Theme;
 use crate::app::state::App;
 use crate::episode::align::EXCLUDE_LABEL;
@@ -99,35 +99,14 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
                 Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)])
                     .areas(preview);
             let groups = super::capture::signal_groups(app);
-            let n_state = app.profile.n_state();
             for (area, group) in [left, right].into_iter().zip(groups.iter()) {
                 let (title, idx, scale, unit) = group;
-                let series: Vec<Series> = idx
+                let ticks = p
+                    .state
                     .iter()
-                    .enumerate()
-                    .map(|(k, &i)| {
-                        let pts = p
-                            .state
-                            .iter()
-                            .zip(&p.command)
-                            .enumerate()
-                            .filter_map(|(t, (s, u))| {
-                                let v = if i < n_state {
-                                    s.get(i)
-                                } else {
-                                    u.get(i - n_state)
-                                };
-                                v.map(|v| (t as f64, v * scale))
-                            })
-                            .collect();
-                        let name = app
-                            .profile
-                            .signals
-                            .get(i)
-                            .map_or("?".into(), |s| s.name.clone());
-                        Series::line(name, pts, theme, k)
-                    })
-                    .collect();
+                    .zip(&p.command)
+                    .map(|(s, u)| (s.as_slice(), Some(u.as_slice())));
+                let series = super::capture::signal_series(app, theme, idx, *scale, ticks);
                 chart(
                     frame,
                     area,
