@@ -86,7 +86,11 @@ pub fn chart(frame: &mut Frame, area: Rect, title: &str, series: &[Series], empt
         return;
     }
     let x = bounds(series, |p| p.0);
-    let y = bounds(series, |p| p.1);
+    let mut y = bounds(series, |p| p.1);
+    if series.iter().any(|s| s.scatter) {
+        // Room above the points for the legend, so it hides none of them.
+        y[1] += (y[1] - y[0]) * 0.5;
+    }
     let datasets: Vec<Dataset> = series
         .iter()
         .map(|s| {
