@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use crate::episode::Episode;
 use crate::link::safety::{SafetyCounts, SafetyFilter};
-use crate::link::{LinkError, RobotLink};
+use crate::link::{LinkError, RobotLink, StateSample};
 use crate::model::engine::{Engine, Workspace};
 use crate::model::norm::Normalizer;
 use crate::model::pb::{OnlinePb, PbIteration};
@@ -165,6 +165,38 @@ impl ClosedLoop {
     }
 }
 
+/// The next state newer than `after_seq`, or an error after `timeout`.
+pub fn next_state(
+    link: &mut dyn RobotLink,
+    after_seq: Option<u64>,
+    timeout: Duration,
+) -> Result<StateSample, LinkError> {
+    link.next_state(after_seq, timeout)?.ok_or_else(|| {
+        LinkError::Down(format!(
+            "no new state from the robot within {:.2} s",
+            timeout.as_secs_f64()
+        ))
+    })
+}
+
+/// Send `command` through `filter`, computed on a state `state_age_s` old
+/// [s]: the command the robot now holds, or `None` if the filter refused
+/// it and nothing was sent. Every producer of commands sends through this.
+pub fn send_filtered(
+    link: &mut dyn RobotLink,
+    filter: &mut SafetyFilter,
+    command: &[f64],
+    state_age_s: f64,
+) -> Result<Option<Vec<f64>>, LinkError> {
+    match filter.filter(command, Some(state_age_s)) {
+        Ok(passed) => {
+            link.send_command(&passed.command)?;
+            Ok(Some(passed.command))
+        }
+        Err(_) => Ok(None),
+    }
+}
+
 /// Run the network on `link` for `settings.steps` ticks with `p0`, updating `p`
 /// online after each command when `online` is given. Every command, settling
 /// included, goes through `filter`; a refused command is not sent (the robot
@@ -180,13 +212,8 @@ pub fn run_closed_loop(
 ) -> Result<RunRecord, LinkError> {
     let timeout = Duration::from_secs_f64(settings.state_timeout_s.max(0.0));
     let mut last_seq = None;
-    let mut next_state = |link: &mut dyn RobotLink| -> Result<(Vec<f64>, f64), LinkError> {
-        let sample = link.next_state(last_seq, timeout)?.ok_or_else(|| {
-            LinkError::Down(format!(
-                "no new state from the robot within {:.2} s",
-                settings.state_timeout_s
-            ))
-        })?;
+    let mut next = |link: &mut dyn RobotLink| -> Result<(Vec<f64>, f64), LinkError> {
+        let sample = next_state(link, last_seq, timeout)?;
         last_seq = Some(sample.seq);
         let age_s = sample.age_s(link.now_s());
         Ok((sample.values, age_s))
@@ -198,14 +225,13 @@ pub fn run_closed_loop(
                     command: &[f64],
                     age_s: f64|
      -> Result<Vec<f64>, LinkError> {
-        if let Ok(passed) = filter.filter(command, Some(age_s)) {
-            link.send_command(&passed.command)?;
-            held = passed.command;
+        if let Some(sent) = send_filtered(link, filter, command, age_s)? {
+            held = sent;
         }
         Ok(held.clone())
     };
     for _ in 0..settings.settle_ticks {
-        let (_, age_s) = next_state(link)?;
+        let (_, age_s) = next(link)?;
         send(link, filter, &settings.start_command, age_s)?;
     }
     let online_owned = online.as_ref().map(|o| (*o).clone());
@@ -228,7 +254,7 @@ pub fn run_closed_loop(
         safety: SafetyCounts::default(),
     };
     for _ in 0..settings.steps {
-        let (s, age_s) = next_state(link)?;
+        let (s, age_s) = next(link)?;
         let step = cl.propose(engine, &s);
         let u_next = send(link, filter, &step.proposed, age_s)?;
         record.episode.state.push(s);

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use super::event::{ControlCmd, ControlNotice, Event, ModeKind, RobotTick, SourceSpec};
 use super::policy::LoadedPolicy;
-use crate::control::ClosedLoop;
+use crate::control::{send_filtered, ClosedLoop};
 use crate::link::safety::SafetyFilter;
 use crate::link::{RobotLink, StateSample};
 use crate::model::pb::{Channels, OnlinePb, StyleTerm};
@@ -279,14 +279,10 @@ fn run(
             emit(Event::Control(ControlNotice::LinkUp));
         }
         let age_s = sample.age_s(link.now_s());
-        let send = |link: &mut dyn RobotLink, filter: &mut SafetyFilter, u: &[f64]| match filter
-            .filter(u, Some(age_s))
-        {
-            Ok(passed) => match link.send_command(&passed.command) {
-                Ok(()) => Some(passed.command),
-                Err(_) => None,
-            },
-            Err(_) => None,
+        // A refused command, or one the link could not send, leaves the
+        // robot holding what it had.
+        let send = |link: &mut dyn RobotLink, filter: &mut SafetyFilter, u: &[f64]| {
+            send_filtered(link, filter, u, age_s).ok().flatten()
         };
         let mut p = None;
         let mut pb_terms = None;

@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use crate::link::safety::SafetyFilter;
 use crate::link::{LinkError, RobotLink, StateSample};
+use crate::profile::RobotProfile;
 use crate::teleop::CommandSource;
 
 /// Wait up to `timeout` for the robot to be alive and to have sent a state.
@@ -32,19 +33,7 @@ pub fn wait_for_robot(
     }
 }
 
-/// The next state newer than `after_seq`, or an error after `timeout`.
-pub fn next_state(
-    link: &mut dyn RobotLink,
-    after_seq: Option<u64>,
-    timeout: Duration,
-) -> Result<StateSample, LinkError> {
-    link.next_state(after_seq, timeout)?.ok_or_else(|| {
-        LinkError::Down(format!(
-            "no new state from the robot within {:.2} s",
-            timeout.as_secs_f64()
-        ))
-    })
-}
+pub use crate::control::next_state;
 
 /// Send `command` through `filter` on the state `state`; what the robot now
 /// holds is returned (`None` if the filter refused and nothing was sent).
@@ -54,13 +43,14 @@ pub fn send_filtered(
     state: &StateSample,
     command: &[f64],
 ) -> Result<Option<Vec<f64>>, LinkError> {
-    match filter.filter(command, Some(state.age_s(link.now_s()))) {
-        Ok(passed) => {
-            link.send_command(&passed.command)?;
-            Ok(Some(passed.command))
-        }
-        Err(_) => Ok(None),
-    }
+    let age_s = state.age_s(link.now_s());
+    crate::control::send_filtered(link, filter, command, age_s)
+}
+
+/// Homing ticks for a profile: its simulator's settling time, else 2 s.
+pub fn home_ticks(profile: &RobotProfile) -> usize {
+    let settle_s = profile.tendon_params().map_or(2.0, |p| p.settle_s);
+    (settle_s / profile.control_period_s()).round().max(1.0) as usize
 }
 
 /// Hold `command` for `ticks` fresh states (homing, settling); the last state

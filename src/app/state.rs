@@ -247,11 +247,7 @@ impl std::fmt::Debug for App {
     }
 }
 
-/// Homing ticks for a profile: its simulator's settling time, else 2 s.
-pub fn home_ticks(profile: &RobotProfile) -> usize {
-    let settle_s = profile.tendon_params().map_or(2.0, |p| p.settle_s);
-    (settle_s / profile.control_period_s()).round().max(1.0) as usize
-}
+pub use super::drive::home_ticks;
 
 impl App {
     /// A station for robot `robot` with `profile`, timed by `clock`.

@@ -11,7 +11,7 @@ use serde_json::json;
 use super::record::{connect, Connected};
 use super::PlayArgs;
 use crate::app::capture::{robot_topics, Capture};
-use crate::app::drive::hold;
+use crate::app::drive::{hold, home_ticks};
 use crate::app::paths;
 use crate::app::policy::{parse_alphas, start_command, LoadedPolicy};
 use crate::control::{run_closed_loop, RunSettings};
@@ -92,8 +92,7 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
     let mut filter = SafetyFilter::new(&profile)?;
     let period_s = profile.control_period_s();
     let timeout = Duration::from_secs_f64(profile.state_timeout_s.max(3.0 * period_s));
-    let settle_s = profile.tendon_params().map_or(2.0, |p| p.settle_s);
-    let home_ticks = (settle_s / period_s).round().max(1.0) as usize;
+    let home_ticks = home_ticks(&profile);
     eprintln!("kata: homing {robot} ({home_ticks} ticks, not recorded)");
     hold(&mut link, &mut filter, &start, home_ticks, timeout)?;
 

@@ -12,7 +12,7 @@ use serde_json::json;
 
 use super::{RecordArgs, RobotArgs, TeleopKind};
 use crate::app::capture::{robot_topics, Capture, CaptureFailure};
-use crate::app::drive::{hold, next_state, send_filtered, teleop_tick, wait_for_robot};
+use crate::app::drive::{hold, home_ticks, next_state, send_filtered, teleop_tick, wait_for_robot};
 use crate::app::paths;
 use crate::clock::MonotonicClock;
 use crate::episode::meta::{self, EpisodeKind, EpisodeMeta, Outcome};
@@ -195,8 +195,7 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
     let timeout = Duration::from_secs_f64(profile.state_timeout_s.max(3.0 * period.as_secs_f64()));
 
     if let (Some(src), false) = (source.as_deref(), args.no_home) {
-        let settle_s = profile.tendon_params().map_or(2.0, |p| p.settle_s);
-        let n = (settle_s / period.as_secs_f64()).round().max(1.0) as usize;
+        let n = home_ticks(&profile);
         eprintln!("kata: homing {robot} ({n} ticks, not recorded)");
         hold(&mut link, &mut filter, &src.start_command(), n, timeout)?;
     }
