@@ -9,6 +9,7 @@ pub mod bench;
 pub mod cli;
 pub mod clock;
 pub mod control;
+pub mod durable;
 pub mod episode;
 pub mod experiment;
 pub mod headless;

@@ -112,7 +112,7 @@ impl StationSettingsV1 {
         Ok(s)
     }
 
-    /// Write to `path` atomically (temp file, fsync, rename).
+    /// Write to `path` atomically and durably ([`crate::durable::write_atomic`]).
     pub fn save(&self, path: &Path) -> Result<(), SettingsError> {
         let io = |source| SettingsError::Io {
             path: path.to_path_buf(),
@@ -125,14 +125,10 @@ impl StationSettingsV1 {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(io)?;
         }
-        let tmp = path.with_extension("toml.tmp");
-        {
-            use std::io::Write;
-            let mut f = std::fs::File::create(&tmp).map_err(io)?;
-            f.write_all(text.as_bytes()).map_err(io)?;
-            f.sync_all().map_err(io)?;
-        }
-        std::fs::rename(&tmp, path).map_err(io)
+        crate::durable::write_atomic(path, text.as_bytes()).map_err(|e| SettingsError::Io {
+            path: e.path,
+            source: e.source,
+        })
     }
 
     /// The label form pre-filled with the last values.

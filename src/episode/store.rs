@@ -16,7 +16,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::{self, File};
-use std::io::{self, Write};
+use std::io;
 use std::path::{Path, PathBuf};
 
 use super::meta::{self, EpisodeInfo, IndexFileV1, MetaError, Outcome, Status, FORMAT_VERSION};
@@ -102,6 +102,15 @@ pub enum StoreError {
         /// What failed.
         message: String,
     },
+}
+
+impl From<crate::durable::FileError> for StoreError {
+    fn from(e: crate::durable::FileError) -> Self {
+        StoreError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
 }
 
 pub(crate) fn io_err(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
@@ -274,7 +283,10 @@ impl EpisodeStore {
             source,
         })?;
         text.push('\n');
-        write_atomic(&self.index_path(), text.as_bytes())
+        Ok(crate::durable::write_atomic(
+            &self.index_path(),
+            text.as_bytes(),
+        )?)
     }
 
     /// Lock the index, read it, let `f` change it, and write it back when `f` returns `Ok`.
@@ -366,33 +378,7 @@ pub(crate) fn upsert(entries: &mut Vec<EpisodeInfo>, info: EpisodeInfo) {
 
 /// fsync a directory, so that renames and new or removed entries in it are durable.
 pub fn sync_dir(dir: &Path) -> Result<(), StoreError> {
-    File::open(dir)
-        .and_then(|d| d.sync_all())
-        .map_err(io_err(dir))
-}
-
-/// Write `bytes` to `path` atomically: `.NAME.tmp` next to it, fsync, rename, fsync the directory.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp"));
-    let write = || -> io::Result<()> {
-        let mut f = File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()
-    };
-    if let Err(e) = write() {
-        let _ = fs::remove_file(&tmp);
-        return Err(io_err(&tmp)(e));
-    }
-    fs::rename(&tmp, path).map_err(io_err(path))?;
-    sync_dir(&dir)
+    Ok(crate::durable::sync_dir(dir)?)
 }
 
 #[cfg(test)]

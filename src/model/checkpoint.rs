@@ -15,8 +15,7 @@
 //! SHA-256 of the weights detects a mismatched pair.
 
 use std::collections::{BTreeMap, HashMap};
-use std::fs::{self, File};
-use std::io::Write;
+use std::fs;
 use std::path::{Path, PathBuf};
 
 use candle_core::{Device, Tensor};
@@ -26,6 +25,7 @@ use sha2::{Digest, Sha256};
 use super::engine::Params;
 use super::norm::Normalizer;
 use super::rnnpb::{params_from_tensors, params_to_tensors, ParamsError, RnnpbConfig};
+use crate::durable::{self, FileError, Staged};
 
 /// The sidecar format this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
@@ -219,10 +219,9 @@ impl Checkpoint {
         // Order, so that a crash anywhere leaves a loadable checkpoint: the
         // new weights staged, their sidecar as `pending`, the weights renamed
         // into place, the sidecar renamed into place.
-        let staged = stage(path, |tmp| {
+        let (staged, digest) = stage(path, |tmp| {
             candle_core::safetensors::save(&tensors, tmp).map_err(candle_err)
         })?;
-        let digest = staged.digest.clone();
         let sidecar = Sidecar {
             meta: self.meta.clone(),
             optimizer: self.adam.as_ref().map(|a| OptimizerState { step: a.step }),
@@ -234,20 +233,10 @@ impl Checkpoint {
             source,
         })?;
         let pending = pending_sidecar_path(path);
-        write_atomic(&pending, |tmp| {
-            fs::write(tmp, &json).map_err(|source| CheckpointError::Io {
-                path: tmp.to_path_buf(),
-                source,
-            })
-        })?;
-        commit(staged, path)?;
-        commit(
-            Staged {
-                tmp: pending,
-                digest: String::new(),
-            },
-            &side,
-        )
+        durable::write_atomic(&pending, &json)?;
+        staged.commit(path)?;
+        // The pending sidecar is complete and durable: move it into place.
+        Ok(durable::rename(&pending, &side)?)
     }
 
     /// Reads the checkpoint at `path` (weights) and its sidecar, checking the
@@ -413,95 +402,35 @@ fn hex_sha256(bytes: &[u8]) -> String {
         .collect()
 }
 
-/// Writes `path` atomically: `write` fills a temp file in the same directory,
-/// which is fsynced and renamed over `path`, then the directory is fsynced.
-/// Returns the hex SHA-256 of what was written. The temp file is removed on error.
-/// A file written and fsynced under a temporary name beside its destination.
-struct Staged {
-    tmp: PathBuf,
-    digest: String,
+impl From<FileError> for CheckpointError {
+    fn from(e: FileError) -> Self {
+        CheckpointError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
 }
 
-/// Write a temporary file beside `path` with `write`, make it readable by
-/// others, fsync it; the caller commits it.
+/// Stage a new version of `path` with `write` ([`durable::stage`]), readable
+/// by others; returns it with the hex SHA-256 of what was written.
 fn stage(
     path: &Path,
     write: impl FnOnce(&Path) -> Result<(), CheckpointError>,
-) -> Result<Staged, CheckpointError> {
-    let io_err = |p: &Path| {
-        let p = p.to_path_buf();
-        move |source| CheckpointError::Io { path: p, source }
-    };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .ok_or_else(|| CheckpointError::Invalid {
-            path: path.to_path_buf(),
-            reason: "not a file path".into(),
-        })?;
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.subsec_nanos())
-        .unwrap_or(0);
-    let tmp = dir.join(format!(".{name}.{}.{nanos}.tmp", std::process::id()));
-    let result = (|| {
-        write(&tmp)?;
+) -> Result<(Staged, String), CheckpointError> {
+    let staged = durable::stage(path, |tmp: &Path| {
+        write(tmp)?;
         // The safetensors writer creates owner-only files; a checkpoint is
         // ordinary data that others on the machine may read.
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt;
-            fs::set_permissions(&tmp, fs::Permissions::from_mode(0o644)).map_err(io_err(&tmp))?;
+            fs::set_permissions(tmp, fs::Permissions::from_mode(0o644))
+                .map_err(|e| FileError::new(tmp, e))?;
         }
-        let bytes = fs::read(&tmp).map_err(io_err(&tmp))?;
-        let digest = hex_sha256(&bytes);
-        let mut f = fs::OpenOptions::new()
-            .append(true)
-            .open(&tmp)
-            .map_err(io_err(&tmp))?;
-        f.flush().map_err(io_err(&tmp))?;
-        f.sync_all().map_err(io_err(&tmp))?;
-        Ok(digest)
-    })();
-    match result {
-        Ok(digest) => Ok(Staged { tmp, digest }),
-        Err(e) => {
-            let _ = fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
-}
-
-/// Move a staged file to `path` and make the rename durable.
-fn commit(staged: Staged, path: &Path) -> Result<(), CheckpointError> {
-    if let Err(source) = fs::rename(&staged.tmp, path) {
-        let _ = fs::remove_file(&staged.tmp);
-        return Err(CheckpointError::Io {
-            path: path.to_path_buf(),
-            source,
-        });
-    }
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    sync_dir(&dir).map_err(|source| CheckpointError::Io { path: dir, source })
-}
-
-/// Write `path` atomically: a temp file beside it, fsync, rename, fsync the
-/// directory. Returns the SHA-256 of what was written.
-fn write_atomic(
-    path: &Path,
-    write: impl FnOnce(&Path) -> Result<(), CheckpointError>,
-) -> Result<String, CheckpointError> {
-    let staged = stage(path, write)?;
-    let digest = staged.digest.clone();
-    commit(staged, path)?;
-    Ok(digest)
+        Ok::<(), CheckpointError>(())
+    })?;
+    let bytes = fs::read(staged.path()).map_err(|e| FileError::new(staged.path(), e))?;
+    Ok((staged, hex_sha256(&bytes)))
 }
 
 /// Read and version-check one sidecar file.
@@ -548,16 +477,6 @@ fn pending_sidecar_path(path: &Path) -> PathBuf {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     side.with_file_name(format!(".{name}.pending"))
-}
-
-#[cfg(unix)]
-fn sync_dir(dir: &Path) -> std::io::Result<()> {
-    File::open(dir)?.sync_all()
-}
-
-#[cfg(not(unix))]
-fn sync_dir(_dir: &Path) -> std::io::Result<()> {
-    Ok(())
 }
 
 /// Serde for `Vec<f64>` that stores non-finite values as `null` (JSON has no
