@@ -1,4 +1,4 @@
-//! Episodes: one demonstration (or policy run) of a robot, and data sets of them.
+//! Episodes: one demonstration (or policy run) of a robot.
 //!
 //! On disk an episode is one MCAP file (ROS 2 profile) in an episode
 //! directory with an index: [`recording`] writes it crash-safely, [`recover`]
@@ -9,7 +9,6 @@ use std::collections::BTreeMap;
 
 pub mod align;
 pub mod csv;
-pub mod dataset;
 pub mod meta;
 pub mod reading;
 pub mod recording;

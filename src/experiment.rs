@@ -13,11 +13,10 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::control::{run_closed_loop, RunRecord, RunSettings};
-use crate::episode::dataset::fit_normalizer;
 use crate::episode::Episode;
-use crate::link::inproc::LockstepLink;
 use crate::link::safety::SafetyFilter;
 use crate::model::checkpoint::Checkpoint;
+use crate::model::dataset::fit_normalizer;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{
@@ -25,6 +24,7 @@ use crate::model::pb::{
 };
 use crate::model::train::{TrainConfig, TrainProgress, Trainer};
 use crate::profile::RobotProfile;
+use crate::sim::lockstep::LockstepLink;
 use crate::sim::tendon::{body_image, TendonArm, TendonParams, N_MUSCLES};
 use crate::teleop::scripted::{episode_seed, exp1_demos, exp2_demos};
 

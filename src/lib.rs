@@ -19,3 +19,4 @@ pub mod profile;
 pub mod sim;
 pub mod teleop;
 pub mod tui;
+pub mod wire;

@@ -1,13 +1,10 @@
 //! The robot link: how the station reads state from and sends commands to a
 //! robot, real or simulated. Device and network I/O live only in adapters
-//! behind [`RobotLink`]: [`inproc`] (a simulator in the station's process) and
-//! [`zenoh`] (ROS 2 messages over Zenoh).
+//! behind [`RobotLink`]: [`zenoh`] (ROS 2 messages over Zenoh); simulators
+//! add their own in-process one (`sim::lockstep`).
 
 use std::time::{Duration, Instant};
 
-pub mod codec;
-pub mod inproc;
-pub mod msg;
 pub mod safety;
 pub mod zenoh;
 

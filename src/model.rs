@@ -1,9 +1,11 @@
 //! The RNNPB model: the candle module, the hand-written fast engine,
-//! normalisation, training, the PB update and checkpoints.
+//! normalisation, the padded training batch, training, the PB update and
+//! checkpoints.
 //!
 //! Nothing here does terminal or network I/O.
 
 pub mod checkpoint;
+pub mod dataset;
 pub mod engine;
 pub mod norm;
 pub mod pb;

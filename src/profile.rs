@@ -341,11 +341,6 @@ impl RobotProfile {
     }
 }
 
-/// The Zenoh key of `topic` on robot `robot`: `robot/topic`.
-pub fn key_expr(robot: &str, topic: &str) -> String {
-    format!("{robot}/{topic}")
-}
-
 /// Hex SHA-256 of `text`.
 fn sha256_hex(text: &str) -> String {
     use std::fmt::Write;

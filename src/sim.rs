@@ -1,6 +1,7 @@
 //! Simulated robots. They stand in for real ones and are driven through the
 //! same [`crate::link::RobotLink`] as a real robot.
 
+pub mod lockstep;
 pub mod node;
 pub mod tendon;
 

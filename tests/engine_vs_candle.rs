@@ -9,8 +9,8 @@ use std::collections::BTreeMap;
 
 use candle_core::{DType, Device, Module, Tensor, Var};
 use candle_nn::VarBuilder;
-use kata::episode::dataset::{fit_normalizer, Batch};
 use kata::episode::Episode;
+use kata::model::dataset::{fit_normalizer, Batch};
 use kata::model::engine::{Engine, Params, Workspace};
 use kata::model::rnnpb::{grads_to_params, varmap_from_params, Rnnpb, RnnpbConfig};
 use kata::model::train::{TrainConfig, Trainer};

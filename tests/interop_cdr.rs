@@ -9,7 +9,7 @@ mod python;
 use std::collections::BTreeSet;
 use std::fmt::Debug;
 
-use kata::link::msg::{
+use kata::wire::msg::{
     decode, encode, Bool, CompressedImage, Float64MultiArray, Header, Image, JointState,
     MultiArrayDimension, MultiArrayLayout, RosMessage, StringMsg, Time,
 };

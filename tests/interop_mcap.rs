@@ -11,7 +11,7 @@ mod sim_node;
 use std::process::Command;
 
 use kata::episode::reading::EpisodeFile;
-use kata::link::msg::{self, Float64MultiArray, JointState};
+use kata::wire::msg::{self, Float64MultiArray, JointState};
 
 #[test]
 fn python_mcap_ros2_reads_a_recorded_episode() {

@@ -11,10 +11,10 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use kata::clock::MonotonicClock;
-use kata::link::msg::{self, Float64MultiArray};
 use kata::link::zenoh::{ZenohLink, ZenohOptions};
 use kata::link::RobotLink;
 use kata::profile::RobotProfile;
+use kata::wire::msg::{self, Float64MultiArray};
 use serde_json::Value;
 use sim_node::{free_port, SimNode};
 

@@ -8,56 +8,9 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crate::episode::recording::{ChannelId, RecordError, Recorder, SyncReport};
-use crate::link::msg::{Bool, Float64MultiArray, JointState, RosMessage, StringMsg};
 use crate::link::zenoh::tap::Tap;
 use crate::link::LinkError;
-use crate::profile::{key_expr, RobotProfile};
-
-/// One topic to record.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Topic {
-    /// Zenoh key, e.g. `tendon-1dof/joint_states`.
-    pub key: String,
-    /// ROS 2 topic name as recorded, e.g. `/tendon-1dof/joint_states`.
-    pub ros_topic: String,
-    /// ROS 2 type name, e.g. `sensor_msgs/msg/JointState`.
-    pub type_name: &'static str,
-    /// Its `ros2msg` schema.
-    pub schema: &'static str,
-}
-
-fn topic<M: RosMessage>(robot: &str, relative: &str) -> Topic {
-    let key = key_expr(robot, relative);
-    Topic {
-        ros_topic: format!("/{key}"),
-        key,
-        type_name: M::TYPE_NAME,
-        schema: M::SCHEMA,
-    }
-}
-
-/// Every topic of robot `robot` laid out as `profile` says: state, commands,
-/// status and e-stop.
-pub fn robot_topics(profile: &RobotProfile, robot: &str) -> Vec<Topic> {
-    let mut topics: Vec<Topic> = profile
-        .state_topics()
-        .into_iter()
-        .map(|t| topic::<JointState>(robot, t))
-        .collect();
-    topics.extend(
-        profile
-            .command_topics()
-            .into_iter()
-            .map(|(t, _)| topic::<Float64MultiArray>(robot, t)),
-    );
-    if let Some(t) = &profile.link.status {
-        topics.push(topic::<StringMsg>(robot, t));
-    }
-    if let Some(t) = &profile.link.estop {
-        topics.push(topic::<Bool>(robot, t));
-    }
-    topics
-}
+use crate::wire::topics::Topic;
 
 /// How a capture is going.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

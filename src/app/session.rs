@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime};
 
-use super::capture::{robot_topics, Capture, CaptureFailure};
+use super::capture::{Capture, CaptureFailure};
 use super::control::{ControlMsg, ControlThread, LoopTiming, PlayRequest};
 use super::event::{Effect, Event, Notice, PStart, PolicyInfo, RecordingNotice, TrainerEvent};
 use super::paths;
@@ -31,6 +31,7 @@ use crate::model::pb::{update_offline, Channels};
 use crate::profile::RobotProfile;
 use crate::sim::node::{run_node, NodeSettings};
 use crate::sim::tendon::{body_image, TendonArm};
+use crate::wire::topics::robot_topics;
 
 /// Which robot the station talks to.
 #[derive(Debug, Clone)]

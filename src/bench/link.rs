@@ -13,9 +13,9 @@ use zenoh::sample::Sample;
 use zenoh::Wait;
 
 use super::{percentiles, Percentiles};
-use crate::link::msg::{self, Float64MultiArray, Header, JointState, Time};
 use crate::link::zenoh::{Role, ZenohOptions};
 use crate::link::LinkError;
+use crate::wire::msg::{self, Float64MultiArray, Header, JointState, Time};
 
 /// Key prefix of the benchmark's topics.
 pub const BENCH_ROBOT: &str = "kata-bench";

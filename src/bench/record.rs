@@ -18,7 +18,7 @@ use serde::Serialize;
 use super::Percentiles;
 use crate::episode::meta::{time_to_ns, EpisodeKind, EpisodeMeta, Outcome};
 use crate::episode::recording::{ChunkCompression, RecordError, RecordOptions, Recorder};
-use crate::link::msg::{self, Header, Image, JointState, RosMessage, Time, WireError};
+use crate::wire::msg::{self, Header, Image, JointState, RosMessage, Time, WireError};
 
 /// Why the benchmark failed.
 #[derive(Debug, thiserror::Error)]

@@ -10,7 +10,7 @@ use serde_json::json;
 
 use super::record::{connect, Connected};
 use super::PlayArgs;
-use crate::app::capture::{robot_topics, Capture};
+use crate::app::capture::Capture;
 use crate::app::drive::{hold, home_ticks};
 use crate::app::paths;
 use crate::app::policy::{parse_alphas, start_command, LoadedPolicy};
@@ -21,6 +21,7 @@ use crate::episode::store::EpisodeStore;
 use crate::link::safety::SafetyFilter;
 use crate::model::pb::{Channels, OnlinePb};
 use crate::profile::{RobotProfile, SignalKind};
+use crate::wire::topics::robot_topics;
 
 /// Mean over ticks of the summed muscle tension [N], if the profile has any.
 fn mean_tension_n(profile: &RobotProfile, state: &[Vec<f64>]) -> Option<f64> {

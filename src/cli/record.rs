@@ -11,7 +11,7 @@ use anyhow::{bail, Context, Result};
 use serde_json::json;
 
 use super::{RecordArgs, RobotArgs, TeleopKind};
-use crate::app::capture::{robot_topics, Capture, CaptureFailure};
+use crate::app::capture::{Capture, CaptureFailure};
 use crate::app::drive::{hold, home_ticks, next_state, send_filtered, teleop_tick, wait_for_robot};
 use crate::app::paths;
 use crate::clock::MonotonicClock;
@@ -20,9 +20,10 @@ use crate::episode::recording::{RecordOptions, Recorder};
 use crate::episode::recover::recover_dir;
 use crate::link::safety::SafetyFilter;
 use crate::link::zenoh::ZenohLink;
-use crate::profile::{key_expr, RobotProfile};
+use crate::profile::RobotProfile;
 use crate::teleop::scripted::TendonDemonstrator;
 use crate::teleop::CommandSource;
+use crate::wire::topics::{key_expr, robot_topics};
 
 /// Default number of ticks of a scripted episode (12 s on the tendon arm).
 const SCRIPTED_TICKS: u64 = 60;

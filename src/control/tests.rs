@@ -52,10 +52,10 @@ fn policy_steps_equal_a_teacher_forced_sequence() {
 
 mod loop_tests {
     use crate::control::*;
-    use crate::link::inproc::LockstepLink;
     use crate::model::engine::Params;
     use crate::model::pb::{Channels, PbSettings, StyleCost, StyleTerm};
     use crate::model::rnnpb::RnnpbConfig;
+    use crate::sim::lockstep::LockstepLink;
     use crate::sim::tendon::{body_image, TendonArm, TendonParams};
 
     #[test]

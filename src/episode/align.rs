@@ -19,9 +19,10 @@ use crate::episode::meta::{EpisodeInfo, EpisodeKind, Status};
 use crate::episode::reading::{EpisodeFile, ReadError};
 use crate::episode::store::{EpisodeStore, StoreError};
 use crate::episode::Episode;
-use crate::link::codec::{CodecError, CommandCodec, StateAssembler, StateCodec};
-use crate::link::msg::{self, Float64MultiArray, JointState, WireError};
 use crate::profile::RobotProfile;
+use crate::wire::codec::{CodecError, CommandCodec, StateAssembler, StateCodec};
+use crate::wire::msg::{self, Float64MultiArray, JointState, WireError};
+use crate::wire::topics::relative_topic;
 
 /// Label that keeps an episode out of training when set to `true`.
 pub const EXCLUDE_LABEL: &str = "exclude";
@@ -108,14 +109,6 @@ pub struct LoadedEpisode {
     pub report: AlignReport,
 }
 
-/// `/NAME/joint_states` -> `joint_states` for robot `NAME`.
-fn relative_topic<'a>(topic: &'a str, robot: &str) -> &'a str {
-    let t = topic.strip_prefix('/').unwrap_or(topic);
-    t.strip_prefix(robot)
-        .and_then(|r| r.strip_prefix('/'))
-        .unwrap_or(t)
-}
-
 /// Read episode file `path` and align it to `profile`'s control rate.
 pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode, AlignError> {
     let file = EpisodeFile::open(path)?;
@@ -152,13 +145,8 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
         };
         if let Some(i) = assembler.codec().topic_index(topic) {
             let js = msg::decode::<JointState>(&m.data).map_err(wire)?;
-            if assembler
-                .on_message(i, &js, m.log_time_ns as f64 * 1e-9)
-                .map_err(codec)?
-            {
-                if let Some(s) = assembler.latest() {
-                    states.push((s.stamp_s, m.log_time_ns, s.values.clone()));
-                }
+            if let Some(s) = assembler.on_message(i, &js).map_err(codec)? {
+                states.push((s.stamp_s, m.log_time_ns, s.values));
             }
         } else if let Some(i) = commands.topic_index(topic) {
             let a = msg::decode::<Float64MultiArray>(&m.data).map_err(wire)?;

@@ -14,11 +14,12 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Wait;
 
-use super::codec::{CommandCodec, StateAssembler, StateCodec};
-use super::msg::{self, Bool, JointState, RosMessage};
 use super::{LinkError, RobotLink, StateSample};
 use crate::clock::Clock;
-use crate::profile::{key_expr, RobotProfile};
+use crate::profile::RobotProfile;
+use crate::wire::codec::{CommandCodec, StateAssembler, StateCodec};
+use crate::wire::msg::{self, Bool, JointState, RosMessage};
+use crate::wire::topics::key_expr;
 
 pub mod robot;
 pub mod tap;
@@ -143,8 +144,65 @@ pub struct LinkCounters {
     pub commands_sent: AtomicU64,
 }
 
+/// The state topics' messages turned into [`StateSample`]s: the wire's
+/// values and stamp, with the link's receive time and sequence number.
+struct Assembly {
+    assembler: StateAssembler,
+    /// Station time each state topic last arrived [s].
+    received_s: Vec<f64>,
+    latest: Option<StateSample>,
+    seq: u64,
+    /// The last decode error, for display.
+    last_error: Option<String>,
+}
+
+impl Assembly {
+    fn new(codec: StateCodec) -> Self {
+        Self {
+            received_s: vec![0.0; codec.n_topics()],
+            assembler: StateAssembler::new(codec),
+            latest: None,
+            seq: 0,
+            last_error: None,
+        }
+    }
+
+    /// Take one message of state topic `i`, received at `now_s`; `true` when
+    /// it completed a new state.
+    fn on_message(
+        &mut self,
+        i: usize,
+        msg: &JointState,
+        now_s: f64,
+    ) -> Result<bool, crate::wire::codec::CodecError> {
+        let state = self.assembler.on_message(i, msg)?;
+        if let Some(r) = self.received_s.get_mut(i) {
+            *r = now_s;
+        }
+        let Some(state) = state else {
+            return Ok(false);
+        };
+        self.seq += 1;
+        self.latest = Some(StateSample {
+            values: state.values,
+            stamp_s: state.stamp_s,
+            received_s: self
+                .received_s
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min),
+            seq: self.seq,
+        });
+        Ok(true)
+    }
+
+    fn latest(&self) -> Option<&StateSample> {
+        self.latest.as_ref()
+    }
+}
+
 struct Shared {
-    assembler: Mutex<StateAssembler>,
+    assembler: Mutex<Assembly>,
     fresh: Condvar,
     token_alive: AtomicBool,
     counters: LinkCounters,
@@ -152,7 +210,7 @@ struct Shared {
 }
 
 impl Shared {
-    fn lock(&self) -> MutexGuard<'_, StateAssembler> {
+    fn lock(&self) -> MutexGuard<'_, Assembly> {
         // A panic in a callback while holding the lock leaves plain data
         // behind; keep using it.
         self.assembler.lock().unwrap_or_else(|e| e.into_inner())
@@ -196,7 +254,7 @@ impl ZenohLink {
         let codec = StateCodec::new(profile);
         let topics: Vec<String> = codec.topics().map(str::to_string).collect();
         let shared = Arc::new(Shared {
-            assembler: Mutex::new(StateAssembler::new(codec)),
+            assembler: Mutex::new(Assembly::new(codec)),
             fresh: Condvar::new(),
             token_alive: AtomicBool::new(false),
             counters: LinkCounters::default(),

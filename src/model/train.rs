@@ -5,10 +5,10 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use super::dataset::{fit_normalizer, Batch};
 use super::engine::{Engine, Params, Threads, Workspace};
 use super::norm::Normalizer;
 use super::rnnpb::RnnpbConfig;
-use crate::episode::dataset::{fit_normalizer, Batch};
 use crate::episode::Episode;
 
 /// Default number of training epochs (one epoch = one Adam step on the whole batch).

@@ -109,7 +109,6 @@ fn tendon_profile_wire_layout() {
         }
     );
     assert_eq!(p.link.liveliness.as_deref(), Some("alive"));
-    assert_eq!(key_expr("arm2", "joint_states"), "arm2/joint_states");
 }
 
 /// A minimal profile with one state and two command signals; `extra` is

@@ -10,8 +10,8 @@
 use std::collections::BTreeMap;
 
 use crate::episode::Episode;
-use crate::link::inproc::LockstepLink;
 use crate::link::RobotLink;
+use crate::sim::lockstep::LockstepLink;
 use crate::sim::tendon::{body_image, TendonArm, TendonParams, N_MUSCLES};
 use crate::sim::SimRobot;
 

@@ -2,7 +2,7 @@ use super::*;
 use crate::episode::meta::Outcome;
 use crate::episode::recording::{RecordOptions, Recorder};
 use crate::episode::test_util::meta;
-use crate::link::msg::RosMessage;
+use crate::wire::msg::RosMessage;
 
 const MS: u64 = 1_000_000;
 

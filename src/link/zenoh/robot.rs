@@ -12,10 +12,11 @@ use zenoh::sample::Sample;
 use zenoh::Wait;
 
 use super::{control_publisher, setup, Role, ZenohOptions};
-use crate::link::codec::{CommandCodec, StateCodec};
-use crate::link::msg::{self, Bool, Float64MultiArray, StringMsg};
 use crate::link::LinkError;
-use crate::profile::{key_expr, RobotProfile};
+use crate::profile::RobotProfile;
+use crate::wire::codec::{CommandCodec, StateCodec};
+use crate::wire::msg::{self, Bool, Float64MultiArray, StringMsg};
+use crate::wire::topics::key_expr;
 
 /// Commands as they arrive, assembled across the command topics.
 #[derive(Debug)]

@@ -1,9 +1,10 @@
-//! The in-process link: a simulator in the station's own process.
+//! The in-process link: a simulator stepped in the caller's own thread, for
+//! experiments and tests that run faster than real time.
 
 use std::time::Duration;
 
-use super::{LinkError, RobotLink, StateSample};
-use crate::sim::SimRobot;
+use super::SimRobot;
+use crate::link::{LinkError, RobotLink, StateSample};
 
 /// A simulator stepped in lockstep with the controller: every command is held
 /// for exactly one control period, computed as fast as the CPU allows. Time is

@@ -1,10 +1,10 @@
 //! Between the profile's signals and ROS 2 messages: which value sits in which
 //! `JointState` entry or `Float64MultiArray` element (the profile's `wire`
 //! tables). Pure data mapping, no I/O; the Zenoh adapter and the episode
-//! reader both use it.
+//! reader both use it. What comes out is values and the robot's stamp; the
+//! link adds its sequence numbers and receive times.
 
-use crate::link::msg::{Float64MultiArray, Header, JointState, MultiArrayLayout, Time};
-use crate::link::StateSample;
+use super::msg::{Float64MultiArray, Header, JointState, MultiArrayLayout, Time};
 use crate::profile::{JointField, RobotProfile, Wire};
 
 /// A message that does not carry what the profile says it should.
@@ -376,19 +376,23 @@ mod tests {
     }
 }
 
-/// Assembles state samples from the state topics: a new sample when every
-/// topic has caught up to a newer stamp than the last sample's.
+/// One complete state as the messages carried it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WireState {
+    /// State `s`, profile order and units.
+    pub values: Vec<f64>,
+    /// Robot time of the state [s]: the oldest stamp among its topics.
+    pub stamp_s: f64,
+}
+
+/// Assembles states from the state topics: a new state when every topic has
+/// caught up to a newer stamp than the last state's.
 #[derive(Debug)]
 pub struct StateAssembler {
     codec: StateCodec,
     values: Vec<f64>,
     stamps_s: Vec<Option<f64>>,
-    received_s: Vec<f64>,
     last_stamp_s: f64,
-    latest: Option<StateSample>,
-    seq: u64,
-    /// The last decode error, for display (set by the caller).
-    pub last_error: Option<String>,
 }
 
 impl StateAssembler {
@@ -398,55 +402,34 @@ impl StateAssembler {
         Self {
             values: vec![f64::NAN; codec.n_state()],
             stamps_s: vec![None; n],
-            received_s: vec![0.0; n],
             last_stamp_s: f64::NEG_INFINITY,
-            latest: None,
-            seq: 0,
-            last_error: None,
             codec,
         }
     }
 
-    /// Take one message of topic `i`; `true` when it completed a new sample.
+    /// Take one message of topic `i`: the new state when it completed one.
     pub fn on_message(
         &mut self,
         i: usize,
         msg: &JointState,
-        now_s: f64,
-    ) -> Result<bool, CodecError> {
+    ) -> Result<Option<WireState>, CodecError> {
         self.codec.decode_into(i, msg, &mut self.values)?;
         self.stamps_s[i] = Some(msg.header.stamp.as_secs_f64());
-        self.received_s[i] = now_s;
         let mut oldest = f64::INFINITY;
         for s in &self.stamps_s {
             match s {
                 Some(s) => oldest = oldest.min(*s),
-                None => return Ok(false),
+                None => return Ok(None),
             }
         }
         if oldest <= self.last_stamp_s {
-            return Ok(false);
+            return Ok(None);
         }
         self.last_stamp_s = oldest;
-        self.seq += 1;
-        self.latest = Some(StateSample {
+        Ok(Some(WireState {
             values: self.values.clone(),
             stamp_s: oldest,
-            received_s: self
-                .received_s
-                .iter()
-                .copied()
-                .fold(f64::INFINITY, f64::min),
-            seq: self.seq,
-        });
-        Ok(true)
-    }
-}
-
-impl StateAssembler {
-    /// The latest complete sample.
-    pub fn latest(&self) -> Option<&StateSample> {
-        self.latest.as_ref()
+        }))
     }
 
     /// The codec it decodes with.

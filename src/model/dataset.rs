@@ -1,7 +1,7 @@
 //! Data sets: episodes aligned into one padded, masked batch for training.
 
-use super::Episode;
-use crate::model::norm::Normalizer;
+use super::norm::Normalizer;
+use crate::episode::Episode;
 
 /// Every episode of a data set in one time-major batch of z-scores:
 /// `z[(t * batch + b) * n_x + c]`, zero-padded past each episode's length.
