@@ -10,7 +10,6 @@ use std::sync::atomic::AtomicBool;
 
 use kata::experiment::metrics::acceptance;
 use kata::experiment::{evaluate, train, ExperimentKind, ExperimentOptions, PbMethod};
-use kata::profile::RobotProfile;
 
 fn methods() -> Vec<PbMethod> {
     let mut plain_start = PbMethod::robust();
@@ -30,7 +29,7 @@ fn main() -> anyhow::Result<()> {
     } else {
         vec![0, 1, 2]
     };
-    let profile = RobotProfile::resolve("tendon-1dof")?;
+    let profile = kata::robots::profile("tendon-1dof")?;
     let cancel = AtomicBool::new(false);
     let cache_dir = std::env::var("KATA_SWEEP_CACHE").unwrap_or_else(|_| "/tmp/kata-cache".into());
     std::fs::create_dir_all(&cache_dir)?;

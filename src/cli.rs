@@ -5,7 +5,10 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
+
+use crate::robots::{self, SimKind, DEFAULT_PROFILE};
+use crate::teleop::ParamSpec;
 
 mod bench;
 mod episodes;
@@ -57,7 +60,7 @@ pub struct StationArgs {
     #[arg(long)]
     pub robot: Option<String>,
     /// Robot profile (a built-in name or a TOML path).
-    #[arg(long, default_value = "tendon-1dof")]
+    #[arg(long, default_value = DEFAULT_PROFILE)]
     pub profile: String,
     /// Data directory: episodes, checkpoints, the station's settings
     /// [default: `~/.local/share/kata/<robot>`, or `$KATA_DATA_DIR/<robot>`].
@@ -81,11 +84,12 @@ pub struct StationArgs {
 }
 
 impl StationArgs {
-    /// What `kata` with no arguments runs: the simulated tendon arm in-process.
+    /// What `kata` with no arguments runs: the default robot's simulator
+    /// in-process.
     pub fn embedded_default() -> Self {
         Self {
             robot: None,
-            profile: "tendon-1dof".into(),
+            profile: DEFAULT_PROFILE.into(),
             data: None,
             headless: false,
             embedded: true,
@@ -107,7 +111,7 @@ pub struct RobotArgs {
     #[arg(long)]
     pub robot: Option<String>,
     /// Robot profile (a built-in name or a TOML path).
-    #[arg(long, default_value = "tendon-1dof")]
+    #[arg(long, default_value = DEFAULT_PROFILE)]
     pub profile: String,
     /// Seconds to wait for the robot's first state.
     #[arg(long, default_value_t = 10.0)]
@@ -115,15 +119,6 @@ pub struct RobotArgs {
     /// Network options.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
-}
-
-/// Where the commands of a recorded episode come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum TeleopKind {
-    /// The scripted tendon demonstrator (`--f-style`, `--beta`).
-    Scripted,
-    /// None: only record what the robot and others publish.
-    None,
 }
 
 /// `kata record`
@@ -141,16 +136,16 @@ pub struct RecordArgs {
     /// Who demonstrates [default: $USER].
     #[arg(long)]
     pub operator: Option<String>,
-    /// Where commands come from.
-    #[arg(long, value_enum, default_value_t = TeleopKind::Scripted)]
-    pub teleop: TeleopKind,
-    /// Scripted demonstrator: force style f_style [N].
-    #[arg(long = "f-style", default_value_t = 100.0)]
-    pub f_style: f64,
-    /// Scripted demonstrator: gain beta (speed style) [1].
-    #[arg(long, default_value_t = 0.1)]
-    pub beta: f64,
-    /// Ticks to record [default with --teleop scripted: 60].
+    /// Where commands come from: one of the robot's teleoperation sources
+    /// (`scripted`, `jog`, ...), or `none` to only record what the robot and
+    /// others publish [default: the robot's first source].
+    #[arg(long)]
+    pub source: Option<String>,
+    /// The source's parameters, from their flags (`--PARAM VALUE`, listed
+    /// below; each robot's sources have their own).
+    #[arg(skip)]
+    pub params: Vec<(String, f64)>,
+    /// Ticks to record [default with a scripted source: 60].
     #[arg(long, conflicts_with = "duration")]
     pub ticks: Option<u64>,
     /// Seconds to record [default without --ticks: until Enter or Ctrl-C].
@@ -221,37 +216,163 @@ pub struct PlayArgs {
     pub json: bool,
 }
 
-/// `kata sim ...`
-#[derive(Debug, Args)]
+/// `kata sim NAME demo|serve`: one subcommand per simulator in the
+/// registry ([`robots::SIMULATORS`]), each with the flags of its constants
+/// and its demonstrators' parameters.
+#[derive(Debug)]
 pub struct SimArgs {
-    /// Which simulator.
-    #[command(subcommand)]
-    pub robot: SimRobot,
+    /// Which simulator (`tendon`, ...).
+    pub kind: String,
+    /// What to do with it.
+    pub action: SimAction,
+    /// Its constants set on the command line: `(field of [sim.NAME], value)`.
+    pub sets: Vec<(String, f64)>,
+    /// Its demonstrator's parameters set on the command line: `(key, value)`.
+    pub params: Vec<(String, f64)>,
 }
 
-/// Simulated robots.
-#[derive(Debug, Subcommand)]
-pub enum SimRobot {
-    /// The paper's 1-DOF tendon arm.
-    Tendon(TendonArgs),
-}
-
-/// `kata sim tendon ...`
-#[derive(Debug, Args)]
-pub struct TendonArgs {
-    /// What to do with the tendon arm.
-    #[command(subcommand)]
-    pub action: TendonAction,
-}
-
-/// Tendon-arm actions.
-#[derive(Debug, Subcommand)]
-pub enum TendonAction {
-    /// Run the scripted demonstrator for one episode and write it as CSV.
+/// What `kata sim NAME` does.
+#[derive(Debug)]
+pub enum SimAction {
+    /// Run a scripted demonstrator for one episode and write it as CSV.
     Demo(DemoArgs),
-    /// Run the arm as a robot on the network: it publishes its state at the
+    /// Run the robot on the network: it publishes its state at the
     /// profile's rate, obeys commands, and keeps its own watchdog and e-stop.
     Serve(ServeArgs),
+}
+
+/// Flags for the parameters `params`, as `--KEY-WITH-DASHES VALUE`.
+fn param_args(params: &[ParamSpec]) -> Vec<clap::Arg> {
+    params
+        .iter()
+        .map(|p| {
+            let unit = if p.unit.is_empty() {
+                String::new()
+            } else {
+                format!(" [{}]", p.unit)
+            };
+            clap::Arg::new(format!("param:{}", p.key))
+                .long(p.flag())
+                .value_name("VALUE")
+                .value_parser(clap::value_parser!(f64))
+                .help(format!("Demonstrator parameter: {}{unit}", p.name))
+        })
+        .collect()
+}
+
+/// `(key, value)` of every parameter of `params` given in `m`.
+fn param_values(m: &clap::ArgMatches, params: &[ParamSpec]) -> Vec<(String, f64)> {
+    params
+        .iter()
+        .filter_map(|p| {
+            let v = m.try_get_one::<f64>(&format!("param:{}", p.key)).ok()??;
+            Some((p.key.to_string(), *v))
+        })
+        .collect()
+}
+
+/// Every parameter of every registered simulator's demonstrators, each once.
+fn all_source_params() -> Vec<ParamSpec> {
+    let mut out: Vec<ParamSpec> = Vec::new();
+    for k in robots::SIMULATORS {
+        for p in k.source_params() {
+            if !out.iter().any(|q| q.key == p.key) {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
+
+fn sim_command(kind: &dyn SimKind) -> clap::Command {
+    let options: Vec<clap::Arg> = kind
+        .options()
+        .iter()
+        .map(|o| {
+            clap::Arg::new(format!("set:{}", o.key))
+                .long(o.flag)
+                .value_name("VALUE")
+                .value_parser(clap::value_parser!(f64))
+                .help(format!("{} (sets `sim.{}.{}`)", o.help, kind.name(), o.key))
+        })
+        .collect();
+    let params = param_args(&kind.source_params());
+    clap::Command::new(kind.name())
+        .about(kind.about())
+        .subcommand_required(true)
+        .subcommand(
+            DemoArgs::augment_args(clap::Command::new("demo"))
+                .about("Run a scripted demonstrator for one episode and write it as CSV")
+                .args(options.clone())
+                .args(params),
+        )
+        .subcommand(
+            ServeArgs::augment_args(clap::Command::new("serve"))
+                .about(
+                    "Run the robot on the network: it publishes its state at the profile's \
+                     rate, obeys commands, and keeps its own watchdog and e-stop",
+                )
+                .args(options),
+        )
+}
+
+impl FromArgMatches for SimArgs {
+    fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
+        let missing = |what: &str| {
+            clap::Error::raw(
+                clap::error::ErrorKind::MissingSubcommand,
+                format!("kata sim: {what}\n"),
+            )
+        };
+        let (name, km) = m.subcommand().ok_or_else(|| {
+            missing(&format!(
+                "name a simulator ({})",
+                robots::sim_names().join(", ")
+            ))
+        })?;
+        let kind = robots::sim_kind(name).ok_or_else(|| missing("no such simulator"))?;
+        let (action, am) = km
+            .subcommand()
+            .ok_or_else(|| missing("say demo or serve"))?;
+        let sets = kind
+            .options()
+            .iter()
+            .filter_map(|o| {
+                let v = am.try_get_one::<f64>(&format!("set:{}", o.key)).ok()??;
+                Some((o.key.to_string(), *v))
+            })
+            .collect();
+        let params = param_values(am, &kind.source_params());
+        let action = match action {
+            "demo" => SimAction::Demo(DemoArgs::from_arg_matches(am)?),
+            _ => SimAction::Serve(ServeArgs::from_arg_matches(am)?),
+        };
+        Ok(SimArgs {
+            kind: name.to_string(),
+            action,
+            sets,
+            params,
+        })
+    }
+
+    fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
+        *self = Self::from_arg_matches(m)?;
+        Ok(())
+    }
+}
+
+impl Args for SimArgs {
+    fn augment_args(cmd: clap::Command) -> clap::Command {
+        robots::SIMULATORS
+            .iter()
+            .fold(cmd.subcommand_required(true), |c, k| {
+                c.subcommand(sim_command(*k))
+            })
+    }
+
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        Self::augment_args(cmd)
+    }
 }
 
 /// How to reach the Zenoh network (shared by every networked command).
@@ -280,18 +401,16 @@ impl ZenohArgs {
     }
 }
 
-/// `kata sim tendon serve`
+/// `kata sim NAME serve`
 #[derive(Debug, Args)]
 pub struct ServeArgs {
     /// Robot name: the namespace of its topics (default: the profile's name).
     #[arg(long)]
     pub robot: Option<String>,
-    /// Robot profile (a built-in name or a TOML path); must be a tendon arm.
-    #[arg(long, default_value = "tendon-1dof")]
-    pub profile: String,
-    /// Pulley radius r [m] (the robot configuration).
-    #[arg(long, default_value_t = 0.04)]
-    pub r: f64,
+    /// Robot profile (a built-in name or a TOML path) with this simulator's
+    /// `[sim.NAME]` table [default: the simulator's own].
+    #[arg(long)]
+    pub profile: Option<String>,
     /// Simulated seconds per wall-clock second (1: real time; more for tests).
     #[arg(long = "rate-scale", default_value_t = 1.0)]
     pub rate_scale: f64,
@@ -309,18 +428,12 @@ pub struct ServeArgs {
     pub zenoh: ZenohArgs,
 }
 
-/// `kata sim tendon demo`
+/// `kata sim NAME demo`
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// Pulley radius r [m].
-    #[arg(long, default_value_t = 0.04)]
-    pub r: f64,
-    /// Demonstrator's force style f_style [N].
-    #[arg(long = "f-style", default_value_t = 100.0)]
-    pub f_style: f64,
-    /// Demonstrator's gain beta (speed style) [1].
-    #[arg(long, default_value_t = 0.1)]
-    pub beta: f64,
+    /// Which teleoperation source demonstrates [default: the first scripted one].
+    #[arg(long)]
+    pub source: Option<String>,
     /// Number of recorded ticks.
     #[arg(long, default_value_t = 60)]
     pub steps: usize,
@@ -330,12 +443,13 @@ pub struct DemoArgs {
     /// Turn sensor noise off.
     #[arg(long = "no-noise")]
     pub no_noise: bool,
-    /// Output CSV file (header `t,theta_rad,f0_n,...`).
+    /// Output CSV file (header `t,<signal>_<unit>,...`).
     #[arg(long)]
     pub csv: PathBuf,
-    /// Robot profile (a name of a built-in one or a TOML path).
-    #[arg(long, default_value = "tendon-1dof")]
-    pub profile: String,
+    /// Robot profile (a built-in name or a TOML path) with this simulator's
+    /// `[sim.NAME]` table [default: the simulator's own].
+    #[arg(long)]
+    pub profile: Option<String>,
 }
 
 /// `kata train`
@@ -343,14 +457,14 @@ pub struct DemoArgs {
 pub struct TrainArgs {
     /// Directory of episodes: recorded MCAP episodes (`kata record`; policy
     /// runs and episodes labelled `exclude=true` are left out), or CSV files
-    /// as `kata sim tendon demo` writes them [default: `<data dir>/<robot>/episodes`].
+    /// as `kata sim NAME demo` writes them [default: `<data dir>/<robot>/episodes`].
     #[arg(long)]
     pub episodes: Option<PathBuf>,
     /// Robot name, for the default directories [default: the profile's name].
     #[arg(long)]
     pub robot: Option<String>,
     /// Robot profile (a name of a built-in one or a TOML path).
-    #[arg(long, default_value = "tendon-1dof")]
+    #[arg(long, default_value = DEFAULT_PROFILE)]
     pub profile: String,
     /// Training epochs (one epoch = one Adam step on the whole batch).
     #[arg(long, default_value_t = crate::model::train::DEFAULT_EPOCHS)]
@@ -388,8 +502,9 @@ pub struct ExperimentArgs {
     /// Output directory for metrics.json, report.md and the plots.
     #[arg(long)]
     pub out: PathBuf,
-    /// Robot profile (a built-in name or a TOML path); must be a tendon arm.
-    #[arg(long, default_value = "tendon-1dof")]
+    /// Robot profile (a built-in name or a TOML path) with the tendon arm's
+    /// `[sim.tendon]` table, the robot of the paper's experiments.
+    #[arg(long, default_value = crate::experiment::PROFILE)]
     pub profile: String,
 }
 
@@ -497,7 +612,7 @@ pub struct EpisodesArgs {
     #[arg(long, global = true)]
     pub dir: Option<PathBuf>,
     /// Robot whose episodes to use (names the default directory).
-    #[arg(long, global = true, default_value = "tendon-1dof")]
+    #[arg(long, global = true, default_value = DEFAULT_PROFILE)]
     pub robot: String,
     /// What to do.
     #[command(subcommand)]
@@ -555,9 +670,24 @@ pub enum EpisodesAction {
     Recover,
 }
 
+/// The command line, with the flags of every registered demonstrator's
+/// parameters on `kata record`.
+fn command() -> clap::Command {
+    Cli::command().mut_subcommand("record", |c| c.args(param_args(&all_source_params())))
+}
+
 /// Parse the process arguments and run. Returns the exit code on success.
 pub fn run() -> anyhow::Result<ExitCode> {
-    let cli = Cli::parse();
+    let matches = command().get_matches();
+    let mut cli = match Cli::from_arg_matches(&matches) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
+    if let (Some(Command::Record(args)), Some(("record", m))) =
+        (cli.command.as_mut(), matches.subcommand())
+    {
+        args.params = param_values(m, &all_source_params());
+    }
     match cli.command {
         None => {
             logging::init("station", false);
@@ -567,14 +697,12 @@ pub fn run() -> anyhow::Result<ExitCode> {
             logging::init("station", args.headless);
             station::run(&args)
         }
-        Some(Command::Sim(args)) => match args.robot {
-            SimRobot::Tendon(t) => match t.action {
-                TendonAction::Demo(d) => sim::demo(&d),
-                TendonAction::Serve(a) => {
-                    logging::init("sim-serve", true);
-                    sim::serve(&a)
-                }
-            },
+        Some(Command::Sim(args)) => match &args.action {
+            SimAction::Demo(d) => sim::demo(&args, d),
+            SimAction::Serve(a) => {
+                logging::init("sim-serve", true);
+                sim::serve(&args, a)
+            }
         },
         Some(Command::Train(args)) => train::run(&args),
         Some(Command::Experiment(args)) => experiment::run_cmd(&args),

@@ -77,6 +77,8 @@ pub struct RunRecord {
     pub pb_iterations: Vec<PbIteration>,
     /// What the safety filter passed, clamped and refused during the run.
     pub safety: SafetyCounts,
+    /// Robot time of the run's last state [s].
+    pub last_stamp_s: Option<f64>,
 }
 
 /// The network driving a robot tick by tick: the [`Policy`], the command in
@@ -212,9 +214,11 @@ pub fn run_closed_loop(
 ) -> Result<RunRecord, LinkError> {
     let timeout = Duration::from_secs_f64(settings.state_timeout_s.max(0.0));
     let mut last_seq = None;
+    let mut last_stamp_s = None;
     let mut next = |link: &mut dyn RobotLink| -> Result<(Vec<f64>, f64), LinkError> {
         let sample = next_state(link, last_seq, timeout)?;
         last_seq = Some(sample.seq);
+        last_stamp_s = Some(sample.stamp_s);
         let age_s = sample.age_s(link.now_s());
         Ok((sample.values, age_s))
     };
@@ -252,6 +256,7 @@ pub fn run_closed_loop(
         p_trail: Vec::new(),
         pb_iterations: Vec::new(),
         safety: SafetyCounts::default(),
+        last_stamp_s: None,
     };
     for _ in 0..settings.steps {
         let (s, age_s) = next(link)?;
@@ -268,6 +273,7 @@ pub fn run_closed_loop(
         *online = done;
     }
     record.safety = filter.counts().clone();
+    record.last_stamp_s = last_stamp_s;
     Ok(record)
 }
 

@@ -365,10 +365,29 @@ pub fn demonstrations(params: &TendonParams, opts: &ExperimentOptions) -> Vec<Ep
 }
 
 fn tendon_params(profile: &RobotProfile) -> Result<TendonParams, ExperimentError> {
-    profile
-        .tendon_params()
-        .cloned()
-        .ok_or_else(|| ExperimentError::NotTendon(profile.name.clone()))
+    TendonParams::from_profile(profile).map_err(|e| ExperimentError::NotTendon(e.to_string()))
+}
+
+/// The profile an experiment runs on by default (the built-in tendon arm).
+pub const PROFILE: &str = "tendon-1dof";
+
+/// Experiment `kind`'s demonstrations (noise seeded by `seed`, `steps` ticks
+/// each) on its default profile, with that profile: the paper's data set,
+/// e.g. for benchmarks.
+pub fn data_set(
+    kind: ExperimentKind,
+    seed: u64,
+    steps: usize,
+) -> Result<(RobotProfile, Vec<Episode>), ExperimentError> {
+    let profile =
+        crate::robots::profile(PROFILE).map_err(|e| ExperimentError::NotTendon(e.to_string()))?;
+    let params = tendon_params(&profile)?;
+    let opts = ExperimentOptions {
+        steps,
+        ..ExperimentOptions::new(kind, 0, seed)
+    };
+    let demos = demonstrations(&params, &opts);
+    Ok((profile, demos))
 }
 
 /// Generate the demonstrations and train, reporting progress to `on_progress`.
@@ -569,8 +588,8 @@ pub fn evaluate(
 /// Why an experiment could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
-    /// The profile has no tendon simulator.
-    #[error("profile `{0}` is not a simulated tendon arm (no [sim.tendon] table)")]
+    /// The profile is not the tendon arm's (the reason, naming the file and field).
+    #[error("the paper's experiments run on the simulated tendon arm: {0}")]
     NotTendon(String),
     /// Training was cancelled.
     #[error("cancelled")]

@@ -1,6 +1,11 @@
 //! The headless front end: the same [`Session`] as the TUI, driven by one
 //! command per line on stdin ([`crate::app::command`]), printing JSON lines
 //! of events on stdout. For scripts, and for people without a terminal.
+//!
+//! Every command gets an answer: `{"event": "ok", "command": ..., "text":
+//! ...}` saying what it did or started, or `{"event": "error", "command":
+//! ..., "text": ...}` saying why not; `wait` answers with `waited` when what
+//! it waits for is over.
 
 use std::io::{BufRead, Write};
 use std::sync::mpsc;
@@ -10,7 +15,8 @@ use serde_json::{json, Value};
 
 use crate::app::command::{parse, Command, WaitFor};
 use crate::app::event::{Action, ControlNotice, Event, ModeKind, TrainerEvent};
-use crate::app::session::Session;
+use crate::app::jobs::policy_info;
+use crate::app::session::{Handled, Session};
 
 /// Shortest time between two printed training progress lines.
 const PROGRESS_EVERY: Duration = Duration::from_secs(1);
@@ -41,15 +47,28 @@ fn event_json(event: &Event, last_progress: &mut Instant) -> Option<Value> {
             json!({"event": "training", "epoch": epoch, "epochs": epochs, "loss": loss, "eta_s": eta_s})
         }
         Event::Trainer(t) => json!({"event": "trainer", "detail": t}),
-        Event::Policy(Some(p)) => json!({
-            "event": "policy",
-            "path": p.path,
-            "final_loss": p.final_loss,
-            "pks": p.pks.iter().map(|(id, labels, p)| json!({"episode": id, "labels": labels, "p": p})).collect::<Vec<_>>(),
-        }),
+        Event::PolicyLoaded(Some(policy)) => {
+            let p = policy_info(policy);
+            json!({
+                "event": "policy",
+                "path": p.path,
+                "final_loss": p.final_loss,
+                "pks": p.pks.iter().map(|(id, labels, p)| json!({"episode": id, "labels": labels, "p": p})).collect::<Vec<_>>(),
+            })
+        }
         Event::Episodes(list) => json!({"event": "episodes", "count": list.len()}),
         _ => return None,
     })
+}
+
+/// The answer to command `line` that the station handled as `h`.
+fn answer(line: &str, h: &Handled) -> Value {
+    if h.refused.is_empty() {
+        let text: Vec<&str> = h.notices.iter().map(|n| n.text.as_str()).collect();
+        json!({"event": "ok", "command": line, "text": text.join("; ")})
+    } else {
+        json!({"event": "error", "command": line, "text": h.refused.join("; ")})
+    }
 }
 
 fn waiting(session: &Session, w: WaitFor) -> bool {
@@ -77,12 +96,14 @@ pub fn run(mut session: Session) {
         });
     print(json!({"event": "ready", "robot": session.app.robot, "data": session.data_dir()}));
     let mut last_progress = Instant::now() - PROGRESS_EVERY;
-    let mut wait: Option<WaitFor> = None;
-    let mut sleep_until: Option<Instant> = None;
+    let mut wait: Option<(WaitFor, String)> = None;
+    let mut sleep_until: Option<(Instant, String)> = None;
     let mut stdin_open = true;
     let mut was_playing = false;
     loop {
         if session.app.should_quit {
+            // Everything is on disk before the script hears it is over.
+            session.shutdown();
             print(json!({"event": "bye"}));
             return;
         }
@@ -107,21 +128,23 @@ pub fn run(mut session: Session) {
             }
             was_playing = session.app.play.running;
             if session.app.should_quit {
+                session.shutdown();
                 print(json!({"event": "bye"}));
                 return;
             }
         }
-        if let Some(w) = wait {
-            if waiting(&session, w) {
+        if let Some((w, line)) = &wait {
+            if waiting(&session, *w) {
                 continue;
             }
+            print(json!({"event": "waited", "command": line}));
             wait = None;
-            print(json!({"event": "waited"}));
         }
-        if let Some(t) = sleep_until {
-            if Instant::now() < t {
+        if let Some((t, line)) = &sleep_until {
+            if Instant::now() < *t {
                 continue;
             }
+            print(json!({"event": "ok", "command": line, "text": ""}));
             sleep_until = None;
         }
         if !stdin_open {
@@ -129,15 +152,21 @@ pub fn run(mut session: Session) {
             continue;
         }
         match rx.try_recv() {
-            Ok(line) => match parse(&line) {
-                Ok(Command::Action(a)) => session.handle(Event::Action(a)),
-                Ok(Command::Wait(w)) => wait = Some(w),
-                Ok(Command::Sleep(s)) => {
-                    sleep_until = Some(Instant::now() + Duration::from_secs_f64(s))
+            Ok(line) => {
+                let command = line.trim().to_string();
+                match parse(&line) {
+                    Ok(Command::Action(a)) => {
+                        let h = session.handle(Event::Action(a));
+                        print(answer(&command, &h));
+                    }
+                    Ok(Command::Wait(w)) => wait = Some((w, command)),
+                    Ok(Command::Sleep(s)) => {
+                        sleep_until = Some((Instant::now() + Duration::from_secs_f64(s), command))
+                    }
+                    Ok(Command::Nothing) => {}
+                    Err(e) => print(json!({"event": "error", "command": command, "text": e})),
                 }
-                Ok(Command::Nothing) => {}
-                Err(e) => print(json!({"event": "error", "line": line, "text": e})),
-            },
+            }
             Err(mpsc::TryRecvError::Empty) => {}
             Err(mpsc::TryRecvError::Disconnected) => stdin_open = false,
         }

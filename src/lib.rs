@@ -16,6 +16,7 @@ pub mod headless;
 pub mod link;
 pub mod model;
 pub mod profile;
+pub mod robots;
 pub mod sim;
 pub mod teleop;
 pub mod tui;

@@ -4,26 +4,18 @@
 //! validated into a [`RobotProfile`]. Every validation error names the file,
 //! the field and what was expected.
 //!
-//! Profiles are found by [`RobotProfile::resolve`]: a built-in name (see
-//! [`BUILTIN_PROFILES`]) or a path to a TOML file. `profiles/tendon-1dof.toml`
-//! is the commented template.
+//! A profile knows no robot in particular: a simulated robot's `[sim.NAME]`
+//! table is kept as written ([`SimTable`]) and checked by the simulator NAME
+//! (see `crate::robots`, which also holds the built-in profiles and finds
+//! profiles by name). `profiles/tendon-1dof.toml` is the commented template.
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
-use crate::sim::tendon::TendonParams;
-
 /// The only profile schema version this build reads (`format_version`).
 pub const FORMAT_VERSION: i64 = 1;
-
-/// Names of the profiles embedded in the binary.
-pub const BUILTIN_PROFILES: &[&str] = &["tendon-1dof"];
-
-/// Source text of each built-in profile, by name.
-const BUILTIN_SOURCES: &[(&str, &str)] =
-    &[("tendon-1dof", include_str!("../profiles/tendon-1dof.toml"))];
 
 /// What physical quantity a signal carries. PB constraint terms find their
 /// signals through the kind, never through fixed indices.
@@ -125,12 +117,36 @@ pub struct LinkTopics {
     pub status: Option<String>,
 }
 
-/// The simulator a profile describes, if it is a simulated robot.
+/// A simulated robot's `[sim.NAME]` table, as written: the simulator called
+/// `name` parses and checks it (errors name the file and `sim.NAME.FIELD`).
 #[derive(Debug, Clone, PartialEq)]
-pub enum SimConfig {
-    /// The paper's 1-DOF tendon arm.
-    Tendon(TendonParams),
+pub struct SimTable {
+    /// The simulator, e.g. `tendon` for `[sim.tendon]`.
+    pub name: String,
+    /// Its constants, unparsed.
+    pub table: toml::Table,
 }
+
+/// How fast a robot runs in wall-clock time: its control period and the
+/// oldest state a command may be computed from, both scaled for a simulator
+/// sped up by `rate_scale` (1 for a real robot). The one place the state
+/// timeout is made effective: the control loop, the safety filter, the link
+/// and the status bar all use it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Timing {
+    /// Simulated seconds per wall second (1: real time).
+    pub rate_scale: f64,
+    /// Time between states [s of wall time].
+    pub period_s: f64,
+    /// A state older than this is stale, and a link that sent none for this
+    /// long is down [s of wall time].
+    pub state_timeout_s: f64,
+}
+
+/// Scaling down for a sped-up simulator stops at this [s] (or at the
+/// profile's own timeout, if shorter): scheduling delays on a loaded machine
+/// do not shrink with the simulator's speed.
+pub const MIN_SCALED_STATE_TIMEOUT_S: f64 = 0.5;
 
 /// A validated robot profile.
 #[derive(Debug, Clone, PartialEq)]
@@ -149,8 +165,8 @@ pub struct RobotProfile {
     pub signals: Vec<Signal>,
     /// The robot's other topics.
     pub link: LinkTopics,
-    /// Simulator constants, for simulated robots.
-    pub sim: Option<SimConfig>,
+    /// The simulator's `[sim.NAME]` table, for simulated robots.
+    pub sim: Option<SimTable>,
     /// Hex SHA-256 of the profile's source text.
     pub source_hash: String,
     /// Where it came from (a path, or `builtin:NAME`).
@@ -186,7 +202,7 @@ pub enum ProfileError {
         /// What was expected, and what was found.
         expected: String,
     },
-    /// [`RobotProfile::resolve`] got neither a built-in name nor a readable file.
+    /// A name that is neither a built-in profile nor a readable file.
     #[error(
         "`{name}` is not a built-in profile (built-ins: {}) and cannot be read as a file: {source}",
         builtins.join(", ")
@@ -220,8 +236,9 @@ impl RobotProfile {
             .filter(|s| s.role == SignalRole::Command)
             .count()
     }
-    /// Indices into `x = (s, u)` of every signal of `kind`.
-    pub fn indices_of_kind(&self, kind: SignalKind) -> Vec<usize> {
+    /// Indices into `x = (s, u)` of every signal of `kind`, state and
+    /// command alike (what the PB update's terms read).
+    pub fn x_indices_of_kind(&self, kind: SignalKind) -> Vec<usize> {
         self.signals
             .iter()
             .enumerate()
@@ -229,13 +246,64 @@ impl RobotProfile {
             .map(|(i, _)| i)
             .collect()
     }
-    /// The tendon simulator's constants, if this profile is a tendon arm.
-    pub fn tendon_params(&self) -> Option<&TendonParams> {
-        match &self.sim {
-            Some(SimConfig::Tendon(p)) => Some(p),
-            None => None,
+    /// Indices into the state `s` of the state signals of `kind`.
+    pub fn state_indices_of_kind(&self, kind: SignalKind) -> Vec<usize> {
+        kind_indices(self.state_signals(), kind)
+    }
+    /// Indices into the command `u` of the command signals of `kind`.
+    pub fn command_indices_of_kind(&self, kind: SignalKind) -> Vec<usize> {
+        kind_indices(self.command_signals(), kind)
+    }
+    /// The measured muscle tensions of state `s` [N], in profile order
+    /// (missing entries of a short `s` are left out).
+    pub fn muscle_tensions_n<'a>(&self, s: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
+        self.state_indices_of_kind(SignalKind::MuscleTension)
+            .into_iter()
+            .filter_map(move |i| s.get(i).copied())
+    }
+    /// Total muscle tension of state `s`, the sum over the muscles [N] (what
+    /// the station shows); `None` when the profile has no tension signals.
+    pub fn total_tension_n(&self, s: &[f64]) -> Option<f64> {
+        self.has_state_kind(SignalKind::MuscleTension)
+            .then(|| self.muscle_tensions_n(s).sum())
+    }
+    /// `||f||_2` of state `s`'s muscle tensions [N] (the paper's figures);
+    /// `None` when the profile has no tension signals.
+    pub fn tension_norm_n(&self, s: &[f64]) -> Option<f64> {
+        self.has_state_kind(SignalKind::MuscleTension)
+            .then(|| self.muscle_tensions_n(s).map(|f| f * f).sum::<f64>().sqrt())
+    }
+    /// Whether some state signal is of `kind`.
+    pub fn has_state_kind(&self, kind: SignalKind) -> bool {
+        self.state_signals().iter().any(|s| s.kind == kind)
+    }
+    /// The timing of this robot run `rate_scale` times faster than real time
+    /// (a simulator; 1 for a real robot): period and state timeout divided
+    /// by it, the timeout no lower than [`MIN_SCALED_STATE_TIMEOUT_S`] or its
+    /// own value, whichever is less.
+    pub fn timing(&self, rate_scale: f64) -> Timing {
+        let rate_scale = if rate_scale.is_finite() && rate_scale > 0.0 {
+            rate_scale
+        } else {
+            1.0
+        };
+        let floor = self.state_timeout_s.min(MIN_SCALED_STATE_TIMEOUT_S);
+        Timing {
+            rate_scale,
+            period_s: self.control_period_s() / rate_scale,
+            state_timeout_s: (self.state_timeout_s / rate_scale).max(floor),
         }
     }
+}
+
+/// Positions in `signals` of the ones of `kind`.
+fn kind_indices(signals: &[Signal], kind: SignalKind) -> Vec<usize> {
+    signals
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.kind == kind)
+        .map(|(i, _)| i)
+        .collect()
 }
 
 impl RobotProfile {
@@ -260,42 +328,25 @@ impl RobotProfile {
         Self::from_toml_str(&text, path)
     }
 
-    /// The built-in profile `name` (one of [`BUILTIN_PROFILES`]), or `None`
-    /// if there is no such built-in. Its origin is `builtin:NAME`.
-    pub fn builtin(name: &str) -> Option<Result<RobotProfile, ProfileError>> {
-        BUILTIN_SOURCES
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(n, text)| Self::from_toml_str(text, Path::new(&format!("builtin:{n}"))))
-    }
-
-    /// A built-in profile by name, else the profile file at that path. The
-    /// error for a name that is neither lists the built-in names.
-    pub fn resolve(name_or_path: &str) -> Result<RobotProfile, ProfileError> {
-        if let Some(found) = Self::builtin(name_or_path) {
-            return found;
+    /// The profile at `name_or_path`: one of `builtins` (`(name, TOML
+    /// source)`, origin `builtin:NAME`) by name, else the profile file at that
+    /// path. The error for a name that is neither lists the built-in names.
+    pub fn resolve_in(
+        name_or_path: &str,
+        builtins: &[(&str, &str)],
+    ) -> Result<RobotProfile, ProfileError> {
+        if let Some((n, text)) = builtins.iter().find(|(n, _)| *n == name_or_path) {
+            return Self::from_toml_str(text, Path::new(&format!("builtin:{n}")));
         }
         let path = Path::new(name_or_path);
         match std::fs::read_to_string(path) {
             Ok(text) => Self::from_toml_str(&text, path),
             Err(source) => Err(ProfileError::Unknown {
                 name: name_or_path.to_string(),
-                builtins: BUILTIN_PROFILES.iter().map(|s| s.to_string()).collect(),
+                builtins: builtins.iter().map(|(n, _)| n.to_string()).collect(),
                 source,
             }),
         }
-    }
-
-    /// A copy with the tendon arm's pulley radius r set to `r_m` [m] (the
-    /// robot configuration an experiment varies). Profiles without a tendon
-    /// simulator are returned unchanged. `source_hash` and `origin` still name
-    /// the source the copy was made from.
-    pub fn with_tendon_r(&self, r_m: f64) -> RobotProfile {
-        let mut p = self.clone();
-        if let Some(SimConfig::Tendon(t)) = &mut p.sim {
-            t.r_m = r_m;
-        }
-        p
     }
 
     /// Index into `x = (s, u)` of the signal called `name`.
@@ -367,7 +418,7 @@ struct RawProfile {
     #[serde(default)]
     link: RawLink,
     #[serde(default)]
-    sim: Option<RawSim>,
+    sim: Option<toml::Table>,
 }
 
 /// The `[link]` table as written.
@@ -413,62 +464,12 @@ struct RawSignal {
     wire: Option<RawWire>,
 }
 
-/// The `[sim]` table as written.
-#[derive(Debug, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawSim {
-    #[serde(default)]
-    tendon: Option<TendonParams>,
-}
-
-/// Builds [`ProfileError::Invalid`] for one file.
-struct Checker<'a> {
-    origin: &'a Path,
-}
-
-impl Checker<'_> {
-    fn err(&self, field: impl Into<String>, expected: impl Into<String>) -> ProfileError {
-        ProfileError::Invalid {
-            path: self.origin.to_path_buf(),
-            field: field.into(),
-            expected: expected.into(),
-        }
-    }
-    /// `value` must be finite and > 0.
-    fn positive(&self, field: &str, value: f64) -> Result<(), ProfileError> {
-        if value.is_finite() && value > 0.0 {
-            Ok(())
-        } else {
-            Err(self.err(
-                field,
-                format!("expected a finite number > 0, found {value}"),
-            ))
-        }
-    }
-    /// `value` must be finite and >= 0.
-    fn non_negative(&self, field: &str, value: f64) -> Result<(), ProfileError> {
-        if value.is_finite() && value >= 0.0 {
-            Ok(())
-        } else {
-            Err(self.err(
-                field,
-                format!("expected a finite number >= 0, found {value}"),
-            ))
-        }
-    }
-    /// `value` must be finite.
-    fn finite(&self, field: &str, value: f64) -> Result<(), ProfileError> {
-        if value.is_finite() {
-            Ok(())
-        } else {
-            Err(self.err(field, format!("expected a finite number, found {value}")))
-        }
-    }
-}
-
 impl RawProfile {
     fn validate(self, origin: &Path) -> Result<RobotProfile, ProfileError> {
-        let ck = Checker { origin };
+        let ck = FieldChecker {
+            origin,
+            prefix: String::new(),
+        };
         if self.format_version != FORMAT_VERSION {
             return Err(ck.err(
                 "format_version",
@@ -563,22 +564,11 @@ impl RawProfile {
                 "expected at least one signal with role = \"command\", found none",
             ));
         }
-        let (n_state, n_command) = (states.len(), commands.len());
         let mut signals = states;
         signals.extend(commands);
-
         let sim = match self.sim {
             None => None,
-            Some(RawSim { tendon: None }) => {
-                return Err(ck.err(
-                    "sim",
-                    "expected a `[sim.tendon]` table, found an empty `[sim]`",
-                ));
-            }
-            Some(RawSim { tendon: Some(t) }) => {
-                validate_tendon(&ck, &t, self.control_rate_hz, n_state, n_command)?;
-                Some(SimConfig::Tendon(t))
-            }
+            Some(table) => Some(validate_sim(&ck, table)?),
         };
 
         Ok(RobotProfile {
@@ -598,7 +588,7 @@ impl RawProfile {
 
 /// A topic name must be a relative Zenoh key without wildcards: non-empty
 /// `/`-separated chunks of anything but `* $ # ?`, no leading or trailing `/`.
-fn check_topic(ck: &Checker<'_>, field: &str, topic: &str) -> Result<(), ProfileError> {
+fn check_topic(ck: &FieldChecker<'_>, field: &str, topic: &str) -> Result<(), ProfileError> {
     let bad_char = topic.chars().find(|c| matches!(c, '*' | '$' | '#' | '?'));
     if topic.is_empty() || topic.split('/').any(str::is_empty) || bad_char.is_some() {
         return Err(ck.err(
@@ -613,7 +603,7 @@ fn check_topic(ck: &Checker<'_>, field: &str, topic: &str) -> Result<(), Profile
 }
 
 fn optional_topic(
-    ck: &Checker<'_>,
+    ck: &FieldChecker<'_>,
     field: &str,
     topic: Option<String>,
 ) -> Result<Option<String>, ProfileError> {
@@ -629,7 +619,7 @@ fn optional_topic(
 /// commands on `commands`, in file order. `n_commands_before` is how many
 /// command signals precede this one.
 fn validate_wire(
-    ck: &Checker<'_>,
+    ck: &FieldChecker<'_>,
     i: usize,
     s: &RawSignal,
     n_commands_before: usize,
@@ -711,7 +701,7 @@ fn validate_wire(
 /// No two state signals read the same entry, no topic carries both state and
 /// commands, and each command topic's indices are exactly `0..width`.
 fn check_wire_layout(
-    ck: &Checker<'_>,
+    ck: &FieldChecker<'_>,
     states: &[Signal],
     commands: &[Signal],
 ) -> Result<(), ProfileError> {
@@ -764,78 +754,93 @@ fn check_wire_layout(
     Ok(())
 }
 
-/// Checks the `[sim.tendon]` constants and that the signals fit the arm.
-fn validate_tendon(
-    ck: &Checker<'_>,
-    t: &TendonParams,
-    control_rate_hz: f64,
-    n_state: usize,
-    n_command: usize,
-) -> Result<(), ProfileError> {
-    let f = |name: &str| format!("sim.tendon.{name}");
-    for (name, v) in [
-        ("r_m", t.r_m),
-        ("r_nom_m", t.r_nom_m),
-        ("l0_m", t.l0_m),
-        ("k1_n_per_m", t.k1_n_per_m),
-        ("mass_kg", t.mass_kg),
-        ("com_m", t.com_m),
-        (
-            "friction_smoothing_rad_per_s",
-            t.friction_smoothing_rad_per_s,
-        ),
-        ("dt_s", t.dt_s),
-        ("control_period_s", t.control_period_s),
-    ] {
-        ck.positive(&f(name), v)?;
-    }
-    for (name, v) in [
-        ("k2_n_per_m2", t.k2_n_per_m2),
-        ("gravity_m_per_s2", t.gravity_m_per_s2),
-        ("muscle_friction", t.muscle_friction),
-        ("viscous_nms", t.viscous_nms),
-        ("extra_inertia_kgm2", t.extra_inertia_kgm2),
-        ("settle_s", t.settle_s),
-        ("noise_theta_deg", t.noise_theta_deg),
-        ("noise_tension_n", t.noise_tension_n),
-        ("f_ref_start_n", t.f_ref_start_n),
-    ] {
-        ck.non_negative(&f(name), v)?;
-    }
-    ck.finite(&f("theta_task_deg"), t.theta_task_deg)?;
-    for (i, c) in t.moment_scale.iter().enumerate() {
-        ck.finite(&format!("sim.tendon.moment_scale[{i}]"), *c)?;
-    }
-    if t.dt_s > t.control_period_s {
-        return Err(ck.err(
-            f("dt_s"),
+/// `[sim]` must hold exactly one table, `[sim.NAME]`, naming the simulator.
+fn validate_sim(ck: &FieldChecker<'_>, table: toml::Table) -> Result<SimTable, ProfileError> {
+    let mut entries = table.into_iter();
+    match (entries.next(), entries.next()) {
+        (None, _) => Err(ck.err(
+            "sim",
+            "expected a `[sim.NAME]` table naming the simulator (e.g. `[sim.tendon]`), found an empty `[sim]`",
+        )),
+        (Some((name, toml::Value::Table(table))), None) => Ok(SimTable { name, table }),
+        (Some((name, other)), None) => Err(ck.err(
+            format!("sim.{name}"),
             format!(
-                "expected dt_s <= control_period_s ({}), found {}",
-                t.control_period_s, t.dt_s
+                "expected a table of the simulator's constants (`[sim.{name}]`), found a {}",
+                other.type_str()
             ),
-        ));
+        )),
+        (Some((a, _)), Some((b, _))) => Err(ck.err(
+            "sim",
+            format!("expected one simulator table, found `[sim.{a}]` and `[sim.{b}]`"),
+        )),
     }
-    if (t.control_period_s * control_rate_hz - 1.0).abs() > 1e-9 {
-        return Err(ck.err(
-            f("control_period_s"),
-            format!(
-                "expected 1 / control_rate_hz = {}, found {}",
-                1.0 / control_rate_hz,
-                t.control_period_s
-            ),
-        ));
+}
+
+/// Builds [`ProfileError::Invalid`] for a field of the profile file
+/// `origin`, with checks shared by the simulators' tables.
+pub struct FieldChecker<'a> {
+    origin: &'a Path,
+    prefix: String,
+}
+
+impl<'a> FieldChecker<'a> {
+    /// Checks of fields under `prefix` (e.g. `sim.tendon`) of `profile`'s file.
+    pub fn new(profile: &'a RobotProfile, prefix: impl Into<String>) -> Self {
+        Self {
+            origin: &profile.origin,
+            prefix: prefix.into(),
+        }
     }
-    if n_state != crate::sim::tendon::N_STATE || n_command != crate::sim::tendon::N_MUSCLES {
-        return Err(ck.err(
-            "signals",
-            format!(
-                "the tendon arm takes {} state signals (theta, f0, f1, f2) and {} command signals (lref0..2), found {n_state} and {n_command}",
-                crate::sim::tendon::N_STATE,
-                crate::sim::tendon::N_MUSCLES
-            ),
-        ));
+    fn field(&self, name: &str) -> String {
+        if self.prefix.is_empty() {
+            name.to_string()
+        } else {
+            format!("{}.{name}", self.prefix)
+        }
     }
-    Ok(())
+    /// The error for field `name` (under the prefix): `expected`.
+    pub fn err(&self, name: impl AsRef<str>, expected: impl Into<String>) -> ProfileError {
+        ProfileError::Invalid {
+            path: self.origin.to_path_buf(),
+            field: self.field(name.as_ref()),
+            expected: expected.into(),
+        }
+    }
+    /// The error for a table that does not parse (unknown field, wrong type).
+    pub fn parse_err(&self, message: impl std::fmt::Display) -> ProfileError {
+        ProfileError::Parse {
+            path: self.origin.to_path_buf(),
+            message: format!("`{}`: {message}", self.prefix),
+        }
+    }
+    /// Field `name` must be finite and > 0.
+    pub fn positive(&self, name: &str, value: f64) -> Result<(), ProfileError> {
+        if value.is_finite() && value > 0.0 {
+            Ok(())
+        } else {
+            Err(self.err(name, format!("expected a finite number > 0, found {value}")))
+        }
+    }
+    /// Field `name` must be finite and >= 0.
+    pub fn non_negative(&self, name: &str, value: f64) -> Result<(), ProfileError> {
+        if value.is_finite() && value >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.err(
+                name,
+                format!("expected a finite number >= 0, found {value}"),
+            ))
+        }
+    }
+    /// Field `name` must be finite.
+    pub fn finite(&self, name: &str, value: f64) -> Result<(), ProfileError> {
+        if value.is_finite() {
+            Ok(())
+        } else {
+            Err(self.err(name, format!("expected a finite number, found {value}")))
+        }
+    }
 }
 
 #[cfg(test)]

@@ -1,6 +1,10 @@
 //! Simulated robots. They stand in for real ones and are driven through the
-//! same [`crate::link::RobotLink`] as a real robot.
+//! same [`crate::link::RobotLink`] as a real robot: on the network as a
+//! [`node`] (in its own process, or [`embedded`] in the station's), or
+//! stepped in the caller's thread ([`lockstep`]). Which simulators exist is
+//! `crate::robots`' registry.
 
+pub mod embedded;
 pub mod lockstep;
 pub mod node;
 pub mod tendon;
@@ -16,4 +20,19 @@ pub trait SimRobot: Send {
     fn advance(&mut self, duration_s: f64);
     /// Simulated time since the start [s].
     fn time_s(&self) -> f64;
+}
+
+impl<R: SimRobot + ?Sized> SimRobot for Box<R> {
+    fn measure(&mut self) -> Vec<f64> {
+        (**self).measure()
+    }
+    fn apply(&mut self, command: &[f64]) {
+        (**self).apply(command)
+    }
+    fn advance(&mut self, duration_s: f64) {
+        (**self).advance(duration_s)
+    }
+    fn time_s(&self) -> f64 {
+        (**self).time_s()
+    }
 }

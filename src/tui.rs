@@ -14,7 +14,7 @@ use ratatui::{Frame, Terminal};
 
 use crate::app::event::{Level, ModeKind, Tab};
 use crate::app::session::Session;
-use crate::app::state::{App, Popup, Scope, FORM_FIELDS, KEYS};
+use crate::app::state::{App, Binding, Popup, Scope, FORM_FIELDS};
 use crate::app::Event;
 
 mod capture;
@@ -201,30 +201,24 @@ fn draw_status(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     frame.render_widget(Paragraph::new(Line::from(spans)), area);
 }
 
-fn scope_applies(app: &App, scope: Scope) -> bool {
-    match scope {
-        Scope::Global => true,
-        Scope::Tab(t) => t == app.tab,
-        Scope::Form | Scope::Confirm => false,
-    }
-}
-
-/// One line of the current tab's keys.
+/// One line of the current tab's keys, then help, quit and e-stop.
 fn draw_key_hints(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     let mut spans = Vec::new();
-    let tab_keys = KEYS
+    let bindings = app.bindings();
+    let tab_keys = bindings
         .iter()
-        .filter(|b| matches!(b.scope, Scope::Tab(t) if t == app.tab));
-    let global = ["?", "q", "x"].iter().filter_map(|k| {
-        KEYS.iter()
-            .find(|b| b.scope == Scope::Global && b.key == *k)
+        .filter(|b| b.shown() && matches!(b.scope, Scope::Tab(t) if t == app.tab));
+    let global = ["?", "q", "x"].into_iter().filter_map(|k| {
+        bindings
+            .iter()
+            .find(|b| b.scope == Scope::Global && b.label == k)
     });
     for b in tab_keys.chain(global) {
         spans.push(Span::styled(
-            b.key,
+            b.label.to_string(),
             theme.fg(Color::Yellow).add_modifier(Modifier::BOLD),
         ));
-        spans.push(Span::raw(format!(" {}  ", short(b.what))));
+        spans.push(Span::raw(format!(" {}  ", short(&b.what))));
     }
     frame.render_widget(Paragraph::new(Line::from(spans)), area);
 }
@@ -248,15 +242,26 @@ fn centered(area: Rect, width: u16, height: u16) -> Rect {
 fn draw_help(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     let mut lines = Vec::new();
     let mut last_scope = None;
-    for b in KEYS
-        .iter()
-        .filter(|b| scope_applies(app, b.scope) || matches!(b.scope, Scope::Tab(_) | Scope::Form))
-    {
+    let mut bindings: Vec<Binding> = app
+        .bindings()
+        .into_iter()
+        .filter(|b| b.shown() && b.scope != Scope::Confirm)
+        .collect();
+    // The source's keys join the rest of the Capture tab's.
+    bindings.sort_by_key(|b| match b.scope {
+        Scope::Global => 0,
+        Scope::Tab(t) => 1 + t.index(),
+        Scope::Form => 10,
+        Scope::Help => 11,
+        Scope::Confirm => 12,
+    });
+    for b in &bindings {
         if last_scope != Some(b.scope) {
             let title = match b.scope {
                 Scope::Global => "Everywhere".to_string(),
                 Scope::Tab(t) => format!("{} tab", t.title()),
                 Scope::Form => "Label form".to_string(),
+                Scope::Help => "This help".to_string(),
                 Scope::Confirm => "Questions".to_string(),
             };
             lines.push(Line::from(Span::styled(
@@ -266,8 +271,8 @@ fn draw_help(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
             last_scope = Some(b.scope);
         }
         lines.push(Line::from(vec![
-            Span::styled(format!("  {:<8}", b.key), theme.fg(Color::Yellow)),
-            Span::raw(b.what),
+            Span::styled(format!("  {:<8}", b.label), theme.fg(Color::Yellow)),
+            Span::raw(b.what.to_string()),
         ]));
     }
     let popup = centered(area, 64, area.height.saturating_sub(2));

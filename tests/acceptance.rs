@@ -9,7 +9,6 @@ use std::sync::atomic::AtomicBool;
 use kata::experiment::metrics::{acceptance, Check};
 use kata::experiment::{run, ExperimentKind, ExperimentOptions};
 use kata::model::train::DEFAULT_EPOCHS;
-use kata::profile::RobotProfile;
 
 fn seeds() -> Vec<u64> {
     std::env::var("KATA_ACCEPTANCE_SEEDS")
@@ -20,7 +19,7 @@ fn seeds() -> Vec<u64> {
 
 /// Run `kind` at every seed; returns, per seed, the failed checks.
 fn failures(kind: ExperimentKind) -> Vec<(u64, Vec<Check>)> {
-    let profile = RobotProfile::resolve("tendon-1dof").unwrap();
+    let profile = kata::robots::profile("tendon-1dof").unwrap();
     let cancel = AtomicBool::new(false);
     seeds()
         .into_iter()

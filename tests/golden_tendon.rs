@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use kata::episode::csv::{header, write_csv};
-use kata::profile::RobotProfile;
+use kata::sim::tendon::TendonParams;
 use kata::teleop::scripted::record_tendon_demo;
 
 const GOLDEN: &str = concat!(
@@ -52,11 +52,10 @@ fn compare_with_golden(path: &Path) {
 
 #[test]
 fn library_demo_matches_golden_csv() {
-    let profile = RobotProfile::resolve("tendon-1dof")
-        .unwrap()
-        .with_tendon_r(0.04);
-    let params = profile.tendon_params().unwrap();
-    let ep = record_tendon_demo(params, 100.0, 0.1, 60, None);
+    let profile = kata::robots::profile("tendon-1dof").unwrap();
+    let mut params = TendonParams::from_profile(&profile).unwrap();
+    params.r_m = 0.04;
+    let ep = record_tendon_demo(&params, 100.0, 0.1, 60, None);
     assert_eq!(ep.id, "demo_r0.04_f100_b0.10");
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("lib.csv");

@@ -13,7 +13,6 @@ use std::time::Duration;
 use kata::clock::MonotonicClock;
 use kata::link::zenoh::{ZenohLink, ZenohOptions};
 use kata::link::RobotLink;
-use kata::profile::RobotProfile;
 use kata::wire::msg::{self, Float64MultiArray};
 use serde_json::Value;
 use sim_node::{free_port, SimNode};
@@ -63,7 +62,7 @@ fn kata_reads_and_commands_a_python_ros2_robot() {
     let robot =
         std::thread::spawn(move || python::run(&py2, &script, &["robot", &ep2, "pyrobot"], ""));
 
-    let profile = RobotProfile::builtin("tendon-1dof").unwrap().unwrap();
+    let profile = kata::robots::profile("tendon-1dof").unwrap();
     let options = ZenohOptions {
         connect: vec![endpoint],
         ..Default::default()

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use kata::profile::{ProfileError, RobotProfile, SignalRole};
+use kata::profile::{ProfileError, RobotProfile, SignalKind, SignalRole};
 
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(concat!(
@@ -16,7 +16,8 @@ fn fixture(name: &str) -> PathBuf {
 /// Loads `file`, expects an error, and checks that its text names the file
 /// and contains every one of `needles`.
 fn expect_error(file: &str, needles: &[&str]) -> ProfileError {
-    let err = RobotProfile::load(&fixture(file)).expect_err(file);
+    let path = fixture(file);
+    let err = kata::robots::profile(&path.to_string_lossy()).expect_err(file);
     let text = err.to_string();
     assert!(
         text.contains(file),
@@ -33,10 +34,10 @@ fn expect_error(file: &str, needles: &[&str]) -> ProfileError {
 
 #[test]
 fn builtin_tendon_profile_has_four_states_and_three_commands() {
-    let p = RobotProfile::resolve("tendon-1dof").unwrap();
+    let p = kata::robots::profile("tendon-1dof").unwrap();
     assert_eq!(p.n_state(), 4);
     assert_eq!(p.n_command(), 3);
-    assert!(p.tendon_params().is_some());
+    assert_eq!(p.sim.as_ref().map(|s| s.name.as_str()), Some("tendon"));
     let roles: Vec<_> = p.signals.iter().map(|s| s.role).collect();
     assert_eq!(&roles[..4], &[SignalRole::State; 4]);
     assert_eq!(&roles[4..], &[SignalRole::Command; 3]);
@@ -98,11 +99,30 @@ fn non_physical_sim_constant_is_rejected() {
     expect_error("bad_sim_constant.toml", &["sim.tendon.r_m"]);
 }
 
+/// A profile whose command (not its state) is a muscle tension: valid, and
+/// every tension lookup reads the state only, so nothing indexes past it.
+#[test]
+fn a_tension_command_is_not_read_as_state() {
+    let p = RobotProfile::load(&fixture("tension_command.toml")).unwrap();
+    assert_eq!(
+        p.command_indices_of_kind(SignalKind::MuscleTension),
+        vec![0]
+    );
+    assert!(p
+        .state_indices_of_kind(SignalKind::MuscleTension)
+        .is_empty());
+    assert_eq!(p.x_indices_of_kind(SignalKind::MuscleTension), vec![1]);
+    let state = [0.3];
+    assert_eq!(p.total_tension_n(&state), None);
+    assert_eq!(p.tension_norm_n(&state), None);
+    assert!(kata::robots::Robot::from_profile(p).unwrap().sim.is_none());
+}
+
 #[test]
 fn unreadable_file_names_the_path() {
     let err = RobotProfile::load(&fixture("does_not_exist.toml")).unwrap_err();
     assert!(err.to_string().contains("does_not_exist.toml"));
-    let err = RobotProfile::resolve("does/not/exist.toml")
+    let err = kata::robots::profile("does/not/exist.toml")
         .unwrap_err()
         .to_string();
     assert!(err.contains("tendon-1dof"), "{err}");

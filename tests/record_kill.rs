@@ -19,7 +19,6 @@ use kata::episode::align::load_episode;
 use kata::episode::meta::Status;
 use kata::episode::reading::verify;
 use kata::episode::store::EpisodeStore;
-use kata::profile::RobotProfile;
 
 fn kata(data: &Path) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_kata"));
@@ -44,7 +43,7 @@ fn sigkilled_kata_record_loses_no_synced_message() {
     let data = tmp.path();
     let node = SimNode::start("arm-kill", 25.0, &[]);
     let dir = data.join("arm-kill").join("episodes");
-    let profile = RobotProfile::resolve("tendon-1dof").unwrap();
+    let profile = kata::robots::profile("tendon-1dof").unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x6b696c6c);
     let mut checked = 0;
     for round in 0..6 {

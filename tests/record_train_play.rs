@@ -12,7 +12,6 @@ use std::process::{Command, Output};
 use kata::episode::align::load_episode;
 use kata::episode::meta::EpisodeKind;
 use kata::episode::store::EpisodeStore;
-use kata::profile::RobotProfile;
 use sim_node::SimNode;
 
 fn kata(data: &Path, args: &[&str]) -> Output {
@@ -67,7 +66,7 @@ fn record_train_and_play_over_zenoh() {
         ids.push(finished["id"].as_str().unwrap().to_string());
     }
     let dir = data.join("arm-rtp").join("episodes");
-    let profile = RobotProfile::resolve("tendon-1dof").unwrap();
+    let profile = kata::robots::profile("tendon-1dof").unwrap();
     for id in &ids {
         let l = load_episode(&dir.join(format!("{id}.mcap")), &profile).unwrap();
         assert!(

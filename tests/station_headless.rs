@@ -14,7 +14,6 @@ use serde_json::Value;
 use kata::episode::align::load_episode;
 use kata::episode::meta::EpisodeKind;
 use kata::episode::store::EpisodeStore;
-use kata::profile::{RobotProfile, SignalKind};
 
 struct Station {
     child: Child,
@@ -134,8 +133,8 @@ fn headless_record_train_play_with_force_alpha_up_and_down() {
 
     // The episode files say the same.
     let dir = data.join("episodes");
-    let profile = RobotProfile::resolve("tendon-1dof").unwrap();
-    let idx = profile.indices_of_kind(SignalKind::MuscleTension);
+    let profile = kata::robots::profile("tendon-1dof").unwrap();
+
     let all = EpisodeStore::new(&dir).list().unwrap();
     let demos: Vec<_> = all
         .iter()
@@ -158,7 +157,7 @@ fn headless_record_train_play_with_force_alpha_up_and_down() {
             l.episode
                 .state
                 .iter()
-                .map(|s| idx.iter().map(|&i| s[i]).sum::<f64>())
+                .filter_map(|s| profile.total_tension_n(s))
                 .sum::<f64>()
                 / n
         })

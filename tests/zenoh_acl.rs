@@ -12,12 +12,11 @@ use std::time::{Duration, Instant};
 use kata::clock::MonotonicClock;
 use kata::link::zenoh::{ZenohLink, ZenohOptions};
 use kata::link::RobotLink;
-use kata::profile::RobotProfile;
 use kata::sim::node::NodeStatus;
 use sim_node::SimNode;
 
 fn link(config: Option<std::path::PathBuf>, endpoint: &str) -> ZenohLink {
-    let profile = RobotProfile::builtin("tendon-1dof").unwrap().unwrap();
+    let profile = kata::robots::profile("tendon-1dof").unwrap();
     let options = ZenohOptions {
         connect: vec![endpoint.to_string()],
         listen: vec!["tcp/127.0.0.1:0".to_string()],

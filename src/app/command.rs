@@ -5,7 +5,7 @@
 use crate::episode::meta::Outcome;
 use crate::model::pb::StyleCost;
 
-use super::event::{Action, AlphaChange, LabelForm, PStart, Tab};
+use super::event::{Action, Change, LabelForm, PStart, Tab};
 
 /// What a headless script waits for before its next command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -36,7 +36,7 @@ pub enum Command {
 /// Every command, for `help`.
 pub const COMMANDS: &str = "\
 record start [--ticks N] | record stop [--task T] [--label k=v]... [--outcome O] [--notes TEXT] | record discard | record redo
-style force +25|-25|=100 | style beta +0.01|=0.1 | source scripted|jog | jog DEG NEWTON
+style PARAM +D|-D|=V (a parameter of the source, e.g. style force =100) | source NAME | jog D... (one change per jog axis)
 train start [--epochs N] | train cancel
 play start [--origin | --episode ID | --p X,Y] [--ticks N] | play stop | pause
 alpha force|speed|tension|lvelocity|jvelocity +0.5|-0.5|=2 | online on|off | terma on|off | reset-p
@@ -49,11 +49,11 @@ fn number(s: &str, what: &str) -> Result<f64, String> {
         .ok_or_else(|| format!("{what}: `{s}` is not a number"))
 }
 
-fn change(s: &str) -> Result<AlphaChange, String> {
+fn change(s: &str) -> Result<Change, String> {
     if let Some(v) = s.strip_prefix('=') {
-        Ok(AlphaChange::To(number(v, "value")?))
+        Ok(Change::To(number(v, "value")?))
     } else if s.starts_with('+') || s.starts_with('-') {
-        Ok(AlphaChange::By(number(s, "change")?))
+        Ok(Change::By(number(s, "change")?))
     } else {
         Err(format!("`{s}`: give +D, -D or =V"))
     }
@@ -135,27 +135,18 @@ pub fn parse(line: &str) -> Result<Command, String> {
         }
         ["record", "discard"] => act(Action::RecordDiscard),
         ["record", "redo"] => act(Action::ReRecord),
-        ["style", "force", c] => match change(c)? {
-            AlphaChange::To(v) => act(Action::SetStyle {
-                f_style_n: Some(v),
-                beta: None,
-            }),
-            AlphaChange::By(d) => act(Action::ForceStyle(d)),
-            _ => Err("style force +D|-D|=V".into()),
-        },
-        ["style", "beta", c] => match change(c)? {
-            AlphaChange::To(v) => act(Action::SetStyle {
-                f_style_n: None,
-                beta: Some(v),
-            }),
-            AlphaChange::By(d) => act(Action::BetaStyle(d)),
-            _ => Err("style beta +D|-D|=V".into()),
-        },
-        ["source", which @ ("scripted" | "jog")] => act(Action::SetJog(*which == "jog")),
-        ["jog", deg, newton] => act(Action::Jog {
-            theta_deg: number(deg, "angle")?,
-            force_n: number(newton, "force")?,
+        ["style", name, c] => act(Action::Param {
+            name: name.to_string(),
+            change: change(c)?,
         }),
+        ["style", ..] => Err("style PARAM +D|-D|=V, e.g. style force =100".into()),
+        ["source", name] => act(Action::SetSource(name.to_string())),
+        ["jog", deltas @ ..] if !deltas.is_empty() => act(Action::Jog(
+            deltas
+                .iter()
+                .map(|d| number(d, "jog"))
+                .collect::<Result<_, _>>()?,
+        )),
         ["train", "start", rest @ ..] => {
             let epochs = match rest {
                 [] => None,
@@ -260,11 +251,11 @@ mod tests {
         assert_eq!(f.notes, "two words");
         assert_eq!(
             parse("alpha force +0.5").unwrap(),
-            Command::Action(Action::AlphaForce(AlphaChange::By(0.5)))
+            Command::Action(Action::AlphaForce(Change::By(0.5)))
         );
         assert_eq!(
             parse("alpha lvelocity =-2").unwrap(),
-            Command::Action(Action::Alpha(StyleCost::Lvelocity, AlphaChange::To(-2.0)))
+            Command::Action(Action::Alpha(StyleCost::Lvelocity, Change::To(-2.0)))
         );
         assert_eq!(
             parse("play start --episode ep1 --ticks 40").unwrap(),
@@ -281,10 +272,18 @@ mod tests {
         );
         assert_eq!(
             parse("style force =150").unwrap(),
-            Command::Action(Action::SetStyle {
-                f_style_n: Some(150.0),
-                beta: None
+            Command::Action(Action::Param {
+                name: "force".into(),
+                change: Change::To(150.0)
             })
+        );
+        assert_eq!(
+            parse("jog -5 10").unwrap(),
+            Command::Action(Action::Jog(vec![-5.0, 10.0]))
+        );
+        assert_eq!(
+            parse("source jog").unwrap(),
+            Command::Action(Action::SetSource("jog".into()))
         );
     }
 

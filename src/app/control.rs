@@ -2,22 +2,25 @@
 //! owns the link and the safety filter, runs the current mode (idle, homing,
 //! teleoperation, the policy), and reports every tick to the UI over a
 //! channel it never waits on. Drawing and training run elsewhere.
+//!
+//! It also keeps the inputs the network saw during the last play run (the
+//! rows `x_t = (s_t, u_t)`), so that the next run's offline PB update works
+//! on exactly the run that ended, whatever the recorder or the machine's
+//! load: see [`ControlMsg::LastRun`].
 
 use std::sync::mpsc::{Receiver, Sender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use super::event::{ControlCmd, ControlNotice, Event, ModeKind, RobotTick, SourceSpec};
+use super::event::{ControlCmd, ControlNotice, Event, ModeKind, RobotTick};
 use super::policy::LoadedPolicy;
 use crate::control::{send_filtered, ClosedLoop};
 use crate::link::safety::SafetyFilter;
 use crate::link::{RobotLink, StateSample};
-use crate::model::pb::{Channels, OnlinePb, StyleTerm};
-use crate::profile::RobotProfile;
-use crate::teleop::keyboard::TendonJog;
-use crate::teleop::scripted::TendonDemonstrator;
-use crate::teleop::CommandSource;
+use crate::model::pb::{OnlinePb, StyleTerm};
+use crate::profile::{RobotProfile, Timing};
+use crate::teleop::{CommandSource, Sources};
 
 /// A request to play, with what the runtime resolved for it.
 #[derive(Clone)]
@@ -40,41 +43,26 @@ pub struct PlayRequest {
     pub ticks: Option<usize>,
 }
 
+/// The rows `x_t = (s_t, u_t)` (physical) the network took during one play
+/// run, in order.
+pub type RunRows = Vec<Vec<f64>>;
+
 /// What the control thread is told.
 pub enum ControlMsg {
     /// A command from the UI.
     Cmd(ControlCmd),
     /// Play a policy.
     Play(Box<PlayRequest>),
-}
-
-/// The nominal period and the timeouts of the loop.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LoopTiming {
-    /// Expected time between states [s] (the profile's period over the
-    /// robot's rate scale); jitter is measured against it.
-    pub period_s: f64,
-    /// A state older than this is a dead link [s].
-    pub state_timeout_s: f64,
-}
-
-enum Source {
-    Scripted(TendonDemonstrator),
-    Jog(TendonJog),
-}
-
-impl Source {
-    fn as_dyn(&mut self) -> &mut dyn CommandSource {
-        match self {
-            Source::Scripted(s) => s,
-            Source::Jog(j) => j,
-        }
-    }
+    /// Reply with the rows of the last play run that has ended (`None` if
+    /// none has). Messages are handled in order, so a run stopped by an
+    /// earlier message has ended by the time this is answered.
+    LastRun(Sender<Option<RunRows>>),
 }
 
 struct PlayState {
     policy: Arc<LoadedPolicy>,
     cl: ClosedLoop,
+    rows: RunRows,
 }
 
 enum Mode {
@@ -85,7 +73,7 @@ enum Mode {
         then: Box<Mode>,
     },
     Teleop {
-        source: Box<Source>,
+        source: Box<dyn CommandSource>,
         ticks: Option<usize>,
         done: usize,
     },
@@ -105,6 +93,22 @@ impl Mode {
             Mode::Play { .. } => ModeKind::Play,
         }
     }
+
+    fn play_state(&mut self) -> Option<&mut PlayState> {
+        match self {
+            Mode::Play { state, .. } => Some(state.as_mut()),
+            Mode::Homing { then, .. } => then.play_state(),
+            _ => None,
+        }
+    }
+
+    fn teleop_source(&mut self) -> Option<&mut dyn CommandSource> {
+        match self {
+            Mode::Teleop { source, .. } => Some(source.as_mut()),
+            Mode::Homing { then, .. } => then.teleop_source(),
+            _ => None,
+        }
+    }
 }
 
 /// The running control thread.
@@ -114,18 +118,33 @@ pub struct ControlThread {
 }
 
 impl ControlThread {
-    /// Start the loop on `link` for `profile`, reporting to `events`.
+    /// Start the loop on `link` for `profile` with its teleoperation
+    /// `sources`, at `timing`, reporting to `events`.
     pub fn spawn(
         link: Box<dyn RobotLink + Send>,
         profile: Arc<RobotProfile>,
-        timing: LoopTiming,
+        sources: Sources,
+        timing: Timing,
         events: Sender<Event>,
     ) -> Result<Self, crate::link::safety::SafetyError> {
-        let filter = SafetyFilter::new(&profile)?;
+        let filter = SafetyFilter::new(&profile)?.with_state_timeout_s(timing.state_timeout_s);
         let (tx, rx) = std::sync::mpsc::channel();
         let handle = std::thread::Builder::new()
             .name("kata-control".into())
-            .spawn(move || run(link, profile, filter, timing, rx, events))
+            .spawn(move || {
+                Loop {
+                    link,
+                    profile,
+                    sources,
+                    filter,
+                    timing,
+                    events,
+                    mode: Mode::Idle,
+                    paused: false,
+                    last_run: None,
+                }
+                .run(rx)
+            })
             .ok();
         Ok(Self { tx, handle })
     }
@@ -142,6 +161,10 @@ impl ControlThread {
 
     /// Stop the thread and wait for it.
     pub fn stop(mut self) {
+        self.join();
+    }
+
+    fn join(&mut self) {
         let _ = self.tx.send(ControlMsg::Cmd(ControlCmd::Quit));
         if let Some(h) = self.handle.take() {
             let _ = h.join();
@@ -151,337 +174,327 @@ impl ControlThread {
 
 impl Drop for ControlThread {
     fn drop(&mut self) {
-        let _ = self.tx.send(ControlMsg::Cmd(ControlCmd::Quit));
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
+        self.join();
     }
 }
 
-fn source_for(spec: SourceSpec, profile: &RobotProfile) -> Result<Source, String> {
-    let params = profile.tendon_params().ok_or_else(|| {
-        format!(
-            "profile `{}` has no scripted demonstrator or keyboard jog yet (they drive the tendon arm)",
-            profile.name
-        )
-    })?;
-    Ok(match spec {
-        SourceSpec::Scripted { f_style_n, beta } => {
-            Source::Scripted(TendonDemonstrator::new(params, f_style_n, beta))
-        }
-        SourceSpec::Jog => Source::Jog(TendonJog::new(params)),
-    })
-}
-
-fn run(
-    mut link: Box<dyn RobotLink + Send>,
+/// The control loop's own state, on its thread.
+struct Loop {
+    link: Box<dyn RobotLink + Send>,
     profile: Arc<RobotProfile>,
-    mut filter: SafetyFilter,
-    timing: LoopTiming,
-    rx: Receiver<ControlMsg>,
+    sources: Sources,
+    filter: SafetyFilter,
+    timing: Timing,
     events: Sender<Event>,
-) {
-    let mut mode = Mode::Idle;
-    let mut paused = false;
-    let mut last_seq: Option<u64> = None;
-    let mut last_tick: Option<Instant> = None;
-    let mut last_state_at = Instant::now();
-    let mut down = false;
-    let mut held: Option<Vec<f64>> = None;
-    let poll = Duration::from_secs_f64((timing.period_s / 4.0).clamp(0.002, 0.05));
-    let emit = |e: Event| {
-        let _ = events.send(e);
-    };
-    loop {
-        // Commands first, without waiting.
-        while let Ok(msg) = rx.try_recv() {
-            match msg {
-                ControlMsg::Cmd(ControlCmd::Quit) => return,
-                ControlMsg::Cmd(cmd) => {
-                    if let Err(reason) = apply(
-                        cmd,
-                        &mut mode,
-                        &mut paused,
-                        &mut filter,
-                        &mut *link,
-                        &profile,
-                    ) {
-                        emit(Event::Control(ControlNotice::Failed { reason }));
-                    }
-                }
-                ControlMsg::Play(req) => {
-                    let req = *req;
-                    let online = req.online.then(|| {
-                        OnlinePb::new(
-                            req.p0.clone(),
-                            req.policy.pb_settings(req.term_a, req.style.clone()),
-                            Channels::from_profile(&profile),
-                        )
-                    });
-                    let cl = ClosedLoop::new(
-                        &req.policy.engine,
-                        &req.policy.normalizer,
-                        req.start_command.clone(),
-                        req.p0.clone(),
-                        online,
-                    );
-                    let play = Mode::Play {
-                        state: Box::new(PlayState {
-                            policy: req.policy,
-                            cl,
-                        }),
-                        ticks: req.ticks,
-                        done: 0,
-                    };
-                    paused = false;
-                    mode = Mode::Homing {
-                        command: req.start_command,
-                        left: req.home_ticks.max(1),
-                        then: Box::new(play),
-                    };
-                }
+    mode: Mode,
+    paused: bool,
+    last_run: Option<RunRows>,
+}
+
+impl Loop {
+    fn emit(&self, e: Event) {
+        let _ = self.events.send(e);
+    }
+
+    /// Change mode; a play run that ends keeps its rows as the last run.
+    fn switch(&mut self, mode: Mode) {
+        let old = std::mem::replace(&mut self.mode, mode);
+        if let Mode::Play { state, done, .. } = old {
+            if done > 0 {
+                self.last_run = Some(state.rows);
             }
         }
-        let sample: StateSample = match link.next_state(last_seq, poll) {
-            Ok(Some(s)) => s,
-            Ok(None) => {
-                if !down && last_state_at.elapsed().as_secs_f64() > timing.state_timeout_s {
-                    down = true;
-                    emit(Event::Control(ControlNotice::LinkDown {
-                        reason: format!(
-                            "no state for {:.1} s",
-                            last_state_at.elapsed().as_secs_f64()
-                        ),
-                    }));
-                }
-                continue;
-            }
-            Err(e) => {
-                if !down {
-                    down = true;
-                    emit(Event::Control(ControlNotice::LinkDown {
-                        reason: e.to_string(),
-                    }));
-                }
-                std::thread::sleep(poll);
-                continue;
-            }
-        };
-        let now = Instant::now();
-        let jitter_s = last_tick.map_or(0.0, |t| {
-            (now.duration_since(t).as_secs_f64() - timing.period_s).abs()
-        });
-        last_tick = Some(now);
-        last_state_at = now;
-        last_seq = Some(sample.seq);
-        if down {
-            down = false;
-            emit(Event::Control(ControlNotice::LinkUp));
-        }
-        let age_s = sample.age_s(link.now_s());
-        // A refused command, or one the link could not send, leaves the
-        // robot holding what it had.
-        let send = |link: &mut dyn RobotLink, filter: &mut SafetyFilter, u: &[f64]| {
-            send_filtered(link, filter, u, age_s).ok().flatten()
-        };
-        let mut p = None;
-        let mut pb_terms = None;
-        let mut ticks_in_mode = 0;
-        let kind = mode.kind();
-        if !paused {
-            let mut next_mode = None;
-            match &mut mode {
-                Mode::Idle => {}
-                Mode::Homing {
-                    command,
-                    left,
-                    then,
-                } => {
-                    if let Some(h) = send(&mut *link, &mut filter, command) {
-                        held = Some(h);
-                    }
-                    *left = left.saturating_sub(1);
-                    if *left == 0 {
-                        let then = std::mem::replace(then.as_mut(), Mode::Idle);
-                        emit(Event::Control(ControlNotice::Homed { mode: then.kind() }));
-                        next_mode = Some(then);
-                    }
-                }
-                Mode::Teleop {
-                    source,
-                    ticks,
-                    done,
-                } => {
-                    let src = source.as_dyn();
-                    let u = if *done == 0 {
-                        // u_0: the command in force when s_0 is measured.
-                        src.start_command()
-                    } else {
-                        src.next_command(&sample.values)
-                    };
-                    if let Some(h) = send(&mut *link, &mut filter, &u) {
-                        held = Some(h);
-                    }
-                    *done += 1;
-                    ticks_in_mode = *done;
-                    if ticks.is_some_and(|n| *done > n) {
-                        emit(Event::Control(ControlNotice::Done {
-                            mode: ModeKind::Teleop,
-                            ticks: *done - 1,
-                        }));
-                        next_mode = Some(Mode::Idle);
-                    }
-                }
-                Mode::Play { state, ticks, done } => {
-                    let PlayState { policy, cl } = state.as_mut();
-                    if *done == 0 {
-                        let start = cl.held.clone();
-                        if let Some(h) = send(&mut *link, &mut filter, &start) {
-                            held = Some(h);
+    }
+
+    fn run(mut self, rx: Receiver<ControlMsg>) {
+        let mut last_seq: Option<u64> = None;
+        let mut last_tick: Option<Instant> = None;
+        let mut last_state_at = Instant::now();
+        let mut down = false;
+        let mut held: Option<Vec<f64>> = None;
+        let poll = Duration::from_secs_f64((self.timing.period_s / 4.0).clamp(0.002, 0.05));
+        loop {
+            // Commands first, without waiting.
+            while let Ok(msg) = rx.try_recv() {
+                match msg {
+                    ControlMsg::Cmd(ControlCmd::Quit) => return,
+                    ControlMsg::Cmd(cmd) => {
+                        if let Err(reason) = self.apply(cmd) {
+                            self.emit(Event::Control(ControlNotice::Failed { reason }));
                         }
-                    } else {
-                        let step = cl.propose(&policy.engine, &sample.values);
-                        p = Some(step.p.clone());
-                        let sent = send(&mut *link, &mut filter, &step.proposed)
-                            .unwrap_or_else(|| cl.held.clone());
-                        held = Some(sent.clone());
-                        let its = cl.commit(&policy.engine, &policy.normalizer, step, sent);
-                        pb_terms = its.last().map(|i| i.terms.clone());
                     }
-                    *done += 1;
-                    ticks_in_mode = *done;
-                    if ticks.is_some_and(|n| *done > n) {
-                        emit(Event::Control(ControlNotice::Done {
-                            mode: ModeKind::Play,
-                            ticks: *done - 1,
+                    ControlMsg::Play(req) => self.start_play(*req),
+                    ControlMsg::LastRun(reply) => {
+                        let _ = reply.send(self.last_run.clone());
+                    }
+                }
+            }
+            let sample: StateSample = match self.link.next_state(last_seq, poll) {
+                Ok(Some(s)) => s,
+                Ok(None) => {
+                    let silent_s = last_state_at.elapsed().as_secs_f64();
+                    if !down && silent_s > self.timing.state_timeout_s {
+                        down = true;
+                        self.emit(Event::Control(ControlNotice::LinkDown {
+                            reason: format!("no state for {silent_s:.1} s"),
                         }));
-                        next_mode = Some(Mode::Idle);
                     }
+                    continue;
                 }
-            }
-            if let Some(m) = next_mode {
-                mode = m;
-            }
-        }
-        emit(Event::Robot(Box::new(RobotTick {
-            seq: sample.seq,
-            stamp_s: sample.stamp_s,
-            state: sample.values,
-            command: held.clone(),
-            mode: kind,
-            paused,
-            ticks_in_mode,
-            p,
-            pb_terms,
-            safety: filter.counts().clone(),
-            estopped: filter.is_estopped(),
-            state_age_s: age_s,
-            jitter_s,
-        })));
-    }
-}
-
-fn apply(
-    cmd: ControlCmd,
-    mode: &mut Mode,
-    paused: &mut bool,
-    filter: &mut SafetyFilter,
-    link: &mut dyn RobotLink,
-    profile: &RobotProfile,
-) -> Result<(), String> {
-    match cmd {
-        ControlCmd::Idle => *mode = Mode::Idle,
-        ControlCmd::Teleop {
-            source,
-            home_ticks,
-            ticks,
-        } => {
-            let mut src = source_for(source, profile)?;
-            src.as_dyn().reset();
-            let command = src.as_dyn().start_command();
-            *paused = false;
-            *mode = Mode::Homing {
-                command,
-                left: home_ticks.max(1),
-                then: Box::new(Mode::Teleop {
-                    source: Box::new(src),
-                    ticks,
-                    done: 0,
-                }),
+                Err(e) => {
+                    if !down {
+                        down = true;
+                        self.emit(Event::Control(ControlNotice::LinkDown {
+                            reason: e.to_string(),
+                        }));
+                    }
+                    std::thread::sleep(poll);
+                    continue;
+                }
             };
+            let now = Instant::now();
+            let jitter_s = last_tick.map_or(0.0, |t| {
+                (now.duration_since(t).as_secs_f64() - self.timing.period_s).abs()
+            });
+            last_tick = Some(now);
+            last_state_at = now;
+            last_seq = Some(sample.seq);
+            if down {
+                down = false;
+                self.emit(Event::Control(ControlNotice::LinkUp));
+            }
+            let age_s = sample.age_s(self.link.now_s());
+            let kind = self.mode.kind();
+            let report = if self.paused {
+                TickReport::default()
+            } else {
+                self.step(&sample, age_s)
+            };
+            if let Some(h) = report.held {
+                held = Some(h);
+            }
+            self.emit(Event::Robot(Box::new(RobotTick {
+                seq: sample.seq,
+                stamp_s: sample.stamp_s,
+                state: sample.values,
+                command: held.clone(),
+                mode: kind,
+                paused: self.paused,
+                ticks_in_mode: report.ticks_in_mode,
+                p: report.p,
+                pb_terms: report.pb_terms,
+                safety: self.filter.counts().clone(),
+                estopped: self.filter.is_estopped(),
+                state_age_s: age_s,
+                jitter_s,
+            })));
         }
-        ControlCmd::Pause(p) => *paused = p,
-        ControlCmd::SetStyle(style) => with_online(mode, |o| o.optimizer.set_style(style)),
-        ControlCmd::SetTermA(on) => with_online(mode, |o| o.optimizer.set_term_a(on)),
-        ControlCmd::SetOnline(on) => {
-            if let Some(state) = play_state(mode) {
-                match (on, state.cl.online.is_some()) {
-                    (true, false) => {
-                        state.cl.online = Some(OnlinePb::new(
-                            state.cl.p.clone(),
-                            state.policy.pb_settings(true, Vec::new()),
-                            Channels::from_profile(profile),
-                        ));
-                    }
-                    (false, true) => state.cl.online = None,
-                    _ => {}
+    }
+
+    /// Send `u` through the filter; what the robot now holds (`None` when
+    /// the filter refused or the link could not send: the robot holds what
+    /// it had).
+    fn send(&mut self, u: &[f64], age_s: f64) -> Option<Vec<f64>> {
+        send_filtered(&mut *self.link, &mut self.filter, u, age_s)
+            .ok()
+            .flatten()
+    }
+
+    /// One tick of the current mode on state `sample`.
+    fn step(&mut self, sample: &StateSample, age_s: f64) -> TickReport {
+        let mut report = TickReport::default();
+        let mut mode = std::mem::replace(&mut self.mode, Mode::Idle);
+        let mut next_mode = None;
+        match &mut mode {
+            Mode::Idle => {}
+            Mode::Homing {
+                command,
+                left,
+                then,
+            } => {
+                report.held = self.send(command, age_s);
+                *left = left.saturating_sub(1);
+                if *left == 0 {
+                    let then = std::mem::replace(then.as_mut(), Mode::Idle);
+                    self.emit(Event::Control(ControlNotice::Homed { mode: then.kind() }));
+                    next_mode = Some(then);
+                }
+            }
+            Mode::Teleop {
+                source,
+                ticks,
+                done,
+            } => {
+                let u = if *done == 0 {
+                    // u_0: the command in force when s_0 is measured.
+                    source.start_command()
+                } else {
+                    source.next_command(&sample.values)
+                };
+                report.held = self.send(&u, age_s);
+                *done += 1;
+                report.ticks_in_mode = *done;
+                if ticks.is_some_and(|n| *done > n) {
+                    self.emit(Event::Control(ControlNotice::Done {
+                        mode: ModeKind::Teleop,
+                        ticks: *done - 1,
+                    }));
+                    next_mode = Some(Mode::Idle);
+                }
+            }
+            Mode::Play { state, ticks, done } => {
+                if *done == 0 {
+                    let start = state.cl.held.clone();
+                    report.held = self.send(&start, age_s);
+                } else {
+                    let PlayState { policy, cl, rows } = state.as_mut();
+                    let step = cl.propose(&policy.engine, &sample.values);
+                    rows.push(step.x.clone());
+                    report.p = Some(step.p.clone());
+                    let sent = self.send(&step.proposed, age_s);
+                    let held = sent.unwrap_or_else(|| cl.held.clone());
+                    report.held = Some(held.clone());
+                    let its = cl.commit(&policy.engine, &policy.normalizer, step, held);
+                    report.pb_terms = its.last().map(|i| i.terms.clone());
+                }
+                *done += 1;
+                report.ticks_in_mode = *done;
+                if ticks.is_some_and(|n| *done > n) {
+                    self.emit(Event::Control(ControlNotice::Done {
+                        mode: ModeKind::Play,
+                        ticks: *done - 1,
+                    }));
+                    next_mode = Some(Mode::Idle);
                 }
             }
         }
-        ControlCmd::SetP(p) => {
-            if let Some(state) = play_state(mode) {
-                state.cl.set_p(p);
-            }
+        self.mode = mode;
+        if let Some(m) = next_mode {
+            self.switch(m);
         }
-        ControlCmd::SetSourceStyle { f_style_n, beta } => {
-            if let Some(Source::Scripted(d)) = teleop_source(mode) {
-                d.f_style_n = f_style_n;
-                d.beta = beta;
-            }
-        }
-        ControlCmd::Jog { theta_deg, force_n } => {
-            if let Some(Source::Jog(j)) = teleop_source(mode) {
-                j.jog(theta_deg, force_n);
-            }
-        }
-        ControlCmd::EStop(on) => {
-            if on {
-                filter.estop();
-                *mode = Mode::Idle;
-            } else {
-                filter.reset_estop();
-            }
-            link.estop(on).map_err(|e| e.to_string())?;
-        }
-        ControlCmd::Quit => {}
+        report
     }
-    Ok(())
+
+    fn start_play(&mut self, req: PlayRequest) {
+        let online = req.online.then(|| {
+            req.policy
+                .online_pb(&self.profile, req.p0.clone(), req.term_a, req.style.clone())
+        });
+        let cl = ClosedLoop::new(
+            &req.policy.engine,
+            &req.policy.normalizer,
+            req.start_command.clone(),
+            req.p0.clone(),
+            online,
+        );
+        let play = Mode::Play {
+            state: Box::new(PlayState {
+                policy: req.policy,
+                cl,
+                rows: Vec::new(),
+            }),
+            ticks: req.ticks,
+            done: 0,
+        };
+        self.paused = false;
+        self.switch(Mode::Homing {
+            command: req.start_command,
+            left: req.home_ticks.max(1),
+            then: Box::new(play),
+        });
+    }
+
+    fn apply(&mut self, cmd: ControlCmd) -> Result<(), String> {
+        match cmd {
+            ControlCmd::Idle => self.switch(Mode::Idle),
+            ControlCmd::Teleop {
+                source,
+                params,
+                home_ticks,
+                ticks,
+            } => {
+                let kind = self.sources.get(source).ok_or_else(|| {
+                    format!(
+                        "no teleoperation source {source} (robot `{}` has {})",
+                        self.profile.name,
+                        self.sources.len()
+                    )
+                })?;
+                let mut src = kind.build(&params);
+                src.reset();
+                let command = src.start_command();
+                self.paused = false;
+                self.switch(Mode::Homing {
+                    command,
+                    left: home_ticks.max(1),
+                    then: Box::new(Mode::Teleop {
+                        source: src,
+                        ticks,
+                        done: 0,
+                    }),
+                });
+            }
+            ControlCmd::Pause(p) => self.paused = p,
+            ControlCmd::SetStyle(style) => self.with_online(|o| o.optimizer.set_style(style)),
+            ControlCmd::SetTermA(on) => self.with_online(|o| o.optimizer.set_term_a(on)),
+            ControlCmd::SetOnline(on) => {
+                let profile = self.profile.clone();
+                if let Some(state) = self.mode.play_state() {
+                    match (on, state.cl.online.is_some()) {
+                        (true, false) => {
+                            state.cl.online = Some(state.policy.online_pb(
+                                &profile,
+                                state.cl.p.clone(),
+                                true,
+                                Vec::new(),
+                            ));
+                        }
+                        (false, true) => state.cl.online = None,
+                        _ => {}
+                    }
+                }
+            }
+            ControlCmd::SetP(p) => {
+                if let Some(state) = self.mode.play_state() {
+                    state.cl.set_p(p);
+                }
+            }
+            ControlCmd::SourceParams(params) => {
+                if let Some(src) = self.mode.teleop_source() {
+                    src.set_params(&params);
+                }
+            }
+            ControlCmd::Jog(deltas) => {
+                if let Some(src) = self.mode.teleop_source() {
+                    src.jog(&deltas);
+                }
+            }
+            ControlCmd::EStop(on) => {
+                if on {
+                    self.filter.estop();
+                    self.switch(Mode::Idle);
+                } else {
+                    self.filter.reset_estop();
+                }
+                self.link.estop(on).map_err(|e| e.to_string())?;
+            }
+            ControlCmd::Quit => {}
+        }
+        Ok(())
+    }
+
+    fn with_online(&mut self, f: impl FnOnce(&mut OnlinePb)) {
+        if let Some(o) = self.mode.play_state().and_then(|s| s.cl.online.as_mut()) {
+            f(o);
+        }
+    }
 }
 
-fn play_state(mode: &mut Mode) -> Option<&mut PlayState> {
-    match mode {
-        Mode::Play { state, .. } => Some(state.as_mut()),
-        Mode::Homing { then, .. } => match then.as_mut() {
-            Mode::Play { state, .. } => Some(state.as_mut()),
-            _ => None,
-        },
-        _ => None,
-    }
-}
-
-fn teleop_source(mode: &mut Mode) -> Option<&mut Source> {
-    match mode {
-        Mode::Teleop { source, .. } => Some(source.as_mut()),
-        Mode::Homing { then, .. } => match then.as_mut() {
-            Mode::Teleop { source, .. } => Some(source.as_mut()),
-            _ => None,
-        },
-        _ => None,
-    }
-}
-
-fn with_online(mode: &mut Mode, f: impl FnOnce(&mut OnlinePb)) {
-    if let Some(o) = play_state(mode).and_then(|s| s.cl.online.as_mut()) {
-        f(o);
-    }
+/// What one tick did, for its report.
+#[derive(Default)]
+struct TickReport {
+    held: Option<Vec<f64>>,
+    ticks_in_mode: usize,
+    p: Option<Vec<f64>>,
+    pb_terms: Option<crate::model::pb::PbTerms>,
 }

@@ -6,7 +6,6 @@ use std::time::{Duration, Instant};
 
 use crate::link::safety::SafetyFilter;
 use crate::link::{LinkError, RobotLink, StateSample};
-use crate::profile::RobotProfile;
 use crate::teleop::CommandSource;
 
 /// Wait up to `timeout` for the robot to be alive and to have sent a state.
@@ -45,12 +44,6 @@ pub fn send_filtered(
 ) -> Result<Option<Vec<f64>>, LinkError> {
     let age_s = state.age_s(link.now_s());
     crate::control::send_filtered(link, filter, command, age_s)
-}
-
-/// Homing ticks for a profile: its simulator's settling time, else 2 s.
-pub fn home_ticks(profile: &RobotProfile) -> usize {
-    let settle_s = profile.tendon_params().map_or(2.0, |p| p.settle_s);
-    (settle_s / profile.control_period_s()).round().max(1.0) as usize
 }
 
 /// Hold `command` for `ticks` fresh states (homing, settling); the last state

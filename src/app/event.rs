@@ -4,12 +4,15 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use serde::Serialize;
 
 use crate::episode::meta::{EpisodeInfo, Outcome};
 use crate::link::safety::SafetyCounts;
 use crate::model::pb::{PbTerms, StyleCost, StyleTerm};
+
+use super::policy::LoadedPolicy;
 
 /// Everything that happens to the station.
 #[derive(Debug, Clone)]
@@ -30,6 +33,9 @@ pub enum Event {
     Episodes(Vec<EpisodeInfo>),
     /// The current policy changed (trained, or loaded at start).
     Policy(Option<PolicyInfo>),
+    /// A checkpoint was loaded off the drawing thread: the runtime keeps the
+    /// policy and passes its [`PolicyInfo`] on as [`Event::Policy`].
+    PolicyLoaded(Option<Arc<LoadedPolicy>>),
     /// An episode's ticks, for the preview plot.
     Preview(Box<Preview>),
     /// Something to tell the user.
@@ -115,21 +121,6 @@ impl Tab {
     }
 }
 
-/// Where teleoperation commands come from.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SourceSpec {
-    /// The scripted tendon demonstrator.
-    Scripted {
-        /// Force style [N].
-        f_style_n: f64,
-        /// Gain (speed style) [1].
-        beta: f64,
-    },
-    /// Keyboard jog: arrow keys move the angle and force references.
-    Jog,
-}
-
 /// Which `p` a play run starts from.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -142,10 +133,10 @@ pub enum PStart {
     Values(Vec<f64>),
 }
 
-/// How an alpha changes.
+/// How a value (an alpha, a source parameter) changes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum AlphaChange {
+pub enum Change {
     /// Add this (may cross zero to the other sign).
     By(f64),
     /// Set to this.
@@ -192,28 +183,19 @@ pub enum Action {
     RecordDiscard,
     /// Throw away the last kept episode and record it again.
     ReRecord,
-    /// Change the scripted demonstrator's force style by this [N].
-    ForceStyle(f64),
-    /// Change the scripted demonstrator's gain by this.
-    BetaStyle(f64),
-    /// Switch the teleoperation source (scripted, jog).
+    /// Change a parameter of the active source (by its key or an alias).
+    Param {
+        /// The parameter, e.g. `f_style` (or an alias such as `force`).
+        name: String,
+        /// How.
+        change: Change,
+    },
+    /// The next teleoperation source.
     CycleSource,
-    /// Use keyboard jog (true) or the scripted demonstrator (false).
-    SetJog(bool),
-    /// Set the scripted demonstrator's styles.
-    SetStyle {
-        /// Force style [N], if changed.
-        f_style_n: Option<f64>,
-        /// Gain, if changed.
-        beta: Option<f64>,
-    },
-    /// Keyboard jog: angle [deg] and force [N] reference changes.
-    Jog {
-        /// Angle change [deg].
-        theta_deg: f64,
-        /// Force change [N].
-        force_n: f64,
-    },
+    /// Use the source called this (e.g. `scripted` or `jog`).
+    SetSource(String),
+    /// Jog the active source: a change along each of its axes, in the axis' unit.
+    Jog(Vec<f64>),
     /// Move the episode selection.
     SelectEpisode(i32),
     /// Toggle the selected episode's `exclude=true` label.
@@ -235,6 +217,8 @@ pub enum Action {
     TrainCancel,
     /// Colour the PB plot by the next label.
     CycleColourLabel,
+    /// Start playing, or stop when playing.
+    PlayToggle,
     /// Start playing the policy.
     PlayStart {
         /// Starting `p` (default: the chosen one).
@@ -261,11 +245,11 @@ pub enum Action {
     /// Move the starting `p` picked in the PB plot by this (first two dimensions).
     MovePick(f64, f64),
     /// Nudge an alpha.
-    Alpha(StyleCost, AlphaChange),
+    Alpha(StyleCost, Change),
     /// Nudge the force alpha (tension).
-    AlphaForce(AlphaChange),
+    AlphaForce(Change),
     /// Nudge the speed alpha (lvelocity or jvelocity, as the profile has).
-    AlphaSpeed(AlphaChange),
+    AlphaSpeed(Change),
     /// Form editing: a typed character.
     FormChar(char),
     /// Form editing: delete the last character.
@@ -389,6 +373,11 @@ pub enum ControlNotice {
         /// In words.
         reason: String,
     },
+    /// A play run could not start (no policy, a bad `p`, no start command).
+    PlayRefused {
+        /// In words.
+        reason: String,
+    },
 }
 
 /// Recorder notices.
@@ -497,10 +486,12 @@ pub struct PolicyInfo {
 pub enum ControlCmd {
     /// Stop sending.
     Idle,
-    /// Teleoperate from `source`, homing first.
+    /// Teleoperate from a source, homing first.
     Teleop {
-        /// The source.
-        source: SourceSpec,
+        /// Index of the source among the robot's sources.
+        source: usize,
+        /// Its parameter values.
+        params: Vec<f64>,
         /// Homing ticks before the first recorded one.
         home_ticks: usize,
         /// Stop after this many ticks.
@@ -516,20 +507,10 @@ pub enum ControlCmd {
     SetTermA(bool),
     /// Move `p`.
     SetP(Vec<f64>),
-    /// New scripted demonstrator styles.
-    SetSourceStyle {
-        /// Force style [N].
-        f_style_n: f64,
-        /// Gain [1].
-        beta: f64,
-    },
-    /// Jog the references.
-    Jog {
-        /// Angle change [deg].
-        theta_deg: f64,
-        /// Force change [N].
-        force_n: f64,
-    },
+    /// New parameter values for the running source.
+    SourceParams(Vec<f64>),
+    /// Jog the running source along its axes.
+    Jog(Vec<f64>),
     /// Latch (true) or release (false) the e-stop.
     EStop(bool),
     /// End the thread.
@@ -560,6 +541,9 @@ pub enum Effect {
         outcome: Outcome,
         /// Notes.
         notes: String,
+        /// Write at least up to the state with this stamp [s of robot time]
+        /// (the last one the station saw) before closing the file.
+        until_stamp_s: Option<f64>,
     },
     /// Remove an episode.
     DeleteEpisode(String),
@@ -599,11 +583,16 @@ pub enum Effect {
         style: Vec<StyleTerm>,
         /// Ticks (`None`: until stopped).
         ticks: Option<usize>,
+        /// The demonstration nearest the starting `p`: the offline PB
+        /// update's data when there was no run before this one.
+        reference: Option<String>,
     },
-    /// Persist the demonstrator's settings.
+    /// Persist the station's settings.
     SaveSettings,
     /// Tell the user (headless: a JSON line).
     Emit(Notice),
+    /// The action was refused, and why (headless: an `error` answer).
+    Refused(String),
     /// Leave.
     Quit,
 }

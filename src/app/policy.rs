@@ -2,6 +2,7 @@
 //! trained `p_k`, and the choices a run needs (starting `p`, style weights,
 //! the command the robot starts from).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::episode::align::load_episode;
@@ -9,9 +10,9 @@ use crate::episode::store::EpisodeStore;
 use crate::model::checkpoint::{Checkpoint, CheckpointError, PbEntry};
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
-use crate::model::pb::{Channels, PbRegion, PbSettings, StyleCost, StyleTerm};
+use crate::model::pb::{Channels, OnlinePb, PbRegion, PbSettings, StyleCost, StyleTerm};
 use crate::profile::RobotProfile;
-use crate::sim::tendon::body_image;
+use crate::robots::Robot;
 
 /// Why a policy could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -66,7 +67,7 @@ pub enum PolicyError {
         problem: String,
     },
     /// No command to start the robot from.
-    #[error("no start command for profile `{0}`: it is not a simulated tendon arm and no training episode was found to start like")]
+    #[error("no start command for profile `{0}`: kata does not simulate it and no training episode was found to start like")]
     NoStartCommand(String),
 }
 
@@ -160,6 +161,57 @@ impl LoadedPolicy {
     pub fn pb_settings(&self, term_a: bool, style: Vec<StyleTerm>) -> PbSettings {
         PbSettings::robust(term_a, style, PbRegion::hull(&self.pks(), 0.0))
     }
+
+    /// The online PB update of a run from `p0` on `profile`'s signals, with
+    /// [`Self::pb_settings`]: the one way every runner builds it.
+    pub fn online_pb(
+        &self,
+        profile: &RobotProfile,
+        p0: Vec<f64>,
+        term_a: bool,
+        style: Vec<StyleTerm>,
+    ) -> OnlinePb {
+        OnlinePb::new(
+            p0,
+            self.pb_settings(term_a, style),
+            Channels::from_profile(profile),
+        )
+    }
+}
+
+/// `(0.100, -0.200)`: a `p` as a label or a log line shows it.
+pub fn p_text(p: &[f64]) -> String {
+    let v: Vec<String> = p.iter().map(|x| format!("{x:.3}")).collect();
+    format!("({})", v.join(", "))
+}
+
+/// The labels of a policy-run episode, the same from the station and from
+/// `kata play`: the checkpoint's file name, the starting `p`, the online
+/// update and term A, each style weight (`alpha_tension` ...), and the
+/// training episode `p` was taken from.
+pub fn run_labels(
+    checkpoint: &Path,
+    p0: &[f64],
+    online: bool,
+    term_a: bool,
+    style: &[StyleTerm],
+    p_from: Option<&str>,
+) -> BTreeMap<String, String> {
+    let mut labels = BTreeMap::from([
+        ("p0".to_string(), p_text(p0)),
+        ("online".to_string(), online.to_string()),
+        ("term_a".to_string(), term_a.to_string()),
+    ]);
+    if let Some(name) = checkpoint.file_name() {
+        labels.insert("policy".into(), name.to_string_lossy().into_owned());
+    }
+    for t in style {
+        labels.insert(format!("alpha_{}", t.cost.name()), format!("{}", t.alpha));
+    }
+    if let Some(id) = p_from {
+        labels.insert("p_from".into(), id.to_string());
+    }
+    labels
 }
 
 /// Parse style weights `cost=alpha` (`tension=0.1`, `lvelocity=-0.3`) and
@@ -206,17 +258,18 @@ pub fn parse_alphas(
     Ok(out)
 }
 
-/// The command a run starts from: the body image at rest for a simulated
-/// tendon arm, else the first command of the first training episode found in
-/// `episodes`.
+/// The command a run starts from: the robot's home command when kata knows
+/// one (its simulator's), else the first command of the first training
+/// episode found in `episodes`.
 pub fn start_command(
-    profile: &RobotProfile,
+    robot: &Robot,
     policy: &LoadedPolicy,
     episodes: &EpisodeStore,
 ) -> Result<Vec<f64>, PolicyError> {
-    if let Some(params) = profile.tendon_params() {
-        return Ok(body_image(params, 0.0, params.f_ref_start_n).to_vec());
+    if let Some(home) = robot.home_command() {
+        return Ok(home);
     }
+    let profile = &robot.profile;
     policy
         .pb
         .iter()
@@ -234,7 +287,7 @@ mod tests {
 
     #[test]
     fn alphas_parse_and_errors_name_the_item() {
-        let profile = RobotProfile::resolve("tendon-1dof").unwrap();
+        let profile = crate::robots::profile(crate::robots::DEFAULT_PROFILE).unwrap();
         let terms = parse_alphas(
             &[
                 "tension=0.1".into(),

@@ -1,43 +1,40 @@
-//! The station's runtime: it owns the threads (control loop, recorder,
-//! trainer, the embedded simulated robot), feeds every event through
-//! [`App::update`] and carries out the effects. The TUI and the headless
-//! front end both drive a `Session`.
+//! The station's runtime: it owns the threads (control loop, the disk
+//! worker, the trainer, the embedded simulated robot), feeds every event
+//! through [`App::update`] and carries out the effects. The TUI and the
+//! headless front end both drive a `Session`. Play runs are prepared on
+//! their own short-lived thread (`session/play.rs`).
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender};
 use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime};
 
-use super::capture::{Capture, CaptureFailure};
-use super::control::{ControlMsg, ControlThread, LoopTiming, PlayRequest};
-use super::event::{Effect, Event, Notice, PStart, PolicyInfo, RecordingNotice, TrainerEvent};
+use super::control::{ControlMsg, ControlThread};
+use super::event::{ControlCmd, Effect, Event, Level, Notice, TrainerEvent};
+use super::jobs::{policy_info, Job, Worker, WorkerContext};
 use super::paths;
-use super::policy::{start_command, LoadedPolicy};
-use super::settings::StationSettingsV1;
-use super::state::App;
+use super::policy::LoadedPolicy;
+use super::settings::StationSettingsV2;
+use super::state::{App, StationSpec};
+use super::take::Ending;
 use super::trainer::{TrainJob, TrainerWorker};
 use crate::clock::{Clock, MonotonicClock};
 use crate::episode::meta::{self, EpisodeKind, EpisodeMeta, Outcome};
-use crate::episode::reading::verify;
-use crate::episode::recording::{RecordOptions, Recorder};
 use crate::episode::recover::recover_dir;
 use crate::episode::store::{EpisodeStore, MetaEdit};
-use crate::link::zenoh::robot::ZenohRobotPort;
 use crate::link::zenoh::{ZenohLink, ZenohOptions};
-use crate::model::pb::{update_offline, Channels};
-use crate::profile::RobotProfile;
-use crate::sim::node::{run_node, NodeSettings};
-use crate::sim::tendon::{body_image, TendonArm};
+use crate::robots::Robot;
+use crate::sim::embedded::EmbeddedSim;
+use crate::sim::node::NodeSettings;
 use crate::wire::topics::robot_topics;
+
+mod play;
 
 /// Which robot the station talks to.
 #[derive(Debug, Clone)]
 pub enum RobotChoice {
     /// The profile's simulator on a thread of this process, on a private
-    /// loopback Zenoh session (the embedded default).
+    /// Zenoh session (the embedded default).
     Embedded {
         /// Simulated seconds per wall second.
         rate_scale: f64,
@@ -53,8 +50,8 @@ pub enum RobotChoice {
 pub struct SessionConfig {
     /// Robot name (key prefix).
     pub robot: String,
-    /// Its profile.
-    pub profile: Arc<RobotProfile>,
+    /// Its profile and simulator.
+    pub kit: Robot,
     /// Data directory (episodes, checkpoints, settings).
     pub data_dir: PathBuf,
     /// The robot.
@@ -85,23 +82,14 @@ pub enum SessionError {
     Other(String),
 }
 
-struct EmbeddedSim {
-    stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<()>>,
-}
-
-impl Drop for EmbeddedSim {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
-    }
-}
-
-struct ActiveRecording {
-    capture: Capture,
-    id: String,
+/// What one event made the station say: for a front end that answers
+/// every command (headless).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Handled {
+    /// Notices the event gave.
+    pub notices: Vec<Notice>,
+    /// Why its action was refused, if it was.
+    pub refused: Vec<String>,
 }
 
 /// A running station.
@@ -112,121 +100,116 @@ pub struct Session {
     rx: Receiver<Event>,
     config: SessionConfig,
     store: EpisodeStore,
-    zenoh: zenoh::Session,
     control: Option<ControlThread>,
-    recording: Option<ActiveRecording>,
+    worker: Worker,
     trainer: Option<TrainerWorker>,
     policy: Option<Arc<LoadedPolicy>>,
-    settings_path: PathBuf,
     _sim: Option<EmbeddedSim>,
 }
 
-fn free_loopback_port() -> Result<u16, SessionError> {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .map_err(|e| SessionError::Other(format!("no free loopback port: {e}")))
-}
-
-fn start_embedded(
-    profile: &RobotProfile,
-    robot: &str,
-    rate_scale: f64,
-    noise_seed: Option<u64>,
-) -> Result<(EmbeddedSim, ZenohOptions), SessionError> {
-    let params = profile.tendon_params().cloned().ok_or_else(|| {
-        SessionError::Other(format!(
-            "profile `{}` has no simulator: pass --connect or --zenoh-config to reach the robot",
-            profile.name
-        ))
-    })?;
-    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port()?);
-    let robot_opts = ZenohOptions {
-        listen: vec![endpoint.clone()],
-        ..ZenohOptions::default()
-    };
-    let mut port = ZenohRobotPort::open(profile, robot, &robot_opts)?;
-    let home = body_image(&params, 0.0, params.f_ref_start_n).to_vec();
-    let mut settings = NodeSettings::from_profile(profile, robot, home);
-    settings.rate_scale = rate_scale;
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let handle = std::thread::Builder::new()
-        .name("kata-sim".into())
-        .spawn(move || {
-            let mut arm = TendonArm::new(params, noise_seed);
-            if let Err(e) = run_node(&mut arm, &mut port, &settings, &flag) {
-                tracing::error!("embedded simulator stopped: {e}");
-            }
-        })
-        .map_err(|e| SessionError::Other(format!("cannot start the simulator thread: {e}")))?;
-    Ok((
-        EmbeddedSim {
-            stop,
-            handle: Some(handle),
-        },
-        ZenohOptions {
-            connect: vec![endpoint],
-            ..ZenohOptions::default()
-        },
-    ))
+/// How to get robot `robot` to send its state, in words.
+fn start_hint(config: &SessionConfig) -> String {
+    match (&config.choice, &config.kit.profile.sim) {
+        (RobotChoice::Embedded { .. }, _) => "the embedded simulator has not started".into(),
+        (RobotChoice::Network(_), Some(sim)) => format!(
+            "start it (`kata sim {} serve --robot {}`), reach it with --connect or \
+             --zenoh-config, or run the station with --embedded",
+            sim.name, config.robot
+        ),
+        (RobotChoice::Network(_), None) => {
+            "start the robot (or its zenoh-bridge-ros2dds) and reach it with --connect or \
+             --zenoh-config"
+                .into()
+        }
+    }
 }
 
 impl Session {
     /// Open the station: start the embedded robot if asked, connect, start
-    /// the control thread, recover and list the episodes, load the policy.
+    /// the control thread and the disk worker, recover and list the
+    /// episodes, load the policy.
     pub fn open(config: SessionConfig) -> Result<Self, SessionError> {
-        let profile = config.profile.clone();
+        let profile = config.kit.profile.clone();
         let (sim, options, rate_scale) = match &config.choice {
             RobotChoice::Embedded {
                 rate_scale,
                 noise_seed,
             } => {
+                let kit = config.kit.sim.as_ref().ok_or_else(|| {
+                    SessionError::Other(format!(
+                        "profile `{}` has no simulator: pass --connect or --zenoh-config to reach the robot",
+                        profile.name
+                    ))
+                })?;
+                let mut settings =
+                    NodeSettings::from_profile(&profile, &config.robot, kit.home_command());
+                settings.rate_scale = *rate_scale;
                 let (sim, opts) =
-                    start_embedded(&profile, &config.robot, *rate_scale, *noise_seed)?;
+                    EmbeddedSim::start(kit.robot(*noise_seed), &profile, &config.robot, settings)?;
                 (Some(sim), opts, *rate_scale)
             }
             RobotChoice::Network(opts) => (None, opts.clone(), 1.0),
         };
+        let timing = profile.timing(rate_scale);
         let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
-        let link = ZenohLink::open(&profile, &config.robot, &options, clock.clone())?;
+        let link = ZenohLink::open(&profile, &config.robot, &options, clock.clone())?
+            .with_state_timeout_s(timing.state_timeout_s);
         let zenoh = link.session().clone();
         let (tx, rx) = std::sync::mpsc::channel();
-        let timing = LoopTiming {
-            period_s: profile.control_period_s() / rate_scale,
-            state_timeout_s: (profile.state_timeout_s / rate_scale).max(0.5),
-        };
-        let control = ControlThread::spawn(Box::new(link), profile.clone(), timing, tx.clone())?;
+        let sources = config.kit.sources();
+        let control = ControlThread::spawn(
+            Box::new(link),
+            profile.clone(),
+            sources.clone(),
+            timing,
+            tx.clone(),
+        )?;
         let episodes_dir = config.data_dir.join("episodes");
         std::fs::create_dir_all(&episodes_dir).map_err(|e| {
             SessionError::Other(format!("cannot create {}: {e}", episodes_dir.display()))
         })?;
-        let settings_path = StationSettingsV1::path(&config.data_dir);
-        let settings = StationSettingsV1::load(&settings_path)?;
-        let app = App::new(&config.robot, profile, clock, settings, config.interactive);
-        let mut session = Self {
+        let settings_path = StationSettingsV2::path(&config.data_dir);
+        let settings = StationSettingsV2::load(&settings_path)?;
+        let report = recover_dir(&episodes_dir)?;
+        let store = EpisodeStore::new(&episodes_dir);
+        let worker = Worker::spawn(WorkerContext {
+            store: store.clone(),
+            zenoh,
+            profile: profile.clone(),
+            settings_path,
+            checkpoint: checkpoint_path(&config.data_dir),
+            events: tx.clone(),
+        })
+        .map_err(|e| SessionError::Other(format!("cannot start the disk worker: {e}")))?;
+        let spec = StationSpec {
+            robot: config.robot.clone(),
+            profile,
+            sources: sources.iter().map(|s| s.info().clone()).collect(),
+            home_ticks: config.kit.home_ticks(),
+            timing,
+            start_hint: start_hint(&config),
+        };
+        let app = App::new(spec, clock, settings, config.interactive);
+        let session = Self {
             app,
             tx,
             rx,
-            store: EpisodeStore::new(&episodes_dir),
-            zenoh,
+            store,
             control: Some(control),
-            recording: None,
+            worker,
             trainer: None,
             policy: None,
-            settings_path,
             _sim: sim,
             config,
         };
-        let report = recover_dir(&episodes_dir)?;
         for r in &report.recovered {
-            session.push_notice(Notice::warn(format!(
-                "recovered episode {} ({} messages) left by an earlier crash",
-                r.id, r.messages
-            )));
+            session.push_notice(Notice::warn(r.describe()));
         }
-        session.refresh_episodes();
-        session.load_policy();
+        for u in &report.unsalvageable {
+            session.push_notice(Notice::warn(u.describe()));
+        }
+        session.worker.submit(Job::List);
+        session.worker.submit(Job::LoadPolicy);
         Ok(session)
     }
 
@@ -247,64 +230,34 @@ impl Session {
 
     /// The current checkpoint path.
     pub fn checkpoint_path(&self) -> PathBuf {
-        self.config
-            .data_dir
-            .join("checkpoints")
-            .join("current.safetensors")
+        checkpoint_path(&self.config.data_dir)
     }
 
-    fn push_notice(&mut self, n: Notice) {
+    fn push_notice(&self, n: Notice) {
         let _ = self.tx.send(Event::Notice(n));
     }
 
-    /// Feed one event through the app and carry out its effects.
-    pub fn handle(&mut self, event: Event) {
+    /// Feed one event through the app and carry out its effects; what it
+    /// made the station say.
+    pub fn handle(&mut self, event: Event) -> Handled {
+        let event = match event {
+            Event::PolicyLoaded(p) => {
+                let info = p.as_deref().map(policy_info);
+                self.policy = p;
+                Event::Policy(info)
+            }
+            e => e,
+        };
         let reload = matches!(event, Event::Trainer(TrainerEvent::Finished { .. }));
         let effects = self.app.update(event);
+        let mut handled = Handled::default();
         for e in effects {
-            self.run_effect(e);
+            self.run_effect(e, &mut handled);
         }
         if reload {
-            self.load_policy();
+            self.worker.submit(Job::LoadPolicy);
         }
-    }
-
-    fn refresh_episodes(&mut self) {
-        match self.store.list() {
-            Ok(list) => {
-                let _ = self.tx.send(Event::Episodes(list));
-            }
-            Err(e) => self.push_notice(Notice::error(e.to_string())),
-        }
-    }
-
-    fn load_policy(&mut self) {
-        let path = self.checkpoint_path();
-        if !path.exists() {
-            self.policy = None;
-            let _ = self.tx.send(Event::Policy(None));
-            return;
-        }
-        match LoadedPolicy::load(&path, &self.config.profile) {
-            Ok(p) => {
-                let info = PolicyInfo {
-                    path: path.clone(),
-                    pks: p
-                        .pb
-                        .iter()
-                        .map(|e| (e.episode_id.clone(), e.labels.clone(), e.p.clone()))
-                        .collect(),
-                    final_loss: p.final_loss,
-                };
-                self.policy = Some(Arc::new(p));
-                let _ = self.tx.send(Event::Policy(Some(info)));
-            }
-            Err(e) => {
-                self.policy = None;
-                self.push_notice(Notice::error(format!("the current policy: {e}")));
-                let _ = self.tx.send(Event::Policy(None));
-            }
-        }
+        handled
     }
 
     fn control(&self, msg: ControlMsg) {
@@ -313,69 +266,76 @@ impl Session {
         }
     }
 
-    fn run_effect(&mut self, effect: Effect) {
+    fn run_effect(&mut self, effect: Effect, handled: &mut Handled) {
         match effect {
+            Effect::Control(ControlCmd::Quit) | Effect::Quit => {
+                if let Some(c) = self.control.take() {
+                    c.stop();
+                }
+            }
             Effect::Control(cmd) => self.control(ControlMsg::Cmd(cmd)),
             Effect::StartRecording {
                 labels,
                 device,
                 policy_run,
-            } => self.start_recording(labels, device, policy_run),
+            } => {
+                let kind = if policy_run {
+                    EpisodeKind::PolicyRun
+                } else {
+                    EpisodeKind::Demonstration
+                };
+                let profile = &self.config.kit.profile;
+                self.worker.submit(Job::StartRecording {
+                    id: meta::new_episode_id(kind, SystemTime::now()),
+                    meta: Box::new(EpisodeMeta::for_robot(
+                        profile,
+                        &self.config.robot,
+                        &device,
+                        kind,
+                        labels,
+                    )),
+                    topics: robot_topics(profile, &self.config.robot),
+                });
+            }
             Effect::FinishRecording {
                 keep,
                 labels,
                 outcome,
                 notes,
-            } => self.finish_recording(keep, labels, outcome, notes),
-            Effect::DeleteEpisode(id) => {
-                if let Err(e) = self.store.remove(&id) {
-                    self.push_notice(Notice::error(e.to_string()));
-                }
-                self.refresh_episodes();
+                until_stamp_s,
+            } => {
+                let ending = if keep {
+                    Ending::Keep {
+                        labels,
+                        outcome,
+                        notes,
+                    }
+                } else {
+                    Ending::Discard
+                };
+                self.worker.submit(Job::FinishRecording {
+                    ending,
+                    until_stamp_s,
+                });
             }
+            Effect::DeleteEpisode(id) => self.worker.submit(Job::Delete(id)),
             Effect::Relabel {
                 id,
                 set,
                 remove,
                 outcome,
                 notes,
-            } => {
-                let edit = MetaEdit {
+            } => self.worker.submit(Job::Relabel {
+                id,
+                edit: MetaEdit {
                     set_labels: set,
                     remove_labels: remove,
                     outcome,
                     notes,
-                };
-                if let Err(e) = self.store.relabel(&id, &edit) {
-                    self.push_notice(Notice::error(e.to_string()));
-                }
-                self.refresh_episodes();
-            }
-            Effect::VerifyEpisode(id) => {
-                let path = self.store.file_path(&id);
-                let n = match verify(&path) {
-                    Ok(r) if r.ok() => Notice::info(format!("{id}: ok, {} messages", r.messages)),
-                    Ok(r) => Notice::error(format!(
-                        "{id}: FAILED: {}",
-                        r.error.unwrap_or_else(|| "counts differ".into())
-                    )),
-                    Err(e) => Notice::error(format!("{id}: FAILED: {e}")),
-                };
-                self.push_notice(n);
-            }
-            Effect::LoadPreview(id) => {
-                let path = self.store.file_path(&id);
-                match crate::episode::align::load_episode(&path, &self.config.profile) {
-                    Ok(l) => {
-                        let _ = self.tx.send(Event::Preview(Box::new(super::event::Preview {
-                            id,
-                            state: l.episode.state,
-                            command: l.episode.command,
-                        })));
-                    }
-                    Err(e) => tracing::debug!("no preview of {id}: {e}"),
-                }
-            }
+                },
+            }),
+            Effect::VerifyEpisode(id) => self.worker.submit(Job::Verify(id)),
+            Effect::LoadPreview(id) => self.worker.submit(Job::Preview(id)),
             Effect::StartTraining { epochs } => {
                 if self.trainer.as_ref().is_some_and(|t| !t.is_finished()) {
                     self.push_notice(Notice::warn("already training"));
@@ -389,7 +349,7 @@ impl Session {
                 };
                 self.trainer = Some(TrainerWorker::spawn(
                     job,
-                    self.config.profile.clone(),
+                    self.config.kit.profile.clone(),
                     self.tx.clone(),
                 ));
             }
@@ -404,266 +364,45 @@ impl Session {
                 term_a,
                 style,
                 ticks,
-            } => {
-                if let Err(reason) = self.start_play(p, online, term_a, style, ticks) {
-                    let _ = self
-                        .tx
-                        .send(Event::Control(super::event::ControlNotice::Failed {
-                            reason,
-                        }));
-                    self.app.play.running = false;
-                    self.app.pending = None;
-                }
-            }
-            Effect::SaveSettings => {
-                if let Err(e) = self.app.settings.save(&self.settings_path) {
-                    self.push_notice(Notice::warn(e.to_string()));
-                }
-            }
-            Effect::Emit(n) => match n.level {
-                super::event::Level::Error => tracing::error!("{}", n.text),
-                super::event::Level::Warn => tracing::warn!("{}", n.text),
-                super::event::Level::Info => tracing::info!("{}", n.text),
-            },
-            Effect::Quit => {
-                if let Some(c) = self.control.take() {
-                    c.stop();
-                }
-            }
-        }
-    }
-
-    fn start_play(
-        &mut self,
-        p: PStart,
-        online: bool,
-        term_a: bool,
-        style: Vec<crate::model::pb::StyleTerm>,
-        ticks: Option<usize>,
-    ) -> Result<(), String> {
-        let policy = self
-            .policy
-            .clone()
-            .ok_or_else(|| "no policy: train one first".to_string())?;
-        let p0 = match p {
-            PStart::Origin => policy.origin(),
-            PStart::Episode(id) => policy.p_of(&id).map_err(|e| e.to_string())?,
-            PStart::Values(v) => {
-                policy.check_p(&v).map_err(|e| e.to_string())?;
-                v
-            }
-        };
-        let start =
-            start_command(&self.config.profile, &policy, &self.store).map_err(|e| e.to_string())?;
-        let home_ticks = super::state::home_ticks(&self.config.profile);
-        let Some(control) = self.control.as_ref().map(ControlThread::sender) else {
-            return Err("the control loop has stopped".into());
-        };
-        // With style terms and no online update, p comes from an offline
-        // update over the latest run (or the nearest demonstration), as in
-        // the paper's offline experiments; it runs beside the UI.
-        let window = if style.is_empty() || online {
-            None
-        } else {
-            self.offline_window()
-        };
-        let profile = self.config.profile.clone();
-        let tx = self.tx.clone();
-        let run = move || {
-            let mut p0 = p0;
-            if let Some(window) = window {
-                let mut settings = policy.pb_settings(term_a, style.clone());
-                settings.start_candidates = policy.pks();
-                let its = update_offline(
-                    &policy.engine,
-                    &policy.normalizer,
-                    &Channels::from_profile(&profile),
-                    &window,
-                    p0.clone(),
-                    &settings,
-                    |_| {},
-                );
-                if let Some(last) = its.last() {
-                    p0 = last.p.clone();
-                }
-                let _ = tx.send(Event::Notice(Notice::info(format!(
-                    "offline PB update ({} iterations): p = {:?}",
-                    its.len(),
-                    p0.iter()
-                        .map(|v| (v * 1e3).round() / 1e3)
-                        .collect::<Vec<_>>()
-                ))));
-            }
-            let _ = control.send(ControlMsg::Play(Box::new(PlayRequest {
-                policy,
-                start_command: start,
-                p0,
+                reference,
+            } => self.start_play(play::PlayAsk {
+                p,
                 online,
                 term_a,
                 style,
-                home_ticks,
                 ticks,
-            })));
-        };
-        std::thread::Builder::new()
-            .name("kata-pb-offline".into())
-            .spawn(run)
-            .map_err(|e| format!("cannot start the PB update: {e}"))?;
-        Ok(())
-    }
-
-    /// The data of an offline PB update: the latest policy run, else the
-    /// selected (nearest) demonstration, as rows of `x = (s, u)`.
-    fn offline_window(&self) -> Option<Vec<Vec<f64>>> {
-        let list = self.store.list().ok()?;
-        let latest_run = list
-            .iter()
-            .rev()
-            .find(|e| e.meta.kind == EpisodeKind::PolicyRun && e.status != meta::Status::Recording);
-        let id = latest_run
-            .map(|e| e.id.clone())
-            .or_else(|| self.app.preview.as_ref().map(|p| p.id.clone()))?;
-        let l =
-            crate::episode::align::load_episode(&self.store.file_path(&id), &self.config.profile)
-                .ok()?;
-        let rows: Vec<Vec<f64>> = (0..l.episode.len()).map(|t| l.episode.x(t)).collect();
-        (rows.len() >= 3).then_some(rows)
-    }
-
-    fn start_recording(
-        &mut self,
-        labels: BTreeMap<String, String>,
-        device: String,
-        policy_run: bool,
-    ) {
-        if self.recording.is_some() {
-            self.push_notice(Notice::warn("already recording"));
-            return;
-        }
-        let now = SystemTime::now();
-        let id = if policy_run {
-            format!("play-{}", meta::episode_id_at(now))
-        } else {
-            meta::episode_id_at(now)
-        };
-        let profile = &self.config.profile;
-        let episode_meta = EpisodeMeta {
-            labels,
-            operator: std::env::var("USER").unwrap_or_default(),
-            robot: self.config.robot.clone(),
-            robot_profile: profile.name.clone(),
-            robot_profile_hash: profile.source_hash.clone(),
-            device,
-            kind: if policy_run {
-                EpisodeKind::PolicyRun
-            } else {
-                EpisodeKind::Demonstration
-            },
-        };
-        let started = Recorder::create(
-            self.store.dir(),
-            &id,
-            episode_meta,
-            RecordOptions::default(),
-        )
-        .map_err(|e| e.to_string())
-        .and_then(|rec| {
-            let tx = self.tx.clone();
-            Capture::start(
-                &self.zenoh,
-                &robot_topics(profile, &self.config.robot),
-                rec,
-                move |s| {
-                    let _ = tx.send(Event::Recording(RecordingNotice::Synced {
-                        messages: s.messages,
-                    }));
-                },
-            )
-            .map_err(|e| e.to_string())
-        });
-        match started {
-            Ok(capture) => {
-                self.recording = Some(ActiveRecording {
-                    capture,
-                    id: id.clone(),
-                });
-                let _ = self
-                    .tx
-                    .send(Event::Recording(RecordingNotice::Started { id }));
-                self.refresh_episodes();
+                reference,
+            }),
+            Effect::SaveSettings => self
+                .worker
+                .submit(Job::SaveSettings(Box::new(self.app.settings.clone()))),
+            Effect::Emit(n) => {
+                match n.level {
+                    Level::Error => tracing::error!("{}", n.text),
+                    Level::Warn => tracing::warn!("{}", n.text),
+                    Level::Info => tracing::info!("{}", n.text),
+                }
+                handled.notices.push(n);
             }
-            Err(reason) => {
-                let _ = self
-                    .tx
-                    .send(Event::Recording(RecordingNotice::Failed { reason }));
+            Effect::Refused(why) => {
+                tracing::warn!("refused: {why}");
+                handled.refused.push(why);
             }
         }
-    }
-
-    fn finish_recording(
-        &mut self,
-        keep: bool,
-        labels: BTreeMap<String, String>,
-        outcome: Outcome,
-        notes: String,
-    ) {
-        let Some(active) = self.recording.take() else {
-            return;
-        };
-        // Let the capture take the last state before it stops.
-        std::thread::sleep(Duration::from_millis(20));
-        let event = match active.capture.stop() {
-            Ok(rec) if keep => match rec.finish(outcome, &notes) {
-                Ok(info) => {
-                    if !labels.is_empty() {
-                        let edit = MetaEdit {
-                            set_labels: labels,
-                            ..MetaEdit::default()
-                        };
-                        if let Err(e) = self.store.relabel(&info.id, &edit) {
-                            self.push_notice(Notice::error(e.to_string()));
-                        }
-                    }
-                    RecordingNotice::Kept {
-                        id: info.id,
-                        messages: info.message_count,
-                        duration_s: info.duration_s,
-                    }
-                }
-                Err(e) => RecordingNotice::Failed {
-                    reason: e.to_string(),
-                },
-            },
-            Ok(rec) => match rec.discard() {
-                Ok(()) => RecordingNotice::Discarded { id: active.id },
-                Err(e) => RecordingNotice::Failed {
-                    reason: e.to_string(),
-                },
-            },
-            Err(failed) => {
-                let CaptureFailure { recorder, error } = *failed;
-                if let Some(r) = recorder {
-                    let _ = r.finish(Outcome::Aborted, "capture failed");
-                }
-                RecordingNotice::Failed {
-                    reason: format!("{}: {error}", active.id),
-                }
-            }
-        };
-        let _ = self.tx.send(Event::Recording(event));
-        self.refresh_episodes();
     }
 
     /// Stop everything: keep a recording as aborted, cancel training, stop
-    /// the control thread and the embedded robot.
+    /// the control thread, finish the disk work, stop the embedded robot.
     pub fn shutdown(&mut self) {
-        if self.recording.is_some() {
-            self.finish_recording(
-                true,
-                BTreeMap::new(),
-                Outcome::Aborted,
-                "station closed while recording".into(),
-            );
+        if self.app.recording.is_some() {
+            self.worker.submit(Job::FinishRecording {
+                ending: Ending::Keep {
+                    labels: Default::default(),
+                    outcome: Outcome::Aborted,
+                    notes: "station closed while recording".into(),
+                },
+                until_stamp_s: None,
+            });
         }
         if let Some(t) = self.trainer.take() {
             t.cancel();
@@ -671,6 +410,7 @@ impl Session {
         if let Some(c) = self.control.take() {
             c.stop();
         }
+        self.worker.finish();
     }
 }
 
@@ -678,6 +418,11 @@ impl Drop for Session {
     fn drop(&mut self) {
         self.shutdown();
     }
+}
+
+/// The current policy of data directory `data_dir`.
+fn checkpoint_path(data_dir: &std::path::Path) -> PathBuf {
+    data_dir.join("checkpoints").join("current.safetensors")
 }
 
 /// The station's data directory for robot `robot`: `--data` or the default.

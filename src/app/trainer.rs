@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use super::event::{Event, TrainerEvent};
 use crate::episode::align::load_training_set;
-use crate::model::train::{TrainConfig, Trainer};
+use crate::model::train::{CheckpointPlan, TrainConfig, TrainOutcome, Trainer};
 use crate::profile::RobotProfile;
 
 /// Epochs between intermediate checkpoints.
@@ -141,47 +141,42 @@ fn train(
     if let Some(dir) = job.checkpoint.parent() {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
-    let start = Instant::now();
+    let intermediate = job.in_progress();
+    let plan = CheckpointPlan {
+        episodes: &episodes,
+        profile_name: &profile.name,
+        profile_hash: &profile.source_hash,
+        every: CHECKPOINT_EVERY,
+        intermediate: &intermediate,
+        last: &job.checkpoint,
+        wall_before_s: 0.0,
+    };
     let mut last_sent = Instant::now() - PROGRESS_EVERY;
-    let mut save_error = None;
-    let finished = trainer.run(cancel, |t, p| {
-        if last_sent.elapsed() >= PROGRESS_EVERY || p.epoch == p.epochs {
-            last_sent = Instant::now();
-            let _ = events.send(Event::Trainer(TrainerEvent::Progress {
-                epoch: p.epoch,
-                epochs: p.epochs,
-                loss: p.loss,
-                eta_s: p.eta_s,
-                pks: pks_of(t),
-            }));
-        }
-        if p.epoch.is_multiple_of(CHECKPOINT_EVERY) && p.epoch < p.epochs {
-            let ckpt = t.to_checkpoint(
-                &episodes,
-                &profile.name,
-                &profile.source_hash,
-                start.elapsed().as_secs_f64(),
-            );
-            if let Err(e) = ckpt.save(&job.in_progress()) {
-                save_error = Some(e.to_string());
-                return false;
+    let outcome = trainer
+        .run_checkpointed(&plan, cancel, |t, p| {
+            if last_sent.elapsed() >= PROGRESS_EVERY || p.epoch == p.epochs {
+                last_sent = Instant::now();
+                let _ = events.send(Event::Trainer(TrainerEvent::Progress {
+                    epoch: p.epoch,
+                    epochs: p.epochs,
+                    loss: p.loss,
+                    eta_s: p.eta_s,
+                    pks: pks_of(t),
+                }));
             }
-        }
-        true
-    });
-    if let Some(e) = save_error {
-        return Err(format!("writing a checkpoint: {e}"));
-    }
-    if !finished {
-        return Ok(None);
-    }
-    let wall_s = start.elapsed().as_secs_f64();
-    let ckpt = trainer.to_checkpoint(&episodes, &profile.name, &profile.source_hash, wall_s);
-    ckpt.save(&job.checkpoint)
-        .map_err(|e| format!("writing the checkpoint: {e}"))?;
-    Ok(Some(TrainerEvent::Finished {
-        checkpoint: job.checkpoint.clone(),
-        final_loss: trainer.loss_history.last().copied().unwrap_or(f64::NAN),
-        wall_s,
-    }))
+        })
+        .map_err(|e| format!("writing a checkpoint: {e}"))?;
+    Ok(match outcome {
+        TrainOutcome::Cancelled => None,
+        TrainOutcome::Finished { checkpoint, wall_s } => Some(TrainerEvent::Finished {
+            checkpoint: job.checkpoint.clone(),
+            final_loss: checkpoint
+                .meta
+                .loss_history
+                .last()
+                .copied()
+                .unwrap_or(f64::NAN),
+            wall_s,
+        }),
+    })
 }

@@ -5,15 +5,16 @@
 //! period after the previous one.
 
 use std::path::Path;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
 use super::Percentiles;
-use crate::app::event::{Action, ControlNotice, Event, ModeKind, RecordingNotice, TrainerEvent};
+use crate::app::event::{
+    Action, Change, ControlNotice, Event, ModeKind, RecordingNotice, TrainerEvent,
+};
 use crate::app::session::{RobotChoice, Session, SessionConfig, SessionError};
-use crate::profile::RobotProfile;
+use crate::robots::Robot;
 
 /// What to run.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,6 +53,9 @@ pub enum StationBenchError {
     /// Something did not happen in time.
     #[error("{0}")]
     Timeout(String),
+    /// The robot has no source parameter to record two styles with.
+    #[error("{0}")]
+    NoSource(String),
 }
 
 fn pump_until(
@@ -75,18 +79,28 @@ fn pump_until(
     )))
 }
 
-/// Run the benchmark with data under `data_dir` (two short demonstrations
-/// are recorded first to train on).
+/// Run the benchmark on simulated robot `kit` with data under `data_dir`
+/// (two short demonstrations of its first source, at its first parameter's
+/// default and two steps above, are recorded first to train on).
 pub fn run(
     data_dir: &Path,
-    profile: RobotProfile,
+    kit: Robot,
     cfg: &StationBenchConfig,
 ) -> Result<StationBench, StationBenchError> {
-    let period_s = profile.control_period_s() / cfg.rate_scale;
-    let robot = profile.name.clone();
+    let period_s = kit.profile.control_period_s() / cfg.rate_scale;
+    let robot = kit.profile.name.clone();
+    let param = kit
+        .sources()
+        .first()
+        .and_then(|s| s.info().params.first().cloned())
+        .ok_or_else(|| {
+            StationBenchError::NoSource(format!(
+                "robot `{robot}` has no teleoperation source with a parameter to vary"
+            ))
+        })?;
     let mut session = Session::open(SessionConfig {
         robot,
-        profile: Arc::new(profile),
+        kit,
         data_dir: data_dir.to_path_buf(),
         choice: RobotChoice::Embedded {
             rate_scale: cfg.rate_scale,
@@ -96,10 +110,13 @@ pub fn run(
         seed: 0,
     })?;
     let slack = 30.0 + 200.0 * period_s;
-    for f_style in [30.0, 150.0] {
-        session.handle(Event::Action(Action::SetStyle {
-            f_style_n: Some(f_style),
-            beta: None,
+    pump_until(&mut session, slack, "robot state", |e, _| {
+        matches!(e, Event::Robot(_))
+    })?;
+    for value in [param.default, param.snap(param.default + 2.0 * param.step)] {
+        session.handle(Event::Action(Action::Param {
+            name: param.key.to_string(),
+            change: Change::To(value),
         }));
         session.handle(Event::Action(Action::RecordStart { ticks: Some(20) }));
         pump_until(&mut session, slack, "recorded demonstration", |e, _| {

@@ -4,19 +4,14 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 
+use crate::experiment::ExperimentKind;
 use crate::model::pb::Channels;
-use crate::profile::RobotProfile;
-use crate::teleop::scripted::exp1_demos;
 
-/// `kata bench model`: Exp 1's data set (15 demonstrations x 60 ticks) on the
-/// built-in tendon arm.
+/// `kata bench model`: the paper's experiment 1 data set (15 demonstrations
+/// x 60 ticks).
 pub fn model(args: &super::BenchModelArgs) -> Result<ExitCode> {
-    let profile =
-        RobotProfile::resolve("tendon-1dof").context("loading the tendon-1dof profile")?;
-    let params = profile
-        .tendon_params()
-        .context("tendon-1dof has no [sim.tendon] table")?;
-    let episodes = exp1_demos(params, 0, 60);
+    let (profile, episodes) = crate::experiment::data_set(ExperimentKind::Tendon1, 0, 60)
+        .context("building experiment 1's demonstrations")?;
     let channels = Channels::from_profile(&profile);
     let result = crate::bench::model(&episodes, profile.n_state(), &channels, args.reps);
     println!("{}", serde_json::to_string_pretty(&result)?);
@@ -46,11 +41,7 @@ pub fn link(args: &super::BenchLinkArgs) -> Result<ExitCode> {
     if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 100_000.0) {
         bail!("--rate must be in (0, 100000] Hz, got {}", args.rate);
     }
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .context("cannot find a free loopback port")?
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = crate::link::zenoh::ZenohOptions::free_loopback_tcp()?;
     let exe = std::env::current_exe().context("cannot find the kata executable")?;
     let mut echo = std::process::Command::new(exe)
         .args(["bench", "link", "--echo", "--connect", &endpoint])
@@ -150,11 +141,11 @@ pub fn station(args: &super::BenchStationArgs) -> Result<ExitCode> {
     if !(args.rate_scale.is_finite() && args.rate_scale > 0.0) {
         anyhow::bail!("--rate-scale must be > 0, got {}", args.rate_scale);
     }
-    let profile = crate::profile::RobotProfile::resolve("tendon-1dof")?;
+    let kit = crate::robots::Robot::resolve(crate::robots::DEFAULT_PROFILE)?;
     let dir = std::env::temp_dir().join(format!("kata-bench-station-{}", std::process::id()));
     let result = run(
         &dir,
-        profile,
+        kit,
         &StationBenchConfig {
             rate_scale: args.rate_scale,
             seconds: args.seconds,

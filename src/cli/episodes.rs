@@ -403,12 +403,7 @@ fn recover(store: &EpisodeStore) -> Result<ExitCode> {
         );
     }
     for u in &report.unsalvageable {
-        println!(
-            "NOT recovered {}: {}: {} (left in place)",
-            u.id,
-            u.part.display(),
-            u.reason
-        );
+        println!("{}", u.describe());
     }
     for id in &report.busy {
         println!("skipped {id}: being recorded");

@@ -9,12 +9,12 @@ use super::progress::ProgressLine;
 use crate::experiment::metrics::acceptance;
 use crate::experiment::report::write_experiment;
 use crate::experiment::{run, ExperimentOptions};
-use crate::profile::RobotProfile;
+use crate::sim::tendon::TendonParams;
 
 /// `kata experiment`.
 pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
-    let profile = RobotProfile::resolve(&args.profile).context("loading the robot profile")?;
-    let theta_task_deg = profile.tendon_params().map_or(-90.0, |p| p.theta_task_deg);
+    let profile = crate::robots::profile(&args.profile).context("loading the robot profile")?;
+    let theta_task_deg = TendonParams::from_profile(&profile)?.theta_task_deg;
     let opts = ExperimentOptions::new(args.which, args.epochs, args.seed);
     eprintln!(
         "kata experiment {}: seed {}, {} epochs, writing to {}",

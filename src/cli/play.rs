@@ -1,7 +1,6 @@
 //! `kata play` glue: run a trained policy on a robot over the link, with
 //! online PB update when asked, and record the run as a policy-run episode.
 
-use std::collections::BTreeMap;
 use std::process::ExitCode;
 use std::time::{Duration, SystemTime};
 
@@ -10,35 +9,25 @@ use serde_json::json;
 
 use super::record::{connect, Connected};
 use super::PlayArgs;
-use crate::app::capture::Capture;
-use crate::app::drive::{hold, home_ticks};
+use crate::app::drive::hold;
 use crate::app::paths;
-use crate::app::policy::{parse_alphas, start_command, LoadedPolicy};
+use crate::app::policy::{p_text as fmt_p, parse_alphas, run_labels, start_command, LoadedPolicy};
+use crate::app::take::{Ending, Take, TakeEnd};
 use crate::control::{run_closed_loop, RunSettings};
 use crate::episode::meta::{self, EpisodeKind, EpisodeMeta, Outcome};
-use crate::episode::recording::{RecordOptions, Recorder};
 use crate::episode::store::EpisodeStore;
 use crate::link::safety::SafetyFilter;
-use crate::model::pb::{Channels, OnlinePb};
-use crate::profile::{RobotProfile, SignalKind};
+use crate::profile::RobotProfile;
+use crate::robots::Robot;
 use crate::wire::topics::robot_topics;
 
-/// Mean over ticks of the summed muscle tension [N], if the profile has any.
+/// Mean over ticks of the total muscle tension [N], if the profile has any.
 fn mean_tension_n(profile: &RobotProfile, state: &[Vec<f64>]) -> Option<f64> {
-    let idx = profile.indices_of_kind(SignalKind::MuscleTension);
-    if idx.is_empty() || state.is_empty() {
-        return None;
-    }
-    let sum: f64 = state
+    let totals: Vec<f64> = state
         .iter()
-        .map(|s| idx.iter().map(|&i| s[i]).sum::<f64>())
-        .sum();
-    Some(sum / state.len() as f64)
-}
-
-fn fmt_p(p: &[f64]) -> String {
-    let v: Vec<String> = p.iter().map(|x| format!("{x:.3}")).collect();
-    format!("({})", v.join(", "))
+        .filter_map(|s| profile.total_tension_n(s))
+        .collect();
+    (!totals.is_empty()).then(|| totals.iter().sum::<f64>() / totals.len() as f64)
 }
 
 /// `kata play`.
@@ -46,13 +35,12 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
     if args.ticks < 2 {
         bail!("--ticks must be at least 2");
     }
-    let mut labels = BTreeMap::new();
+    let mut extra_labels = Vec::new();
     for l in &args.labels {
-        let (k, v) = meta::parse_label(l).with_context(|| format!("--label `{l}`"))?;
-        labels.insert(k, v);
+        extra_labels.push(meta::parse_label(l).with_context(|| format!("--label `{l}`"))?);
     }
-    let profile =
-        RobotProfile::resolve(&args.robot.profile).context("loading the robot profile")?;
+    let kit = Robot::resolve(&args.robot.profile).context("loading the robot profile")?;
+    let profile = kit.profile.clone();
     let robot_name = args
         .robot
         .robot
@@ -83,71 +71,52 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
         .clone()
         .unwrap_or_else(|| paths::episodes_dir(&robot_name));
     let store = EpisodeStore::new(&dir);
-    let start = start_command(&profile, &policy, &store)?;
+    let start = start_command(&kit, &policy, &store)?;
 
     let Connected {
-        profile,
+        kit,
         robot,
         mut link,
     } = connect(&args.robot)?;
+    let profile = kit.profile.clone();
     let mut filter = SafetyFilter::new(&profile)?;
-    let period_s = profile.control_period_s();
-    let timeout = Duration::from_secs_f64(profile.state_timeout_s.max(3.0 * period_s));
-    let home_ticks = home_ticks(&profile);
+    let timeout = Duration::from_secs_f64(profile.timing(1.0).state_timeout_s);
+    let home_ticks = kit.home_ticks();
     eprintln!("kata: homing {robot} ({home_ticks} ticks, not recorded)");
     hold(&mut link, &mut filter, &start, home_ticks, timeout)?;
 
-    let mut online = args.online.then(|| {
-        OnlinePb::new(
-            p0.clone(),
-            policy.pb_settings(!args.no_term_a, style.clone()),
-            Channels::from_profile(&profile),
-        )
-    });
+    let term_a = !args.no_term_a;
+    let mut online = args
+        .online
+        .then(|| policy.online_pb(&profile, p0.clone(), term_a, style.clone()));
     let alpha_text = style
         .iter()
         .map(|t| format!("{}={}", t.cost.name(), t.alpha))
         .collect::<Vec<_>>()
         .join(",");
-    for (k, v) in [
-        (
-            "policy",
-            ckpt_path
-                .file_name()
-                .map(|f| f.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-        ),
-        ("p0", fmt_p(&p0)),
-        ("online", args.online.to_string()),
-        ("alpha", alpha_text.clone()),
-    ] {
-        if !v.is_empty() {
-            labels.entry(k.to_string()).or_insert(v);
-        }
-    }
-    if let Some(id) = &args.episode {
-        labels.entry("p_from".into()).or_insert(id.clone());
-    }
-    let capture = if args.no_record {
+    let mut labels = run_labels(
+        &ckpt_path,
+        &p0,
+        args.online,
+        term_a,
+        &style,
+        args.episode.as_deref(),
+    );
+    labels.extend(extra_labels);
+    let take = if args.no_record {
         None
     } else {
         std::fs::create_dir_all(&dir)
             .with_context(|| format!("cannot create the episode directory {}", dir.display()))?;
-        let id = format!("play-{}", meta::episode_id_at(SystemTime::now()));
-        let episode_meta = EpisodeMeta {
-            labels,
-            operator: std::env::var("USER").unwrap_or_default(),
-            robot: robot.clone(),
-            robot_profile: profile.name.clone(),
-            robot_profile_hash: profile.source_hash.clone(),
-            device: "policy".into(),
-            kind: EpisodeKind::PolicyRun,
-        };
-        let recorder = Recorder::create(&dir, &id, episode_meta, RecordOptions::default())?;
-        Some(Capture::start(
+        let id = meta::new_episode_id(EpisodeKind::PolicyRun, SystemTime::now());
+        let episode_meta =
+            EpisodeMeta::for_robot(&profile, &robot, "policy", EpisodeKind::PolicyRun, labels);
+        Some(Take::begin(
             link.session(),
+            &dir,
+            &id,
+            episode_meta,
             &robot_topics(&profile, &robot),
-            recorder,
             |_| {},
         )?)
     };
@@ -182,22 +151,24 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
         online.as_mut(),
         &settings,
     );
-    std::thread::sleep(Duration::from_millis(50));
-    let info = match capture.map(Capture::stop) {
+    let info = match take {
         None => None,
-        Some(Ok(rec)) => {
-            let outcome = if result.is_ok() {
-                Outcome::Unknown
-            } else {
-                Outcome::Aborted
+        Some(take) => {
+            let ending = match &result {
+                Ok(_) => Ending::Keep {
+                    labels: Default::default(),
+                    outcome: Outcome::Unknown,
+                    notes: String::new(),
+                },
+                Err(e) => Ending::Aborted {
+                    notes: format!("the robot link failed: {e}"),
+                },
             };
-            Some(rec.finish(outcome, "")?)
-        }
-        Some(Err(failed)) => {
-            if let Some(r) = failed.recorder {
-                let _ = r.finish(Outcome::Aborted, "");
+            let until = result.as_ref().ok().and_then(|r| r.last_stamp_s);
+            match take.end(ending, until)? {
+                TakeEnd::Kept(info, _) => Some(info),
+                TakeEnd::Discarded(_) => None,
             }
-            return Err(failed.error).context("recording the run failed");
         }
     };
     let record = result.context("the robot link failed while playing")?;

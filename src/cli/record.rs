@@ -10,34 +10,33 @@ use std::time::{Duration, Instant, SystemTime};
 use anyhow::{bail, Context, Result};
 use serde_json::json;
 
-use super::{RecordArgs, RobotArgs, TeleopKind};
-use crate::app::capture::{Capture, CaptureFailure};
-use crate::app::drive::{hold, home_ticks, next_state, send_filtered, teleop_tick, wait_for_robot};
+use super::{RecordArgs, RobotArgs};
+use crate::app::drive::{hold, next_state, send_filtered, teleop_tick, wait_for_robot};
 use crate::app::paths;
+use crate::app::take::{Ending, Take, TakeEnd};
 use crate::clock::MonotonicClock;
-use crate::episode::meta::{self, EpisodeKind, EpisodeMeta, Outcome};
-use crate::episode::recording::{RecordOptions, Recorder};
+use crate::episode::meta::{self, EpisodeKind, EpisodeMeta};
 use crate::episode::recover::recover_dir;
 use crate::link::safety::SafetyFilter;
 use crate::link::zenoh::ZenohLink;
-use crate::profile::RobotProfile;
-use crate::teleop::scripted::TendonDemonstrator;
+use crate::robots::Robot;
 use crate::teleop::CommandSource;
 use crate::wire::topics::{key_expr, robot_topics};
 
-/// Default number of ticks of a scripted episode (12 s on the tendon arm).
+/// Default number of ticks of an episode with a scripted source.
 const SCRIPTED_TICKS: u64 = 60;
 
-/// A connected robot: its profile, name and link.
+/// A connected robot: its profile and simulator, name and link.
 pub(super) struct Connected {
-    pub profile: RobotProfile,
+    pub kit: Robot,
     pub robot: String,
     pub link: ZenohLink,
 }
 
 /// Load the profile, open the link and wait for the robot's first state.
 pub(super) fn connect(args: &RobotArgs) -> Result<Connected> {
-    let profile = RobotProfile::resolve(&args.profile).context("loading the robot profile")?;
+    let kit = Robot::resolve(&args.profile).context("loading the robot profile")?;
+    let profile = kit.profile.clone();
     let robot = args.robot.clone().unwrap_or_else(|| profile.name.clone());
     meta::validate_id(&robot).with_context(|| format!("--robot `{robot}`"))?;
     if !(args.wait.is_finite() && args.wait > 0.0) {
@@ -56,28 +55,23 @@ pub(super) fn connect(args: &RobotArgs) -> Result<Connected> {
         .collect();
     let what = format!("robot `{robot}` (keys {})", keys.join(", "));
     wait_for_robot(&mut link, Duration::from_secs_f64(args.wait), &what).with_context(|| {
+        let start = match &profile.sim {
+            Some(sim) => format!(
+                "Start the simulated robot with `kata sim {} serve`{}, or reach",
+                sim.name,
+                if args.robot.is_some() {
+                    format!(" --robot {robot}")
+                } else {
+                    String::new()
+                }
+            ),
+            None => "Reach".to_string(),
+        };
         format!(
-            "is it running? Start the simulated arm with `kata sim tendon serve`{}, \
-             or reach the robot with --connect tcp/HOST:7447 or --zenoh-config FILE",
-            if args.robot.is_some() {
-                format!(" --robot {robot}")
-            } else {
-                String::new()
-            }
+            "is it running? {start} the robot with --connect tcp/HOST:7447 or --zenoh-config FILE"
         )
     })?;
-    Ok(Connected {
-        profile,
-        robot,
-        link,
-    })
-}
-
-/// How a recording ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Ending {
-    Keep,
-    Discard,
+    Ok(Connected { kit, robot, link })
 }
 
 const RUNNING: u8 = 0;
@@ -137,40 +131,18 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
     if args.ticks == Some(0) {
         bail!("--ticks must be at least 1");
     }
-    let profile_for_source = RobotProfile::resolve(&args.robot.profile)?;
-    let mut source: Option<Box<dyn CommandSource>> = match args.teleop {
-        TeleopKind::None => None,
-        TeleopKind::Scripted => {
-            if !(args.f_style.is_finite() && args.f_style >= 0.0) {
-                bail!("--f-style must be a force >= 0 N, got {}", args.f_style);
-            }
-            if !(args.beta.is_finite() && args.beta > 0.0) {
-                bail!("--beta must be a gain > 0, got {}", args.beta);
-            }
-            let Some(params) = profile_for_source.tendon_params() else {
-                bail!(
-                    "--teleop scripted needs a tendon arm: profile `{}` ({}) has no [sim.tendon] table",
-                    profile_for_source.name,
-                    profile_for_source.origin.display()
-                );
-            };
-            Some(Box::new(TendonDemonstrator::new(
-                params,
-                args.f_style,
-                args.beta,
-            )))
-        }
-    };
-    let ticks = args.ticks.or(match (&source, args.duration) {
-        (Some(_), None) => Some(SCRIPTED_TICKS),
-        _ => None,
-    });
-
     let Connected {
-        profile,
+        kit,
         robot,
         mut link,
     } = connect(&args.robot)?;
+    let profile = kit.profile.clone();
+    let (mut source, scripted) = choose_source(&kit, args)?;
+    let ticks = args.ticks.or(match (scripted, args.duration) {
+        (true, None) => Some(SCRIPTED_TICKS),
+        _ => None,
+    });
+
     let dir = args
         .out
         .clone()
@@ -179,24 +151,16 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
         .with_context(|| format!("cannot create the episode directory {}", dir.display()))?;
     let report = recover_dir(&dir)?;
     for r in &report.recovered {
-        eprintln!(
-            "kata: recovered episode {} ({} messages) left by an earlier crash",
-            r.id, r.messages
-        );
+        eprintln!("kata: {}", r.describe());
     }
     for u in &report.unsalvageable {
-        eprintln!(
-            "kata: could not salvage episode {} left by an earlier crash: {} (left in place; \
-             `kata episodes rm {}` removes it)",
-            u.id, u.reason, u.id
-        );
+        eprintln!("kata: {}", u.describe());
     }
     let mut filter = SafetyFilter::new(&profile)?;
-    let period = Duration::from_secs_f64(profile.control_period_s());
-    let timeout = Duration::from_secs_f64(profile.state_timeout_s.max(3.0 * period.as_secs_f64()));
+    let timeout = Duration::from_secs_f64(profile.timing(1.0).state_timeout_s);
 
     if let (Some(src), false) = (source.as_deref(), args.no_home) {
-        let n = home_ticks(&profile);
+        let n = kit.home_ticks();
         eprintln!("kata: homing {robot} ({n} ticks, not recorded)");
         hold(&mut link, &mut filter, &src.start_command(), n, timeout)?;
     }
@@ -210,28 +174,26 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
             labels.entry(k).or_insert(v);
         }
     }
-    let episode_meta = EpisodeMeta {
+    let device = source
+        .as_deref()
+        .map_or_else(|| "none".to_string(), |s| s.device());
+    let mut episode_meta = EpisodeMeta::for_robot(
+        &profile,
+        &robot,
+        &device,
+        EpisodeKind::Demonstration,
         labels,
-        operator: args
-            .operator
-            .clone()
-            .or_else(|| std::env::var("USER").ok())
-            .unwrap_or_default(),
-        robot: robot.clone(),
-        robot_profile: profile.name.clone(),
-        robot_profile_hash: profile.source_hash.clone(),
-        device: source
-            .as_deref()
-            .map_or_else(|| "none".to_string(), |s| s.device()),
-        kind: EpisodeKind::Demonstration,
-    };
-    let recorder = Recorder::create(&dir, &id, episode_meta, RecordOptions::default())?;
-    let path = recorder.path().to_path_buf();
+    );
+    if let Some(op) = &args.operator {
+        episode_meta.operator = op.clone();
+    }
     let json_lines = args.json;
-    let capture = Capture::start(
+    let take = Take::begin(
         link.session(),
+        &dir,
+        &id,
+        episode_meta,
         &robot_topics(&profile, &robot),
-        recorder,
         move |s| {
             emit(
                 json_lines,
@@ -239,6 +201,7 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
             )
         },
     )?;
+    let path = dir.join(meta::part_name(&id));
     let interactive = std::io::stdin().is_terminal();
     let stop = Arc::new(AtomicU8::new(RUNNING));
     install_stop_keys(&stop, interactive)?;
@@ -263,8 +226,10 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
 
     let started = Instant::now();
     let mut recorded: u64 = 0;
+    let mut last_stamp_s = None;
     let loop_result = (|| -> Result<(), crate::link::LinkError> {
         let mut last = next_state(&mut link, None, timeout)?;
+        last_stamp_s = Some(last.stamp_s);
         // u_0: the command in force when s_0 is measured.
         if let Some(src) = source.as_deref_mut() {
             src.reset();
@@ -275,7 +240,7 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
                 || args
                     .duration
                     .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
-                || capture.has_failed()
+                || take.has_failed()
             {
                 return Ok(());
             }
@@ -286,43 +251,40 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
                 }
                 _ => next_state(&mut link, Some(last.seq), timeout)?,
             };
+            last_stamp_s = Some(last.stamp_s);
             recorded += 1;
             if last_tick {
                 return Ok(());
             }
         }
     })();
-    // Let the capture see the last state before it stops.
-    std::thread::sleep(Duration::from_millis(50));
     let ending = match stop.load(Ordering::SeqCst) {
         DISCARD => Ending::Discard,
-        _ => Ending::Keep,
+        _ if loop_result.is_err() => Ending::Aborted {
+            notes: args.notes.clone(),
+        },
+        _ => Ending::Keep {
+            labels: Default::default(),
+            outcome: args.outcome,
+            notes: args.notes.clone(),
+        },
     };
-    let recorder = match capture.stop() {
-        Ok(r) => r,
-        Err(failed) => {
-            let CaptureFailure { recorder, error } = *failed;
-            let closed = match recorder.map(|r| r.finish(Outcome::Aborted, &args.notes)) {
-                Some(Ok(i)) => format!("; kept what was written as {} ({})", i.id, i.status),
-                Some(Err(e2)) => format!("; closing it failed too: {e2}"),
-                None => String::new(),
-            };
-            return Err(anyhow::Error::new(error))
-                .context(format!("recording {id} failed{closed}"));
+    let info = match take.end(ending, last_stamp_s)? {
+        TakeEnd::Discarded(id) => {
+            emit(json_lines, json!({"event": "discarded", "id": id}));
+            eprintln!("kata: discarded {id}");
+            return Ok(ExitCode::SUCCESS);
+        }
+        TakeEnd::Kept(info, flushed) => {
+            if !flushed.reached {
+                eprintln!(
+                    "kata: {}: the last states did not reach the recorder in time",
+                    info.id
+                );
+            }
+            info
         }
     };
-    if ending == Ending::Discard {
-        recorder.discard()?;
-        emit(json_lines, json!({"event": "discarded", "id": id}));
-        eprintln!("kata: discarded {id}");
-        return Ok(ExitCode::SUCCESS);
-    }
-    let outcome = if loop_result.is_err() {
-        Outcome::Aborted
-    } else {
-        args.outcome
-    };
-    let info = recorder.finish(outcome, &args.notes)?;
     let counts = filter.counts();
     emit(
         json_lines,
@@ -356,4 +318,60 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
         ));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The source `--source` names (default: the robot's first), with the
+/// parameters of its flags; `None` for `--source none`. Also whether it is
+/// scripted (it then records [`SCRIPTED_TICKS`] by default).
+fn choose_source(kit: &Robot, args: &RecordArgs) -> Result<(Option<Box<dyn CommandSource>>, bool)> {
+    let sources = kit.sources();
+    let names: Vec<&str> = sources.iter().map(|s| s.info().name).collect();
+    let kind = match args.source.as_deref() {
+        Some("none") => None,
+        Some(name) => Some(
+            sources
+                .iter()
+                .find(|s| s.info().name == name)
+                .with_context(|| {
+                    format!(
+                        "--source {name}: robot profile `{}` has the sources: {} (or none)",
+                        kit.profile.name,
+                        names.join(", ")
+                    )
+                })?,
+        ),
+        None => sources.first(),
+    };
+    let Some(kind) = kind else {
+        if let Some((key, _)) = args.params.first() {
+            bail!(
+                "--{}: there is no source to set it on",
+                key.replace('_', "-")
+            );
+        }
+        return Ok((None, false));
+    };
+    let info = kind.info();
+    let mut values = info.defaults();
+    for (key, v) in &args.params {
+        let Some((i, p)) = info.param(key) else {
+            bail!(
+                "--{}: the {} of `{}` has no such parameter",
+                key.replace('_', "-"),
+                info.title,
+                kit.profile.name
+            );
+        };
+        if !(v.is_finite() && (p.min..=p.max).contains(v)) {
+            bail!(
+                "--{} must be within {}..{} {}, got {v}",
+                p.flag(),
+                p.min,
+                p.max,
+                p.unit
+            );
+        }
+        values[i] = *v;
+    }
+    Ok((Some(kind.build(&values)), info.scripted))
 }

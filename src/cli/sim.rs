@@ -1,100 +1,146 @@
-//! `kata sim` glue.
+//! `kata sim NAME demo|serve` glue: any simulator of the registry.
+
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
-use std::process::ExitCode;
 
+use super::{DemoArgs, ServeArgs, SimArgs};
 use crate::episode::csv::write_csv;
-use crate::profile::{RobotProfile, SignalKind};
-use crate::teleop::scripted::record_tendon_demo;
+use crate::link::zenoh::robot::ZenohRobotPort;
+use crate::profile::SignalKind;
+use crate::robots::{self, Robot, Simulated};
+use crate::sim::node::{run_node, NodeSettings};
+use crate::teleop::record_lockstep;
 
-/// `kata sim tendon demo`: record one scripted demonstration and write it as CSV.
-pub fn demo(args: &super::DemoArgs) -> Result<ExitCode> {
-    if !(args.r.is_finite() && args.r > 0.0) {
-        bail!("--r must be a pulley radius > 0 m, got {}", args.r);
+/// The robot of `--profile` (default: the simulator's own), which must be a
+/// `[sim.NAME]` profile of simulator `sim.kind`, with the command line's
+/// constants set.
+fn sim_robot(sim: &SimArgs, profile: Option<&str>) -> Result<(Robot, Arc<dyn Simulated>)> {
+    let kind = robots::sim_kind(&sim.kind).context("no such simulator")?;
+    let name = profile.unwrap_or(kind.default_profile());
+    let profile = crate::profile::RobotProfile::resolve_in(name, robots::BUILTIN_PROFILES)
+        .context("loading the robot profile")?;
+    match &profile.sim {
+        Some(t) if t.name == sim.kind => {}
+        _ => bail!(
+            "profile `{}` ({}) has no [sim.{}] table: it is not a simulated {} robot",
+            profile.name,
+            profile.origin.display(),
+            sim.kind,
+            sim.kind
+        ),
     }
-    if !(args.f_style.is_finite() && args.f_style >= 0.0) {
-        bail!("--f-style must be a force >= 0 N, got {}", args.f_style);
-    }
-    if !(args.beta.is_finite() && args.beta > 0.0) {
-        bail!("--beta must be a gain > 0, got {}", args.beta);
-    }
+    let robot = Robot::with_sim_overrides(profile, &sim.sets)?;
+    let kit = robot.sim.clone().context("the profile has no simulator")?;
+    Ok((robot, kit))
+}
+
+/// `kata sim NAME demo`: record one scripted demonstration and write it as CSV.
+pub fn demo(sim: &SimArgs, args: &DemoArgs) -> Result<ExitCode> {
     if args.steps == 0 {
         bail!("--steps must be at least 1");
     }
-    let profile = RobotProfile::resolve(&args.profile)?.with_tendon_r(args.r);
-    let Some(params) = profile.tendon_params() else {
+    let (robot, kit) = sim_robot(sim, args.profile.as_deref())?;
+    let profile = &robot.profile;
+    let sources = kit.sources();
+    let source = match &args.source {
+        Some(name) => sources.iter().find(|s| s.info().name == name),
+        None => sources.iter().find(|s| s.info().scripted),
+    };
+    let Some(source) = source else {
+        let names: Vec<&str> = sources.iter().map(|s| s.info().name).collect();
         bail!(
-            "profile `{}` ({}) has no [sim.tendon] table: it is not a simulated tendon arm",
-            profile.name,
-            profile.origin.display()
+            "no such scripted source for `{}` (it has: {})",
+            sim.kind,
+            names.join(", ")
         );
     };
+    let info = source.info();
+    let mut values = info.defaults();
+    for (key, v) in &sim.params {
+        let Some((i, p)) = info.param(key) else {
+            bail!("the {} has no parameter `{key}`", info.title);
+        };
+        if !(v.is_finite() && (p.min..=p.max).contains(v)) {
+            bail!(
+                "--{} must be within {}..{} {}, got {v}",
+                p.flag(),
+                p.min,
+                p.max,
+                p.unit
+            );
+        }
+        values[i] = *v;
+    }
+    let mut demonstrator = source.build(&values);
     let noise_seed = (!args.no_noise).then_some(args.seed);
-    let episode = record_tendon_demo(params, args.f_style, args.beta, args.steps, noise_seed);
+    let mut episode = record_lockstep(
+        kit.robot(noise_seed),
+        profile.n_command(),
+        profile.control_period_s(),
+        &kit.home_command(),
+        kit.home_s(),
+        demonstrator.as_mut(),
+        args.steps,
+    );
+    let labels: Vec<(String, String)> = kit
+        .labels()
+        .into_iter()
+        .chain(info.labels(&values))
+        .collect();
+    episode.labels = labels.iter().cloned().collect();
 
     if let Some(dir) = args.csv.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create directory {}", dir.display()))?;
     }
-    write_csv(&args.csv, &episode, &profile, profile.control_period_s())?;
+    write_csv(&args.csv, &episode, profile, profile.control_period_s())?;
 
-    let theta_idx = profile.indices_of_kind(SignalKind::JointAngle);
-    let force_idx = profile.indices_of_kind(SignalKind::MuscleTension);
-    let final_deg = episode
-        .state
-        .last()
-        .and_then(|s| theta_idx.first().map(|&i| s[i].to_degrees()))
-        .unwrap_or(f64::NAN);
-    let mean_force = episode
-        .state
-        .iter()
-        .map(|s| force_idx.iter().map(|&i| s[i] * s[i]).sum::<f64>().sqrt())
-        .sum::<f64>()
-        / episode.len() as f64;
+    let angle = profile.state_indices_of_kind(SignalKind::JointAngle);
+    let final_deg = episode.state.last().and_then(|s| {
+        angle
+            .first()
+            .and_then(|&i| s.get(i))
+            .map(|v| v.to_degrees())
+    });
+    let mean_force = (!episode.is_empty())
+        .then(|| {
+            episode
+                .state
+                .iter()
+                .filter_map(|s| profile.tension_norm_n(s))
+                .sum::<f64>()
+                / episode.len() as f64
+        })
+        .filter(|_| profile.has_state_kind(SignalKind::MuscleTension));
     let noise = match noise_seed {
         Some(s) => format!("noise seed {s}"),
         None => "no noise".to_string(),
     };
+    let labels_text: Vec<String> = labels.iter().map(|(k, v)| format!("{k} = {v}")).collect();
     println!(
-        "wrote {}: {} ticks, r = {} m, f_style = {} N, beta = {}, {noise}; final angle {:.2} deg, mean ||f|| {:.1} N",
+        "wrote {}: {} ticks, {}, {noise}{}{}",
         args.csv.display(),
         episode.len(),
-        args.r,
-        args.f_style,
-        args.beta,
-        final_deg,
-        mean_force
+        labels_text.join(", "),
+        final_deg.map_or(String::new(), |d| format!("; final angle {d:.2} deg")),
+        mean_force.map_or(String::new(), |f| format!(", mean ||f|| {f:.1} N")),
     );
     Ok(ExitCode::SUCCESS)
 }
 
-/// `kata sim tendon serve`: the arm as a robot on the Zenoh network.
-pub fn serve(args: &super::ServeArgs) -> Result<ExitCode> {
-    use std::sync::atomic::{AtomicBool, Ordering};
-    use std::sync::Arc;
-
-    use crate::link::zenoh::robot::ZenohRobotPort;
-    use crate::sim::node::{run_node, NodeSettings};
-    use crate::sim::tendon::{body_image, TendonArm};
-
-    if !(args.r.is_finite() && args.r > 0.0) {
-        bail!("--r must be a pulley radius > 0 m, got {}", args.r);
-    }
+/// `kata sim NAME serve`: the simulated robot on the Zenoh network.
+pub fn serve(sim: &SimArgs, args: &ServeArgs) -> Result<ExitCode> {
     if !(args.rate_scale.is_finite() && args.rate_scale > 0.0) {
         bail!("--rate-scale must be > 0, got {}", args.rate_scale);
     }
-    let profile = RobotProfile::resolve(&args.profile)?.with_tendon_r(args.r);
-    let Some(params) = profile.tendon_params().cloned() else {
-        bail!(
-            "profile `{}` ({}) has no [sim.tendon] table: it is not a simulated tendon arm",
-            profile.name,
-            profile.origin.display()
-        );
-    };
-    let robot = args.robot.clone().unwrap_or_else(|| profile.name.clone());
-    let mut port = ZenohRobotPort::open(&profile, &robot, &args.zenoh.options())?;
-    let home = body_image(&params, 0.0, params.f_ref_start_n).to_vec();
-    let mut settings = NodeSettings::from_profile(&profile, &robot, home);
+    let (robot, kit) = sim_robot(sim, args.profile.as_deref())?;
+    let profile = &robot.profile;
+    let name = args.robot.clone().unwrap_or_else(|| profile.name.clone());
+    let mut port = ZenohRobotPort::open(profile, &name, &args.zenoh.options())?;
+    let mut settings = NodeSettings::from_profile(profile, &name, kit.home_command());
     settings.rate_scale = args.rate_scale;
     if let Some(d) = args.duration {
         if !(d.is_finite() && d > 0.0) {
@@ -109,14 +155,15 @@ pub fn serve(args: &super::ServeArgs) -> Result<ExitCode> {
             .context("cannot install the Ctrl-C handler")?;
     }
     let noise_seed = (!args.no_noise).then_some(args.seed);
-    let mut arm = TendonArm::new(params, noise_seed);
+    let mut simulated = kit.robot(noise_seed);
     eprintln!(
-        "kata: serving the simulated tendon arm as robot `{robot}` at {} Hz x {} ({}); Ctrl-C stops",
+        "kata: serving the simulated {} as robot `{name}` at {} Hz x {} ({}); Ctrl-C stops",
+        sim.kind,
         profile.control_rate_hz,
         args.rate_scale,
         endpoints_text(&args.zenoh),
     );
-    let status = run_node(&mut arm, &mut port, &settings, &stop)?;
+    let status = run_node(simulated.as_mut(), &mut port, &settings, &stop)?;
     eprintln!(
         "kata: stopped after {} ticks ({:.1} s robot time): {} commands applied, {} clamped, {} ignored, watchdog tripped {} times",
         status.ticks,

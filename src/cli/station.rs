@@ -3,18 +3,20 @@
 
 use std::io::IsTerminal;
 use std::process::ExitCode;
-use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 
 use super::StationArgs;
 use crate::app::session::{data_dir_for, RobotChoice, Session, SessionConfig};
-use crate::profile::RobotProfile;
+use crate::robots::Robot;
 
 /// `kata station`.
 pub fn run(args: &StationArgs) -> Result<ExitCode> {
-    let profile = RobotProfile::resolve(&args.profile).context("loading the robot profile")?;
-    let robot = args.robot.clone().unwrap_or_else(|| profile.name.clone());
+    let kit = Robot::resolve(&args.profile).context("loading the robot profile")?;
+    let robot = args
+        .robot
+        .clone()
+        .unwrap_or_else(|| kit.profile.name.clone());
     crate::episode::meta::validate_id(&robot).with_context(|| format!("--robot `{robot}`"))?;
     if !(args.rate_scale.is_finite() && args.rate_scale > 0.0) {
         bail!("--rate-scale must be > 0, got {}", args.rate_scale);
@@ -33,7 +35,7 @@ pub fn run(args: &StationArgs) -> Result<ExitCode> {
     let data_dir = data_dir_for(&robot, args.data.as_deref());
     let session = Session::open(SessionConfig {
         robot,
-        profile: Arc::new(profile),
+        kit,
         data_dir,
         choice,
         interactive: !args.headless,

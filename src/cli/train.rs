@@ -3,7 +3,6 @@
 
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
-use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
@@ -13,12 +12,12 @@ use crate::episode::align::load_training_set;
 use crate::episode::csv::read_dir;
 use crate::episode::Episode;
 use crate::model::checkpoint::{sidecar_path, Checkpoint};
-use crate::model::train::{TrainConfig, Trainer};
+use crate::model::train::{CheckpointPlan, TrainConfig, TrainOutcome, Trainer};
 use crate::profile::RobotProfile;
 
 /// `kata train`.
 pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
-    let profile = RobotProfile::resolve(&args.profile).context("loading the robot profile")?;
+    let profile = crate::robots::profile(&args.profile).context("loading the robot profile")?;
     let robot = args.robot.clone().unwrap_or_else(|| profile.name.clone());
     let dir = args
         .episodes
@@ -74,38 +73,23 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         trainer.engine.params.data.len(),
         out.display()
     );
-    let start = Instant::now();
     let cancel = AtomicBool::new(false);
     let mut bar = ProgressLine::new("training");
-    let mut save_error = None;
-    let every = args.checkpoint_every.max(1);
-    trainer.run(&cancel, |t, p| {
-        bar.update(p);
-        if p.epoch.is_multiple_of(every) && p.epoch < p.epochs {
-            let ckpt = t.to_checkpoint(
-                &episodes,
-                &profile.name,
-                &profile.source_hash,
-                wall_before + start.elapsed().as_secs_f64(),
-            );
-            if let Err(e) = ckpt.save(out) {
-                save_error = Some(e);
-                return false;
-            }
-        }
-        true
-    });
+    let plan = CheckpointPlan {
+        episodes: &episodes,
+        profile_name: &profile.name,
+        profile_hash: &profile.source_hash,
+        every: args.checkpoint_every.max(1),
+        intermediate: out,
+        last: out,
+        wall_before_s: wall_before,
+    };
+    let outcome = trainer.run_checkpointed(&plan, &cancel, |_, p| bar.update(p));
     bar.finish();
-    if let Some(e) = save_error {
-        return Err(e).context("writing a checkpoint");
-    }
-    let ckpt = trainer.to_checkpoint(
-        &episodes,
-        &profile.name,
-        &profile.source_hash,
-        wall_before + start.elapsed().as_secs_f64(),
-    );
-    ckpt.save(out).context("writing the final checkpoint")?;
+    let ckpt = match outcome.context("writing a checkpoint")? {
+        TrainOutcome::Finished { checkpoint, .. } => checkpoint,
+        TrainOutcome::Cancelled => bail!("training stopped before the last epoch"),
+    };
     eprintln!(
         "done: {} epochs, final loss {:.3e}; checkpoint {} (+ .json)",
         trainer.epoch(),

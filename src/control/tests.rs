@@ -100,9 +100,7 @@ mod loop_tests {
             start_command: body_image(&params, 0.0, 10.0).to_vec(),
             state_timeout_s: 1.0,
         };
-        let profile = crate::profile::RobotProfile::builtin("tendon-1dof")
-            .unwrap()
-            .unwrap();
+        let profile = crate::robots::profile("tendon-1dof").unwrap();
         let mut filter = crate::link::safety::SafetyFilter::new(&profile).unwrap();
         let rec = run_closed_loop(
             &mut link,

@@ -203,6 +203,39 @@ impl Default for EpisodeMeta {
     }
 }
 
+impl EpisodeMeta {
+    /// The metadata of a new episode of robot `robot` laid out as
+    /// `profile`: the robot and its profile (name and hash), who recorded it
+    /// (`$USER`; [`Self::operator`] may be set after), the device, the kind
+    /// and `labels`. The one place episodes get their metadata.
+    pub fn for_robot(
+        profile: &crate::profile::RobotProfile,
+        robot: &str,
+        device: &str,
+        kind: EpisodeKind,
+        labels: BTreeMap<String, String>,
+    ) -> Self {
+        Self {
+            labels,
+            operator: std::env::var("USER").unwrap_or_default(),
+            robot: robot.to_string(),
+            robot_profile: profile.name.clone(),
+            robot_profile_hash: profile.source_hash.clone(),
+            device: device.to_string(),
+            kind,
+        }
+    }
+}
+
+/// A new episode's id at time `t`: [`episode_id_at`], with `play-` in front
+/// for a policy run.
+pub fn new_episode_id(kind: EpisodeKind, t: SystemTime) -> String {
+    match kind {
+        EpisodeKind::Demonstration => episode_id_at(t),
+        EpisodeKind::PolicyRun => format!("play-{}", episode_id_at(t)),
+    }
+}
+
 /// Everything known about one episode: its index entry.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeInfo {

@@ -712,6 +712,18 @@ impl<S: Sink> Recorder<S> {
         })
     }
 
+    /// Add `labels` (replacing those with the same keys) to the episode's
+    /// metadata: they go into the final record and the index on
+    /// [`Self::finish`].
+    pub fn add_labels(&mut self, labels: &BTreeMap<String, String>) -> Result<(), RecordError> {
+        meta::validate_labels(labels)?;
+        self.info
+            .meta
+            .labels
+            .extend(labels.iter().map(|(k, v)| (k.clone(), v.clone())));
+        Ok(())
+    }
+
     /// Finish: write the final metadata record (status `complete`, `outcome`,
     /// `notes`) and the summary, fsync, rename to `ID.mcap`, fsync the
     /// directory, update the index. Returns the index entry.

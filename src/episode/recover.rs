@@ -56,6 +56,31 @@ pub struct Unsalvageable {
     pub reason: String,
 }
 
+impl Recovered {
+    /// One line for whoever opened the directory after the crash.
+    pub fn describe(&self) -> String {
+        format!(
+            "recovered episode {} ({} messages) left by an earlier crash",
+            self.id, self.messages
+        )
+    }
+}
+
+impl Unsalvageable {
+    /// One line saying what was not salvaged and what to do about it: the
+    /// same wherever it is reported (`kata episodes recover`, `kata
+    /// record`, the station).
+    pub fn describe(&self) -> String {
+        format!(
+            "NOT recovered {}: {}: {} (left in place; `kata episodes rm {}` removes it)",
+            self.id,
+            self.part.display(),
+            self.reason,
+            self.id
+        )
+    }
+}
+
 /// What [`recover_dir`] did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RecoverReport {

@@ -353,6 +353,17 @@ impl SafetyFilter {
     pub fn state_timeout_s(&self) -> f64 {
         self.state_timeout_s
     }
+
+    /// The same filter with the effective state timeout of the robot's
+    /// [`crate::profile::Timing`] (scaled for a sped-up simulator) instead
+    /// of the profile's own. A timeout that is not a finite number > 0
+    /// leaves it as it was.
+    pub fn with_state_timeout_s(mut self, state_timeout_s: f64) -> Self {
+        if state_timeout_s.is_finite() && state_timeout_s > 0.0 {
+            self.state_timeout_s = state_timeout_s;
+        }
+        self
+    }
 }
 
 /// Clamp finite `v` into `[min, max]` and within `max_delta_per_tick` of

@@ -94,6 +94,50 @@ impl ZenohOptions {
         Ok(config)
     }
 
+    /// Options for a robot and a station in one process that only talk to
+    /// each other (the station's embedded simulator): the robot listens on a
+    /// Unix socket of its own, a fresh path in the temporary directory, and
+    /// the station connects to it. No TCP port is taken, so nothing races
+    /// for one. Returns `(robot, station)`.
+    pub fn private_pair() -> (ZenohOptions, ZenohOptions) {
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        let name = format!(
+            "kata-{}-{}-{}.sock",
+            std::process::id(),
+            NEXT.fetch_add(1, Ordering::Relaxed),
+            crate::clock::unix_time_ns() % 1_000_000_000
+        );
+        // A Unix socket path must stay short (108 bytes on Linux).
+        let dir = std::env::temp_dir();
+        let dir = if dir.as_os_str().len() + name.len() < 100 {
+            dir
+        } else {
+            PathBuf::from("/tmp")
+        };
+        let endpoint = format!("unixsock-stream/{}", dir.join(name).display());
+        (
+            ZenohOptions {
+                listen: vec![endpoint.clone()],
+                ..ZenohOptions::default()
+            },
+            ZenohOptions {
+                connect: vec![endpoint],
+                ..ZenohOptions::default()
+            },
+        )
+    }
+
+    /// A TCP endpoint on the loopback interface whose port was free a moment
+    /// ago, for a benchmark that needs TCP between two processes (another
+    /// process may take the port in between; use [`Self::private_pair`]
+    /// where TCP is not the point).
+    pub fn free_loopback_tcp() -> Result<String, LinkError> {
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .map(|a| format!("tcp/127.0.0.1:{}", a.port()))
+            .map_err(|e| LinkError::Setup(format!("no free loopback port: {e}")))
+    }
+
     /// Open a Zenoh session for `role`.
     pub fn open(&self, role: Role) -> Result<zenoh::Session, LinkError> {
         let config = self.to_config(role)?;
@@ -346,6 +390,17 @@ impl ZenohLink {
             clock,
             _subscribers: subscribers,
         })
+    }
+
+    /// Count the robot alive (when it declares no liveliness token) while
+    /// its state is younger than `state_timeout_s` [s], instead of the
+    /// profile's own timeout: the robot's effective
+    /// [`crate::profile::Timing`].
+    pub fn with_state_timeout_s(mut self, state_timeout_s: f64) -> Self {
+        if state_timeout_s.is_finite() && state_timeout_s > 0.0 {
+            self.state_timeout_s = state_timeout_s;
+        }
+        self
     }
 
     /// The Zenoh session (to record from the same session, say).

@@ -88,7 +88,7 @@ impl Channels {
             .collect();
         Self {
             state,
-            by_cost: StyleCost::ALL.map(|c| profile.indices_of_kind(c.kind())),
+            by_cost: StyleCost::ALL.map(|c| profile.x_indices_of_kind(c.kind())),
         }
     }
     /// Channels of `cost`.

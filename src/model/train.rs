@@ -2,6 +2,7 @@
 //! squared error over valid (transition, channel) entries, Adam on the
 //! weights and on every episode's `p_k`.
 
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -357,7 +358,87 @@ impl Trainer {
     }
 }
 
+/// How a training run keeps its checkpoints: what they record, where the
+/// intermediate ones go (every `every` epochs, so a stopped or killed run
+/// can resume) and where the final one goes.
+#[derive(Debug, Clone, Copy)]
+pub struct CheckpointPlan<'a> {
+    /// The episodes trained on, in batch order (their ids and labels go
+    /// with each `p_k`).
+    pub episodes: &'a [Episode],
+    /// The robot profile's name.
+    pub profile_name: &'a str,
+    /// The robot profile's hash.
+    pub profile_hash: &'a str,
+    /// Epochs between intermediate checkpoints.
+    pub every: usize,
+    /// Where intermediate checkpoints go.
+    pub intermediate: &'a Path,
+    /// Where the final checkpoint goes.
+    pub last: &'a Path,
+    /// Wall time of the run before this one, when resuming [s].
+    pub wall_before_s: f64,
+}
+
+/// How a checkpointed run ended.
+#[derive(Debug, Clone)]
+pub enum TrainOutcome {
+    /// Done: the final checkpoint is written.
+    Finished {
+        /// What was written.
+        checkpoint: Box<super::checkpoint::Checkpoint>,
+        /// Wall time of the whole run, resumed parts included [s].
+        wall_s: f64,
+    },
+    /// Stopped early; the last intermediate checkpoint stays.
+    Cancelled,
+}
+
 impl Trainer {
+    /// Train as [`Self::run`] does, writing checkpoints as `plan` says. The
+    /// one training run with checkpoints, for `kata train` and the station.
+    pub fn run_checkpointed(
+        &mut self,
+        plan: &CheckpointPlan<'_>,
+        cancel: &AtomicBool,
+        mut on_progress: impl FnMut(&Trainer, &TrainProgress),
+    ) -> Result<TrainOutcome, super::checkpoint::CheckpointError> {
+        let start = Instant::now();
+        let every = plan.every.max(1);
+        let wall = |start: &Instant| plan.wall_before_s + start.elapsed().as_secs_f64();
+        let mut save_error = None;
+        let finished = self.run(cancel, |t, p| {
+            on_progress(t, p);
+            if p.epoch.is_multiple_of(every) && p.epoch < p.epochs {
+                let ckpt = t.to_checkpoint(
+                    plan.episodes,
+                    plan.profile_name,
+                    plan.profile_hash,
+                    wall(&start),
+                );
+                if let Err(e) = ckpt.save(plan.intermediate) {
+                    save_error = Some(e);
+                    return false;
+                }
+            }
+            true
+        });
+        if let Some(e) = save_error {
+            return Err(e);
+        }
+        if !finished {
+            return Ok(TrainOutcome::Cancelled);
+        }
+        let wall_s = wall(&start);
+        let checkpoint =
+            self.to_checkpoint(plan.episodes, plan.profile_name, plan.profile_hash, wall_s);
+        checkpoint.save(plan.last)?;
+        Ok(TrainOutcome::Finished {
+            checkpoint: Box::new(checkpoint),
+            wall_s,
+        })
+    }
+
     /// A checkpoint of the run as it stands (weights, `p_k`, Adam state, history).
     pub fn to_checkpoint(
         &self,

@@ -2,12 +2,12 @@ use super::*;
 
 #[test]
 fn builtin_tendon_profile_loads_with_spec_defaults() {
-    let p = RobotProfile::builtin("tendon-1dof").unwrap().unwrap();
+    let p = crate::robots::profile("tendon-1dof").unwrap();
     assert_eq!(p.name, "tendon-1dof");
     assert_eq!((p.n_state(), p.n_command()), (4, 3));
     assert_eq!(p.pb_dim, 2);
     assert!((p.control_period_s() - 0.2).abs() < 1e-12);
-    assert_eq!(p.tendon_params(), Some(&TendonParams::default()));
+    assert_eq!(p.sim.as_ref().map(|s| s.name.as_str()), Some("tendon"));
     assert_eq!(p.origin, PathBuf::from("builtin:tendon-1dof"));
     assert_eq!(p.source_hash.len(), 64);
     let names: Vec<_> = p.signals.iter().map(|s| s.name.as_str()).collect();
@@ -15,8 +15,68 @@ fn builtin_tendon_profile_loads_with_spec_defaults() {
         names,
         ["theta", "f0", "f1", "f2", "lref0", "lref1", "lref2"]
     );
-    assert_eq!(p.indices_of_kind(SignalKind::MuscleTension), vec![1, 2, 3]);
-    assert!(RobotProfile::builtin("nope").is_none());
+    assert_eq!(
+        p.x_indices_of_kind(SignalKind::MuscleTension),
+        vec![1, 2, 3]
+    );
+    assert_eq!(
+        p.state_indices_of_kind(SignalKind::MuscleTension),
+        vec![1, 2, 3]
+    );
+    assert_eq!(
+        p.command_indices_of_kind(SignalKind::MuscleLength),
+        vec![0, 1, 2]
+    );
+    assert!(p
+        .command_indices_of_kind(SignalKind::MuscleTension)
+        .is_empty());
+    let s = [0.1, 3.0, 4.0, 12.0];
+    assert_eq!(p.total_tension_n(&s), Some(19.0));
+    assert_eq!(p.tension_norm_n(&s), Some(13.0));
+}
+
+#[test]
+fn the_timing_scales_with_a_sped_up_simulator_but_not_below_its_floor() {
+    let p = crate::robots::profile("tendon-1dof").unwrap();
+    let t = p.timing(1.0);
+    assert!((t.period_s - 0.2).abs() < 1e-12 && (t.state_timeout_s - 0.6).abs() < 1e-12);
+    let t = p.timing(10.0);
+    assert!((t.period_s - 0.02).abs() < 1e-12);
+    assert_eq!(t.state_timeout_s, MIN_SCALED_STATE_TIMEOUT_S);
+    let t = p.timing(0.5);
+    assert!((t.state_timeout_s - 1.2).abs() < 1e-12);
+    assert_eq!(p.timing(f64::NAN).rate_scale, 1.0);
+}
+
+#[test]
+fn the_sim_table_is_kept_as_written_but_must_be_one_table() {
+    let text = include_str!("../../profiles/tendon-1dof.toml");
+    let start = text.find("[sim.tendon]").unwrap();
+    let with = |sim: &str| format!("{}{sim}", &text[..start]);
+    let p = RobotProfile::from_toml_str(&with("[sim.arm]\nanything = 1\n"), Path::new("a.toml"))
+        .unwrap();
+    let sim = p.sim.unwrap();
+    assert_eq!(sim.name, "arm");
+    assert_eq!(
+        sim.table.get("anything").and_then(|v| v.as_integer()),
+        Some(1)
+    );
+    for (bad, needle) in [
+        ("[sim]\n", "empty `[sim]`"),
+        (
+            "[sim.a]\nx = 1\n[sim.b]\ny = 2\n",
+            "found `[sim.a]` and `[sim.b]`",
+        ),
+        ("[sim]\narm = 3\n", "sim.arm"),
+    ] {
+        let err = RobotProfile::from_toml_str(&with(bad), Path::new("b.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("b.toml") && err.contains(needle),
+            "{bad}: {err}"
+        );
+    }
 }
 
 #[test]
@@ -49,55 +109,20 @@ max = 1.0
 }
 
 #[test]
-fn tendon_r_can_be_overridden_alone() {
-    let text = include_str!("../../profiles/tendon-1dof.toml");
-    let start = text.find("[sim.tendon]").unwrap();
-    let short = format!("{}[sim.tendon]\nr_m = 0.03\n", &text[..start]);
-    let p = RobotProfile::from_toml_str(&short, Path::new("short.toml")).unwrap();
-    let t = p.tendon_params().unwrap();
-    assert_eq!(t.r_m, 0.03);
-    assert_eq!(t.k1_n_per_m, TendonParams::default().k1_n_per_m);
-    let q = RobotProfile::builtin("tendon-1dof")
-        .unwrap()
-        .unwrap()
-        .with_tendon_r(0.035);
-    assert_eq!(q.tendon_params().unwrap().r_m, 0.035);
-}
-
-#[test]
 fn resolve_lists_builtins_for_unknown_names() {
-    let err = RobotProfile::resolve("no-such-robot")
+    let err = crate::robots::profile("no-such-robot")
         .unwrap_err()
         .to_string();
     assert!(
         err.contains("no-such-robot") && err.contains("tendon-1dof"),
         "{err}"
     );
-    assert!(RobotProfile::resolve("tendon-1dof").is_ok());
-}
-
-#[test]
-fn sim_constants_are_checked() {
-    let text =
-        include_str!("../../profiles/tendon-1dof.toml").replace("r_m = 0.04 ", "r_m = -0.04 ");
-    let err = RobotProfile::from_toml_str(&text, Path::new("neg.toml"))
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("neg.toml") && err.contains("sim.tendon.r_m"),
-        "{err}"
-    );
-    let text = include_str!("../../profiles/tendon-1dof.toml")
-        .replace("control_period_s = 0.2 ", "control_period_s = 0.1 ");
-    let err = RobotProfile::from_toml_str(&text, Path::new("p.toml"))
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("sim.tendon.control_period_s"), "{err}");
+    assert!(crate::robots::profile("tendon-1dof").is_ok());
 }
 
 #[test]
 fn tendon_profile_wire_layout() {
-    let p = RobotProfile::builtin("tendon-1dof").unwrap().unwrap();
+    let p = crate::robots::profile("tendon-1dof").unwrap();
     assert_eq!(p.state_topics(), ["joint_states", "muscle_states"]);
     assert_eq!(p.command_topics(), [("muscle_controller/commands", 3)]);
     assert_eq!(

@@ -82,8 +82,8 @@ pub struct NodeStatus {
 }
 
 /// Run `robot` as a node on `port` until `stop` is set or `max_ticks` ran.
-pub fn run_node<R: SimRobot>(
-    robot: &mut R,
+pub fn run_node(
+    robot: &mut dyn SimRobot,
     port: &mut dyn RobotPort,
     settings: &NodeSettings,
     stop: &AtomicBool,

@@ -12,6 +12,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use super::SimRobot;
+use crate::profile::{FieldChecker, ProfileError, RobotProfile};
+
+/// The name of the tendon arm's table in a profile: `[sim.tendon]`.
+pub const SIM_NAME: &str = "tendon";
 
 /// Number of muscles of the arm.
 pub const N_MUSCLES: usize = 3;
@@ -97,6 +101,102 @@ impl Default for TendonParams {
 }
 
 impl TendonParams {
+    /// The constants of `profile`'s `[sim.tendon]` table, checked: every
+    /// field optional (the spec's defaults), unknown fields and bad values an
+    /// error naming the file and field, and the profile's signals must fit
+    /// the arm (4 states, 3 commands, its control period).
+    pub fn from_profile(profile: &RobotProfile) -> Result<Self, ProfileError> {
+        let ck = FieldChecker::new(profile, format!("sim.{SIM_NAME}"));
+        let table =
+            match &profile.sim {
+                Some(t) if t.name == SIM_NAME => &t.table,
+                Some(t) => {
+                    return Err(FieldChecker::new(profile, "sim").err(
+                        &t.name,
+                        format!("expected the `[sim.{SIM_NAME}]` table of the tendon arm"),
+                    ))
+                }
+                None => return Err(FieldChecker::new(profile, "").err(
+                    "sim",
+                    format!(
+                        "expected a `[sim.{SIM_NAME}]` table: this is not a simulated tendon arm"
+                    ),
+                )),
+            };
+        let params: TendonParams = toml::Value::Table(table.clone())
+            .try_into()
+            .map_err(|e| ck.parse_err(e.to_string().trim_end()))?;
+        params.validate(&ck, profile)?;
+        Ok(params)
+    }
+
+    fn validate(&self, ck: &FieldChecker<'_>, profile: &RobotProfile) -> Result<(), ProfileError> {
+        let t = self;
+        for (name, v) in [
+            ("r_m", t.r_m),
+            ("r_nom_m", t.r_nom_m),
+            ("l0_m", t.l0_m),
+            ("k1_n_per_m", t.k1_n_per_m),
+            ("mass_kg", t.mass_kg),
+            ("com_m", t.com_m),
+            (
+                "friction_smoothing_rad_per_s",
+                t.friction_smoothing_rad_per_s,
+            ),
+            ("dt_s", t.dt_s),
+            ("control_period_s", t.control_period_s),
+        ] {
+            ck.positive(name, v)?;
+        }
+        for (name, v) in [
+            ("k2_n_per_m2", t.k2_n_per_m2),
+            ("gravity_m_per_s2", t.gravity_m_per_s2),
+            ("muscle_friction", t.muscle_friction),
+            ("viscous_nms", t.viscous_nms),
+            ("extra_inertia_kgm2", t.extra_inertia_kgm2),
+            ("settle_s", t.settle_s),
+            ("noise_theta_deg", t.noise_theta_deg),
+            ("noise_tension_n", t.noise_tension_n),
+            ("f_ref_start_n", t.f_ref_start_n),
+        ] {
+            ck.non_negative(name, v)?;
+        }
+        ck.finite("theta_task_deg", t.theta_task_deg)?;
+        for (i, c) in t.moment_scale.iter().enumerate() {
+            ck.finite(&format!("moment_scale[{i}]"), *c)?;
+        }
+        if t.dt_s > t.control_period_s {
+            return Err(ck.err(
+                "dt_s",
+                format!(
+                    "expected dt_s <= control_period_s ({}), found {}",
+                    t.control_period_s, t.dt_s
+                ),
+            ));
+        }
+        let rate = profile.control_rate_hz;
+        if (t.control_period_s * rate - 1.0).abs() > 1e-9 {
+            return Err(ck.err(
+                "control_period_s",
+                format!(
+                    "expected 1 / control_rate_hz = {}, found {}",
+                    1.0 / rate,
+                    t.control_period_s
+                ),
+            ));
+        }
+        let (n_state, n_command) = (profile.n_state(), profile.n_command());
+        if n_state != N_STATE || n_command != N_MUSCLES {
+            return Err(FieldChecker::new(profile, "").err(
+                "signals",
+                format!(
+                    "the tendon arm takes {N_STATE} state signals (theta, f0, f1, f2) and {N_MUSCLES} command signals (lref0..2), found {n_state} and {n_command}"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Moment of inertia of the link about the joint, `M*LC^2 + extra` [kg m^2].
     pub fn inertia_kgm2(&self) -> f64 {
         self.mass_kg * self.com_m * self.com_m + self.extra_inertia_kgm2
@@ -421,6 +521,64 @@ mod tests {
         let std_f = (sf / (3 * n) as f64).sqrt();
         assert!((std_th_deg / 0.1 - 1.0).abs() < 0.03, "{std_th_deg}");
         assert!((std_f / 0.5 - 1.0).abs() < 0.03, "{std_f}");
+    }
+
+    fn profile_with(text: &str, name: &str) -> Result<TendonParams, ProfileError> {
+        let p = RobotProfile::from_toml_str(text, std::path::Path::new(name))?;
+        TendonParams::from_profile(&p)
+    }
+
+    #[test]
+    fn the_builtin_profile_has_the_spec_constants() {
+        let p = crate::robots::profile("tendon-1dof").unwrap();
+        assert_eq!(
+            TendonParams::from_profile(&p).unwrap(),
+            TendonParams::default()
+        );
+    }
+
+    #[test]
+    fn r_can_be_overridden_alone() {
+        let text = include_str!("../../profiles/tendon-1dof.toml");
+        let start = text.find("[sim.tendon]").unwrap();
+        let short = format!("{}[sim.tendon]\nr_m = 0.03\n", &text[..start]);
+        let t = profile_with(&short, "short.toml").unwrap();
+        assert_eq!(t.r_m, 0.03);
+        assert_eq!(t.k1_n_per_m, TendonParams::default().k1_n_per_m);
+    }
+
+    #[test]
+    fn constants_and_signals_are_checked_naming_file_and_field() {
+        let text = include_str!("../../profiles/tendon-1dof.toml");
+        let err = profile_with(&text.replace("r_m = 0.04 ", "r_m = -0.04 "), "neg.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("neg.toml") && err.contains("sim.tendon.r_m"),
+            "{err}"
+        );
+        let err = profile_with(
+            &text.replace("control_period_s = 0.2 ", "control_period_s = 0.1 "),
+            "p.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("sim.tendon.control_period_s"), "{err}");
+        let err = profile_with(&text.replace("r_nom_m = ", "r_nominal = "), "u.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("u.toml") && err.contains("sim.tendon") && err.contains("r_nominal"),
+            "{err}"
+        );
+        let start = text.find("[[signals]]\nname = \"lref2\"").unwrap();
+        let end = text.find("# Simulator constants").unwrap();
+        let two = format!("{}{}", &text[..start], &text[end..]);
+        let err = profile_with(&two, "two.toml").unwrap_err().to_string();
+        assert!(
+            err.contains("two.toml") && err.contains("signals") && err.contains("3 command"),
+            "{err}"
+        );
     }
 
     #[test]

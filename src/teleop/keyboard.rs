@@ -2,8 +2,64 @@
 //! co-contraction force references, and the body image turns them into
 //! muscle lengths, as a demonstrator would with a teach pendant.
 
+use super::{CommandSource, JogAxis, SourceInfo, SourceKey, SourceKind};
 use crate::sim::tendon::{body_image, TendonParams};
-use crate::teleop::CommandSource;
+
+/// The device an episode jogged from the keyboard records.
+pub const JOG_DEVICE: &str = "keyboard";
+
+/// The tendon jog's axes: the angle reference [deg] (Left/Right, 5 deg a
+/// press) and the co-contraction force reference [N] (Down/Up, 10 N).
+pub fn jog_axes() -> Vec<JogAxis> {
+    vec![
+        JogAxis {
+            name: "angle",
+            unit: "deg",
+            step: 5.0,
+            keys: (SourceKey::Left, SourceKey::Right),
+        },
+        JogAxis {
+            name: "force",
+            unit: "N",
+            step: 10.0,
+            keys: (SourceKey::Down, SourceKey::Up),
+        },
+    ]
+}
+
+/// Keyboard jog of the tendon arm as a station source.
+#[derive(Debug, Clone)]
+pub struct TendonJogSource {
+    params: TendonParams,
+    info: SourceInfo,
+}
+
+impl TendonJogSource {
+    /// The source for an arm with constants `params`.
+    pub fn new(params: &TendonParams) -> Self {
+        Self {
+            params: params.clone(),
+            info: SourceInfo {
+                name: "jog",
+                title: "keyboard jog",
+                device: JOG_DEVICE,
+                params: Vec::new(),
+                axes: jog_axes(),
+                scripted: false,
+            },
+        }
+    }
+}
+
+impl SourceKind for TendonJogSource {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn build(&self, _params: &[f64]) -> Box<dyn CommandSource> {
+        Box::new(TendonJog::new(&self.params))
+    }
+}
 
 /// Angle and force references moved by keys.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,7 +96,16 @@ impl TendonJog {
 
 impl CommandSource for TendonJog {
     fn device(&self) -> String {
-        "keyboard".into()
+        JOG_DEVICE.into()
+    }
+
+    /// `[angle_deg, force_n]` ([`jog_axes`]).
+    fn jog(&mut self, deltas: &[f64]) {
+        TendonJog::jog(
+            self,
+            deltas.first().copied().unwrap_or(0.0),
+            deltas.get(1).copied().unwrap_or(0.0),
+        );
     }
 
     fn start_command(&self) -> Vec<f64> {
@@ -59,13 +124,12 @@ impl CommandSource for TendonJog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::profile::RobotProfile;
 
     #[test]
     fn jogging_the_angle_shortens_the_agonist() {
-        let profile = RobotProfile::resolve("tendon-1dof").unwrap();
-        let params = profile.tendon_params().unwrap();
-        let mut jog = TendonJog::new(params);
+        let profile = crate::robots::profile("tendon-1dof").unwrap();
+        let params = TendonParams::from_profile(&profile).unwrap();
+        let mut jog = TendonJog::new(&params);
         let rest = jog.next_command(&[]);
         jog.jog(-30.0, 0.0);
         let bent = jog.next_command(&[]);
@@ -75,5 +139,8 @@ mod tests {
         assert_eq!(jog.f_ref_n, 3000.0);
         jog.reset();
         assert_eq!(jog.next_command(&[]), rest);
+        CommandSource::jog(&mut jog, &[10.0, -5.0]);
+        assert!((jog.theta_ref_rad - 10f64.to_radians()).abs() < 1e-12);
+        assert_eq!(jog.f_ref_n, params.f_ref_start_n - 5.0);
     }
 }

@@ -3,17 +3,15 @@
 //! [`TendonDemonstrator`] is the paper's scripted operator of the tendon arm
 //! (`shared/design/tendon-arm.md`, "Demonstrator"): a feedback loop through
 //! the body image with two style parameters, the force `f_style` and the
-//! gain `beta`. [`record_tendon_demo`] runs one episode through a
-//! [`LockstepLink`]; [`exp1_demos`] and [`exp2_demos`] build the paper's two
-//! data sets.
+//! gain `beta`; [`TendonDemoSource`] is it as a station source.
+//! [`record_tendon_demo`] runs one episode in lockstep; [`exp1_demos`] and
+//! [`exp2_demos`] build the paper's two data sets.
 
 use std::collections::BTreeMap;
 
+use super::{record_lockstep, CommandSource, ParamSpec, SourceInfo, SourceKey, SourceKind};
 use crate::episode::Episode;
-use crate::link::RobotLink;
-use crate::sim::lockstep::LockstepLink;
 use crate::sim::tendon::{body_image, TendonArm, TendonParams, N_MUSCLES};
-use crate::sim::SimRobot;
 
 /// Pulley radii r [m] of experiment 1.
 pub const EXP1_R_M: [f64; 3] = [0.03, 0.035, 0.04];
@@ -77,9 +75,85 @@ impl TendonDemonstrator {
     }
 }
 
-impl crate::teleop::CommandSource for TendonDemonstrator {
+/// The device an episode of the scripted demonstrator records.
+pub const DEMO_DEVICE: &str = "scripted-tendon";
+
+/// The scripted demonstrator's parameters, in order: the force style
+/// `f_style` [N] (keys f/F) and the gain `beta` (speed style, keys b/B).
+pub fn demo_params() -> Vec<ParamSpec> {
+    vec![
+        ParamSpec {
+            key: "f_style",
+            aliases: &["force"],
+            name: "force style",
+            unit: "N",
+            min: 0.0,
+            max: 3000.0,
+            step: 25.0,
+            default: 100.0,
+            decimals: 6,
+            keys: (SourceKey::Char('f'), SourceKey::Char('F')),
+        },
+        ParamSpec {
+            key: "beta",
+            aliases: &[],
+            name: "beta",
+            unit: "",
+            min: 0.01,
+            max: 1.0,
+            step: 0.01,
+            default: 0.1,
+            decimals: 3,
+            keys: (SourceKey::Char('b'), SourceKey::Char('B')),
+        },
+    ]
+}
+
+/// The scripted demonstrator as a station source, for an arm with constants
+/// `params`.
+#[derive(Debug, Clone)]
+pub struct TendonDemoSource {
+    params: TendonParams,
+    info: SourceInfo,
+}
+
+impl TendonDemoSource {
+    /// The source for an arm with constants `params`.
+    pub fn new(params: &TendonParams) -> Self {
+        Self {
+            params: params.clone(),
+            info: SourceInfo {
+                name: "scripted",
+                title: "scripted demonstrator",
+                device: DEMO_DEVICE,
+                params: demo_params(),
+                axes: Vec::new(),
+                scripted: true,
+            },
+        }
+    }
+}
+
+impl SourceKind for TendonDemoSource {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    /// `params` are `[f_style_n, beta]`; missing ones take their defaults.
+    fn build(&self, params: &[f64]) -> Box<dyn CommandSource> {
+        let value = |i: usize| {
+            params
+                .get(i)
+                .copied()
+                .unwrap_or(self.info.params[i].default)
+        };
+        Box::new(TendonDemonstrator::new(&self.params, value(0), value(1)))
+    }
+}
+
+impl CommandSource for TendonDemonstrator {
     fn device(&self) -> String {
-        "scripted-tendon".into()
+        DEMO_DEVICE.into()
     }
 
     fn labels(&self) -> Vec<(String, String)> {
@@ -87,6 +161,16 @@ impl crate::teleop::CommandSource for TendonDemonstrator {
             ("f_style".into(), format!("{}", self.f_style_n)),
             ("beta".into(), format!("{}", self.beta)),
         ]
+    }
+
+    /// `[f_style_n, beta]`.
+    fn set_params(&mut self, params: &[f64]) {
+        if let Some(&f) = params.first() {
+            self.f_style_n = f;
+        }
+        if let Some(&b) = params.get(1) {
+            self.beta = b;
+        }
     }
 
     fn start_command(&self) -> Vec<f64> {
@@ -125,44 +209,23 @@ pub fn record_tendon_demo(
     noise_seed: Option<u64>,
 ) -> Episode {
     let mut demo = TendonDemonstrator::new(params, f_style_n, beta);
-    let mut link = LockstepLink::new(
-        TendonArm::new(params.clone(), noise_seed),
+    let home = demo.start_command();
+    let mut episode = record_lockstep(
+        Box::new(TendonArm::new(params.clone(), noise_seed)),
         N_MUSCLES,
         params.control_period_s,
+        &home,
+        params.settle_s,
+        &mut demo,
+        steps,
     );
-    let mut u = demo.start_command();
-    {
-        let arm = link.robot_mut();
-        arm.apply(&u);
-        arm.advance(params.settle_s);
-    }
-    let mut state = Vec::with_capacity(steps);
-    let mut command = Vec::with_capacity(steps);
-    for _ in 0..steps {
-        // The lockstep link always has a state and takes 3 channels; should
-        // that ever change, the episode ends early rather than panicking.
-        let Ok(Some(sample)) = link.latest_state() else {
-            break;
-        };
-        let theta = sample.values[0];
-        state.push(sample.values);
-        command.push(u.to_vec());
-        u = demo.next_command(theta);
-        if link.send_command(&u).is_err() {
-            break;
-        }
-    }
-    let labels = BTreeMap::from([
+    episode.id = tendon_demo_id(params.r_m, f_style_n, beta);
+    episode.labels = BTreeMap::from([
         ("r".to_string(), format!("{}", params.r_m)),
         ("f_style".to_string(), format!("{f_style_n}")),
         ("beta".to_string(), format!("{beta}")),
     ]);
-    Episode {
-        id: tendon_demo_id(params.r_m, f_style_n, beta),
-        labels,
-        state,
-        command,
-    }
+    episode
 }
 
 /// The noise seed of episode `index` of a data set seeded with `seed`:

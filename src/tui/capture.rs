@@ -8,7 +8,6 @@ use ratatui::Frame;
 
 use super::widgets::{chart, Series};
 use super::{log_lines, Theme};
-use crate::app::event::SourceSpec;
 use crate::app::state::App;
 use crate::profile::{SignalKind, SignalRole};
 
@@ -122,34 +121,7 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
             theme.fg(Color::Yellow).add_modifier(Modifier::BOLD),
         )
     };
-    let source_lines = match app.source {
-        SourceSpec::Scripted { f_style_n, beta } => vec![
-            Line::from("scripted demonstrator"),
-            Line::from(vec![
-                Span::raw(format!("force style {f_style_n:>6.0} N  ")),
-                key("f/F"),
-            ]),
-            Line::from(vec![
-                Span::raw(format!("beta        {beta:>6.2}    ")),
-                key("b/B"),
-            ]),
-            Line::from(format!(
-                "episode     {}",
-                if app.settings.episode_ticks > 0 {
-                    format!("{} ticks", app.settings.episode_ticks)
-                } else {
-                    "until stopped".into()
-                }
-            )),
-            Line::from(vec![key("s"), Span::raw(" keyboard jog instead")]),
-        ],
-        SourceSpec::Jog => vec![
-            Line::from("keyboard jog"),
-            Line::from(vec![key("Left/Right"), Span::raw(" angle -/+ 5 deg")]),
-            Line::from(vec![key("Up/Down"), Span::raw(" force +/- 10 N")]),
-            Line::from(vec![key("s"), Span::raw(" scripted demonstrator instead")]),
-        ],
-    };
+    let source_lines = source_lines(app, &key);
     frame.render_widget(
         Paragraph::new(source_lines).block(Block::bordered().title(" Source ")),
         source,
@@ -204,4 +176,52 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
         Paragraph::new(log_lines(app, theme, n)).block(Block::bordered().title(" Log ")),
         log,
     );
+}
+
+/// The source panel: the active source, its parameters and jog axes with
+/// their keys, the episode length, and the key to the next source.
+fn source_lines<'a>(app: &App, key: &dyn Fn(&str) -> Span<'a>) -> Vec<Line<'a>> {
+    let Some(info) = app.active_source() else {
+        return vec![
+            Line::from("no teleoperation source"),
+            Line::from(format!("for robot `{}`", app.robot)),
+        ];
+    };
+    let mut lines = vec![Line::from(info.title)];
+    let width = info.params.iter().map(|p| p.name.len()).max().unwrap_or(0);
+    for (p, v) in info.params.iter().zip(app.source_values()) {
+        lines.push(Line::from(vec![
+            Span::raw(format!(
+                "{:<width$} {:>6} {:<3} ",
+                p.name,
+                format!("{}", p.snap(*v)),
+                p.unit
+            )),
+            key(&format!("{}/{}", p.keys.0, p.keys.1)),
+        ]));
+    }
+    for a in &info.axes {
+        lines.push(Line::from(vec![
+            key(&format!("{}/{}", a.keys.0, a.keys.1)),
+            Span::raw(format!(" {} -/+ {} {}", a.name, a.step, a.unit)),
+        ]));
+    }
+    if info.scripted {
+        lines.push(Line::from(format!(
+            "episode     {}",
+            if app.settings.episode_ticks > 0 {
+                format!("{} ticks", app.settings.episode_ticks)
+            } else {
+                "until stopped".into()
+            }
+        )));
+    }
+    if app.sources.len() > 1 {
+        let next = &app.sources[(app.source.active + 1) % app.sources.len()];
+        lines.push(Line::from(vec![
+            key("s"),
+            Span::raw(format!(" {} instead", next.title)),
+        ]));
+    }
+    lines
 }

@@ -12,7 +12,6 @@ use super::widgets::{chart, Series};
 use super::Theme;
 use crate::app::event::PStart;
 use crate::app::state::App;
-use crate::profile::SignalKind;
 
 fn alpha_text(v: f64, what_plus: &str, what_minus: &str) -> String {
     if v > 0.0 {
@@ -218,8 +217,7 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     );
 
     // The robot's tension (sum) against the nearest demonstration's.
-    let idx = app.profile.indices_of_kind(SignalKind::MuscleTension);
-    let sum = |s: &[f64]| idx.iter().filter_map(|&i| s.get(i)).sum::<f64>();
+    let sum = |s: &[f64]| app.profile.total_tension_n(s).unwrap_or(0.0);
     let mut series = vec![Series::line(
         "robot",
         pl.tension
@@ -232,7 +230,7 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     )];
     if let Some(p) = &app.preview {
         series.push(Series::line(
-            format!("demo {}", p.id),
+            "demo",
             p.state
                 .iter()
                 .enumerate()
@@ -242,11 +240,9 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
             1,
         ));
     }
-    chart(
-        frame,
-        bottom,
-        "total muscle tension [N]: robot vs nearest demonstration",
-        &series,
-        "",
-    );
+    let title = match &app.preview {
+        Some(p) => format!("total muscle tension [N], demo: the nearest, {}", p.id),
+        None => "total muscle tension [N]".to_string(),
+    };
+    chart(frame, bottom, &title, &series, "");
 }

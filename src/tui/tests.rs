@@ -6,7 +6,7 @@ use ratatui::Terminal;
 
 use super::{draw, Theme};
 use crate::app::event::{Event, ModeKind, Preview, RecordingNotice, RobotTick, Tab, TrainerEvent};
-use crate::app::state::tests::{episode, policy, test_app};
+use crate::app::state::tests::{bare_app, episode, policy, test_app};
 use crate::app::state::App;
 use crate::link::safety::SafetyCounts;
 use crate::model::pb::{PbTerms, StyleCost};
@@ -48,7 +48,7 @@ fn tick(k: usize, mode: ModeKind, p: Option<Vec<f64>>) -> Event {
 
 #[test]
 fn capture_empty() {
-    let (app, _) = test_app();
+    let (app, _) = bare_app();
     insta::assert_snapshot!(render(&app, 100, 30));
 }
 
@@ -74,7 +74,7 @@ fn capture_recording() {
 
 #[test]
 fn episodes_with_preview() {
-    let (mut app, _) = test_app();
+    let (mut app, _) = bare_app();
     app.tab = Tab::Episodes;
     app.update(Event::Episodes(vec![
         episode("demo-a", "20"),
@@ -126,7 +126,7 @@ fn playing_with_online_pb() {
     app.update(Event::Policy(Some(policy())));
     app.update(Event::Action(crate::app::Action::ToggleOnline));
     app.update(Event::Action(crate::app::Action::AlphaForce(
-        crate::app::event::AlphaChange::StepDown,
+        crate::app::event::Change::StepDown,
     )));
     app.update(Event::Action(crate::app::Action::PlayStart {
         p: None,
@@ -145,7 +145,7 @@ fn playing_with_online_pb() {
 
 #[test]
 fn help_and_label_form() {
-    let (mut app, _) = test_app();
+    let (mut app, _) = bare_app();
     app.update(Event::Action(crate::app::Action::ToggleHelp));
     insta::assert_snapshot!("help", render(&app, 100, 30));
     let (mut app, _) = test_app();
@@ -157,7 +157,7 @@ fn help_and_label_form() {
 
 #[test]
 fn small_terminal_and_estop() {
-    let (mut app, _) = test_app();
+    let (mut app, _) = bare_app();
     app.update(Event::Action(crate::app::Action::EStop));
     insta::assert_snapshot!(render(&app, 80, 24));
 }
@@ -183,5 +183,50 @@ fn any_size_draws_without_panicking() {
         ] {
             render(&app, w, h);
         }
+    }
+}
+
+/// A profile whose command is a muscle tension (no tension in the state)
+/// plays and draws: every tension lookup reads the state.
+#[test]
+fn a_tension_command_profile_plays_and_draws() {
+    use std::sync::Arc;
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/profiles/tension_command.toml"
+    );
+    let kit = crate::robots::Robot::resolve(path).unwrap();
+    let clock = Arc::new(crate::clock::ManualClock::new());
+    let mut app = App::new(
+        crate::app::state::tests::spec_of(&kit),
+        clock.clone(),
+        crate::app::settings::StationSettingsV2::default(),
+        true,
+    );
+    app.update(Event::Policy(Some(policy())));
+    app.play.running = true;
+    for k in 0..10u64 {
+        clock.advance(0.1);
+        app.update(Event::Robot(Box::new(RobotTick {
+            seq: k,
+            stamp_s: k as f64 * 0.1,
+            state: vec![0.1 * k as f64],
+            command: Some(vec![5.0]),
+            mode: ModeKind::Play,
+            paused: false,
+            ticks_in_mode: k as usize,
+            p: Some(vec![0.0]),
+            pb_terms: None,
+            safety: SafetyCounts::default(),
+            estopped: false,
+            state_age_s: 0.0,
+            jitter_s: 0.0,
+        })));
+    }
+    assert!(app.play.tension.is_empty());
+    for tab in Tab::ALL {
+        app.tab = tab;
+        let screen = render(&app, 100, 30);
+        assert!(screen.contains("tension-command"), "{screen}");
     }
 }

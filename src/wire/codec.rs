@@ -307,7 +307,7 @@ mod tests {
     use super::*;
 
     fn tendon() -> RobotProfile {
-        RobotProfile::builtin("tendon-1dof").unwrap().unwrap()
+        crate::robots::profile("tendon-1dof").unwrap()
     }
 
     #[test]

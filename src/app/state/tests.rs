@@ -3,20 +3,61 @@ use std::time::SystemTime;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
 use super::*;
-use crate::app::event::{PolicyInfo, RecordingNotice};
+use crate::app::event::{Change, PStart, PolicyInfo, RecordingNotice};
 use crate::clock::ManualClock;
+use crate::episode::align::EXCLUDE_LABEL;
 use crate::episode::meta::{EpisodeMeta, Status};
+use crate::model::pb::{StyleCost, StyleTerm};
+use crate::robots::Robot;
 
-pub(crate) fn test_app() -> (App, Arc<ManualClock>) {
+/// The station's spec for the default robot, as the session builds it.
+pub(crate) fn spec_of(kit: &Robot) -> StationSpec {
+    StationSpec {
+        robot: kit.profile.name.clone(),
+        profile: kit.profile.clone(),
+        sources: kit.sources().iter().map(|s| s.info().clone()).collect(),
+        home_ticks: kit.home_ticks(),
+        timing: kit.profile.timing(1.0),
+        start_hint: "start its simulator".into(),
+    }
+}
+
+/// A station on the default robot with no robot state yet.
+pub(crate) fn bare_app() -> (App, Arc<ManualClock>) {
     let clock = Arc::new(ManualClock::new());
-    let profile = Arc::new(RobotProfile::resolve("tendon-1dof").unwrap());
+    let kit = Robot::resolve(crate::robots::DEFAULT_PROFILE).unwrap();
     let app = App::new(
-        "tendon-1dof",
-        profile,
+        spec_of(&kit),
         clock.clone(),
-        StationSettingsV1::default(),
+        StationSettingsV2::default(),
         true,
     );
+    (app, clock)
+}
+
+/// A robot tick in idle.
+pub(crate) fn idle_tick(seq: u64) -> Event {
+    Event::Robot(Box::new(RobotTick {
+        seq,
+        stamp_s: seq as f64 * 0.2,
+        state: vec![0.0, 1.0, 2.0, 3.0],
+        command: None,
+        mode: ModeKind::Idle,
+        paused: false,
+        ticks_in_mode: 0,
+        p: None,
+        pb_terms: None,
+        safety: SafetyCounts::default(),
+        estopped: false,
+        state_age_s: 0.0,
+        jitter_s: 0.001,
+    }))
+}
+
+/// A station on the default robot whose link is up.
+pub(crate) fn test_app() -> (App, Arc<ManualClock>) {
+    let (mut app, clock) = bare_app();
+    app.update(idle_tick(1));
     (app, clock)
 }
 
@@ -60,40 +101,45 @@ fn key(code: KeyCode) -> Event {
     Event::Key(KeyEvent::new(code, modifiers))
 }
 
-fn code_of(label: &str) -> KeyCode {
-    match label {
-        "1-4" => KeyCode::Char('3'),
-        "Tab" => KeyCode::Tab,
-        "BackTab" => KeyCode::BackTab,
-        "Space" => KeyCode::Char(' '),
-        "Enter" => KeyCode::Enter,
-        "Esc" => KeyCode::Esc,
-        "Left" => KeyCode::Left,
-        "Right" => KeyCode::Right,
-        "Up" => KeyCode::Up,
-        "Down" => KeyCode::Down,
-        "Delete" => KeyCode::Delete,
-        s if s.chars().count() == 1 => KeyCode::Char(s.chars().next().unwrap()),
-        other => panic!("no key code for help label `{other}`"),
+fn key_of(b: &Binding) -> Event {
+    let code = match b.action {
+        KeyAction::TypeChar => KeyCode::Char('x'),
+        KeyAction::Do(_) => b.code,
+    };
+    let mut modifiers = match code {
+        KeyCode::Char(c) if c.is_ascii_uppercase() => KeyModifiers::SHIFT,
+        _ => KeyModifiers::NONE,
+    };
+    if b.ctrl {
+        modifiers |= KeyModifiers::CONTROL;
     }
+    Event::Key(KeyEvent::new(code, modifiers))
 }
 
-/// An app where `binding` has something to act on.
-fn prepared(binding: &Binding) -> App {
+/// An app with source `source` active where `binding` has something to act on.
+fn prepared(binding: &Binding, source: usize) -> App {
     let (mut app, _) = test_app();
+    app.source.active = source;
     app.update(Event::Episodes(vec![
         episode("a", "20"),
         episode("b", "200"),
     ]));
     app.update(Event::Policy(Some(policy())));
     match binding.scope {
-        Scope::Global => {}
+        Scope::Global => {
+            app.tab = match binding.action {
+                KeyAction::Do(Action::ShowTab(Tab::Capture)) => Tab::Play,
+                _ => Tab::Capture,
+            }
+        }
         Scope::Tab(t) => app.tab = t,
+        Scope::Help => app.popup = Some(Popup::Help),
         Scope::Form => {
             app.popup = Some(Popup::Form(FormState {
                 episode: "a".into(),
                 form: LabelForm {
                     task: "reach".into(),
+                    outcome: Some(Outcome::Success),
                     ..LabelForm::default()
                 },
                 field: 2,
@@ -102,8 +148,8 @@ fn prepared(binding: &Binding) -> App {
         }
         Scope::Confirm => app.popup = Some(Popup::ConfirmDelete("a".into())),
     }
-    match (binding.scope, binding.key) {
-        (Scope::Tab(Tab::Capture), "Enter" | "d") => {
+    match (binding.scope, binding.code) {
+        (Scope::Tab(Tab::Capture), KeyCode::Enter | KeyCode::Char('d')) => {
             app.recording = Some(RecordingView {
                 id: Some("rec".into()),
                 started_s: 0.0,
@@ -111,33 +157,111 @@ fn prepared(binding: &Binding) -> App {
                 policy_run: false,
             })
         }
-        (Scope::Tab(Tab::Capture), "R") => app.last_kept = Some("a".into()),
-        (Scope::Tab(Tab::Capture), "Left" | "Right" | "Up" | "Down") => {
-            app.source = SourceSpec::Jog
-        }
-        (Scope::Tab(Tab::Episodes), "Up") => app.selected = 1,
-        (Scope::Tab(Tab::Train), "c") => app.trainer.running = true,
-        (Scope::Tab(Tab::Play), "z") => app.play.running = true,
+        (Scope::Tab(Tab::Capture), KeyCode::Char('R')) => app.last_kept = Some("a".into()),
+        (Scope::Tab(Tab::Episodes), KeyCode::Up) => app.selected = 1,
+        (Scope::Tab(Tab::Train), KeyCode::Char('c')) => app.trainer.running = true,
+        (Scope::Tab(Tab::Play), KeyCode::Char('z')) => app.play.running = true,
         _ => {}
     }
     app
 }
 
 #[test]
-fn every_key_in_the_help_does_something() {
-    for b in KEYS {
-        let mut app = prepared(b);
-        let before = format!("{app:?}");
-        let effects = app.update(key(code_of(b.key)));
-        let after = format!("{app:?}");
-        assert!(
-            !effects.is_empty() || before != after,
-            "{:?} `{}` ({}) changed nothing",
-            b.scope,
-            b.key,
-            b.what
-        );
+fn every_key_in_force_does_something() {
+    let sources = test_app().0.sources.len();
+    assert_eq!(sources, 2);
+    for source in 0..sources {
+        let mut probe = test_app().0;
+        probe.source.active = source;
+        for b in probe.bindings() {
+            let mut app = prepared(&b, source);
+            let before = format!("{app:?}");
+            let effects = app.update(key_of(&b));
+            let after = format!("{app:?}");
+            assert!(
+                !effects.is_empty() || before != after,
+                "{:?} `{}` ({}) changed nothing",
+                b.scope,
+                b.label,
+                b.what
+            );
+            assert!(
+                !effects.iter().any(|e| matches!(e, Effect::Refused(_))),
+                "{:?} `{}` ({}) was refused: {effects:?}",
+                b.scope,
+                b.label,
+                b.what
+            );
+        }
     }
+}
+
+#[test]
+fn the_source_keys_come_from_its_parameters_and_axes() {
+    let (mut app, _) = test_app();
+    let shown = |app: &App| -> Vec<String> {
+        app.source_bindings()
+            .iter()
+            .map(|b| format!("{} {}", b.label, b.what))
+            .collect()
+    };
+    assert_eq!(
+        shown(&app),
+        [
+            "f force style -25 N",
+            "F force style +25 N",
+            "b beta -0.01",
+            "B beta +0.01"
+        ]
+    );
+    app.update(key(KeyCode::Char('s')));
+    assert_eq!(app.active_source().map(|s| s.name), Some("jog"));
+    assert_eq!(
+        shown(&app),
+        [
+            "Left jog: angle -5 deg",
+            "Right jog: angle +5 deg",
+            "Down jog: force -10 N",
+            "Up jog: force +10 N"
+        ]
+    );
+    assert_eq!(app.settings.source, "jog");
+}
+
+#[test]
+fn a_parameter_change_is_kept_per_source_and_labels_the_episode() {
+    let (mut app, _) = test_app();
+    app.update(key(KeyCode::Char('f')));
+    app.update(key(KeyCode::Char('f')));
+    assert_eq!(app.source_values(), &[50.0, 0.1]);
+    assert_eq!(app.settings.param("scripted", "f_style"), Some(50.0));
+    app.act(Action::Param {
+        name: "beta".into(),
+        change: Change::To(0.1234),
+    });
+    assert_eq!(app.source_values(), &[50.0, 0.123]);
+    app.act(Action::Param {
+        name: "force".into(),
+        change: Change::By(1e9),
+    });
+    assert_eq!(app.source_values()[0], 3000.0);
+    let refused = app.act(Action::Param {
+        name: "grip".into(),
+        change: Change::StepUp,
+    });
+    assert!(
+        matches!(refused.as_slice(), [Effect::Refused(why)] if why.contains("f_style, beta")),
+        "{refused:?}"
+    );
+    // A new station starts from the kept values.
+    let kit = Robot::resolve(crate::robots::DEFAULT_PROFILE).unwrap();
+    let again = App::new(
+        spec_of(&kit),
+        Arc::new(ManualClock::new()),
+        app.settings.clone(),
+        true,
+    );
+    assert_eq!(again.source_values(), &[3000.0, 0.123]);
 }
 
 #[test]
@@ -158,6 +282,7 @@ fn a_recording_homes_first_then_starts_then_keeps_with_the_label_form() {
     assert!(effects.iter().any(|e| matches!(
         e,
         Effect::Control(ControlCmd::Teleop {
+            source: 0,
             ticks: Some(60),
             home_ticks: 10,
             ..
@@ -175,6 +300,7 @@ fn a_recording_homes_first_then_starts_then_keeps_with_the_label_form() {
         panic!("{effects:?}")
     };
     assert_eq!(labels.get("f_style").map(String::as_str), Some("100"));
+    assert_eq!(labels.get("beta").map(String::as_str), Some("0.1"));
     assert!(!policy_run);
     app.update(Event::Recording(RecordingNotice::Started {
         id: "ep1".into(),
@@ -379,27 +505,13 @@ fn training_needs_episodes_and_reports_progress() {
 
 #[test]
 fn excluding_an_episode_labels_it_and_the_link_ages() {
-    let (mut app, clock) = test_app();
+    let (mut app, clock) = bare_app();
     app.tab = Tab::Episodes;
     app.update(Event::Episodes(vec![episode("a", "20")]));
     let effects = app.update(key(KeyCode::Char('e')));
     assert!(effects.iter().any(|e| matches!(e, Effect::Relabel { set, .. } if set.get(EXCLUDE_LABEL).map(String::as_str) == Some("true"))));
     assert!(!app.link_ok());
-    app.update(Event::Robot(Box::new(RobotTick {
-        seq: 1,
-        stamp_s: 0.0,
-        state: vec![0.0, 1.0, 2.0, 3.0],
-        command: None,
-        mode: ModeKind::Idle,
-        paused: false,
-        ticks_in_mode: 0,
-        p: None,
-        pb_terms: None,
-        safety: SafetyCounts::default(),
-        estopped: false,
-        state_age_s: 0.0,
-        jitter_s: 0.001,
-    })));
+    app.update(idle_tick(1));
     assert!(app.link_ok());
     clock.advance(5.0);
     app.update(Event::Tick);
@@ -425,4 +537,69 @@ fn the_start_p_can_be_picked_in_the_pb_plot() {
     assert_eq!(app.start_p(), PStart::Origin);
     app.update(key(KeyCode::Char('[')));
     assert!(matches!(app.start_p(), PStart::Values(_)));
+}
+
+#[test]
+fn every_binding_dispatches_its_own_action() {
+    for source in 0..2 {
+        let (mut app, _) = test_app();
+        app.source.active = source;
+        for b in app.bindings() {
+            let mut here = prepared(&b, source);
+            here.source.active = source;
+            let Event::Key(k) = key_of(&b) else {
+                unreachable!()
+            };
+            let want = match (&b.action, k.code) {
+                (KeyAction::Do(a), _) => Some(a.clone()),
+                (KeyAction::TypeChar, KeyCode::Char(c)) => Some(Action::FormChar(c)),
+                (KeyAction::TypeChar, _) => None,
+            };
+            let got = here.key_action(k);
+            // Ctrl-C quits from anywhere, whatever else the key means.
+            let want = if b.ctrl { Some(Action::Quit) } else { want };
+            assert_eq!(got, want, "{:?} `{}` ({})", b.scope, b.label, b.what);
+        }
+    }
+}
+
+#[test]
+fn recording_is_refused_without_robot_state_and_says_how_to_get_some() {
+    let (mut app, clock) = bare_app();
+    let effects = app.act(Action::RecordStart { ticks: None });
+    let [Effect::Refused(why)] = effects.as_slice() else {
+        panic!("{effects:?}")
+    };
+    assert!(
+        why.contains("no state") && why.contains("start its simulator"),
+        "{why}"
+    );
+    assert!(app.pending.is_none());
+    // With a state it starts; once the link has gone quiet it is refused.
+    app.update(idle_tick(1));
+    assert!(app
+        .act(Action::RecordStart { ticks: None })
+        .iter()
+        .any(|e| matches!(e, Effect::Control(ControlCmd::Teleop { .. }))));
+    app.act(Action::RecordDiscard);
+    clock.advance(5.0);
+    app.update(Event::Tick);
+    let effects = app.act(Action::RecordStart { ticks: None });
+    assert!(
+        matches!(effects.as_slice(), [Effect::Refused(why)] if why.contains("link is down")),
+        "{effects:?}"
+    );
+    let effects = app.act(Action::PlayStart {
+        p: None,
+        ticks: None,
+    });
+    assert!(
+        matches!(effects.as_slice(), [Effect::Refused(why)] if why.contains("no policy")),
+        "{effects:?}"
+    );
+    let effects = app.act(Action::TrainStart { epochs: None });
+    assert!(
+        matches!(effects.as_slice(), [Effect::Refused(why)] if why.contains("no training episodes")),
+        "{effects:?}"
+    );
 }

@@ -134,7 +134,7 @@ fn policy_runs_and_excluded_episodes_are_not_training_data() {
 }
 
 fn tendon() -> RobotProfile {
-    RobotProfile::resolve("tendon-1dof").unwrap()
+    crate::robots::profile("tendon-1dof").unwrap()
 }
 
 #[test]

@@ -1,7 +1,7 @@
 use super::*;
 
 fn profile() -> RobotProfile {
-    RobotProfile::builtin("tendon-1dof").unwrap().unwrap()
+    crate::robots::profile("tendon-1dof").unwrap()
 }
 
 fn episode() -> Episode {

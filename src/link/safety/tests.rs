@@ -65,7 +65,7 @@ fn limits_come_from_the_command_signals() {
 
 #[test]
 fn builtin_tendon_profile_builds_a_filter() {
-    let p = RobotProfile::builtin("tendon-1dof").unwrap().unwrap();
+    let p = crate::robots::profile("tendon-1dof").unwrap();
     let mut f = SafetyFilter::new(&p).unwrap();
     let out = f.filter(&[0.3, 0.3, 0.3], Some(0.1)).unwrap();
     assert_eq!(out.command, [0.3, 0.3, 0.3]);

@@ -14,7 +14,7 @@ pub(crate) fn free_port() -> u16 {
 }
 
 fn pair(robot: &str) -> (ZenohRobotPort, ZenohLink) {
-    let profile = RobotProfile::builtin("tendon-1dof").unwrap().unwrap();
+    let profile = crate::robots::profile("tendon-1dof").unwrap();
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let robot_side = ZenohOptions {
         listen: vec![endpoint.clone()],

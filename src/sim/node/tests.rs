@@ -1,7 +1,7 @@
 use std::collections::VecDeque;
 
 use super::*;
-use crate::sim::tendon::{body_image, TendonArm};
+use crate::sim::tendon::{body_image, TendonArm, TendonParams};
 
 /// A port that answers each state with the next scripted command (or
 /// nothing), and records what the node published.
@@ -34,8 +34,8 @@ impl RobotPort for ScriptedPort {
 }
 
 fn setup(max_ticks: u64) -> (TendonArm, NodeSettings) {
-    let profile = RobotProfile::builtin("tendon-1dof").unwrap().unwrap();
-    let params = profile.tendon_params().unwrap().clone();
+    let profile = crate::robots::profile("tendon-1dof").unwrap();
+    let params = TendonParams::from_profile(&profile).unwrap();
     let home = body_image(&params, 0.0, params.f_ref_start_n).to_vec();
     let mut settings = NodeSettings::from_profile(&profile, "t", home);
     settings.rate_scale = 1e6;

@@ -1,0 +1,152 @@
+//! Preparing a play run off the event loop: resolve the starting `p`, find
+//! the command the robot starts from, and, when style terms ask for it with
+//! the online update off, update `p` offline first, as the paper's offline
+//! experiments do. Its data is by construction the run that ended last (the
+//! rows the control loop fed the network, asked of the control thread after
+//! every earlier command), else the demonstration nearest the starting `p`.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use super::Session;
+use crate::app::control::{ControlMsg, PlayRequest, RunRows};
+use crate::app::event::{ControlNotice, Event, Notice, PStart};
+use crate::app::policy::{p_text, start_command, LoadedPolicy};
+use crate::episode::align::load_episode;
+use crate::episode::store::EpisodeStore;
+use crate::model::pb::{update_offline, Channels, StyleTerm};
+use crate::robots::Robot;
+
+/// How long the control thread may take to hand over the last run.
+const LAST_RUN_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// What the station asked to play.
+#[derive(Debug, Clone)]
+pub(super) struct PlayAsk {
+    pub p: PStart,
+    pub online: bool,
+    pub term_a: bool,
+    pub style: Vec<StyleTerm>,
+    pub ticks: Option<usize>,
+    pub reference: Option<String>,
+}
+
+impl Session {
+    pub(super) fn start_play(&mut self, ask: PlayAsk) {
+        let refuse = |tx: &std::sync::mpsc::Sender<Event>, reason: String| {
+            let _ = tx.send(Event::Control(ControlNotice::PlayRefused { reason }));
+        };
+        let Some(policy) = self.policy.clone() else {
+            refuse(&self.tx, "no policy: train one first".into());
+            return;
+        };
+        let Some(control) = self.control.as_ref().map(|c| c.sender()) else {
+            refuse(&self.tx, "the control loop has stopped".into());
+            return;
+        };
+        let prep = Prep {
+            kit: self.config.kit.clone(),
+            store: self.store.clone(),
+            policy,
+            home_ticks: self.app.home_ticks,
+            control,
+            tx: self.tx.clone(),
+        };
+        let tx = self.tx.clone();
+        let spawned = std::thread::Builder::new()
+            .name("kata-play".into())
+            .spawn(move || {
+                if let Err(reason) = prep.run(ask) {
+                    refuse(&prep.tx, reason);
+                }
+            });
+        if let Err(e) = spawned {
+            refuse(&tx, format!("cannot start the play run: {e}"));
+        }
+    }
+}
+
+/// What a run's preparation needs, moved to its thread.
+struct Prep {
+    kit: Robot,
+    store: EpisodeStore,
+    policy: Arc<LoadedPolicy>,
+    home_ticks: usize,
+    control: std::sync::mpsc::Sender<ControlMsg>,
+    tx: std::sync::mpsc::Sender<Event>,
+}
+
+impl Prep {
+    fn run(&self, ask: PlayAsk) -> Result<(), String> {
+        let policy = &self.policy;
+        let mut p0 = match &ask.p {
+            PStart::Origin => policy.origin(),
+            PStart::Episode(id) => policy.p_of(id).map_err(|e| e.to_string())?,
+            PStart::Values(v) => {
+                policy.check_p(v).map_err(|e| e.to_string())?;
+                v.clone()
+            }
+        };
+        let start = start_command(&self.kit, policy, &self.store).map_err(|e| e.to_string())?;
+        if !ask.style.is_empty() && !ask.online {
+            match self.window(ask.reference.as_deref()) {
+                Some((rows, from)) => {
+                    let mut settings = policy.pb_settings(ask.term_a, ask.style.clone());
+                    settings.start_candidates = policy.pks();
+                    let its = update_offline(
+                        &policy.engine,
+                        &policy.normalizer,
+                        &Channels::from_profile(&self.kit.profile),
+                        &rows,
+                        p0.clone(),
+                        &settings,
+                        |_| {},
+                    );
+                    if let Some(last) = its.last() {
+                        p0 = last.p.clone();
+                    }
+                    let _ = self.tx.send(Event::Notice(Notice::info(format!(
+                        "offline PB update over {from} ({} ticks, {} iterations): p = {}",
+                        rows.len(),
+                        its.len(),
+                        p_text(&p0)
+                    ))));
+                }
+                None => {
+                    let _ = self.tx.send(Event::Notice(Notice::warn(
+                        "no run or demonstration to update p over: the alphas act from the next run",
+                    )));
+                }
+            }
+        }
+        self.control
+            .send(ControlMsg::Play(Box::new(PlayRequest {
+                policy: policy.clone(),
+                start_command: start,
+                p0,
+                online: ask.online,
+                term_a: ask.term_a,
+                style: ask.style,
+                home_ticks: self.home_ticks,
+                ticks: ask.ticks,
+            })))
+            .map_err(|_| "the control loop has stopped".to_string())
+    }
+
+    /// The offline update's data and where it came from: the last play run
+    /// (from the control thread), else demonstration `reference` (from disk).
+    fn window(&self, reference: Option<&str>) -> Option<(RunRows, String)> {
+        let (reply, answer) = std::sync::mpsc::channel();
+        if self.control.send(ControlMsg::LastRun(reply)).is_ok() {
+            if let Ok(Some(rows)) = answer.recv_timeout(LAST_RUN_TIMEOUT) {
+                if rows.len() >= 3 {
+                    return Some((rows, "the last run".into()));
+                }
+            }
+        }
+        let id = reference?;
+        let l = load_episode(&self.store.file_path(id), &self.kit.profile).ok()?;
+        let rows: RunRows = (0..l.episode.len()).map(|t| l.episode.x(t)).collect();
+        (rows.len() >= 3).then(|| (rows, format!("demonstration {id}")))
+    }
+}
