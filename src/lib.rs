@@ -4,6 +4,9 @@
 //! The library holds everything; `main.rs` only calls [`cli::run`]. See
 //! `ARCHITECTURE.md` for the code map and its invariants.
 
+#![warn(missing_docs)]
+#![warn(clippy::undocumented_unsafe_blocks)]
+
 pub mod app;
 pub mod bench;
 pub mod cli;

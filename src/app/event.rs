@@ -185,7 +185,7 @@ pub enum Action {
     ReRecord,
     /// Change a parameter of the active source (by its key or an alias).
     Param {
-        /// The parameter, e.g. `f_style` (or an alias such as `force`).
+        /// The parameter: its key or one of its aliases.
         name: String,
         /// How.
         change: Change,

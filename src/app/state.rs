@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use super::event::{
     Action, ControlCmd, ControlNotice, Effect, Event, LabelForm, ModeKind, Notice, PolicyInfo,
-    RecordingNotice, RobotTick, Tab, TrainerEvent,
+    RobotTick, Tab,
 };
 use super::settings::StationSettingsV2;
 use crate::clock::Clock;
@@ -498,105 +498,6 @@ impl App {
                 self.pending = None;
                 self.mode = ModeKind::Idle;
                 vec![self.notice(Notice::error(format!("cannot play: {reason}")))]
-            }
-        }
-    }
-
-    fn on_recording(&mut self, n: RecordingNotice) -> Vec<Effect> {
-        match n {
-            RecordingNotice::Started { id } => {
-                if let Some(r) = self.recording.as_mut() {
-                    r.id = Some(id.clone());
-                }
-                vec![self.notice(Notice::info(format!("recording {id}")))]
-            }
-            RecordingNotice::Synced { messages } => {
-                if let Some(r) = self.recording.as_mut() {
-                    r.synced_messages = messages;
-                }
-                Vec::new()
-            }
-            RecordingNotice::Kept {
-                id,
-                messages,
-                duration_s,
-            } => {
-                let policy_run = self.recording.take().is_some_and(|r| r.policy_run);
-                if !policy_run {
-                    self.last_kept = Some(id.clone());
-                }
-                vec![self.notice(Notice::info(format!(
-                    "kept {id}: {messages} messages, {:.1} s",
-                    duration_s.unwrap_or(0.0)
-                )))]
-            }
-            RecordingNotice::Discarded { id } => {
-                self.recording = None;
-                vec![self.notice(Notice::info(format!("discarded {id}")))]
-            }
-            RecordingNotice::Failed { reason } => {
-                self.recording = None;
-                vec![self.notice(Notice::error(format!("recording failed: {reason}")))]
-            }
-        }
-    }
-
-    fn on_trainer(&mut self, t: TrainerEvent) -> Vec<Effect> {
-        match t {
-            TrainerEvent::Started {
-                episodes,
-                labels,
-                epochs,
-            } => {
-                self.trainer = TrainerView {
-                    running: true,
-                    epochs,
-                    labels,
-                    last_result: None,
-                    ..TrainerView::default()
-                };
-                let n = episodes.len();
-                self.trainer.episodes = episodes;
-                vec![self.notice(Notice::info(format!(
-                    "training on {n} episodes for {epochs} epochs"
-                )))]
-            }
-            TrainerEvent::Progress {
-                epoch,
-                epochs,
-                loss,
-                eta_s,
-                pks,
-            } => {
-                self.trainer.epoch = epoch;
-                self.trainer.epochs = epochs;
-                self.trainer.eta_s = eta_s;
-                self.trainer.loss.push((epoch, loss));
-                self.trainer.pks = pks;
-                Vec::new()
-            }
-            TrainerEvent::Finished {
-                checkpoint,
-                final_loss,
-                wall_s,
-            } => {
-                self.trainer.running = false;
-                let text = format!(
-                    "trained: loss {final_loss:.3e} in {wall_s:.0} s; {} is the current policy",
-                    checkpoint.display()
-                );
-                self.trainer.last_result = Some(text.clone());
-                vec![self.notice(Notice::info(text))]
-            }
-            TrainerEvent::Cancelled => {
-                self.trainer.running = false;
-                self.trainer.last_result = Some("cancelled; the last checkpoint stays".into());
-                vec![self.notice(Notice::info("training cancelled"))]
-            }
-            TrainerEvent::Failed { reason } => {
-                self.trainer.running = false;
-                self.trainer.last_result = Some(format!("failed: {reason}"));
-                vec![self.notice(Notice::error(format!("training failed: {reason}")))]
             }
         }
     }

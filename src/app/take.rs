@@ -38,7 +38,7 @@ pub enum Ending {
 #[derive(Debug, Clone, PartialEq)]
 pub enum TakeEnd {
     /// Kept (or kept as aborted): its index entry, and how the flush went.
-    Kept(EpisodeInfo, Flushed),
+    Kept(Box<EpisodeInfo>, Flushed),
     /// Thrown away.
     Discarded(String),
 }
@@ -52,7 +52,7 @@ pub enum TakeError {
         /// Episode id.
         id: String,
         /// Why.
-        source: RecordError,
+        source: Box<RecordError>,
     },
     /// The capture could not start (the file is removed again).
     #[error("cannot start recording {id}: {source}")]
@@ -60,7 +60,7 @@ pub enum TakeError {
         /// Episode id.
         id: String,
         /// Why.
-        source: CaptureError,
+        source: Box<CaptureError>,
     },
     /// Capturing or closing failed; `closed` says what became of the file.
     #[error("recording {id} failed: {reason}{closed}")]
@@ -96,7 +96,7 @@ impl Take {
             Recorder::create(dir, id, meta, RecordOptions::default()).map_err(|source| {
                 TakeError::Create {
                     id: id.to_string(),
-                    source,
+                    source: Box::new(source),
                 }
             })?;
         match Capture::start(session, topics, recorder, on_sync) {
@@ -113,7 +113,7 @@ impl Take {
                 }
                 Err(TakeError::Start {
                     id: id.to_string(),
-                    source: error,
+                    source: Box::new(error),
                 })
             }
         }
@@ -152,7 +152,7 @@ impl Take {
         };
         let finish = |r: Recorder, outcome: Outcome, notes: &str| {
             r.finish(outcome, notes)
-                .map(|info| TakeEnd::Kept(info, flushed))
+                .map(|info| TakeEnd::Kept(Box::new(info), flushed))
                 .map_err(|e| failed(e.to_string(), String::new()))
         };
         match ending {

@@ -107,22 +107,23 @@ impl TendonParams {
     /// the arm (4 states, 3 commands, its control period).
     pub fn from_profile(profile: &RobotProfile) -> Result<Self, ProfileError> {
         let ck = FieldChecker::new(profile, format!("sim.{SIM_NAME}"));
-        let table =
-            match &profile.sim {
-                Some(t) if t.name == SIM_NAME => &t.table,
-                Some(t) => {
-                    return Err(FieldChecker::new(profile, "sim").err(
-                        &t.name,
-                        format!("expected the `[sim.{SIM_NAME}]` table of the tendon arm"),
-                    ))
-                }
-                None => return Err(FieldChecker::new(profile, "").err(
+        let table = match &profile.sim {
+            Some(t) if t.name == SIM_NAME => &t.table,
+            Some(t) => {
+                return Err(FieldChecker::new(profile, "sim").err(
+                    &t.name,
+                    format!("expected the `[sim.{SIM_NAME}]` table of the tendon arm"),
+                ))
+            }
+            None => {
+                return Err(FieldChecker::new(profile, "").err(
                     "sim",
                     format!(
                         "expected a `[sim.{SIM_NAME}]` table: this is not a simulated tendon arm"
                     ),
-                )),
-            };
+                ))
+            }
+        };
         let params: TendonParams = toml::Value::Table(table.clone())
             .try_into()
             .map_err(|e| ck.parse_err(e.to_string().trim_end()))?;

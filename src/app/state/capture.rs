@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use super::{App, FormState, PendingRecording, Popup, SourceState};
-use crate::app::event::{Change, ControlCmd, Effect, LabelForm, ModeKind, Notice};
+use crate::app::event::{Change, ControlCmd, Effect, LabelForm, ModeKind, Notice, RecordingNotice};
 use crate::app::settings::StationSettingsV2;
 use crate::episode::meta::Outcome;
 use crate::teleop::SourceInfo;
@@ -258,6 +258,45 @@ impl App {
                 "robot `{}` has no teleoperation source",
                 self.robot
             )),
+        }
+    }
+
+    pub(super) fn on_recording(&mut self, n: RecordingNotice) -> Vec<Effect> {
+        match n {
+            RecordingNotice::Started { id } => {
+                if let Some(r) = self.recording.as_mut() {
+                    r.id = Some(id.clone());
+                }
+                vec![self.notice(Notice::info(format!("recording {id}")))]
+            }
+            RecordingNotice::Synced { messages } => {
+                if let Some(r) = self.recording.as_mut() {
+                    r.synced_messages = messages;
+                }
+                Vec::new()
+            }
+            RecordingNotice::Kept {
+                id,
+                messages,
+                duration_s,
+            } => {
+                let policy_run = self.recording.take().is_some_and(|r| r.policy_run);
+                if !policy_run {
+                    self.last_kept = Some(id.clone());
+                }
+                vec![self.notice(Notice::info(format!(
+                    "kept {id}: {messages} messages, {:.1} s",
+                    duration_s.unwrap_or(0.0)
+                )))]
+            }
+            RecordingNotice::Discarded { id } => {
+                self.recording = None;
+                vec![self.notice(Notice::info(format!("discarded {id}")))]
+            }
+            RecordingNotice::Failed { reason } => {
+                self.recording = None;
+                vec![self.notice(Notice::error(format!("recording failed: {reason}")))]
+            }
         }
     }
 }

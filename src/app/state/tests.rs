@@ -3,7 +3,7 @@ use std::time::SystemTime;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
 use super::*;
-use crate::app::event::{Change, PStart, PolicyInfo, RecordingNotice};
+use crate::app::event::{Change, PStart, PolicyInfo, RecordingNotice, TrainerEvent};
 use crate::clock::ManualClock;
 use crate::episode::align::EXCLUDE_LABEL;
 use crate::episode::meta::{EpisodeMeta, Status};

@@ -1,8 +1,8 @@
 //! The Train tab's actions: train in the background, cancel, and pick the
 //! label the PB plot is coloured by.
 
-use super::App;
-use crate::app::event::Effect;
+use super::{App, TrainerView};
+use crate::app::event::{Effect, Notice, TrainerEvent};
 
 impl App {
     pub(super) fn train_start(&mut self, epochs: Option<usize>) -> Vec<Effect> {
@@ -48,5 +48,65 @@ impl App {
             self.settings.colour_label = keys[i].clone();
         }
         vec![Effect::SaveSettings]
+    }
+
+    pub(super) fn on_trainer(&mut self, t: TrainerEvent) -> Vec<Effect> {
+        match t {
+            TrainerEvent::Started {
+                episodes,
+                labels,
+                epochs,
+            } => {
+                self.trainer = TrainerView {
+                    running: true,
+                    epochs,
+                    labels,
+                    last_result: None,
+                    ..TrainerView::default()
+                };
+                let n = episodes.len();
+                self.trainer.episodes = episodes;
+                vec![self.notice(Notice::info(format!(
+                    "training on {n} episodes for {epochs} epochs"
+                )))]
+            }
+            TrainerEvent::Progress {
+                epoch,
+                epochs,
+                loss,
+                eta_s,
+                pks,
+            } => {
+                self.trainer.epoch = epoch;
+                self.trainer.epochs = epochs;
+                self.trainer.eta_s = eta_s;
+                self.trainer.loss.push((epoch, loss));
+                self.trainer.pks = pks;
+                Vec::new()
+            }
+            TrainerEvent::Finished {
+                checkpoint,
+                final_loss,
+                wall_s,
+            } => {
+                self.trainer.running = false;
+                let text = format!(
+                    "trained: loss {final_loss:.3e} in {wall_s:.0} s; {} is the current policy",
+                    checkpoint.display()
+                );
+                self.trainer.last_result = Some(text.clone());
+                vec![self.notice(Notice::info(text))]
+            }
+            TrainerEvent::Cancelled => {
+                self.trainer.running = false;
+                self.trainer.last_result = Some("cancelled; the last checkpoint stays".into());
+                vec![self.notice(Notice::info("training cancelled"))]
+            }
+            TrainerEvent::Failed { reason } => {
+                self.trainer.running = false;
+                self.trainer.last_result = Some(format!("failed: {reason}"));
+                vec![self.notice(Notice::error(format!("training failed: {reason}")))]
+            }
+        }
     }
 }

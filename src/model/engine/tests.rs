@@ -8,6 +8,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::*;
 use crate::episode::Episode;
+use crate::model::rnnpb::RnnpbConfig;
 use crate::model::train::{TrainConfig, Trainer};
 
 fn sig(x: f64) -> f64 {
