@@ -15,6 +15,9 @@ use kata::episode::align::load_episode;
 use kata::episode::meta::EpisodeKind;
 use kata::episode::store::EpisodeStore;
 
+#[path = "common/busy.rs"]
+mod busy;
+
 struct Station {
     child: Child,
     stdin: ChildStdin,
@@ -24,8 +27,13 @@ struct Station {
 
 impl Station {
     fn start(data: &std::path::Path) -> Self {
+        Self::start_with(data, &["--embedded", "--rate-scale", "10"])
+    }
+
+    fn start_with(data: &std::path::Path, robot: &[&str]) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_kata"))
-            .args(["station", "--headless", "--embedded", "--rate-scale", "10"])
+            .args(["station", "--headless"])
+            .args(robot)
             .arg("--data")
             .arg(data)
             .env("KATA_LOG_DIR", data.join("logs"))
@@ -78,6 +86,31 @@ impl Station {
         }
     }
 
+    /// The answer to the command just sent: `ok` or `error`, with its text.
+    fn answer(&mut self, command: &str) -> Value {
+        let until = Instant::now() + Duration::from_secs(30);
+        loop {
+            let left = until.saturating_duration_since(Instant::now());
+            match self.events.recv_timeout(left) {
+                Ok(v) => {
+                    self.seen.push(v.clone());
+                    if v["command"] == command && (v["event"] == "ok" || v["event"] == "error") {
+                        return v;
+                    }
+                }
+                Err(_) => panic!("no answer to `{command}`; seen: {:#?}", self.seen),
+            }
+        }
+    }
+
+    /// Send `command` and return the text of its `error` answer.
+    fn refused(&mut self, command: &str) -> String {
+        self.send(command);
+        let v = self.answer(command);
+        assert_eq!(v["event"], "error", "`{command}` was not refused: {v}");
+        v["text"].as_str().unwrap_or_default().to_string()
+    }
+
     fn kept(&mut self) -> String {
         let v = self.expect(60, "a kept episode", |v| v["detail"]["notice"] == "kept");
         v["detail"]["id"].as_str().unwrap().to_string()
@@ -98,6 +131,78 @@ impl Drop for Station {
 
 #[test]
 fn headless_record_train_play_with_force_alpha_up_and_down() {
+    let _one = busy::one_at_a_time();
+    cycle("idle");
+}
+
+/// The same script gives the same result while another process keeps a
+/// core busy.
+#[test]
+fn headless_cycle_with_one_core_kept_busy() {
+    let _one = busy::one_at_a_time();
+    let _busy = busy::BusyCore::start();
+    cycle("busy");
+}
+
+/// Every command gets an answer; refusals say why, and what to do.
+#[test]
+fn headless_refusals_are_answered_with_the_reason() {
+    let _one = busy::one_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    // A robot that is not there: nothing listens on this endpoint.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut st = Station::start_with(tmp.path(), &["--connect", &endpoint]);
+    st.expect(30, "ready", |v| v["event"] == "ready");
+    let why = st.refused("record start");
+    assert!(
+        why.contains("no state from robot `tendon-1dof`")
+            && why.contains("kata sim tendon serve")
+            && why.contains("--embedded"),
+        "{why}"
+    );
+    assert!(st.refused("train start").contains("no training episodes"));
+    assert!(st.refused("play start").contains("no policy"));
+    assert!(st.refused("record stop").contains("not recording"));
+    assert!(st.refused("style grip =1").contains("no parameter `grip`"));
+    assert!(st.refused("source gamepad").contains("no source `gamepad`"));
+    assert!(st.refused("fly").contains("unknown command"));
+    st.send("style force =50");
+    assert_eq!(st.answer("style force =50")["event"], "ok");
+    st.send("status");
+    let v = st.answer("status");
+    assert!(
+        v["event"] == "ok" && v["text"].as_str().unwrap_or("").contains("source scripted"),
+        "{v}"
+    );
+    // Nothing was queued: quitting now finds no recording to wait for.
+    st.send("wait record");
+    st.expect(10, "waited", |v| v["event"] == "waited");
+    st.send("quit");
+    st.expect(30, "bye", |v| v["event"] == "bye");
+
+    // On the embedded robot: a second recording is refused while one runs.
+    let mut st = Station::start(tmp.path());
+    st.expect(30, "ready", |v| v["event"] == "ready");
+    st.send("wait robot");
+    st.expect(30, "the robot", |v| v["event"] == "waited");
+    st.send("record start");
+    assert_eq!(st.answer("record start")["event"], "ok");
+    assert!(st.refused("record start").contains("already recording"));
+    assert!(st.refused("play start").contains("already recording"));
+    st.send("record discard");
+    assert_eq!(st.answer("record discard")["event"], "ok");
+    st.send("quit");
+    st.expect(30, "bye", |v| v["event"] == "bye");
+}
+
+/// Record two styles, train, play with the force alpha up then down; check
+/// the station's report and the files.
+fn cycle(name: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
     let mut st = Station::start(data);
@@ -126,9 +231,10 @@ fn headless_record_train_play_with_force_alpha_up_and_down() {
     let t2 = st.played();
     st.send("quit");
     st.expect(30, "bye", |v| v["event"] == "bye");
+    eprintln!("{name}: mean tension {t0:.1} N -> {t1:.1} N -> {t2:.1} N");
     assert!(
         t1 > t0 + 100.0 && t2 < t1 - 100.0,
-        "mean tension {t0:.1} N -> (force up) {t1:.1} N -> (force down) {t2:.1} N"
+        "{name}: mean tension {t0:.1} N -> (force up) {t1:.1} N -> (force down) {t2:.1} N"
     );
 
     // The episode files say the same.
@@ -165,6 +271,6 @@ fn headless_record_train_play_with_force_alpha_up_and_down() {
     assert_eq!(runs.len(), 3);
     assert!(
         runs[1] > runs[0] + 100.0 && runs[2] < runs[1] - 100.0,
-        "recorded mean tension {runs:?}"
+        "{name}: recorded mean tension {runs:?}"
     );
 }

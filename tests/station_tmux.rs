@@ -14,6 +14,9 @@ use std::time::{Duration, Instant};
 use kata::episode::meta::EpisodeKind;
 use kata::episode::store::EpisodeStore;
 
+#[path = "common/busy.rs"]
+mod busy;
+
 struct Tmux {
     socket: String,
 }
@@ -119,10 +122,29 @@ fn tmux_record_label_train_play_and_nudge_the_force() {
     if !has_tmux() {
         return;
     }
+    let _one = busy::one_at_a_time();
+    cycle("idle");
+}
+
+/// The same keys give the same result while another process keeps a core
+/// busy.
+#[test]
+fn tmux_cycle_with_one_core_kept_busy() {
+    if !has_tmux() {
+        return;
+    }
+    let _one = busy::one_at_a_time();
+    let _busy = busy::BusyCore::start();
+    cycle("busy");
+}
+
+/// Record two styles, label, train, play, force up and down; check the
+/// screen and the files.
+fn cycle(name: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
     let t = Tmux {
-        socket: format!("kata-test-{}", std::process::id()),
+        socket: format!("kata-test-{}-{name}", std::process::id()),
     };
     run_station(&t, data);
     t.wait_for(30, "the station with a live link", |s| {
@@ -173,10 +195,10 @@ fn tmux_record_label_train_play_and_nudge_the_force() {
         s.contains("+3.00 (minimise: gentler)")
     });
     let t2 = play_once(&t, 2.0, Some(t1));
-    eprintln!("mean tension on screen: {t0} N -> {t1} N -> {t2} N");
+    eprintln!("{name}: mean tension on screen: {t0} N -> {t1} N -> {t2} N");
     assert!(
         t1 > t0 + 100.0 && t2 < t1 - 100.0,
-        "mean tension on screen: {t0} N -> {t1} N -> {t2} N"
+        "{name}: mean tension on screen: {t0} N -> {t1} N -> {t2} N"
     );
 
     // Quit (nothing running: no question), then check the files.

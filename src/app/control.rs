@@ -498,3 +498,6 @@ struct TickReport {
     p: Option<Vec<f64>>,
     pb_terms: Option<crate::model::pb::PbTerms>,
 }
+
+#[cfg(test)]
+mod tests;
