@@ -56,12 +56,14 @@ pub enum Command {
 /// `kata station`
 #[derive(Debug, Clone, Args)]
 pub struct StationArgs {
-    /// Robot name: the namespace of its topics [default: the profile's name].
+    /// Robot name: the namespace of its topics; a built-in profile's name
+    /// also picks that profile [default: the profile's name].
     #[arg(long)]
     pub robot: Option<String>,
-    /// Robot profile (a built-in name or a TOML path).
-    #[arg(long, default_value = DEFAULT_PROFILE)]
-    pub profile: String,
+    /// Robot profile (a built-in name or a TOML path) [default: the
+    /// built-in profile `--robot` names, else the default robot's].
+    #[arg(long)]
+    pub profile: Option<String>,
     /// Data directory: episodes, checkpoints, the station's settings
     /// [default: `~/.local/share/kata/<robot>`, or `$KATA_DATA_DIR/<robot>`].
     #[arg(long)]
@@ -89,7 +91,7 @@ impl StationArgs {
     pub fn embedded_default() -> Self {
         Self {
             robot: None,
-            profile: DEFAULT_PROFILE.into(),
+            profile: None,
             data: None,
             headless: false,
             embedded: true,
@@ -107,12 +109,14 @@ impl StationArgs {
 /// Which robot, and how to reach it (shared by `record` and `play`).
 #[derive(Debug, Clone, Args)]
 pub struct RobotArgs {
-    /// Robot name: the namespace of its topics [default: the profile's name].
+    /// Robot name: the namespace of its topics; a built-in profile's name
+    /// also picks that profile [default: the profile's name].
     #[arg(long)]
     pub robot: Option<String>,
-    /// Robot profile (a built-in name or a TOML path).
-    #[arg(long, default_value = DEFAULT_PROFILE)]
-    pub profile: String,
+    /// Robot profile (a built-in name or a TOML path) [default: the
+    /// built-in profile `--robot` names, else the default robot's].
+    #[arg(long)]
+    pub profile: Option<String>,
     /// Seconds to wait for the robot's first state.
     #[arg(long, default_value_t = 10.0)]
     pub wait: f64,
@@ -463,9 +467,10 @@ pub struct TrainArgs {
     /// Robot name, for the default directories [default: the profile's name].
     #[arg(long)]
     pub robot: Option<String>,
-    /// Robot profile (a name of a built-in one or a TOML path).
-    #[arg(long, default_value = DEFAULT_PROFILE)]
-    pub profile: String,
+    /// Robot profile (a built-in name or a TOML path) [default: the
+    /// built-in profile `--robot` names, else the default robot's].
+    #[arg(long)]
+    pub profile: Option<String>,
     /// Training epochs (one epoch = one Adam step on the whole batch).
     #[arg(long, default_value_t = crate::model::train::DEFAULT_EPOCHS)]
     pub epochs: usize,

@@ -305,6 +305,10 @@ pub struct ExperimentOutcome {
     pub pks: Vec<Vec<f64>>,
     /// Loss per epoch.
     pub loss_history: Vec<f64>,
+    /// The robot it ran on.
+    pub profile: RobotProfile,
+    /// The demonstrator's task angle [deg].
+    pub theta_task_deg: f64,
 }
 
 /// A tendon arm to run policies on, rebuilt per run with its own noise seed.
@@ -492,8 +496,8 @@ pub fn evaluate(
     for (k, demo) in demos.iter().enumerate() {
         let r = demo.label_f64("r").unwrap_or(params.r_m);
         let rec = bench.run(engine, norm, r, &pks[k], run_seed(100 + k))?;
-        let demo_f = metrics::mean_force_n(demo);
-        let run_f = metrics::mean_force_n(&rec.episode);
+        let demo_f = metrics::mean_force_n(profile, demo);
+        let run_f = metrics::mean_force_n(profile, &rec.episode);
         err_sum += (demo_f - run_f).abs();
         replays.push((demo.id.clone(), demo_f, run_f));
     }
@@ -515,7 +519,7 @@ pub fn evaluate(
         .collect();
     let channels = Channels::from_profile(profile);
     let original_result = ConditionResult {
-        metrics: RunMetrics::of(&original.episode, &p0, theta_task_deg),
+        metrics: RunMetrics::of(profile, &original.episode, &p0, theta_task_deg),
         trail: Vec::new(),
         iterations: Vec::new(),
         run: Some(original),
@@ -550,7 +554,7 @@ pub fn evaluate(
             results.insert(
                 c.name.clone(),
                 ConditionResult {
-                    metrics: RunMetrics::of(&rec.episode, &p, theta_task_deg),
+                    metrics: RunMetrics::of(profile, &rec.episode, &p, theta_task_deg),
                     trail: its.iter().map(|i| i.p.clone()).collect(),
                     iterations: its,
                     run: Some(rec),
@@ -582,6 +586,8 @@ pub fn evaluate(
         demos: demos.clone(),
         pks: pks.clone(),
         loss_history: trained.loss_history.clone(),
+        profile: profile.clone(),
+        theta_task_deg,
     })
 }
 

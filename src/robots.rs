@@ -81,6 +81,15 @@ pub fn sim_names() -> Vec<&'static str> {
     SIMULATORS.iter().map(|k| k.name()).collect()
 }
 
+/// The profile a command runs on: `profile` (`--profile`) when given, else
+/// `robot` (`--robot`) when it names a built-in profile, else
+/// [`DEFAULT_PROFILE`].
+pub fn profile_for<'a>(profile: Option<&'a str>, robot: Option<&'a str>) -> &'a str {
+    profile
+        .or(robot.filter(|r| BUILTIN_PROFILES.iter().any(|(n, _)| n == r)))
+        .unwrap_or(DEFAULT_PROFILE)
+}
+
 /// The profile `name_or_path` (a built-in name or a TOML file), with its
 /// simulator's table checked too.
 pub fn profile(name_or_path: &str) -> Result<RobotProfile, ProfileError> {
@@ -187,6 +196,14 @@ mod tests {
         assert_eq!(names, ["scripted", "jog"]);
         assert!(sim_kind("tendon").is_some());
         assert!(sim_kind("nope").is_none());
+    }
+
+    #[test]
+    fn the_profile_comes_from_profile_then_robot_then_the_default() {
+        assert_eq!(profile_for(Some("x.toml"), Some("tendon-1dof")), "x.toml");
+        assert_eq!(profile_for(None, Some("tendon-1dof")), "tendon-1dof");
+        assert_eq!(profile_for(None, Some("arm-7")), DEFAULT_PROFILE);
+        assert_eq!(profile_for(None, None), DEFAULT_PROFILE);
     }
 
     #[test]

@@ -9,12 +9,10 @@ use super::progress::ProgressLine;
 use crate::experiment::metrics::acceptance;
 use crate::experiment::report::write_experiment;
 use crate::experiment::{run, ExperimentOptions};
-use crate::sim::tendon::TendonParams;
 
 /// `kata experiment`.
 pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
     let profile = crate::robots::profile(&args.profile).context("loading the robot profile")?;
-    let theta_task_deg = TendonParams::from_profile(&profile)?.theta_task_deg;
     let opts = ExperimentOptions::new(args.which, args.epochs, args.seed);
     eprintln!(
         "kata experiment {}: seed {}, {} epochs, writing to {}",
@@ -30,7 +28,7 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
     let cache = args.out.join("model.safetensors");
     let outcome = run(&profile, &opts, Some(&cache), &cancel, |p| bar.update(p))?;
     bar.finish();
-    let files = write_experiment(&args.out, &outcome, theta_task_deg)?;
+    let files = write_experiment(&args.out, &outcome)?;
     let m = &outcome.metrics;
     eprintln!(
         "trained in {:.1} s, final loss {:.3e}; R^2 {}; replay error {:.1} N",

@@ -39,7 +39,11 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
     for l in &args.labels {
         extra_labels.push(meta::parse_label(l).with_context(|| format!("--label `{l}`"))?);
     }
-    let kit = Robot::resolve(&args.robot.profile).context("loading the robot profile")?;
+    let kit = Robot::resolve(crate::robots::profile_for(
+        args.robot.profile.as_deref(),
+        args.robot.robot.as_deref(),
+    ))
+    .context("loading the robot profile")?;
     let profile = kit.profile.clone();
     let robot_name = args
         .robot

@@ -35,7 +35,11 @@ pub(super) struct Connected {
 
 /// Load the profile, open the link and wait for the robot's first state.
 pub(super) fn connect(args: &RobotArgs) -> Result<Connected> {
-    let kit = Robot::resolve(&args.profile).context("loading the robot profile")?;
+    let kit = Robot::resolve(crate::robots::profile_for(
+        args.profile.as_deref(),
+        args.robot.as_deref(),
+    ))
+    .context("loading the robot profile")?;
     let profile = kit.profile.clone();
     let robot = args.robot.clone().unwrap_or_else(|| profile.name.clone());
     meta::validate_id(&robot).with_context(|| format!("--robot `{robot}`"))?;

@@ -12,7 +12,11 @@ use crate::robots::Robot;
 
 /// `kata station`.
 pub fn run(args: &StationArgs) -> Result<ExitCode> {
-    let kit = Robot::resolve(&args.profile).context("loading the robot profile")?;
+    let kit = Robot::resolve(crate::robots::profile_for(
+        args.profile.as_deref(),
+        args.robot.as_deref(),
+    ))
+    .context("loading the robot profile")?;
     let robot = args
         .robot
         .clone()

@@ -17,7 +17,11 @@ use crate::profile::RobotProfile;
 
 /// `kata train`.
 pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
-    let profile = crate::robots::profile(&args.profile).context("loading the robot profile")?;
+    let profile = crate::robots::profile(crate::robots::profile_for(
+        args.profile.as_deref(),
+        args.robot.as_deref(),
+    ))
+    .context("loading the robot profile")?;
     let robot = args.robot.clone().unwrap_or_else(|| profile.name.clone());
     let dir = args
         .episodes

@@ -1,4 +1,4 @@
-//! Episodes as CSV files, the format `kata sim tendon demo` writes and
+//! Episodes as CSV files, the format `kata sim NAME demo` writes and
 //! `kata train` reads.
 //!
 //! One row per control tick: `t` (the tick index 0..T-1), then one column per

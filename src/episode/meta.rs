@@ -28,7 +28,7 @@ pub const FORMAT_VERSION: u32 = 1;
 pub const START_RECORD: &str = "kata.episode.start";
 /// Name of the MCAP metadata record written when the file is closed.
 pub const FINAL_RECORD: &str = "kata.episode.final";
-/// Prefix of label keys in the metadata records (`label.f_style` = `100`).
+/// Prefix of label keys in the metadata records (`label.task` = `reach`).
 pub const LABEL_PREFIX: &str = "label.";
 
 /// Keys of the MCAP metadata records.

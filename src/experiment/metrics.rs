@@ -4,32 +4,36 @@
 use serde::Serialize;
 
 use crate::episode::Episode;
+use crate::profile::{RobotProfile, SignalKind};
 
-/// Indices of the tendon arm's state and command (theta, f0..f2 | l0..l2).
-const THETA: usize = 0;
-const TENSIONS: std::ops::Range<usize> = 1..4;
-
-/// Mean over the ticks of `||f_t||_2` [N].
-pub fn mean_force_n(ep: &Episode) -> f64 {
+/// Mean over the ticks of `||f_t||_2` [N] ([`RobotProfile::tension_norm_n`]).
+pub fn mean_force_n(profile: &RobotProfile, ep: &Episode) -> f64 {
     let n = ep.len().max(1) as f64;
-    ep.state
-        .iter()
-        .map(|s| s[TENSIONS].iter().map(|f| f * f).sum::<f64>().sqrt())
-        .sum::<f64>()
-        / n
+    force_curve_n(profile, ep).iter().sum::<f64>() / n
 }
 
-/// `||f_t||_2` of every tick [N].
-pub fn force_curve_n(ep: &Episode) -> Vec<f64> {
+/// `||f_t||_2` of every tick [N] (0 on a robot without tension signals).
+pub fn force_curve_n(profile: &RobotProfile, ep: &Episode) -> Vec<f64> {
     ep.state
         .iter()
-        .map(|s| s[TENSIONS].iter().map(|f| f * f).sum::<f64>().sqrt())
+        .map(|s| profile.tension_norm_n(s).unwrap_or(0.0))
         .collect()
 }
 
-/// The joint angle of every tick [deg].
-pub fn theta_curve_deg(ep: &Episode) -> Vec<f64> {
-    ep.state.iter().map(|s| s[THETA].to_degrees()).collect()
+/// The first joint angle of every tick [deg] (NaN on a robot without one).
+pub fn theta_curve_deg(profile: &RobotProfile, ep: &Episode) -> Vec<f64> {
+    let angle = profile
+        .state_indices_of_kind(SignalKind::JointAngle)
+        .first()
+        .copied();
+    ep.state
+        .iter()
+        .map(|s| {
+            angle
+                .and_then(|i| s.get(i))
+                .map_or(f64::NAN, |v| v.to_degrees())
+        })
+        .collect()
 }
 
 /// Metrics of one closed-loop run.
@@ -48,9 +52,10 @@ pub struct RunMetrics {
 }
 
 impl RunMetrics {
-    /// Measure `ep`, run with `p`, against the task angle.
-    pub fn of(ep: &Episode, p: &[f64], theta_task_deg: f64) -> Self {
-        let theta = theta_curve_deg(ep);
+    /// Measure `ep` of a robot laid out as `profile`, run with `p`, against
+    /// the task angle.
+    pub fn of(profile: &RobotProfile, ep: &Episode, p: &[f64], theta_task_deg: f64) -> Self {
+        let theta = theta_curve_deg(profile, ep);
         let err = |t: f64| (t - theta_task_deg).abs();
         let lvel: Vec<f64> = ep
             .command
@@ -65,7 +70,7 @@ impl RunMetrics {
             .collect();
         Self {
             p: p.to_vec(),
-            mean_force_n: mean_force_n(ep),
+            mean_force_n: mean_force_n(profile, ep),
             final_error_deg: theta.last().map_or(f64::NAN, |&t| err(t)),
             ticks_to_10deg: theta.iter().position(|&t| err(t) <= 10.0),
             mean_lvelocity_m_per_tick: lvel.iter().sum::<f64>() / lvel.len().max(1) as f64,
@@ -179,7 +184,8 @@ mod tests {
             ],
             command: vec![vec![0.3, 0.3, 0.3], vec![0.3, 0.3, 0.34]],
         };
-        let m = RunMetrics::of(&ep, &[0.0, 0.0], -90.0);
+        let profile = crate::robots::profile("tendon-1dof").unwrap();
+        let m = RunMetrics::of(&profile, &ep, &[0.0, 0.0], -90.0);
         assert!((m.mean_force_n - 7.5).abs() < 1e-12);
         assert!((m.final_error_deg - 5.0).abs() < 1e-9);
         assert_eq!(m.ticks_to_10deg, Some(1));

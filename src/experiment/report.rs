@@ -290,9 +290,8 @@ mod tests;
 pub fn write_experiment(
     dir: &Path,
     outcome: &super::ExperimentOutcome,
-    theta_task_deg: f64,
 ) -> Result<Vec<PathBuf>, super::ExperimentError> {
-    experiment_md::write(dir, outcome, theta_task_deg)
+    experiment_md::write(dir, outcome, outcome.theta_task_deg)
 }
 
 mod experiment_md;

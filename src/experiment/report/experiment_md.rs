@@ -17,11 +17,15 @@ fn write_err(path: &Path, e: impl std::fmt::Display) -> ExperimentError {
     }
 }
 
-fn curve(label: &str, ep: &crate::episode::Episode) -> Curve {
+fn curve(
+    profile: &crate::profile::RobotProfile,
+    label: &str,
+    ep: &crate::episode::Episode,
+) -> Curve {
     Curve {
         label: label.to_string(),
-        theta_deg: theta_curve_deg(ep),
-        force_n: force_curve_n(ep),
+        theta_deg: theta_curve_deg(profile, ep),
+        force_n: force_curve_n(profile, ep),
     }
 }
 
@@ -110,7 +114,11 @@ pub fn write(
             }
         })
         .collect();
-    let demos: Vec<Curve> = outcome.demos.iter().map(|d| curve(&d.id, d)).collect();
+    let demos: Vec<Curve> = outcome
+        .demos
+        .iter()
+        .map(|d| curve(&outcome.profile, &d.id, d))
+        .collect();
     let order: Vec<String> = std::iter::once("original".to_string())
         .chain(
             crate::experiment::paper_conditions(kind, 1.0)
@@ -195,7 +203,7 @@ pub fn write(
                 results
                     .get(n)
                     .and_then(|r| r.run.as_ref())
-                    .map(|run| curve(n, &run.episode))
+                    .map(|run| curve(&outcome.profile, n, &run.episode))
             })
             .collect();
         files.extend(
