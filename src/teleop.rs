@@ -143,6 +143,33 @@ impl SourceInfo {
             .find(|(_, p)| p.is_called(name))
     }
 
+    /// Its defaults with the parameters in `given` (`(key, value)`, from
+    /// command-line flags) set; an unknown key or a value out of range is an
+    /// error naming the flag.
+    pub fn values_with(&self, given: &[(String, f64)]) -> Result<Vec<f64>, String> {
+        let mut values = self.defaults();
+        for (key, v) in given {
+            let Some((i, p)) = self.param(key) else {
+                return Err(format!(
+                    "--{}: the {} has no such parameter",
+                    key.replace('_', "-"),
+                    self.title
+                ));
+            };
+            if !(v.is_finite() && (p.min..=p.max).contains(v)) {
+                return Err(format!(
+                    "--{} must be within {}..{} {}, got {v}",
+                    p.flag(),
+                    p.min,
+                    p.max,
+                    p.unit
+                ));
+            }
+            values[i] = *v;
+        }
+        Ok(values)
+    }
+
     /// The labels an episode from this source gets: each parameter's key
     /// with its value.
     pub fn labels(&self, values: &[f64]) -> Vec<(String, String)> {

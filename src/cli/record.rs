@@ -356,26 +356,8 @@ fn choose_source(kit: &Robot, args: &RecordArgs) -> Result<(Option<Box<dyn Comma
         return Ok((None, false));
     };
     let info = kind.info();
-    let mut values = info.defaults();
-    for (key, v) in &args.params {
-        let Some((i, p)) = info.param(key) else {
-            bail!(
-                "--{}: the {} of `{}` has no such parameter",
-                key.replace('_', "-"),
-                info.title,
-                kit.profile.name
-            );
-        };
-        if !(v.is_finite() && (p.min..=p.max).contains(v)) {
-            bail!(
-                "--{} must be within {}..{} {}, got {v}",
-                p.flag(),
-                p.min,
-                p.max,
-                p.unit
-            );
-        }
-        values[i] = *v;
-    }
+    let values = info
+        .values_with(&args.params)
+        .map_err(|e| anyhow::anyhow!("{e} (robot profile `{}`)", kit.profile.name))?;
     Ok((Some(kind.build(&values)), info.scripted))
 }

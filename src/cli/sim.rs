@@ -58,22 +58,7 @@ pub fn demo(sim: &SimArgs, args: &DemoArgs) -> Result<ExitCode> {
         );
     };
     let info = source.info();
-    let mut values = info.defaults();
-    for (key, v) in &sim.params {
-        let Some((i, p)) = info.param(key) else {
-            bail!("the {} has no parameter `{key}`", info.title);
-        };
-        if !(v.is_finite() && (p.min..=p.max).contains(v)) {
-            bail!(
-                "--{} must be within {}..{} {}, got {v}",
-                p.flag(),
-                p.min,
-                p.max,
-                p.unit
-            );
-        }
-        values[i] = *v;
-    }
+    let values = info.values_with(&sim.params).map_err(anyhow::Error::msg)?;
     let mut demonstrator = source.build(&values);
     let noise_seed = (!args.no_noise).then_some(args.seed);
     let mut episode = record_lockstep(
