@@ -84,6 +84,22 @@ fn last_mean(screen: &str) -> Option<f64> {
     screen[i + 14..].split_whitespace().next()?.parse().ok()
 }
 
+/// What the station logged about its runs, for a failure message.
+fn station_log(data: &Path) -> String {
+    let text =
+        std::fs::read_to_string(data.join("logs").join("kata-station.log")).unwrap_or_default();
+    text.lines()
+        .filter(|l| {
+            l.contains("play")
+                || l.contains("PB")
+                || l.contains("alpha")
+                || l.contains("WARN")
+                || l.contains("ERROR")
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 fn play_once(t: &Tmux, seconds: f64, previous: Option<f64>) -> f64 {
     t.keys(&["p"]);
     t.wait_for(30, "a running policy", |s| s.contains("PLAYING"));
@@ -142,7 +158,16 @@ fn tmux_cycle_with_one_core_kept_busy() {
 /// screen and the files.
 fn cycle(name: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path();
+    // KATA_KEEP_TEST_DATA=1 keeps the station's data (episodes, checkpoint,
+    // log) for a look after a failure.
+    let tmp_path = if std::env::var("KATA_KEEP_TEST_DATA").as_deref() == Ok("1") {
+        let kept = tmp.keep();
+        eprintln!("{name}: data kept in {}", kept.display());
+        kept
+    } else {
+        tmp.path().to_path_buf()
+    };
+    let data = tmp_path.as_path();
     let t = Tmux {
         socket: format!("kata-test-{}-{name}", std::process::id()),
     };
@@ -198,7 +223,8 @@ fn cycle(name: &str) {
     eprintln!("{name}: mean tension on screen: {t0} N -> {t1} N -> {t2} N");
     assert!(
         t1 > t0 + 100.0 && t2 < t1 - 100.0,
-        "{name}: mean tension on screen: {t0} N -> {t1} N -> {t2} N"
+        "{name}: mean tension on screen: {t0} N -> {t1} N -> {t2} N\n{}",
+        station_log(data)
     );
 
     // Quit (nothing running: no question), then check the files.

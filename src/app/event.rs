@@ -586,6 +586,10 @@ pub enum Effect {
         /// The demonstration nearest the starting `p`: the offline PB
         /// update's data when there was no run before this one.
         reference: Option<String>,
+        /// Ticks of data the offline PB update looks at (the first of the
+        /// run or demonstration), so that how long the last run lasted does
+        /// not change what it finds; `None`: all of them.
+        horizon: Option<usize>,
     },
     /// Persist the station's settings.
     SaveSettings,

@@ -71,6 +71,14 @@ pub enum PolicyError {
     NoStartCommand(String),
 }
 
+/// The least relative gain of the loss for which a run's offline PB update
+/// moves `p` off its start (see [`PbSettings::min_gain`]). With two
+/// demonstrations on the tendon arm, minimising the tension from the strong
+/// run predicted gains of 2-4% for walking from the gentle `p_k` to the edge
+/// of a cliff, past which the arm pulls hard; the stations' runs crossed it
+/// about one time in five, depending on the demonstrations.
+pub const RUN_MIN_GAIN: f64 = 0.05;
+
 /// A loaded policy.
 #[derive(Debug, Clone)]
 pub struct LoadedPolicy {
@@ -157,9 +165,14 @@ impl LoadedPolicy {
     }
 
     /// kata's robust PB settings for a run: style terms scaled by their
-    /// starting value, `p` kept in the hull of the trained `p_k`.
+    /// starting value, `p` kept in the hull of the trained `p_k`, and an
+    /// offline update that leaves its start only for a predicted gain of at
+    /// least [`RUN_MIN_GAIN`].
     pub fn pb_settings(&self, term_a: bool, style: Vec<StyleTerm>) -> PbSettings {
-        PbSettings::robust(term_a, style, PbRegion::hull(&self.pks(), 0.0))
+        PbSettings {
+            min_gain: Some(RUN_MIN_GAIN),
+            ..PbSettings::robust(term_a, style, PbRegion::hull(&self.pks(), 0.0))
+        }
     }
 
     /// The online PB update of a run from `p0` on `profile`'s signals, with

@@ -365,6 +365,7 @@ impl Session {
                 style,
                 ticks,
                 reference,
+                horizon,
             } => self.start_play(play::PlayAsk {
                 p,
                 online,
@@ -372,6 +373,7 @@ impl Session {
                 style,
                 ticks,
                 reference,
+                horizon,
             }),
             Effect::SaveSettings => self
                 .worker

@@ -369,10 +369,11 @@ impl App {
                 self.robot, self.start_hint
             ));
         }
-        if !self.link_ok() {
+        // The control thread says when states stop (it waits on them); the
+        // age seen here would also count the drawing thread's own delays.
+        if let Some(why) = &self.link.down {
             return Some(format!(
-                "the robot link is down ({}): {}",
-                self.link.down.as_deref().unwrap_or("no fresh state"),
+                "the robot link is down ({why}): {}",
                 self.start_hint
             ));
         }

@@ -141,6 +141,14 @@ pub struct PbSettings {
     /// trained `p_k`) has the lowest loss.
     #[serde(default)]
     pub start_candidates: Vec<Vec<f64>>,
+    /// Offline only: the least relative fall of the loss, from the start to
+    /// the end of the iterations, for which `p` leaves its start; below it
+    /// `p` stays at the start (a demonstrated style, with start candidates).
+    /// A gain that small is within the model's error, and walking for it can
+    /// carry `p` over a cliff of the PB space that the model's rollout only
+    /// sees later than the robot does. `None`: always take the end.
+    #[serde(default)]
+    pub min_gain: Option<f64>,
 }
 
 impl PbSettings {
@@ -158,6 +166,7 @@ impl PbSettings {
             max_grad_norm: None,
             region: None,
             start_candidates: Vec::new(),
+            min_gain: None,
         }
     }
 }
@@ -539,6 +548,17 @@ impl PbOptimizer {
         self.p = best.1;
     }
 
+    /// The loss at the current `p`, with the term scales of the first
+    /// iteration.
+    pub fn loss(&mut self, engine: &Engine, objective: &mut PbObjective) -> f64 {
+        self.ensure_scales(engine, objective);
+        let scales = self.scales.clone().unwrap_or_default();
+        objective
+            .evaluate(engine, &self.p, &self.settings, &scales)
+            .0
+            .total
+    }
+
     /// Iterations done.
     pub fn iterations_done(&self) -> usize {
         self.iteration
@@ -593,13 +613,29 @@ pub fn update_offline(
     if !settings.start_candidates.is_empty() {
         opt.start_from_best(engine, &mut objective, &settings.start_candidates);
     }
-    (0..settings.iterations)
+    let start = opt.p.clone();
+    let mut its: Vec<PbIteration> = (0..settings.iterations)
         .map(|_| {
             let it = opt.iterate(engine, &mut objective);
             on_iteration(&it);
             it
         })
-        .collect()
+        .collect();
+    if let (Some(min_gain), Some(first)) = (settings.min_gain, its.first()) {
+        let (j0, j1) = (first.terms.total, opt.loss(engine, &mut objective));
+        if j0 - j1 < min_gain * j0.abs() {
+            // Not worth leaving the start: report it as where p ends.
+            let kept = PbIteration {
+                iteration: its.len() + 1,
+                terms: first.terms.clone(),
+                grad_norm: 0.0,
+                p: start,
+            };
+            on_iteration(&kept);
+            its.push(kept);
+        }
+    }
+    its
 }
 
 /// The paper's online update: a ring buffer of the latest `n_max` steps; once

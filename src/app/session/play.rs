@@ -29,6 +29,7 @@ pub(super) struct PlayAsk {
     pub style: Vec<StyleTerm>,
     pub ticks: Option<usize>,
     pub reference: Option<String>,
+    pub horizon: Option<usize>,
 }
 
 impl Session {
@@ -89,7 +90,7 @@ impl Prep {
         };
         let start = start_command(&self.kit, policy, &self.store).map_err(|e| e.to_string())?;
         if !ask.style.is_empty() && !ask.online {
-            match self.window(ask.reference.as_deref()) {
+            match self.window(ask.reference.as_deref(), ask.horizon) {
                 Some((rows, from)) => {
                     let mut settings = policy.pb_settings(ask.term_a, ask.style.clone());
                     settings.start_candidates = policy.pks();
@@ -105,11 +106,17 @@ impl Prep {
                     if let Some(last) = its.last() {
                         p0 = last.p.clone();
                     }
+                    let kept = its.len() > settings.iterations;
                     let _ = self.tx.send(Event::Notice(Notice::info(format!(
-                        "offline PB update over {from} ({} ticks, {} iterations): p = {}",
+                        "offline PB update over {from} ({} ticks, {} iterations): p = {}{}",
                         rows.len(),
-                        its.len(),
-                        p_text(&p0)
+                        settings.iterations,
+                        p_text(&p0),
+                        if kept {
+                            ", the demonstrated style it started from (the model predicts too small a gain to leave it)"
+                        } else {
+                            ""
+                        }
                     ))));
                 }
                 None => {
@@ -133,20 +140,27 @@ impl Prep {
             .map_err(|_| "the control loop has stopped".to_string())
     }
 
-    /// The offline update's data and where it came from: the last play run
-    /// (from the control thread), else demonstration `reference` (from disk).
-    fn window(&self, reference: Option<&str>) -> Option<(RunRows, String)> {
+    /// The offline update's data and where it came from: the first
+    /// `horizon` ticks of the last play run (from the control thread), else
+    /// of demonstration `reference` (from disk).
+    fn window(&self, reference: Option<&str>, horizon: Option<usize>) -> Option<(RunRows, String)> {
+        let cut = |mut rows: RunRows| {
+            if let Some(h) = horizon {
+                rows.truncate(h.max(3));
+            }
+            rows
+        };
         let (reply, answer) = std::sync::mpsc::channel();
         if self.control.send(ControlMsg::LastRun(reply)).is_ok() {
             if let Ok(Some(rows)) = answer.recv_timeout(LAST_RUN_TIMEOUT) {
                 if rows.len() >= 3 {
-                    return Some((rows, "the last run".into()));
+                    return Some((cut(rows), "the last run".into()));
                 }
             }
         }
         let id = reference?;
         let l = load_episode(&self.store.file_path(id), &self.kit.profile).ok()?;
         let rows: RunRows = (0..l.episode.len()).map(|t| l.episode.x(t)).collect();
-        (rows.len() >= 3).then(|| (rows, format!("demonstration {id}")))
+        (rows.len() >= 3).then(|| (cut(rows), format!("demonstration {id}")))
     }
 }

@@ -231,6 +231,7 @@ impl App {
             style,
             ticks,
             reference: reference.clone(),
+            horizon: (self.settings.episode_ticks > 0).then_some(self.settings.episode_ticks),
         }];
         if let Some(id) = reference {
             out.push(Effect::LoadPreview(id));

@@ -583,7 +583,9 @@ fn recording_is_refused_without_robot_state_and_says_how_to_get_some() {
         .any(|e| matches!(e, Effect::Control(ControlCmd::Teleop { .. }))));
     app.act(Action::RecordDiscard);
     clock.advance(5.0);
-    app.update(Event::Tick);
+    app.update(Event::Control(ControlNotice::LinkDown {
+        reason: "no state for 5.0 s".into(),
+    }));
     let effects = app.act(Action::RecordStart { ticks: None });
     assert!(
         matches!(effects.as_slice(), [Effect::Refused(why)] if why.contains("link is down")),

@@ -288,3 +288,53 @@ fn a_reused_objective_gives_what_a_fresh_one_gives() {
         );
     }
 }
+
+#[test]
+fn an_offline_update_stays_at_its_start_unless_the_gain_is_worth_it() {
+    let (engine, norm, channels, window) = setup(2);
+    let style = vec![StyleTerm {
+        cost: StyleCost::Tension,
+        alpha: 1.0,
+    }];
+    let p0 = vec![0.1, 0.1];
+    let settings = PbSettings::robust(false, style, None);
+    let free = update_offline(
+        &engine,
+        &norm,
+        &channels,
+        &window,
+        p0.clone(),
+        &settings,
+        |_| {},
+    );
+    let moved = free.last().unwrap();
+    assert_ne!(moved.p, p0);
+    assert_eq!(free.len(), settings.iterations);
+    let gain = 1.0 - moved.terms.total / free[0].terms.total;
+    assert!(gain > 0.0, "{gain}");
+    // Asking for more than it gains keeps p where it started...
+    let strict = PbSettings {
+        min_gain: Some(gain * 2.0 + 0.5),
+        ..settings.clone()
+    };
+    let mut seen = Vec::new();
+    let kept = update_offline(
+        &engine,
+        &norm,
+        &channels,
+        &window,
+        p0.clone(),
+        &strict,
+        |i| seen.push(i.p.clone()),
+    );
+    assert_eq!(kept.len(), settings.iterations + 1);
+    assert_eq!(kept.last().unwrap().p, p0);
+    assert_eq!(seen.last(), Some(&p0));
+    // ... and asking for less lets it go.
+    let lax = PbSettings {
+        min_gain: Some(gain / 10.0),
+        ..settings
+    };
+    let went = update_offline(&engine, &norm, &channels, &window, p0, &lax, |_| {});
+    assert_eq!(went.last().unwrap().p, moved.p);
+}
