@@ -73,7 +73,7 @@ pub enum PolicyError {
 
 /// The least relative gain of the loss for which a run's offline PB update
 /// moves `p` off its start (see [`PbSettings::min_gain`]). With two
-/// demonstrations on the tendon arm, minimising the tension from the strong
+/// demonstrations on the paper's 1-DOF arm, minimising the tension from the strong
 /// run predicted gains of 2-4% for walking from the gentle `p_k` to the edge
 /// of a cliff, past which the arm pulls hard; the stations' runs crossed it
 /// about one time in five, depending on the demonstrations.
