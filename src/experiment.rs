@@ -537,7 +537,7 @@ pub fn evaluate(
             if method.start_at_best_pk {
                 settings.start_candidates = pks.clone();
             }
-            let its = update_offline(
+            let update = update_offline(
                 engine,
                 norm,
                 &channels,
@@ -546,10 +546,7 @@ pub fn evaluate(
                 &settings,
                 |_| {},
             );
-            let p = its
-                .last()
-                .map(|i| i.p.clone())
-                .unwrap_or_else(|| p0.clone());
+            let (p, its) = (update.p, update.iterations);
             let rec = bench.run(engine, norm, r_run, &p, run_seed(1 + ci))?;
             results.insert(
                 c.name.clone(),

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use serde_json::{json, Value};
 
 use crate::app::command::{parse, Command, WaitFor};
-use crate::app::event::{Action, ControlNotice, Event, ModeKind, TrainerEvent};
+use crate::app::event::{Action, Event, TrainerEvent};
 use crate::app::jobs::policy_info;
 use crate::app::session::{Handled, Session};
 
@@ -99,7 +99,7 @@ pub fn run(mut session: Session) {
     let mut wait: Option<(WaitFor, String)> = None;
     let mut sleep_until: Option<(Instant, String)> = None;
     let mut stdin_open = true;
-    let mut was_playing = false;
+    let mut runs_ended = session.app.play.runs_ended;
     loop {
         if session.app.should_quit {
             // Everything is on disk before the script hears it is over.
@@ -111,22 +111,15 @@ pub fn run(mut session: Session) {
             if let Some(v) = event_json(&ev, &mut last_progress) {
                 print(v);
             }
-            let done_play = matches!(
-                ev,
-                Event::Control(ControlNotice::Done {
-                    mode: ModeKind::Play,
-                    ..
-                })
-            );
             session.handle(ev);
-            if (done_play || was_playing) && !session.app.play.running {
+            if session.app.play.runs_ended != runs_ended {
+                runs_ended = session.app.play.runs_ended;
                 if let Some(t) = session.app.play.last_mean_tension_n {
                     print(
                         json!({"event": "played", "mean_tension_n": t, "p_final": session.app.play.trail.back()}),
                     );
                 }
             }
-            was_playing = session.app.play.running;
             if session.app.should_quit {
                 session.shutdown();
                 print(json!({"event": "bye"}));

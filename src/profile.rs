@@ -243,12 +243,7 @@ impl RobotProfile {
     /// Indices into `x = (s, u)` of every signal of `kind`, state and
     /// command alike (what the PB update's terms read).
     pub fn x_indices_of_kind(&self, kind: SignalKind) -> Vec<usize> {
-        self.signals
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| s.kind == kind)
-            .map(|(i, _)| i)
-            .collect()
+        kind_indices(&self.signals, kind)
     }
     /// Indices into the state `s` of the state signals of `kind`.
     pub fn state_indices_of_kind(&self, kind: SignalKind) -> Vec<usize> {

@@ -48,7 +48,7 @@ impl fmt::Display for SourceKey {
 /// as a force or a gain). Its value becomes the episode's label `key`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ParamSpec {
-    /// Label key and settings key, e.g. `f_style`.
+    /// Label key and settings key, e.g. `force` or `gain`.
     pub key: &'static str,
     /// Other names a command may use for it, e.g. `force`.
     pub aliases: &'static [&'static str],
@@ -118,7 +118,7 @@ pub struct SourceInfo {
     pub name: &'static str,
     /// As shown, e.g. `scripted demonstrator`.
     pub title: &'static str,
-    /// What an episode records as its `device`, e.g. `scripted-tendon`.
+    /// What an episode records as its `device`, e.g. `keyboard`.
     pub device: &'static str,
     /// Its parameters, in order.
     pub params: Vec<ParamSpec>,
@@ -193,12 +193,6 @@ pub trait SourceKind: Send + Sync + fmt::Debug {
 /// Something that produces the robot's next command from its state, once per
 /// control tick.
 pub trait CommandSource: Send {
-    /// What to record as the episode's `device`, e.g. `scripted-tendon`.
-    fn device(&self) -> String;
-    /// Labels this source adds to an episode (its style parameters).
-    fn labels(&self) -> Vec<(String, String)> {
-        Vec::new()
-    }
     /// The command to hold before the episode starts (homing), profile
     /// order and units.
     fn start_command(&self) -> Vec<f64>;
@@ -220,27 +214,26 @@ pub trait CommandSource: Send {
 pub type Sources = Vec<Arc<dyn SourceKind>>;
 
 /// Record one demonstration by `source` on simulated `robot` stepped in
-/// lockstep at `period_s`: hold `home_command` for `home_s` (settling, not
-/// recorded), then `steps` ticks of (measured `s_t`, held `u_t`), each
-/// followed by the source's next command and one control period. The
-/// episode has no id and no labels yet.
+/// lockstep at `period_s`: hold the source's start command for `home_s`
+/// (homing, as the station does, not recorded), then `steps` ticks of
+/// (measured `s_t`, held `u_t`), each followed by the source's next command
+/// and one control period. The episode has no id and no labels yet.
 pub fn record_lockstep(
     robot: Box<dyn SimRobot>,
     n_command: usize,
     period_s: f64,
-    home_command: &[f64],
     home_s: f64,
     source: &mut dyn CommandSource,
     steps: usize,
 ) -> Episode {
     let mut link = LockstepLink::new(robot, n_command, period_s);
-    {
-        let robot = link.robot_mut();
-        robot.apply(home_command);
-        robot.advance(home_s);
-    }
     source.reset();
     let mut u = source.start_command();
+    {
+        let robot = link.robot_mut();
+        robot.apply(&u);
+        robot.advance(home_s);
+    }
     let mut state = Vec::with_capacity(steps);
     let mut command = Vec::with_capacity(steps);
     for _ in 0..steps {

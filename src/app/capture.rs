@@ -57,8 +57,6 @@ pub struct CaptureFailure {
 pub struct Flushed {
     /// Every state topic reached the stamp asked for (or none was asked).
     pub reached: bool,
-    /// The oldest newest stamp among the state topics [s of robot time].
-    pub state_stamp_s: Option<f64>,
 }
 
 type WriterResult = Result<(Recorder, Flushed), Box<(Recorder, RecordError)>>;
@@ -92,16 +90,6 @@ impl Stamps {
                 *newest = newest.max(js.header.stamp.as_secs_f64());
             }
         }
-    }
-
-    /// The stamp every state topic has reached.
-    fn reached_s(&self) -> Option<f64> {
-        self.newest_s
-            .iter()
-            .flatten()
-            .copied()
-            .reduce(f64::min)
-            .filter(|s| s.is_finite())
     }
 
     fn reached(&self, until_s: f64) -> bool {
@@ -264,7 +252,6 @@ impl<F: Fn(&SyncReport)> Writer<F> {
                     }
                     return Ok(Flushed {
                         reached: target.is_none_or(|t| stamps.reached(t)),
-                        state_stamp_s: stamps.reached_s(),
                     });
                 }
             }

@@ -41,7 +41,13 @@ pub struct PlayRequest {
     pub home_ticks: usize,
     /// Ticks to run.
     pub ticks: Option<usize>,
+    /// Rows of the run to keep for the next offline PB update (the first
+    /// ones); `None`: up to [`MAX_KEPT_ROWS`].
+    pub keep_rows: Option<usize>,
 }
+
+/// The most rows of a run the control thread keeps.
+pub const MAX_KEPT_ROWS: usize = 10_000;
 
 /// The rows `x_t = (s_t, u_t)` (physical) the network took during one play
 /// run, in order.
@@ -63,6 +69,7 @@ struct PlayState {
     policy: Arc<LoadedPolicy>,
     cl: ClosedLoop,
     rows: RunRows,
+    keep_rows: usize,
 }
 
 enum Mode {
@@ -347,9 +354,16 @@ impl Loop {
                     let start = state.cl.held.clone();
                     report.held = self.send(&start, age_s);
                 } else {
-                    let PlayState { policy, cl, rows } = state.as_mut();
+                    let PlayState {
+                        policy,
+                        cl,
+                        rows,
+                        keep_rows,
+                    } = state.as_mut();
                     let step = cl.propose(&policy.engine, &sample.values);
-                    rows.push(step.x.clone());
+                    if rows.len() < *keep_rows {
+                        rows.push(step.x.clone());
+                    }
                     report.p = Some(step.p.clone());
                     let sent = self.send(&step.proposed, age_s);
                     let held = sent.unwrap_or_else(|| cl.held.clone());
@@ -392,6 +406,7 @@ impl Loop {
                 policy: req.policy,
                 cl,
                 rows: Vec::new(),
+                keep_rows: req.keep_rows.unwrap_or(MAX_KEPT_ROWS).min(MAX_KEPT_ROWS),
             }),
             ticks: req.ticks,
             done: 0,

@@ -1,6 +1,7 @@
-//! Driving a robot tick by tick through the safety filter: waiting for it,
-//! homing it, and one teleoperation tick. Shared by `kata record`, `kata
-//! play` and the station's control loop.
+//! Driving a robot tick by tick through the safety filter, for the command
+//! line: waiting for it, homing it, and one teleoperation tick (`kata
+//! record`, `kata play`). The station's control thread sends through the
+//! same `control::send_filtered`.
 
 use std::time::{Duration, Instant};
 

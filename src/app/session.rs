@@ -104,6 +104,7 @@ pub struct Session {
     worker: Worker,
     trainer: Option<TrainerWorker>,
     policy: Option<Arc<LoadedPolicy>>,
+    play_gate: play::PlayGate,
     _sim: Option<EmbeddedSim>,
 }
 
@@ -199,6 +200,7 @@ impl Session {
             worker,
             trainer: None,
             policy: None,
+            play_gate: play::PlayGate::default(),
             _sim: sim,
             config,
         };
@@ -273,6 +275,15 @@ impl Session {
                     c.stop();
                 }
             }
+            // Stopping also cancels a run still being prepared.
+            Effect::Control(ControlCmd::Idle) => {
+                let control = self.control.as_ref().map(|c| c.sender());
+                self.play_gate.cancel(|| {
+                    if let Some(c) = control {
+                        let _ = c.send(ControlMsg::Cmd(ControlCmd::Idle));
+                    }
+                });
+            }
             Effect::Control(cmd) => self.control(ControlMsg::Cmd(cmd)),
             Effect::StartRecording {
                 labels,
@@ -337,10 +348,9 @@ impl Session {
             Effect::VerifyEpisode(id) => self.worker.submit(Job::Verify(id)),
             Effect::LoadPreview(id) => self.worker.submit(Job::Preview(id)),
             Effect::StartTraining { epochs } => {
-                if self.trainer.as_ref().is_some_and(|t| !t.is_finished()) {
-                    self.push_notice(Notice::warn("already training"));
-                    return;
-                }
+                // The app starts a run only after the last one reported its
+                // end; its thread may still be winding down: wait for it.
+                drop(self.trainer.take());
                 let job = TrainJob {
                     episodes: self.store.dir().to_path_buf(),
                     checkpoint: self.checkpoint_path(),

@@ -329,21 +329,23 @@ impl App {
         }
     }
 
-    fn notice(&mut self, n: Notice) -> Effect {
-        self.log.push_back(n.clone());
+    /// Keep `n` in the log pane (the last [`LOG_LINES`]).
+    fn log_line(&mut self, n: Notice) {
+        self.log.push_back(n);
         while self.log.len() > LOG_LINES {
             self.log.pop_front();
         }
+    }
+
+    fn notice(&mut self, n: Notice) -> Effect {
+        self.log_line(n.clone());
         Effect::Emit(n)
     }
 
     /// Refuse an action: a warning in the log, and an answer saying why.
     fn refuse(&mut self, why: impl Into<String>) -> Vec<Effect> {
         let why = why.into();
-        self.log.push_back(Notice::warn(why.clone()));
-        while self.log.len() > LOG_LINES {
-            self.log.pop_front();
-        }
+        self.log_line(Notice::warn(why.clone()));
         vec![Effect::Refused(why)]
     }
 

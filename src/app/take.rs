@@ -119,11 +119,6 @@ impl Take {
         }
     }
 
-    /// The episode's id.
-    pub fn id(&self) -> &str {
-        &self.id
-    }
-
     /// Whether capturing has stopped on its own (a write error).
     pub fn has_failed(&self) -> bool {
         self.capture.has_failed()

@@ -7,7 +7,7 @@ use std::time::{Duration, SystemTime};
 use anyhow::{bail, Context, Result};
 use serde_json::json;
 
-use super::record::{connect, Connected};
+use super::record::{connect, resolve, Connected};
 use super::PlayArgs;
 use crate::app::drive::hold;
 use crate::app::paths;
@@ -18,7 +18,6 @@ use crate::episode::meta::{self, EpisodeKind, EpisodeMeta, Outcome};
 use crate::episode::store::EpisodeStore;
 use crate::link::safety::SafetyFilter;
 use crate::profile::RobotProfile;
-use crate::robots::Robot;
 use crate::wire::topics::robot_topics;
 
 /// Mean over ticks of the total muscle tension [N], if the profile has any.
@@ -39,11 +38,7 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
     for l in &args.labels {
         extra_labels.push(meta::parse_label(l).with_context(|| format!("--label `{l}`"))?);
     }
-    let kit = Robot::resolve(crate::robots::profile_for(
-        args.robot.profile.as_deref(),
-        args.robot.robot.as_deref(),
-    ))
-    .context("loading the robot profile")?;
+    let kit = resolve(&args.robot)?;
     let profile = kit.profile.clone();
     let robot_name = args
         .robot
@@ -81,7 +76,7 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
         kit,
         robot,
         mut link,
-    } = connect(&args.robot)?;
+    } = connect(kit, &args.robot)?;
     let profile = kit.profile.clone();
     let mut filter = SafetyFilter::new(&profile)?;
     let timeout = Duration::from_secs_f64(profile.timing(1.0).state_timeout_s);

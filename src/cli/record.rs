@@ -33,13 +33,17 @@ pub(super) struct Connected {
     pub link: ZenohLink,
 }
 
-/// Load the profile, open the link and wait for the robot's first state.
-pub(super) fn connect(args: &RobotArgs) -> Result<Connected> {
-    let kit = Robot::resolve(crate::robots::profile_for(
+/// The robot of `--profile` / `--robot`.
+pub(super) fn resolve(args: &RobotArgs) -> Result<Robot> {
+    Robot::resolve(crate::robots::profile_for(
         args.profile.as_deref(),
         args.robot.as_deref(),
     ))
-    .context("loading the robot profile")?;
+    .context("loading the robot profile")
+}
+
+/// Open the link to robot `kit` and wait for its first state.
+pub(super) fn connect(kit: Robot, args: &RobotArgs) -> Result<Connected> {
     let profile = kit.profile.clone();
     let robot = args.robot.clone().unwrap_or_else(|| profile.name.clone());
     meta::validate_id(&robot).with_context(|| format!("--robot `{robot}`"))?;
@@ -139,9 +143,12 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
         kit,
         robot,
         mut link,
-    } = connect(&args.robot)?;
+    } = connect(resolve(&args.robot)?, &args.robot)?;
     let profile = kit.profile.clone();
-    let (mut source, scripted) = choose_source(&kit, args)?;
+    let (mut source, scripted, device, source_labels) = match choose_source(&kit, args)? {
+        Some(c) => (Some(c.source), c.scripted, c.device.to_string(), c.labels),
+        None => (None, false, "none".to_string(), Vec::new()),
+    };
     let ticks = args.ticks.or(match (scripted, args.duration) {
         (true, None) => Some(SCRIPTED_TICKS),
         _ => None,
@@ -173,14 +180,9 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
         Some(id) => id.clone(),
         None => meta::episode_id_at(SystemTime::now()),
     };
-    if let Some(src) = source.as_deref() {
-        for (k, v) in src.labels() {
-            labels.entry(k).or_insert(v);
-        }
+    for (k, v) in source_labels {
+        labels.entry(k).or_insert(v);
     }
-    let device = source
-        .as_deref()
-        .map_or_else(|| "none".to_string(), |s| s.device());
     let mut episode_meta = EpisodeMeta::for_robot(
         &profile,
         &robot,
@@ -324,10 +326,20 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// A source chosen on the command line.
+struct Chosen {
+    source: Box<dyn CommandSource>,
+    /// What the episode records as its device.
+    device: &'static str,
+    /// Its parameters as the episode's labels.
+    labels: Vec<(String, String)>,
+    /// It records [`SCRIPTED_TICKS`] by default.
+    scripted: bool,
+}
+
 /// The source `--source` names (default: the robot's first), with the
-/// parameters of its flags; `None` for `--source none`. Also whether it is
-/// scripted (it then records [`SCRIPTED_TICKS`] by default).
-fn choose_source(kit: &Robot, args: &RecordArgs) -> Result<(Option<Box<dyn CommandSource>>, bool)> {
+/// parameters of its flags; `None` for `--source none`.
+fn choose_source(kit: &Robot, args: &RecordArgs) -> Result<Option<Chosen>> {
     let sources = kit.sources();
     let names: Vec<&str> = sources.iter().map(|s| s.info().name).collect();
     let kind = match args.source.as_deref() {
@@ -353,11 +365,16 @@ fn choose_source(kit: &Robot, args: &RecordArgs) -> Result<(Option<Box<dyn Comma
                 key.replace('_', "-")
             );
         }
-        return Ok((None, false));
+        return Ok(None);
     };
     let info = kind.info();
     let values = info
         .values_with(&args.params)
         .map_err(|e| anyhow::anyhow!("{e} (robot profile `{}`)", kit.profile.name))?;
-    Ok((Some(kind.build(&values)), info.scripted))
+    Ok(Some(Chosen {
+        source: kind.build(&values),
+        device: info.device,
+        labels: info.labels(&values),
+        scripted: info.scripted,
+    }))
 }

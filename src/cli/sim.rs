@@ -65,7 +65,6 @@ pub fn demo(sim: &SimArgs, args: &DemoArgs) -> Result<ExitCode> {
         kit.robot(noise_seed),
         profile.n_command(),
         profile.control_period_s(),
-        &kit.home_command(),
         kit.home_s(),
         demonstrator.as_mut(),
         args.steps,

@@ -597,8 +597,21 @@ impl PbOptimizer {
     }
 }
 
+/// What an offline PB update did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OfflineUpdate {
+    /// Every iteration, in order.
+    pub iterations: Vec<PbIteration>,
+    /// Where `p` ends: the last iteration's, or its start when
+    /// [`PbSettings::min_gain`] kept it there.
+    pub p: Vec<f64>,
+    /// `p` stayed at its start: the gain was below `min_gain`.
+    pub kept_start: bool,
+}
+
 /// Offline update over a recorded `window` of physical `x` rows: `settings.iterations`
-/// iterations from `p0`, calling `on_iteration` after each. Returns every iteration.
+/// iterations from `p0` (or from the best start candidate), calling
+/// `on_iteration` after each.
 pub fn update_offline(
     engine: &Engine,
     norm: &Normalizer,
@@ -607,35 +620,33 @@ pub fn update_offline(
     p0: Vec<f64>,
     settings: &PbSettings,
     mut on_iteration: impl FnMut(&PbIteration),
-) -> Vec<PbIteration> {
+) -> OfflineUpdate {
     let mut objective = PbObjective::new(engine, norm, channels.clone(), window);
     let mut opt = PbOptimizer::new(p0, settings.clone());
     if !settings.start_candidates.is_empty() {
         opt.start_from_best(engine, &mut objective, &settings.start_candidates);
     }
     let start = opt.p.clone();
-    let mut its: Vec<PbIteration> = (0..settings.iterations)
+    let iterations: Vec<PbIteration> = (0..settings.iterations)
         .map(|_| {
             let it = opt.iterate(engine, &mut objective);
             on_iteration(&it);
             it
         })
         .collect();
-    if let (Some(min_gain), Some(first)) = (settings.min_gain, its.first()) {
-        let (j0, j1) = (first.terms.total, opt.loss(engine, &mut objective));
-        if j0 - j1 < min_gain * j0.abs() {
-            // Not worth leaving the start: report it as where p ends.
-            let kept = PbIteration {
-                iteration: its.len() + 1,
-                terms: first.terms.clone(),
-                grad_norm: 0.0,
-                p: start,
-            };
-            on_iteration(&kept);
-            its.push(kept);
+    let kept_start = match (settings.min_gain, iterations.first()) {
+        (Some(min_gain), Some(first)) => {
+            let (j0, j1) = (first.terms.total, opt.loss(engine, &mut objective));
+            j0 - j1 < min_gain * j0.abs()
         }
+        _ => false,
+    };
+    let p = if kept_start { start } else { opt.p.clone() };
+    OfflineUpdate {
+        iterations,
+        p,
+        kept_start,
     }
-    its
 }
 
 /// The paper's online update: a ring buffer of the latest `n_max` steps; once

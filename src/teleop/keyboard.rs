@@ -95,10 +95,6 @@ impl TendonJog {
 }
 
 impl CommandSource for TendonJog {
-    fn device(&self) -> String {
-        JOG_DEVICE.into()
-    }
-
     /// `[angle_deg, force_n]` ([`jog_axes`]).
     fn jog(&mut self, deltas: &[f64]) {
         TendonJog::jog(

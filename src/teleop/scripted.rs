@@ -152,17 +152,6 @@ impl SourceKind for TendonDemoSource {
 }
 
 impl CommandSource for TendonDemonstrator {
-    fn device(&self) -> String {
-        DEMO_DEVICE.into()
-    }
-
-    fn labels(&self) -> Vec<(String, String)> {
-        vec![
-            ("f_style".into(), format!("{}", self.f_style_n)),
-            ("beta".into(), format!("{}", self.beta)),
-        ]
-    }
-
     /// `[f_style_n, beta]`.
     fn set_params(&mut self, params: &[f64]) {
         if let Some(&f) = params.first() {
@@ -209,22 +198,21 @@ pub fn record_tendon_demo(
     noise_seed: Option<u64>,
 ) -> Episode {
     let mut demo = TendonDemonstrator::new(params, f_style_n, beta);
-    let home = demo.start_command();
     let mut episode = record_lockstep(
         Box::new(TendonArm::new(params.clone(), noise_seed)),
         N_MUSCLES,
         params.control_period_s,
-        &home,
         params.settle_s,
         &mut demo,
         steps,
     );
     episode.id = tendon_demo_id(params.r_m, f_style_n, beta);
-    episode.labels = BTreeMap::from([
-        ("r".to_string(), format!("{}", params.r_m)),
-        ("f_style".to_string(), format!("{f_style_n}")),
-        ("beta".to_string(), format!("{beta}")),
-    ]);
+    episode.labels = BTreeMap::from([("r".to_string(), format!("{}", params.r_m))]);
+    episode.labels.extend(
+        TendonDemoSource::new(params)
+            .info()
+            .labels(&[f_style_n, beta]),
+    );
     episode
 }
 

@@ -131,6 +131,7 @@ fn the_last_run_is_the_rows_the_network_took() {
         style: Vec::new(),
         home_ticks: 3,
         ticks: Some(8),
+        keep_rows: None,
     })));
     let mut seen = wait_for(&events, |e| {
         matches!(

@@ -5,7 +5,7 @@
 //! rows the control loop fed the network, asked of the control thread after
 //! every earlier command), else the demonstration nearest the starting `p`.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use super::Session;
@@ -32,11 +32,44 @@ pub(super) struct PlayAsk {
     pub horizon: Option<usize>,
 }
 
+/// Which play run is the one asked for: every run asked for and every stop
+/// moves it on, and a preparation may hand its run to the control thread
+/// (or refuse it) only while it is still current, under the same lock a
+/// stop takes to send `Idle`. So a run stopped while it was being prepared
+/// never starts, and a late refusal never touches a newer run.
+#[derive(Debug, Clone, Default)]
+pub(super) struct PlayGate(Arc<Mutex<u64>>);
+
+impl PlayGate {
+    /// A new run is asked for: its number.
+    fn next(&self) -> u64 {
+        let mut g = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        *g += 1;
+        *g
+    }
+
+    /// Stop: no run prepared so far may start; `then` runs under the lock.
+    pub(super) fn cancel(&self, then: impl FnOnce()) {
+        let mut g = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        *g += 1;
+        then();
+    }
+
+    /// Run `f` if run `mine` is still the one asked for.
+    fn if_current(&self, mine: u64, f: impl FnOnce()) {
+        let g = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        if *g == mine {
+            f();
+        }
+    }
+}
+
 impl Session {
     pub(super) fn start_play(&mut self, ask: PlayAsk) {
         let refuse = |tx: &std::sync::mpsc::Sender<Event>, reason: String| {
             let _ = tx.send(Event::Control(ControlNotice::PlayRefused { reason }));
         };
+        let mine = self.play_gate.next();
         let Some(policy) = self.policy.clone() else {
             refuse(&self.tx, "no policy: train one first".into());
             return;
@@ -52,13 +85,15 @@ impl Session {
             home_ticks: self.app.home_ticks,
             control,
             tx: self.tx.clone(),
+            gate: self.play_gate.clone(),
+            mine,
         };
         let tx = self.tx.clone();
         let spawned = std::thread::Builder::new()
             .name("kata-play".into())
             .spawn(move || {
                 if let Err(reason) = prep.run(ask) {
-                    refuse(&prep.tx, reason);
+                    prep.gate.if_current(prep.mine, || refuse(&prep.tx, reason));
                 }
             });
         if let Err(e) = spawned {
@@ -75,6 +110,8 @@ struct Prep {
     home_ticks: usize,
     control: std::sync::mpsc::Sender<ControlMsg>,
     tx: std::sync::mpsc::Sender<Event>,
+    gate: PlayGate,
+    mine: u64,
 }
 
 impl Prep {
@@ -94,7 +131,7 @@ impl Prep {
                 Some((rows, from)) => {
                     let mut settings = policy.pb_settings(ask.term_a, ask.style.clone());
                     settings.start_candidates = policy.pks();
-                    let its = update_offline(
+                    let update = update_offline(
                         &policy.engine,
                         &policy.normalizer,
                         &Channels::from_profile(&self.kit.profile),
@@ -103,16 +140,13 @@ impl Prep {
                         &settings,
                         |_| {},
                     );
-                    if let Some(last) = its.last() {
-                        p0 = last.p.clone();
-                    }
-                    let kept = its.len() > settings.iterations;
+                    p0 = update.p;
                     let _ = self.tx.send(Event::Notice(Notice::info(format!(
                         "offline PB update over {from} ({} ticks, {} iterations): p = {}{}",
                         rows.len(),
-                        settings.iterations,
+                        update.iterations.len(),
                         p_text(&p0),
-                        if kept {
+                        if update.kept_start {
                             ", the demonstrated style it started from (the model predicts too small a gain to leave it)"
                         } else {
                             ""
@@ -126,18 +160,25 @@ impl Prep {
                 }
             }
         }
-        self.control
-            .send(ControlMsg::Play(Box::new(PlayRequest {
-                policy: policy.clone(),
-                start_command: start,
-                p0,
-                online: ask.online,
-                term_a: ask.term_a,
-                style: ask.style,
-                home_ticks: self.home_ticks,
-                ticks: ask.ticks,
-            })))
-            .map_err(|_| "the control loop has stopped".to_string())
+        let request = ControlMsg::Play(Box::new(PlayRequest {
+            policy: policy.clone(),
+            start_command: start,
+            p0,
+            online: ask.online,
+            term_a: ask.term_a,
+            style: ask.style,
+            home_ticks: self.home_ticks,
+            ticks: ask.ticks,
+            keep_rows: ask.horizon,
+        }));
+        let mut sent = Ok(());
+        self.gate.if_current(self.mine, || {
+            sent = self
+                .control
+                .send(request)
+                .map_err(|_| "the control loop has stopped".to_string());
+        });
+        sent
     }
 
     /// The offline update's data and where it came from: the first
@@ -162,5 +203,31 @@ impl Prep {
         let l = load_episode(&self.store.file_path(id), &self.kit.profile).ok()?;
         let rows: RunRows = (0..l.episode.len()).map(|t| l.episode.x(t)).collect();
         (rows.len() >= 3).then(|| (cut(rows), format!("demonstration {id}")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::PlayGate;
+
+    #[test]
+    fn a_run_stopped_or_superseded_while_prepared_is_dropped() {
+        let gate = PlayGate::default();
+        let first = gate.next();
+        let mut started = Vec::new();
+        gate.if_current(first, || started.push(first));
+        assert_eq!(started, [first]);
+        // A stop while the next run is prepared: it never starts.
+        let second = gate.next();
+        let mut stopped = false;
+        gate.cancel(|| stopped = true);
+        assert!(stopped);
+        gate.if_current(second, || started.push(second));
+        // A newer run supersedes an older preparation's late refusal.
+        let third = gate.next();
+        let fourth = gate.next();
+        gate.if_current(third, || started.push(third));
+        gate.if_current(fourth, || started.push(fourth));
+        assert_eq!(started, [first, fourth]);
     }
 }

@@ -40,6 +40,8 @@ pub struct PlayView {
     pub last_mean_tension_n: Option<f64>,
     /// A starting `p` picked in the PB plot.
     pub picked: Option<Vec<f64>>,
+    /// Runs that have ended (a counter for front ends that report each).
+    pub runs_ended: u64,
 }
 
 impl PlayView {
@@ -67,6 +69,7 @@ impl PlayView {
             tension: VecDeque::new(),
             last_mean_tension_n: None,
             picked: None,
+            runs_ended: 0,
         }
     }
 
@@ -168,6 +171,7 @@ impl App {
             return Vec::new();
         }
         self.play.running = false;
+        self.play.runs_ended += 1;
         let n = self.play.tension.len();
         self.play.last_mean_tension_n =
             (n > 0).then(|| self.play.tension.iter().sum::<f64>() / n as f64);
@@ -200,6 +204,20 @@ impl App {
             return self.refuse(format!("cannot play: {why}"));
         }
         let p = p.unwrap_or_else(|| self.start_p());
+        let dim = policy.pks.first().map_or(0, |(_, _, q)| q.len());
+        match &p {
+            PStart::Episode(id) if !policy.pks.iter().any(|(i, _, _)| i == id) => {
+                let known: Vec<&str> = policy.pks.iter().map(|(i, _, _)| i.as_str()).collect();
+                return self.refuse(format!(
+                    "episode `{id}` is not one the policy was trained on (it knows: {})",
+                    known.join(", ")
+                ));
+            }
+            PStart::Values(v) if v.len() != dim || v.iter().any(|x| !x.is_finite()) => {
+                return self.refuse(format!("p needs {dim} finite values, got {}", v.len()));
+            }
+            _ => {}
+        }
         let style = self.play.style();
         let p_from = match &p {
             PStart::Episode(id) => Some(id.as_str()),

@@ -605,3 +605,41 @@ fn recording_is_refused_without_robot_state_and_says_how_to_get_some() {
         "{effects:?}"
     );
 }
+
+#[test]
+fn a_play_start_p_the_policy_does_not_know_is_refused_at_once() {
+    let (mut app, _) = test_app();
+    app.update(Event::Policy(Some(policy())));
+    for (p, needle) in [
+        (PStart::Episode("nope".into()), "it knows: weak, strong"),
+        (
+            PStart::Values(vec![0.1, 0.2, 0.3]),
+            "p needs 2 finite values, got 3",
+        ),
+        (
+            PStart::Values(vec![f64::NAN, 0.0]),
+            "p needs 2 finite values",
+        ),
+    ] {
+        let effects = app.act(Action::PlayStart {
+            p: Some(p),
+            ticks: None,
+        });
+        assert!(
+            matches!(effects.as_slice(), [Effect::Refused(why)] if why.contains(needle)),
+            "{effects:?}"
+        );
+        assert!(!app.play.running && app.pending.is_none());
+    }
+    let effects = app.act(Action::PlayStart {
+        p: Some(PStart::Values(vec![0.0, 0.1])),
+        ticks: Some(5),
+    });
+    assert!(matches!(
+        effects.first(),
+        Some(Effect::StartPlay {
+            horizon: Some(60),
+            ..
+        })
+    ));
+}

@@ -128,7 +128,8 @@ fn term_after(cost: StyleCost, alpha: f64) -> (f64, f64) {
         vec![0.0, 0.0],
         &settings,
         |_| {},
-    );
+    )
+    .iterations;
     let first = its[0].terms.style[0].1;
     let mut objective = PbObjective::new(&engine, &norm, channels, &window);
     let ones = [1.0, 1.0];
@@ -172,7 +173,8 @@ fn region_keeps_p_inside_and_scaling_normalises_terms() {
         vec![0.0, 0.0],
         &settings,
         |_| {},
-    );
+    )
+    .iterations;
     for it in &its {
         assert!(region.contains(&it.p, 1e-12));
     }
@@ -307,17 +309,18 @@ fn an_offline_update_stays_at_its_start_unless_the_gain_is_worth_it() {
         &settings,
         |_| {},
     );
-    let moved = free.last().unwrap();
-    assert_ne!(moved.p, p0);
-    assert_eq!(free.len(), settings.iterations);
-    let gain = 1.0 - moved.terms.total / free[0].terms.total;
+    assert!(!free.kept_start);
+    assert_ne!(free.p, p0);
+    assert_eq!(free.p, free.iterations.last().unwrap().p);
+    assert_eq!(free.iterations.len(), settings.iterations);
+    let last = free.iterations.last().unwrap().terms.total;
+    let gain = 1.0 - last / free.iterations[0].terms.total;
     assert!(gain > 0.0, "{gain}");
     // Asking for more than it gains keeps p where it started...
     let strict = PbSettings {
         min_gain: Some(gain * 2.0 + 0.5),
         ..settings.clone()
     };
-    let mut seen = Vec::new();
     let kept = update_offline(
         &engine,
         &norm,
@@ -325,16 +328,17 @@ fn an_offline_update_stays_at_its_start_unless_the_gain_is_worth_it() {
         &window,
         p0.clone(),
         &strict,
-        |i| seen.push(i.p.clone()),
+        |_| {},
     );
-    assert_eq!(kept.len(), settings.iterations + 1);
-    assert_eq!(kept.last().unwrap().p, p0);
-    assert_eq!(seen.last(), Some(&p0));
+    assert!(kept.kept_start);
+    assert_eq!(kept.p, p0);
+    assert_eq!(kept.iterations, free.iterations);
     // ... and asking for less lets it go.
     let lax = PbSettings {
         min_gain: Some(gain / 10.0),
         ..settings
     };
     let went = update_offline(&engine, &norm, &channels, &window, p0, &lax, |_| {});
-    assert_eq!(went.last().unwrap().p, moved.p);
+    assert!(!went.kept_start);
+    assert_eq!(went.p, free.p);
 }
