@@ -12,6 +12,10 @@ mod region;
 
 pub use region::PbRegion;
 
+/// The fewest ticks a PB update's window may have: the velocity costs take
+/// second differences, `l'_{3:T} - l'_{2:T-1}`.
+pub const MIN_WINDOW_TICKS: usize = 3;
+
 use super::engine::{Engine, Workspace};
 use super::norm::Normalizer;
 use crate::profile::{RobotProfile, SignalKind, SignalRole};
@@ -239,7 +243,8 @@ pub struct PbObjective {
 }
 
 impl PbObjective {
-    /// The objective over `window` (rows of physical `x = (s, u)`, at least 3).
+    /// The objective over `window` (rows of physical `x = (s, u)`, at least
+    /// [`MIN_WINDOW_TICKS`]).
     pub fn new(
         engine: &Engine,
         norm: &Normalizer,
@@ -697,7 +702,7 @@ impl OnlinePb {
         while self.buffer.len() > self.n_max {
             self.buffer.pop_front();
         }
-        if self.buffer.len() < self.n_thre.max(3) {
+        if self.buffer.len() < self.n_thre.max(MIN_WINDOW_TICKS) {
             return Vec::new();
         }
         let window: Vec<Vec<f64>> = self.buffer.iter().cloned().collect();

@@ -14,7 +14,7 @@ use crate::app::event::{ControlNotice, Event, Notice, PStart};
 use crate::app::policy::{p_text, start_command, LoadedPolicy};
 use crate::episode::align::load_episode;
 use crate::episode::store::EpisodeStore;
-use crate::model::pb::{update_offline, Channels, StyleTerm};
+use crate::model::pb::{update_offline, Channels, StyleTerm, MIN_WINDOW_TICKS};
 use crate::robots::Robot;
 
 /// How long the control thread may take to hand over the last run.
@@ -187,14 +187,14 @@ impl Prep {
     fn window(&self, reference: Option<&str>, horizon: Option<usize>) -> Option<(RunRows, String)> {
         let cut = |mut rows: RunRows| {
             if let Some(h) = horizon {
-                rows.truncate(h.max(3));
+                rows.truncate(h.max(MIN_WINDOW_TICKS));
             }
             rows
         };
         let (reply, answer) = std::sync::mpsc::channel();
         if self.control.send(ControlMsg::LastRun(reply)).is_ok() {
             if let Ok(Some(rows)) = answer.recv_timeout(LAST_RUN_TIMEOUT) {
-                if rows.len() >= 3 {
+                if rows.len() >= MIN_WINDOW_TICKS {
                     return Some((cut(rows), "the last run".into()));
                 }
             }
@@ -202,7 +202,7 @@ impl Prep {
         let id = reference?;
         let l = load_episode(&self.store.file_path(id), &self.kit.profile).ok()?;
         let rows: RunRows = (0..l.episode.len()).map(|t| l.episode.x(t)).collect();
-        (rows.len() >= 3).then(|| (cut(rows), format!("demonstration {id}")))
+        (rows.len() >= MIN_WINDOW_TICKS).then(|| (cut(rows), format!("demonstration {id}")))
     }
 }
 
