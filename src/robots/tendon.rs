@@ -73,7 +73,7 @@ impl Simulated for TendonSim {
 
     /// `r`: the pulley radius [m], the configuration experiment 1 varies.
     fn labels(&self) -> Vec<(String, String)> {
-        vec![("r".to_string(), format!("{}", self.params.r_m))]
+        self.params.configuration_labels()
     }
 
     fn sources(&self) -> Sources {

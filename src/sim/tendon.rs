@@ -101,6 +101,12 @@ impl Default for TendonParams {
 }
 
 impl TendonParams {
+    /// The labels of an episode on an arm with these constants: its
+    /// configuration, the pulley radius `r` [m] as decimal text.
+    pub fn configuration_labels(&self) -> Vec<(String, String)> {
+        vec![("r".to_string(), format!("{}", self.r_m))]
+    }
+
     /// The constants of `profile`'s `[sim.tendon]` table, checked: every
     /// field optional (the spec's defaults), unknown fields and bad values an
     /// error naming the file and field, and the profile's signals must fit

@@ -7,8 +7,6 @@
 //! [`record_tendon_demo`] runs one episode in lockstep; [`exp1_demos`] and
 //! [`exp2_demos`] build the paper's two data sets.
 
-use std::collections::BTreeMap;
-
 use super::{record_lockstep, CommandSource, ParamSpec, SourceInfo, SourceKey, SourceKind};
 use crate::episode::Episode;
 use crate::sim::tendon::{body_image, TendonArm, TendonParams, N_MUSCLES};
@@ -207,12 +205,15 @@ pub fn record_tendon_demo(
         steps,
     );
     episode.id = tendon_demo_id(params.r_m, f_style_n, beta);
-    episode.labels = BTreeMap::from([("r".to_string(), format!("{}", params.r_m))]);
-    episode.labels.extend(
-        TendonDemoSource::new(params)
-            .info()
-            .labels(&[f_style_n, beta]),
-    );
+    episode.labels = params
+        .configuration_labels()
+        .into_iter()
+        .chain(
+            TendonDemoSource::new(params)
+                .info()
+                .labels(&[f_style_n, beta]),
+        )
+        .collect();
     episode
 }
 
