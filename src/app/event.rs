@@ -481,6 +481,21 @@ pub struct PolicyInfo {
     pub final_loss: Option<f64>,
 }
 
+impl PolicyInfo {
+    /// The dimension of `p` (0 without any `p_k`).
+    pub fn p_dim(&self) -> usize {
+        self.pks.first().map_or(0, |(_, _, p)| p.len())
+    }
+
+    /// The `p_k` of training episode `id`, if the policy was trained on it.
+    pub fn p_of(&self, id: &str) -> Option<&[f64]> {
+        self.pks
+            .iter()
+            .find(|(i, _, _)| i == id)
+            .map(|(_, _, p)| p.as_slice())
+    }
+}
+
 /// What the control thread is told to do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ControlCmd {

@@ -406,7 +406,7 @@ impl App {
             }
             Event::Policy(p) => {
                 self.policy = p;
-                let n = self.policy.as_ref().map_or(0, |p| p.pks.len());
+                let n = self.pk_count();
                 if self.play.start > n {
                     self.play.start = 0;
                 }

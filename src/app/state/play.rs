@@ -113,7 +113,7 @@ impl PlayView {
 impl App {
     /// The starting `p` chosen on the Play tab, as a request.
     pub fn start_p(&self) -> PStart {
-        let n = self.policy.as_ref().map_or(0, |p| p.pks.len());
+        let n = self.pk_count();
         if self.play.start == n + 1 {
             if let Some(v) = &self.play.picked {
                 return PStart::Values(v.clone());
@@ -129,19 +129,19 @@ impl App {
         }
     }
 
+    /// How many `p_k` the current policy has (0 without one).
+    pub(super) fn pk_count(&self) -> usize {
+        self.policy.as_ref().map_or(0, |p| p.pks.len())
+    }
+
     /// The values of starting `p` request `p`, when the policy is known.
     fn p_values(&self, p: &PStart) -> Option<Vec<f64>> {
         let policy = self.policy.as_ref()?;
-        let dim = policy.pks.first().map_or(0, |(_, _, p)| p.len());
+        let origin = || vec![0.0; policy.p_dim()];
         Some(match p {
-            PStart::Episode(id) => policy
-                .pks
-                .iter()
-                .find(|(i, _, _)| i == id)
-                .map(|(_, _, p)| p.clone())
-                .unwrap_or_else(|| vec![0.0; dim]),
+            PStart::Episode(id) => policy.p_of(id).map_or_else(origin, <[f64]>::to_vec),
             PStart::Values(v) => v.clone(),
-            PStart::Origin => vec![0.0; dim],
+            PStart::Origin => origin(),
         })
     }
 
@@ -204,9 +204,9 @@ impl App {
             return self.refuse(format!("cannot play: {why}"));
         }
         let p = p.unwrap_or_else(|| self.start_p());
-        let dim = policy.pks.first().map_or(0, |(_, _, q)| q.len());
+        let dim = policy.p_dim();
         match &p {
-            PStart::Episode(id) if !policy.pks.iter().any(|(i, _, _)| i == id) => {
+            PStart::Episode(id) if policy.p_of(id).is_none() => {
                 let known: Vec<&str> = policy.pks.iter().map(|(i, _, _)| i.as_str()).collect();
                 return self.refuse(format!(
                     "episode `{id}` is not one the policy was trained on (it knows: {})",
@@ -318,14 +318,12 @@ impl App {
             *v += dy;
         }
         self.play.picked = Some(p);
-        self.play.start = self.policy.as_ref().map_or(0, |p| p.pks.len()) + 1;
+        self.play.start = self.pk_count() + 1;
         Vec::new()
     }
 
     pub(super) fn cycle_start_p(&mut self, d: i32) -> Vec<Effect> {
-        let n = self.policy.as_ref().map_or(0, |p| p.pks.len())
-            + 1
-            + usize::from(self.play.picked.is_some());
+        let n = self.pk_count() + 1 + usize::from(self.play.picked.is_some());
         self.play.start = (self.play.start as i64 + d as i64).rem_euclid(n as i64) as usize;
         Vec::new()
     }
