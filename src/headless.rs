@@ -76,7 +76,7 @@ fn waiting(session: &Session, w: WaitFor) -> bool {
     match w {
         WaitFor::Record => app.recording.is_some() || app.pending.is_some(),
         WaitFor::Train => app.trainer.running,
-        WaitFor::Play => app.play.running,
+        WaitFor::Play => app.play_in_progress(),
         WaitFor::Robot => app.state_age_s().is_none(),
     }
 }
@@ -112,7 +112,9 @@ pub fn run(mut session: Session) {
                 print(v);
             }
             session.handle(ev);
-            if session.app.play.runs_ended != runs_ended {
+            // A run is reported once its episode is kept, so that a script
+            // that hears `played` may start the next one.
+            if session.app.play.runs_ended != runs_ended && !session.app.play_in_progress() {
                 runs_ended = session.app.play.runs_ended;
                 if let Some(t) = session.app.play.last_mean_tension_n {
                     print(

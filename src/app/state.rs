@@ -349,6 +349,14 @@ impl App {
         vec![Effect::Refused(why)]
     }
 
+    /// Whether a play run is on, or the recording of the last one is not
+    /// yet kept (the disk worker is still flushing and closing it).
+    pub fn play_in_progress(&self) -> bool {
+        self.play.running
+            || self.recording.as_ref().is_some_and(|r| r.policy_run)
+            || self.pending.as_ref().is_some_and(|p| p.policy_run)
+    }
+
     fn busy_control(&self) -> Option<&'static str> {
         if self.recording.is_some() || self.pending.is_some() {
             Some("recording")

@@ -447,6 +447,14 @@ fn playing_sends_alpha_changes_to_the_running_loop_and_records_a_policy_run() {
         .iter()
         .any(|e| matches!(e, Effect::FinishRecording { keep: true, .. })));
     assert!(!app.play.running);
+    // The run is over for a script once its episode is kept.
+    assert!(app.play_in_progress());
+    app.update(Event::Recording(RecordingNotice::Kept {
+        id: "run1".into(),
+        messages: 10,
+        duration_s: Some(1.0),
+    }));
+    assert!(!app.play_in_progress());
 }
 
 #[test]
