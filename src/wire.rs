@@ -2,8 +2,9 @@
 //! episodes (recorded): the standard ROS 2 messages and their CDR encoding
 //! ([`msg`]), the mapping between a profile's signals and message fields
 //! ([`codec`]), and where each topic lives on the Zenoh network
-//! ([`topics`]). Pure data, no I/O.
+//! ([`topics`]), and camera frames ([`image`]). Pure data, no I/O.
 
 pub mod codec;
+pub mod image;
 pub mod msg;
 pub mod topics;
