@@ -7,6 +7,7 @@
 pub mod embedded;
 pub mod lockstep;
 pub mod node;
+pub mod render;
 pub mod tendon;
 
 /// A simulated robot that can be stepped by the caller (lockstep) or by a
