@@ -46,6 +46,10 @@ pub enum SignalRole {
     State,
     /// Control command `u`.
     Command,
+    /// Read from the robot and recorded, given to demonstration sources and
+    /// shown, but not an input of the network (e.g. a leader arm's joints,
+    /// or a follower's measured angles when `s` is a camera latent).
+    Observed,
 }
 
 /// One channel of the robot's state or command.
@@ -109,6 +113,43 @@ pub enum Wire {
     Derived,
 }
 
+/// How a camera's frames travel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ImageFormat {
+    /// `sensor_msgs/msg/Image` (rgb8, bgr8, rgba8, bgra8 or mono8, any size).
+    Raw,
+    /// `sensor_msgs/msg/CompressedImage` (JPEG or PNG).
+    Compressed,
+}
+
+/// A robot's camera: where its frames come from and the size kata scales
+/// them to (the autoencoder's input).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CameraSpec {
+    /// Topic, relative to the robot name.
+    pub topic: String,
+    /// Message type on it.
+    pub format: ImageFormat,
+    /// Width kata scales every frame to [px].
+    pub width_px: u32,
+    /// Height kata scales every frame to [px].
+    pub height_px: u32,
+}
+
+/// One entry of a leader-follower mirror map: the follower's command
+/// `follower` is `sign` times the leader's measured signal `leader`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MirrorPair {
+    /// Name of the leader's signal (an observed or state signal).
+    pub leader: String,
+    /// Name of the follower's command signal it drives.
+    pub follower: String,
+    /// +1 or -1: reflecting across the body's x-z plane flips rotations
+    /// about z and x.
+    pub sign: f64,
+}
+
 /// Optional topics of a robot beyond its state and commands, relative to its name.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct LinkTopics {
@@ -165,8 +206,15 @@ pub struct RobotProfile {
     pub pb_dim: usize,
     /// Oldest state a command may be computed from [s].
     pub state_timeout_s: f64,
-    /// State signals first, then command signals, in file order within each role.
+    /// State signals first, then command signals, in file order within each
+    /// role: `x = (s, u)`, what the network sees.
     pub signals: Vec<Signal>,
+    /// Observed signals, in file order: read and recorded, not network inputs.
+    pub observed: Vec<Signal>,
+    /// The robot's camera, if it has one.
+    pub camera: Option<CameraSpec>,
+    /// Leader-follower mirroring (`[[mirror]]`), empty when the robot has none.
+    pub mirror: Vec<MirrorPair>,
     /// The robot's other topics.
     pub link: LinkTopics,
     /// The simulator's `[sim.NAME]` table, for simulated robots.
@@ -348,6 +396,11 @@ impl RobotProfile {
         }
     }
 
+    /// Index into the observed signals of the one called `name`.
+    pub fn observed_index(&self, name: &str) -> Option<usize> {
+        self.observed.iter().position(|s| s.name == name)
+    }
+
     /// Index into `x = (s, u)` of the signal called `name`.
     pub fn signal_index(&self, name: &str) -> Option<usize> {
         self.signals.iter().position(|s| s.name == name)
@@ -363,10 +416,11 @@ impl RobotProfile {
         &self.signals[self.n_state()..]
     }
 
-    /// Every topic that carries state, in order of first appearance.
+    /// Every topic that carries state or observed signals, in order of
+    /// first appearance.
     pub fn state_topics(&self) -> Vec<&str> {
         let mut topics: Vec<&str> = Vec::new();
-        for s in self.state_signals() {
+        for s in self.state_signals().iter().chain(&self.observed) {
             if let Wire::JointState { topic, .. } = &s.wire {
                 if !topics.contains(&topic.as_str()) {
                     topics.push(topic);

@@ -246,3 +246,122 @@ fn wire_errors_name_the_field() {
         assert!(err.to_string().starts_with("w.toml: field"), "{err}");
     }
 }
+
+const PR2: &str = include_str!("../../profiles/pr2.toml");
+
+fn pr2_with(from: &str, to: &str) -> Result<RobotProfile, ProfileError> {
+    assert!(PR2.contains(from), "{from}");
+    RobotProfile::from_toml_str(&PR2.replacen(from, to, 1), Path::new("pr2.toml"))
+}
+
+fn invalid_field(r: Result<RobotProfile, ProfileError>) -> String {
+    match r {
+        Err(ProfileError::Invalid { field, .. }) => field,
+        other => panic!("expected an invalid field, got {other:?}"),
+    }
+}
+
+#[test]
+fn pr2_profile_has_a_camera_latent_state_observed_arms_and_a_mirror() {
+    let p = RobotProfile::from_toml_str(PR2, Path::new("pr2.toml")).unwrap();
+    assert_eq!((p.n_state(), p.n_command(), p.observed.len()), (12, 7, 14));
+    assert!(p
+        .state_signals()
+        .iter()
+        .all(|s| s.kind == SignalKind::ImageLatent && s.wire == Wire::Derived));
+    assert_eq!(p.pb_dim, 3);
+    let cam = p.camera.clone().unwrap();
+    assert_eq!(
+        (cam.topic.as_str(), cam.format, cam.width_px, cam.height_px),
+        ("head_camera/image_raw", ImageFormat::Raw, 96, 96)
+    );
+    assert_eq!(p.state_topics(), ["joint_states"]);
+    assert_eq!(
+        p.command_topics(),
+        [("l_arm_position_controller/commands", 7)]
+    );
+    // jvelocity finds the joint-angle commands in x.
+    assert_eq!(
+        p.x_indices_of_kind(SignalKind::JointAngle),
+        (12..19).collect::<Vec<_>>()
+    );
+    let signs: Vec<f64> = p.mirror.iter().map(|m| m.sign).collect();
+    assert_eq!(signs, [-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0]);
+    assert_eq!(p.mirror[0].leader, "r_shoulder_pan_joint");
+    assert_eq!(p.mirror[0].follower, "l_shoulder_pan_ref");
+    assert_eq!(p.observed_index("r_wrist_roll_joint"), Some(13));
+    // The episode records the camera with the rest.
+    let topics = crate::wire::topics::robot_topics(&p, "pr2");
+    assert!(topics
+        .iter()
+        .any(|t| t.key == "pr2/head_camera/image_raw" && t.type_name == "sensor_msgs/msg/Image"));
+    let compressed = pr2_with("format = \"raw\"", "format = \"compressed\"").unwrap();
+    assert!(crate::wire::topics::robot_topics(&compressed, "pr2")
+        .iter()
+        .any(|t| t.type_name == "sensor_msgs/msg/CompressedImage"));
+}
+
+#[test]
+fn camera_and_mirror_errors_name_the_field() {
+    let no_camera = {
+        let start = PR2.find("[camera]").unwrap();
+        let end = PR2[start..].find("\n\n").unwrap() + start;
+        format!("{}{}", &PR2[..start], &PR2[end..])
+    };
+    assert_eq!(
+        invalid_field(RobotProfile::from_toml_str(
+            &no_camera,
+            Path::new("pr2.toml")
+        )),
+        "camera"
+    );
+    assert_eq!(
+        invalid_field(pr2_with("width_px = 96", "width_px = 4")),
+        "camera.width_px"
+    );
+    assert_eq!(
+        invalid_field(pr2_with(
+            "topic = \"head_camera/image_raw\"",
+            "topic = \"joint_states\""
+        )),
+        "camera.topic"
+    );
+    assert_eq!(
+        invalid_field(pr2_with(
+            "leader = \"r_shoulder_pan_joint\"",
+            "leader = \"r_nope\""
+        )),
+        "mirror[0].leader"
+    );
+    assert_eq!(
+        invalid_field(pr2_with(
+            "leader = \"r_shoulder_pan_joint\"",
+            "leader = \"z0\""
+        )),
+        "mirror[0].leader"
+    );
+    assert_eq!(
+        invalid_field(pr2_with(
+            "follower = \"l_shoulder_lift_ref\"",
+            "follower = \"l_shoulder_pan_ref\""
+        )),
+        "mirror[1].follower"
+    );
+    assert_eq!(
+        invalid_field(pr2_with("sign = 1.0", "sign = 0.5")),
+        "mirror[1].sign"
+    );
+    assert_eq!(
+        invalid_field(pr2_with(
+            "name = \"z0\"\nkind = \"image_latent\"\nunit = \"1\"\nrole = \"state\"",
+            "name = \"z0\"\nkind = \"image_latent\"\nunit = \"1\"\nrole = \"observed\""
+        )),
+        "signals[0].role"
+    );
+    // Two signals reading one joint, observed or not, is an error too.
+    assert!(pr2_with(
+        "joint = \"r_shoulder_pan_joint\"",
+        "joint = \"l_shoulder_pan_joint\""
+    )
+    .is_err());
+}

@@ -7,8 +7,8 @@ use std::collections::HashSet;
 use std::path::Path;
 
 use super::{
-    JointField, LinkTopics, ProfileError, RobotProfile, Signal, SignalKind, SignalRole, SimTable,
-    Wire, FORMAT_VERSION,
+    CameraSpec, ImageFormat, JointField, LinkTopics, MirrorPair, ProfileError, RobotProfile,
+    Signal, SignalKind, SignalRole, SimTable, Wire, FORMAT_VERSION,
 };
 
 /// A profile file as written, before validation.
@@ -26,7 +26,42 @@ pub(super) struct RawProfile {
     #[serde(default)]
     link: RawLink,
     #[serde(default)]
+    camera: Option<RawCamera>,
+    #[serde(default)]
+    mirror: Vec<RawMirror>,
+    #[serde(default)]
     sim: Option<toml::Table>,
+}
+
+/// The `[camera]` table as written.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    topic: String,
+    #[serde(default = "default_image_format")]
+    format: ImageFormat,
+    #[serde(default = "default_image_px")]
+    width_px: i64,
+    #[serde(default = "default_image_px")]
+    height_px: i64,
+}
+
+fn default_image_format() -> ImageFormat {
+    ImageFormat::Raw
+}
+
+/// The autoencoder's input size [px].
+fn default_image_px() -> i64 {
+    96
+}
+
+/// One `[[mirror]]` entry as written.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMirror {
+    leader: String,
+    follower: String,
+    sign: f64,
 }
 
 /// The `[link]` table as written.
@@ -105,6 +140,7 @@ impl RawProfile {
         let mut seen = HashSet::new();
         let mut states = Vec::new();
         let mut commands = Vec::new();
+        let mut observed = Vec::new();
         for (i, s) in self.signals.into_iter().enumerate() {
             let f = |name: &str| format!("signals[{i}].{name}");
             if s.name.trim().is_empty() {
@@ -153,9 +189,13 @@ impl RawProfile {
             match sig.role {
                 SignalRole::State => states.push(sig),
                 SignalRole::Command => commands.push(sig),
+                SignalRole::Observed => observed.push(sig),
             }
         }
-        check_wire_layout(&ck, &states, &commands)?;
+        let read: Vec<Signal> = states.iter().chain(&observed).cloned().collect();
+        check_wire_layout(&ck, &read, &commands)?;
+        let camera = validate_camera(&ck, self.camera, &read, &commands)?;
+        let mirror = validate_mirror(&ck, self.mirror, &read, &commands)?;
         let link = LinkTopics {
             liveliness: optional_topic(&ck, "link.liveliness", self.link.liveliness)?,
             estop: optional_topic(&ck, "link.estop", self.link.estop)?,
@@ -187,6 +227,9 @@ impl RawProfile {
             pb_dim,
             state_timeout_s: self.state_timeout_s,
             signals,
+            observed,
+            camera,
+            mirror,
             link,
             sim,
             source_hash: String::new(),
@@ -255,7 +298,11 @@ fn validate_wire(
             }
             Ok(Wire::Derived)
         }
-        SignalRole::State => {
+        SignalRole::Observed if s.kind == SignalKind::ImageLatent => Err(ck.err(
+            format!("signals[{i}].role"),
+            "expected role = \"state\" on an `image_latent` signal: kata computes it for the network",
+        )),
+        SignalRole::State | SignalRole::Observed => {
             if let Some(field) = given("index") {
                 return Err(ck.err(
                     f(field),
@@ -361,6 +408,108 @@ fn check_wire_layout(
         }
     }
     Ok(())
+}
+
+/// The `[camera]` table: a topic of its own, a sane size; and a camera
+/// wherever a state signal is an image latent.
+fn validate_camera(
+    ck: &FieldChecker<'_>,
+    raw: Option<RawCamera>,
+    read: &[Signal],
+    commands: &[Signal],
+) -> Result<Option<CameraSpec>, ProfileError> {
+    let Some(raw) = raw else {
+        if let Some(z) = read.iter().find(|s| s.kind == SignalKind::ImageLatent) {
+            return Err(ck.err(
+                "camera",
+                format!(
+                    "expected a `[camera]` table: signal `{}` is an image latent, computed from a camera",
+                    z.name
+                ),
+            ));
+        }
+        return Ok(None);
+    };
+    check_topic(ck, "camera.topic", &raw.topic)?;
+    let on_topic = |s: &Signal| match &s.wire {
+        Wire::JointState { topic, .. } | Wire::ArrayElement { topic, .. } => *topic == raw.topic,
+        Wire::Derived => false,
+    };
+    if let Some(s) = read.iter().chain(commands).find(|s| on_topic(s)) {
+        return Err(ck.err(
+            "camera.topic",
+            format!(
+                "expected a topic of the camera's own, found `{}`, which signal `{}` uses",
+                raw.topic, s.name
+            ),
+        ));
+    }
+    let px = |field: &str, v: i64| -> Result<u32, ProfileError> {
+        match u32::try_from(v) {
+            Ok(p) if (8..=1024).contains(&p) => Ok(p),
+            _ => Err(ck.err(field, format!("expected a size in 8..=1024 px, found {v}"))),
+        }
+    };
+    Ok(Some(CameraSpec {
+        width_px: px("camera.width_px", raw.width_px)?,
+        height_px: px("camera.height_px", raw.height_px)?,
+        topic: raw.topic,
+        format: raw.format,
+    }))
+}
+
+/// `[[mirror]]`: each leader a signal read from the robot, each follower a
+/// command driven once, each sign +1 or -1.
+fn validate_mirror(
+    ck: &FieldChecker<'_>,
+    raw: Vec<RawMirror>,
+    read: &[Signal],
+    commands: &[Signal],
+) -> Result<Vec<MirrorPair>, ProfileError> {
+    let mut driven = HashSet::new();
+    let mut pairs = Vec::with_capacity(raw.len());
+    for (i, m) in raw.into_iter().enumerate() {
+        let f = |name: &str| format!("mirror[{i}].{name}");
+        if !read
+            .iter()
+            .any(|s| s.name == m.leader && s.wire != Wire::Derived)
+        {
+            return Err(ck.err(
+                f("leader"),
+                format!(
+                    "expected the name of a state or observed signal read from the robot, found `{}`",
+                    m.leader
+                ),
+            ));
+        }
+        if !commands.iter().any(|s| s.name == m.follower) {
+            return Err(ck.err(
+                f("follower"),
+                format!(
+                    "expected the name of a command signal, found `{}`",
+                    m.follower
+                ),
+            ));
+        }
+        if !driven.insert(m.follower.clone()) {
+            return Err(ck.err(
+                f("follower"),
+                format!(
+                    "expected each follower once, found `{}` a second time",
+                    m.follower
+                ),
+            ));
+        }
+        if m.sign != 1.0 && m.sign != -1.0 {
+            return Err(ck.err(f("sign"), format!("expected 1 or -1, found {}", m.sign)));
+        }
+        pairs.push(MirrorPair {
+            leader: m.leader,
+            follower: m.follower,
+            sign: m.sign,
+        });
+    }
+    Ok(pairs)
 }
 
 /// `[sim]` must hold exactly one table, `[sim.NAME]`, naming the simulator.

@@ -2,8 +2,10 @@
 //! `joint_states` of robot `arm` is the Zenoh key `arm/joint_states`), as
 //! `zenoh-bridge-ros2dds` lays out the ROS 2 topic `/arm/joint_states`.
 
-use super::msg::{Bool, Float64MultiArray, JointState, RosMessage, StringMsg};
-use crate::profile::RobotProfile;
+use super::msg::{
+    Bool, CompressedImage, Float64MultiArray, Image, JointState, RosMessage, StringMsg,
+};
+use crate::profile::{ImageFormat, RobotProfile};
 
 /// The Zenoh key of `topic` on robot `robot`: `robot/topic`.
 pub fn key_expr(robot: &str, topic: &str) -> String {
@@ -50,8 +52,9 @@ impl Topic {
     }
 }
 
-/// Every topic of robot `robot` laid out as `profile` says: state, commands,
-/// status and e-stop (what an episode records).
+/// Every topic of robot `robot` laid out as `profile` says: state (and
+/// observed signals), commands, the camera, status and e-stop (what an
+/// episode records).
 pub fn robot_topics(profile: &RobotProfile, robot: &str) -> Vec<Topic> {
     let mut topics: Vec<Topic> = profile
         .state_topics()
@@ -64,6 +67,12 @@ pub fn robot_topics(profile: &RobotProfile, robot: &str) -> Vec<Topic> {
             .into_iter()
             .map(|(t, _)| Topic::of::<Float64MultiArray>(robot, t)),
     );
+    if let Some(c) = &profile.camera {
+        topics.push(match c.format {
+            ImageFormat::Raw => Topic::of::<Image>(robot, &c.topic),
+            ImageFormat::Compressed => Topic::of::<CompressedImage>(robot, &c.topic),
+        });
+    }
     if let Some(t) = &profile.link.status {
         topics.push(Topic::of::<StringMsg>(robot, t));
     }
