@@ -7,6 +7,7 @@
 pub mod embedded;
 pub mod lockstep;
 pub mod node;
+pub mod pr2;
 pub mod render;
 pub mod tendon;
 
