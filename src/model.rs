@@ -4,6 +4,8 @@
 //!
 //! Nothing here does terminal or network I/O.
 
+pub mod ae_engine;
+pub mod autoencoder;
 pub mod checkpoint;
 pub mod dataset;
 pub mod engine;
@@ -11,3 +13,4 @@ pub mod norm;
 pub mod pb;
 pub mod rnnpb;
 pub mod train;
+pub mod vision;
