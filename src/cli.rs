@@ -497,7 +497,7 @@ pub struct TrainArgs {
 pub struct ExperimentArgs {
     /// Which experiment.
     #[arg(value_enum)]
-    pub which: crate::experiment::ExperimentKind,
+    pub which: ExperimentChoice,
     /// Training epochs.
     #[arg(long, default_value_t = crate::model::train::DEFAULT_EPOCHS)]
     pub epochs: usize,
@@ -511,6 +511,30 @@ pub struct ExperimentArgs {
     /// `[sim.tendon]` table, the robot of the paper's experiments.
     #[arg(long, default_value = crate::experiment::PROFILE)]
     pub profile: String,
+    /// pr2-box: demonstrations to record.
+    #[arg(long, default_value_t = 42)]
+    pub demos: usize,
+    /// pr2-box: autoencoder training epochs.
+    #[arg(long, default_value_t = 30)]
+    pub ae_epochs: usize,
+    /// pr2-box: trials before and after each online update.
+    #[arg(long, default_value_t = 3)]
+    pub trials: usize,
+}
+
+/// The experiments `kata experiment` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExperimentChoice {
+    /// The tendon arm, experiment 1: configuration r and force style.
+    #[value(name = "tendon-1")]
+    Tendon1,
+    /// The tendon arm, experiment 2: force style and speed style.
+    #[value(name = "tendon-2")]
+    Tendon2,
+    /// PR2 opens a box: mirrored demonstrations, the camera autoencoder,
+    /// online joint-velocity updates (`--profile` does not apply).
+    #[value(name = "pr2-box")]
+    Pr2Box,
 }
 
 /// `kata bench`

@@ -29,6 +29,7 @@ use crate::sim::tendon::{body_image, TendonArm, TendonParams, N_MUSCLES};
 use crate::teleop::scripted::{episode_seed, exp1_demos, exp2_demos};
 
 pub mod metrics;
+pub mod pr2;
 pub mod report;
 
 use metrics::{r2_quadratic, RunMetrics};
@@ -594,6 +595,9 @@ pub enum ExperimentError {
     /// The profile is not the tendon arm's (the reason, naming the file and field).
     #[error("the paper's experiments run on the simulated tendon arm: {0}")]
     NotTendon(String),
+    /// An experiment's robot or vision could not be set up.
+    #[error("{0}")]
+    Setup(String),
     /// Training was cancelled.
     #[error("cancelled")]
     Cancelled,

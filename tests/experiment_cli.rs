@@ -78,3 +78,83 @@ fn experiment_writes_metrics_report_and_plots() {
     assert_eq!(m2["training"]["final_loss"], m["training"]["final_loss"]);
     assert_eq!(m2["conditions"], m["conditions"]);
 }
+
+/// `kata experiment pr2-box`, reduced: the whole path (mirrored
+/// demonstrations, autoencoder, RNNPB, online updates, disturbance) runs and
+/// writes metrics.json in the shape, report.md and the figures.
+#[test]
+fn pr2_box_writes_metrics_in_the_documented_shape() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("pr2");
+    let run = Command::new(env!("CARGO_BIN_EXE_kata"))
+        .args([
+            "experiment",
+            "pr2-box",
+            "--demos",
+            "3",
+            "--ae-epochs",
+            "1",
+            "--epochs",
+            "20",
+            "--trials",
+            "1",
+            "--seed",
+            "5",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = std::fs::read_to_string(out.join("metrics.json")).unwrap();
+    let m: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(m["experiment"], "pr2-box");
+    assert_eq!(m["seed"], 5);
+    assert_eq!(m["epochs"], 20);
+    let ae = &m["autoencoder"];
+    for key in ["mean_abs_pixel_error", "wall_s"] {
+        assert!(ae[key].is_number(), "autoencoder.{key}: {ae}");
+    }
+    assert!(ae["lid_r2"].is_number() || ae["lid_r2"].is_null());
+    let t = &m["training"];
+    assert!(t["final_loss"].is_number() && t["wall_s"].is_number());
+    assert!(t["r2_quadratic"].get("speed").is_some() && t["r2_quadratic"].get("yaw_deg").is_some());
+    for cond in ["jvelocity-max", "jvelocity-min"] {
+        let yaws = m["conditions"][cond].as_array().unwrap();
+        assert_eq!(yaws.len(), 2, "{cond}");
+        for y in yaws {
+            assert!(y["yaw_deg"].is_number());
+            assert_eq!(y["p_after"].as_array().map(Vec::len), Some(3));
+            for phase in ["before", "after"] {
+                let trials = y[phase].as_array().unwrap();
+                assert_eq!(trials.len(), 1);
+                for trial in trials {
+                    assert!(trial["opened"].is_boolean());
+                    assert!(trial["mean_joint_speed_rad_s"].is_number());
+                    assert!(
+                        trial["time_to_open_s"].is_number() || trial["time_to_open_s"].is_null()
+                    );
+                }
+            }
+        }
+    }
+    assert!(m["disturbance"]["reopened"].is_boolean());
+    let demos = m["demos_opened"].as_array().unwrap();
+    assert_eq!(demos[1], 3);
+    assert_eq!(demos[0], 3, "every scripted demonstration opens the box");
+    for f in [
+        "report.md",
+        "pb_space.png",
+        "pb_space.svg",
+        "theta_dist.csv",
+        "frames.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(out.join("theta_dist.csv")).unwrap();
+    assert!(csv.lines().count() > 80, "one row per tick");
+}

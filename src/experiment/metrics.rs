@@ -78,22 +78,57 @@ impl RunMetrics {
     }
 }
 
-/// R^2 of the least-squares fit from `(p1, p2, p1^2, p1 p2, p2^2, 1)` to `y`
-/// over the points `ps` (only the first two dimensions of `p` are used).
+/// R^2 of the least-squares fit from every `p_i`, every product `p_i p_j`
+/// (`i <= j`) and 1 to `y` over the points `ps` (all dimensions of `p`).
 pub fn r2_quadratic(ps: &[Vec<f64>], y: &[f64]) -> f64 {
-    let features = |p: &[f64]| {
-        let a = p.first().copied().unwrap_or(0.0);
-        let b = p.get(1).copied().unwrap_or(0.0);
-        [a, b, a * a, a * b, b * b, 1.0]
-    };
-    let rows: Vec<[f64; 6]> = ps.iter().map(|p| features(p)).collect();
-    // Normal equations with a tiny ridge so a degenerate design stays solvable.
-    let mut ata = [[0.0f64; 6]; 6];
-    let mut aty = [0.0f64; 6];
+    let rows: Vec<Vec<f64>> = ps
+        .iter()
+        .map(|p| {
+            let mut f = p.clone();
+            for i in 0..p.len() {
+                for j in i..p.len() {
+                    f.push(p[i] * p[j]);
+                }
+            }
+            f.push(1.0);
+            f
+        })
+        .collect();
+    r2_least_squares(&rows, y)
+}
+
+/// R^2 of the least-squares fit from `x` (and 1) to `y`, a linear read-out.
+pub fn r2_linear(xs: &[Vec<f64>], y: &[f64]) -> f64 {
+    let rows: Vec<Vec<f64>> = xs
+        .iter()
+        .map(|x| x.iter().copied().chain([1.0]).collect())
+        .collect();
+    r2_least_squares(&rows, y)
+}
+
+/// The least-squares linear read-out from `x` to `y`: one coefficient per
+/// dimension of `x`, then the intercept; `None` when it cannot be fitted.
+pub fn fit_linear(xs: &[Vec<f64>], y: &[f64]) -> Option<Vec<f64>> {
+    let rows: Vec<Vec<f64>> = xs
+        .iter()
+        .map(|x| x.iter().copied().chain([1.0]).collect())
+        .collect();
+    least_squares(&rows, y)
+}
+
+/// Coefficients of the least-squares fit of `y` on the feature rows `rows`
+/// (normal equations with a tiny ridge).
+fn least_squares(rows: &[Vec<f64>], y: &[f64]) -> Option<Vec<f64>> {
+    let n = rows.first().map(Vec::len)?;
+    if rows.iter().any(|r| r.len() != n) || rows.len() != y.len() {
+        return None;
+    }
+    let mut ata = vec![vec![0.0f64; n]; n];
+    let mut aty = vec![0.0f64; n];
     for (r, &yi) in rows.iter().zip(y) {
-        for i in 0..6 {
+        for i in 0..n {
             aty[i] += r[i] * yi;
-            for j in 0..6 {
+            for j in 0..n {
                 ata[i][j] += r[i] * r[j];
             }
         }
@@ -101,7 +136,14 @@ pub fn r2_quadratic(ps: &[Vec<f64>], y: &[f64]) -> f64 {
     for (i, row) in ata.iter_mut().enumerate() {
         row[i] += 1e-12;
     }
-    let Some(coef) = solve6(ata, aty) else {
+    solve(ata, aty)
+}
+
+/// R^2 of the least-squares fit of `y` on the feature rows `rows` (normal
+/// equations with a tiny ridge, so a degenerate design stays solvable);
+/// NaN when `y` is constant or the rows are unusable.
+pub fn r2_least_squares(rows: &[Vec<f64>], y: &[f64]) -> f64 {
+    let Some(coef) = least_squares(rows, y) else {
         return f64::NAN;
     };
     let mean = y.iter().sum::<f64>() / y.len().max(1) as f64;
@@ -129,27 +171,28 @@ pub fn r2_summary(r2: &std::collections::BTreeMap<String, f64>) -> String {
         .join(", ")
 }
 
-/// Gaussian elimination with partial pivoting.
+/// Gaussian elimination with partial pivoting: `x` with `a x = b`.
 #[allow(clippy::needless_range_loop)] // index arithmetic mirrors the textbook algorithm
-fn solve6(mut a: [[f64; 6]; 6], mut b: [f64; 6]) -> Option<[f64; 6]> {
-    for col in 0..6 {
-        let piv = (col..6).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    for col in 0..n {
+        let piv = (col..n).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
         if a[piv][col].abs() < 1e-300 {
             return None;
         }
         a.swap(col, piv);
         b.swap(col, piv);
-        for row in col + 1..6 {
+        for row in col + 1..n {
             let f = a[row][col] / a[col][col];
-            for k in col..6 {
+            for k in col..n {
                 a[row][k] -= f * a[col][k];
             }
             b[row] -= f * b[col];
         }
     }
-    let mut x = [0.0; 6];
-    for row in (0..6).rev() {
-        let s: f64 = (row + 1..6).map(|k| a[row][k] * x[k]).sum();
+    let mut x = vec![0.0; n];
+    for row in (0..n).rev() {
+        let s: f64 = (row + 1..n).map(|k| a[row][k] * x[k]).sum();
         x[row] = (b[row] - s) / a[row][row];
     }
     Some(x)
@@ -171,6 +214,22 @@ mod tests {
         assert!((r2_quadratic(&ps, &y) - 1.0).abs() < 1e-9);
         let noise: Vec<f64> = (0..12).map(|i| ((i * 7919) % 13) as f64).collect();
         assert!(r2_quadratic(&ps, &noise) < 0.9);
+        // Three dimensions: the third one counts.
+        let ps3: Vec<Vec<f64>> = (0..30)
+            .map(|i| {
+                let t = i as f64;
+                vec![(t * 0.7).sin(), (t * 1.3).cos(), (t * 0.37).sin()]
+            })
+            .collect();
+        let y3: Vec<f64> = ps3.iter().map(|p| p[2] * p[2] - p[0] * p[2]).collect();
+        assert!((r2_quadratic(&ps3, &y3) - 1.0).abs() < 1e-9);
+        let two: Vec<Vec<f64>> = ps3.iter().map(|p| p[..2].to_vec()).collect();
+        assert!(r2_quadratic(&two, &y3) < 0.9);
+        // A linear read-out.
+        let y_lin: Vec<f64> = ps3.iter().map(|p| 2.0 * p[0] - p[2] + 0.3).collect();
+        assert!((r2_linear(&ps3, &y_lin) - 1.0).abs() < 1e-9);
+        assert!(r2_linear(&ps3, &y3) < 0.9);
+        assert!(r2_linear(&[], &[]).is_nan());
     }
 
     #[test]

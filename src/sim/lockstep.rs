@@ -33,6 +33,11 @@ impl<R: SimRobot> LockstepLink<R> {
         &mut self.robot
     }
 
+    /// The robot back, after the run.
+    pub fn into_robot(self) -> R {
+        self.robot
+    }
+
     fn sample(&mut self) -> StateSample {
         StateSample {
             values: self.robot.measure(),

@@ -1,0 +1,665 @@
+//! The paper's PR2 box opening (`kata experiment pr2-box`), in lockstep on
+//! the simulated PR2: demonstrations through the mirror (the scripted
+//! demonstrator moves the leader, the follower gets the mirrored measured
+//! angles through the safety filter), the image autoencoder trained on their
+//! frames, the RNNPB on `s = z`, `u = theta_ref` with a 3-D `p`, and the
+//! online PB update maximising and minimising joint velocity at two box yaws
+//! not in the data, with a disturbance trial.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::metrics::{fit_linear, r2_quadratic};
+use super::ExperimentError;
+use crate::control::{run_closed_loop, RunRecord, RunSettings};
+use crate::episode::Episode;
+use crate::link::safety::SafetyFilter;
+use crate::model::engine::Engine;
+use crate::model::norm::Normalizer;
+use crate::model::pb::{robust_alpha, Channels, OnlinePb, PbSettings, StyleCost, StyleTerm};
+use crate::model::train::{TrainConfig, TrainProgress, Trainer};
+use crate::model::vision::{Vision, VisionTraining};
+use crate::profile::RobotProfile;
+use crate::sim::lockstep::LockstepLink;
+use crate::sim::pr2::kinematics::{Pr2Arms, Side};
+use crate::sim::pr2::scene::SceneCommand;
+use crate::sim::pr2::{mirrored, ArmJoints, Pr2Params, Pr2Sim, REST_LEFT};
+use crate::sim::SimRobot;
+use crate::teleop::pr2_demo::{BoxOpeningDemo, DemoStyle};
+use crate::teleop::scripted::episode_seed;
+use crate::wire::image::Frame;
+
+pub mod report;
+
+/// The built-in profile the experiment runs on.
+pub const PROFILE_TEXT: &str = include_str!("../../profiles/pr2.toml");
+
+/// Options of `kata experiment pr2-box`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Pr2Options {
+    /// Seed of everything.
+    pub seed: u64,
+    /// RNNPB training epochs (upper bound).
+    pub epochs: usize,
+    /// Autoencoder training epochs.
+    pub ae_epochs: usize,
+    /// Demonstrations.
+    pub demos: usize,
+    /// Box yaws of the demonstrations: uniform in +-this [deg].
+    pub yaw_range_deg: f64,
+    /// Ticks per demonstration and per closed-loop run.
+    pub steps: usize,
+    /// Box yaws of the closed-loop runs, not in the data [deg].
+    pub eval_yaws_deg: Vec<f64>,
+    /// Trials before and after each update.
+    pub trials: usize,
+}
+
+impl Pr2Options {
+    /// The paper's scale: 42 demonstrations, two yaws, three trials each.
+    pub fn paper(seed: u64, epochs: usize) -> Self {
+        Pr2Options {
+            seed,
+            epochs,
+            ae_epochs: 30,
+            demos: 42,
+            yaw_range_deg: 30.0,
+            steps: 90,
+            eval_yaws_deg: vec![-17.0, 23.0],
+            trials: 3,
+        }
+    }
+}
+
+/// One recorded demonstration: the camera frames and the commands sent, per
+/// tick, with the lid's angle (for metrics only) and the labels.
+#[derive(Debug, Clone)]
+pub struct Pr2Demo {
+    /// Camera frame seen at each tick.
+    pub frames: Vec<Frame>,
+    /// Follower command sent at each tick [rad].
+    pub commands: Vec<Vec<f64>>,
+    /// Lid angle at each tick [rad].
+    pub lid_rad: Vec<f64>,
+    /// Style and box yaw.
+    pub labels: BTreeMap<String, String>,
+    /// Time from the start to the lid passing the vertical [s].
+    pub time_to_open_s: Option<f64>,
+}
+
+fn sim_at(arms: &Arc<Pr2Arms>, yaw_deg: f64, noise_seed: u64) -> Pr2Sim {
+    let mut sim = Pr2Sim::new(Pr2Params::default(), arms.clone(), Some(noise_seed));
+    sim.scene_command(&SceneCommand::Yaw(yaw_deg));
+    sim
+}
+
+/// Record `opts.demos` mirrored demonstrations in lockstep: box yaw and
+/// style drawn per episode, the follower commanded through `filter`.
+pub fn record_demos(
+    profile: &RobotProfile,
+    arms: &Arc<Pr2Arms>,
+    opts: &Pr2Options,
+) -> Result<Vec<Pr2Demo>, ExperimentError> {
+    let period = profile.control_period_s();
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5052_3242);
+    let mut demos = Vec::with_capacity(opts.demos);
+    for k in 0..opts.demos {
+        let yaw = rng.random_range(-opts.yaw_range_deg..=opts.yaw_range_deg);
+        let style = DemoStyle::draw(&mut rng);
+        let mut sim = sim_at(arms, yaw, episode_seed(opts.seed, k));
+        let mut filter = SafetyFilter::new(profile)?;
+        filter.set_reference(&REST_LEFT)?;
+        let mut demo = BoxOpeningDemo::new(
+            arms.clone(),
+            sim.scene(),
+            sim.joints(Side::Left),
+            style.clone(),
+        );
+        let mut rec = Pr2Demo {
+            frames: Vec::with_capacity(opts.steps),
+            commands: Vec::with_capacity(opts.steps),
+            lid_rad: Vec::with_capacity(opts.steps),
+            labels: style.labels(yaw).into_iter().collect(),
+            time_to_open_s: None,
+        };
+        let mut held: Vec<f64> = REST_LEFT.to_vec();
+        for t in 0..opts.steps {
+            rec.frames.push(sim.render());
+            rec.lid_rad.push(sim.scene().lid_rad());
+            let leader = demo.step(period);
+            sim.place_leader(&leader);
+            let measured = sim.measure();
+            let wanted = mirrored(&measured.right).to_vec();
+            // A refused command is not sent: the follower holds the last one.
+            if let Ok(passed) = filter.filter(&wanted, Some(0.0)) {
+                held = passed.command;
+            }
+            rec.commands.push(held.clone());
+            sim.command_left(&to_arm(&held));
+            sim.advance(period);
+            if rec.time_to_open_s.is_none() && sim.scene().is_open() {
+                rec.time_to_open_s = Some((t + 1) as f64 * period);
+            }
+        }
+        demos.push(rec);
+    }
+    Ok(demos)
+}
+
+fn to_arm(v: &[f64]) -> ArmJoints {
+    std::array::from_fn(|i| v.get(i).copied().unwrap_or(f64::NAN))
+}
+
+/// The simulated PR2 as the network sees it: each measurement is the
+/// camera frame encoded to `z`; commands move the follower. It logs the
+/// lid and the follower's joints per tick, and can close the lid once
+/// after it has been open for a while (the disturbance).
+pub struct EncodedPr2 {
+    sim: Pr2Sim,
+    vision: Vision,
+    /// Lid angle after each advance [rad], with robot time [s].
+    pub lid_trace: Vec<(f64, f64)>,
+    /// Follower joints after each advance [rad].
+    pub joint_trace: Vec<ArmJoints>,
+    /// Close the lid this long after it first opened [s] (`None`: never).
+    pub disturb_after_open_s: Option<f64>,
+    /// When the lid was closed by the disturbance [s of robot time].
+    pub disturbed_at_s: Option<f64>,
+    opened_at_s: Option<f64>,
+}
+
+impl EncodedPr2 {
+    /// A run's robot: `sim` seen through `vision`.
+    pub fn new(sim: Pr2Sim, vision: Vision) -> Self {
+        EncodedPr2 {
+            sim,
+            vision,
+            lid_trace: Vec::new(),
+            joint_trace: Vec::new(),
+            disturb_after_open_s: None,
+            disturbed_at_s: None,
+            opened_at_s: None,
+        }
+    }
+}
+
+impl SimRobot for EncodedPr2 {
+    fn measure(&mut self) -> Vec<f64> {
+        let frame = self.sim.render();
+        self.vision.encode(&frame)
+    }
+    fn apply(&mut self, command: &[f64]) {
+        self.sim.command_left(&to_arm(command));
+    }
+    fn advance(&mut self, duration_s: f64) {
+        self.sim.advance(duration_s);
+        let t = self.sim.time_s();
+        if self.opened_at_s.is_none() && self.sim.scene().is_open() {
+            self.opened_at_s = Some(t);
+        }
+        if let (Some(after), Some(opened), None) = (
+            self.disturb_after_open_s,
+            self.opened_at_s,
+            self.disturbed_at_s,
+        ) {
+            if t - opened >= after {
+                self.sim.scene_command(&SceneCommand::Close);
+                self.disturbed_at_s = Some(t);
+            }
+        }
+        self.lid_trace.push((t, self.sim.scene().lid_rad()));
+        self.joint_trace.push(self.sim.joints(Side::Left));
+    }
+    fn time_s(&self) -> f64 {
+        self.sim.time_s()
+    }
+}
+
+/// One closed-loop trial's figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Trial {
+    /// The lid passed the vertical during the run.
+    pub opened: bool,
+    /// From the run's start to the lid passing the vertical [s].
+    pub time_to_open_s: Option<f64>,
+    /// Mean follower joint speed `||theta'||_2` over the run [rad/s].
+    pub mean_joint_speed_rad_s: f64,
+    /// `||theta_t - theta_init||_2` per tick [rad].
+    #[serde(skip)]
+    pub theta_dist: Vec<f64>,
+}
+
+/// A run and its robot's traces.
+struct Ran {
+    record: RunRecord,
+    robot: EncodedPr2,
+}
+
+/// What runs the policy: the network, the normaliser, the vision and the
+/// profile's filter.
+struct Bench<'a> {
+    profile: &'a RobotProfile,
+    arms: Arc<Pr2Arms>,
+    engine: &'a Engine,
+    norm: &'a Normalizer,
+    vision: &'a Vision,
+    steps: usize,
+}
+
+impl Bench<'_> {
+    fn run(
+        &self,
+        yaw_deg: f64,
+        p: &[f64],
+        online: Option<&mut OnlinePb>,
+        noise_seed: u64,
+        disturb_after_open_s: Option<f64>,
+    ) -> Result<Ran, ExperimentError> {
+        let sim = sim_at(&self.arms, yaw_deg, noise_seed);
+        let mut robot = EncodedPr2::new(sim, self.vision.clone());
+        robot.disturb_after_open_s = disturb_after_open_s;
+        let period = self.profile.control_period_s();
+        let mut link = LockstepLink::new(robot, self.profile.n_command(), period);
+        let settings = RunSettings {
+            steps: self.steps,
+            settle_ticks: 2,
+            start_command: REST_LEFT.to_vec(),
+            state_timeout_s: 1.0,
+        };
+        let mut filter = SafetyFilter::new(self.profile)?;
+        let record = run_closed_loop(
+            &mut link,
+            &mut filter,
+            self.engine,
+            self.norm,
+            p,
+            online,
+            &settings,
+        )?;
+        let robot = link.into_robot();
+        Ok(Ran { record, robot })
+    }
+}
+
+fn trial_of(ran: &Ran, period_s: f64, settle_s: f64) -> Trial {
+    let joints = &ran.robot.joint_trace;
+    let open_at = ran
+        .robot
+        .lid_trace
+        .iter()
+        .find(|(_, lid)| *lid > std::f64::consts::FRAC_PI_2)
+        .map(|(t, _)| (t - settle_s).max(0.0));
+    let start = joints.first().copied().unwrap_or(REST_LEFT);
+    let dist = |q: &ArmJoints| {
+        q.iter()
+            .zip(&start)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let speeds: Vec<f64> = joints
+        .windows(2)
+        .map(|w| {
+            w[1].iter()
+                .zip(&w[0])
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt()
+                / period_s
+        })
+        .collect();
+    Trial {
+        opened: open_at.is_some(),
+        time_to_open_s: open_at,
+        mean_joint_speed_rad_s: speeds.iter().sum::<f64>() / speeds.len().max(1) as f64,
+        theta_dist: joints.iter().map(dist).collect(),
+    }
+}
+
+/// One yaw of one condition.
+#[derive(Debug, Clone, Serialize)]
+pub struct YawResult {
+    /// Box yaw [deg].
+    pub yaw_deg: f64,
+    /// Trials with `p = 0`.
+    pub before: Vec<Trial>,
+    /// Trials with the `p` the online update ended with.
+    pub after: Vec<Trial>,
+    /// That `p`.
+    pub p_after: Vec<f64>,
+    /// The online run itself.
+    pub online: Trial,
+    /// `p` at every tick of the online run.
+    #[serde(skip)]
+    pub p_trail: Vec<Vec<f64>>,
+}
+
+/// The disturbance trial.
+#[derive(Debug, Clone, Serialize)]
+pub struct Disturbance {
+    /// The lid was closed by the simulator after it opened.
+    pub disturbed: bool,
+    /// The policy opened it again.
+    pub reopened: bool,
+    /// From the disturbance to the lid passing the vertical again [s].
+    pub time_to_reopen_s: Option<f64>,
+}
+
+/// Autoencoder figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct AeMetrics {
+    /// Mean |pixel - reconstruction| on held-out frames, pixels in [0, 1].
+    pub mean_abs_pixel_error: f64,
+    /// R^2 of a linear read-out of the lid angle from `z` on held-out frames
+    /// (fitted on the training frames).
+    pub lid_r2: f64,
+    /// Training wall time [s].
+    pub wall_s: f64,
+    /// Images per second in training.
+    pub images_per_s: f64,
+    /// Loss per epoch.
+    pub loss_history: Vec<f64>,
+}
+
+/// RNNPB figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct Pr2Training {
+    /// Loss of the last epoch.
+    pub final_loss: f64,
+    /// Training wall time [s].
+    pub wall_s: f64,
+    /// R^2 of a quadratic fit from `p_k` to each label.
+    pub r2_quadratic: BTreeMap<String, f64>,
+}
+
+/// metrics.json of `pr2-box`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Pr2Metrics {
+    /// `pr2-box`.
+    pub experiment: &'static str,
+    /// Seed.
+    pub seed: u64,
+    /// RNNPB epochs.
+    pub epochs: usize,
+    /// Options.
+    pub options: Pr2Options,
+    /// Autoencoder.
+    pub autoencoder: AeMetrics,
+    /// RNNPB.
+    pub training: Pr2Training,
+    /// `jvelocity-max` and `jvelocity-min`, one entry per yaw.
+    pub conditions: BTreeMap<String, Vec<YawResult>>,
+    /// The disturbance trial.
+    pub disturbance: Disturbance,
+    /// Demonstrations that opened the box, of all.
+    pub demos_opened: (usize, usize),
+}
+
+/// Everything the experiment produced.
+pub struct Pr2Outcome {
+    /// The figures.
+    pub metrics: Pr2Metrics,
+    /// The trained `p_k`, demo order.
+    pub pks: Vec<Vec<f64>>,
+    /// Demo labels, demo order.
+    pub labels: Vec<BTreeMap<String, String>>,
+    /// A few held-out frames with their reconstructions.
+    pub frames: Vec<(Frame, Frame)>,
+}
+
+/// Run the experiment end to end.
+pub fn run(
+    opts: &Pr2Options,
+    cancel: &AtomicBool,
+    mut on_progress: impl FnMut(&str, &TrainProgress),
+) -> Result<Pr2Outcome, ExperimentError> {
+    let profile = RobotProfile::from_toml_str(PROFILE_TEXT, std::path::Path::new("builtin:pr2"))
+        .map_err(|e| ExperimentError::Setup(e.to_string()))?;
+    let arms = Arc::new(
+        Pr2Arms::new().map_err(|e| ExperimentError::Setup(format!("PR2 kinematics: {e}")))?,
+    );
+    let demos = record_demos(&profile, &arms, opts)?;
+    let period = profile.control_period_s();
+
+    // Autoencoder: every tenth demonstration held out (the last one, with
+    // fewer than ten).
+    let n_demos = demos.len();
+    let held_out = move |k: usize| k % 10 == 9 || (n_demos < 10 && k + 1 == n_demos);
+    let train_frames: Vec<&Frame> = demos
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| !held_out(*k))
+        .flat_map(|(_, d)| d.frames.iter())
+        .collect();
+    let start = Instant::now();
+    let VisionTraining {
+        vision,
+        loss_history: ae_loss,
+        images_per_s,
+    } = Vision::train(&train_frames, opts.ae_epochs, opts.seed, cancel, |p| {
+        on_progress("autoencoder", p)
+    })
+    .map_err(|e| match e {
+        crate::model::vision::VisionError::Cancelled => ExperimentError::Cancelled,
+        other => ExperimentError::Setup(other.to_string()),
+    })?;
+    let ae_wall_s = start.elapsed().as_secs_f64();
+    let mut vision = vision;
+    let encode_all = |vision: &mut Vision, d: &Pr2Demo| -> Vec<Vec<f64>> {
+        d.frames.iter().map(|f| vision.encode(f)).collect()
+    };
+    let zs: Vec<Vec<Vec<f64>>> = demos.iter().map(|d| encode_all(&mut vision, d)).collect();
+    let (mut fit_z, mut fit_lid, mut test_z, mut test_lid) = (vec![], vec![], vec![], vec![]);
+    let mut pixel_err = (0.0, 0usize);
+    let mut frames = Vec::new();
+    for (k, d) in demos.iter().enumerate() {
+        for (t, z) in zs[k].iter().enumerate() {
+            if held_out(k) {
+                test_z.push(z.clone());
+                test_lid.push(d.lid_rad[t]);
+                if t % 4 == 0 {
+                    let recon = vision.reconstruct(&d.frames[t]);
+                    let e: f64 = recon
+                        .rgb
+                        .iter()
+                        .zip(&d.frames[t].rgb)
+                        .map(|(a, b)| f64::from(a.abs_diff(*b)) / 255.0)
+                        .sum();
+                    pixel_err.0 += e;
+                    pixel_err.1 += recon.rgb.len();
+                    if frames.len() < 6 && t % 20 == 0 {
+                        frames.push((d.frames[t].clone(), recon));
+                    }
+                }
+            } else {
+                fit_z.push(z.clone());
+                fit_lid.push(d.lid_rad[t]);
+            }
+        }
+    }
+    let lid_r2 = held_out_r2(&fit_z, &fit_lid, &test_z, &test_lid);
+    let autoencoder = AeMetrics {
+        mean_abs_pixel_error: if pixel_err.1 > 0 {
+            pixel_err.0 / pixel_err.1 as f64
+        } else {
+            f64::NAN
+        },
+        lid_r2,
+        wall_s: ae_wall_s,
+        images_per_s,
+        loss_history: ae_loss,
+    };
+
+    // RNNPB on s = z, u = theta_ref.
+    let episodes: Vec<Episode> = demos
+        .iter()
+        .zip(&zs)
+        .enumerate()
+        .map(|(k, (d, z))| Episode {
+            id: format!("pr2-demo-{k:02}"),
+            labels: d.labels.clone(),
+            state: z.clone(),
+            command: d.commands.clone(),
+        })
+        .collect();
+    let config = TrainConfig {
+        epochs: opts.epochs,
+        seed: opts.seed,
+        pb_dim: profile.pb_dim,
+        ..TrainConfig::default()
+    };
+    let start = Instant::now();
+    let mut trainer = Trainer::new(&episodes, profile.n_state(), config);
+    if !trainer.run(cancel, |_, p| {
+        on_progress("rnnpb", p);
+        true
+    }) {
+        return Err(ExperimentError::Cancelled);
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    let ckpt = trainer.to_checkpoint(&episodes, &profile.name, &profile.source_hash, wall_s);
+    let engine = Engine::new(ckpt.params.clone());
+    let norm = ckpt.meta.normalizer.clone();
+    let pks: Vec<Vec<f64>> = ckpt.meta.pb.iter().map(|e| e.p.clone()).collect();
+    let mut r2 = BTreeMap::new();
+    for label in ["speed", "yaw_deg"] {
+        let ys: Vec<f64> = episodes
+            .iter()
+            .map(|e| e.label_f64(label).unwrap_or(f64::NAN))
+            .collect();
+        r2.insert(label.to_string(), r2_quadratic(&pks, &ys));
+    }
+    let training = Pr2Training {
+        final_loss: ckpt.meta.loss_history.last().copied().unwrap_or(f64::NAN),
+        wall_s,
+        r2_quadratic: r2,
+    };
+
+    // Closed loop.
+    let bench = Bench {
+        profile: &profile,
+        arms: arms.clone(),
+        engine: &engine,
+        norm: &norm,
+        vision: &vision,
+        steps: opts.steps,
+    };
+    let settle_s = 2.0 * period;
+    let p0 = vec![0.0; profile.pb_dim];
+    let channels = Channels::from_profile(&profile);
+    let seed_of = |i: usize| episode_seed(opts.seed.wrapping_add(7_000_001), i);
+    // The trials before any update, once per yaw: both conditions share them.
+    let mut befores: Vec<Vec<Trial>> = Vec::new();
+    for (yi, &yaw) in opts.eval_yaws_deg.iter().enumerate() {
+        let mut trials = Vec::new();
+        for k in 0..opts.trials {
+            let ran = bench.run(yaw, &p0, None, seed_of(100 * yi + k), None)?;
+            trials.push(trial_of(&ran, period, settle_s));
+        }
+        befores.push(trials);
+    }
+    let mut conditions = BTreeMap::new();
+    for (name, sign) in [("jvelocity-max", -1.0), ("jvelocity-min", 1.0)] {
+        let mut per_yaw = Vec::new();
+        for (yi, &yaw) in opts.eval_yaws_deg.iter().enumerate() {
+            let style = vec![StyleTerm {
+                cost: StyleCost::Jvelocity,
+                alpha: sign * robust_alpha(StyleCost::Jvelocity),
+            }];
+            let region = crate::model::pb::PbRegion::hull(&pks, 0.0);
+            let mut online = OnlinePb::new(
+                p0.clone(),
+                PbSettings::robust(true, style, region),
+                channels.clone(),
+            );
+            let ran = bench.run(yaw, &p0, Some(&mut online), seed_of(100 * yi + 50), None)?;
+            let p_after = online.p().to_vec();
+            let online_trial = trial_of(&ran, period, settle_s);
+            let mut after = Vec::new();
+            for k in 0..opts.trials {
+                let ran = bench.run(yaw, &p_after, None, seed_of(100 * yi + 60 + k), None)?;
+                after.push(trial_of(&ran, period, settle_s));
+            }
+            per_yaw.push(YawResult {
+                yaw_deg: yaw,
+                before: befores[yi].clone(),
+                after,
+                p_after,
+                online: online_trial,
+                p_trail: ran.record.p_trail.clone(),
+            });
+        }
+        conditions.insert(name.to_string(), per_yaw);
+    }
+    let yaw = opts.eval_yaws_deg.first().copied().unwrap_or(0.0);
+    let ran = bench.run(yaw, &p0, None, seed_of(999), Some(1.0))?;
+    let disturbance = match ran.robot.disturbed_at_s {
+        None => Disturbance {
+            disturbed: false,
+            reopened: false,
+            time_to_reopen_s: None,
+        },
+        Some(at) => {
+            let again = ran
+                .robot
+                .lid_trace
+                .iter()
+                .find(|(t, lid)| *t > at && *lid > std::f64::consts::FRAC_PI_2)
+                .map(|(t, _)| t - at);
+            Disturbance {
+                disturbed: true,
+                reopened: again.is_some(),
+                time_to_reopen_s: again,
+            }
+        }
+    };
+    let demos_opened = (
+        demos.iter().filter(|d| d.time_to_open_s.is_some()).count(),
+        demos.len(),
+    );
+    Ok(Pr2Outcome {
+        metrics: Pr2Metrics {
+            experiment: "pr2-box",
+            seed: opts.seed,
+            epochs: opts.epochs,
+            options: opts.clone(),
+            autoencoder,
+            training,
+            conditions,
+            disturbance,
+            demos_opened,
+        },
+        pks,
+        labels: episodes.iter().map(|e| e.labels.clone()).collect(),
+        frames,
+    })
+}
+
+/// R^2 on `(test_x, test_y)` of the linear read-out fitted on
+/// `(fit_x, fit_y)`.
+fn held_out_r2(fit_x: &[Vec<f64>], fit_y: &[f64], test_x: &[Vec<f64>], test_y: &[f64]) -> f64 {
+    let Some(coef) = fit_linear(fit_x, fit_y) else {
+        return f64::NAN;
+    };
+    let pred = |x: &[f64]| -> f64 {
+        x.iter().zip(&coef).map(|(a, c)| a * c).sum::<f64>() + coef.last().copied().unwrap_or(0.0)
+    };
+    let mean = test_y.iter().sum::<f64>() / test_y.len().max(1) as f64;
+    let ss_tot: f64 = test_y.iter().map(|y| (y - mean) * (y - mean)).sum();
+    let ss_res: f64 = test_x
+        .iter()
+        .zip(test_y)
+        .map(|(x, y)| (y - pred(x)) * (y - pred(x)))
+        .sum();
+    if ss_tot > 0.0 {
+        1.0 - ss_res / ss_tot
+    } else {
+        f64::NAN
+    }
+}

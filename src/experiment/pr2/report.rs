@@ -1,0 +1,311 @@
+//! `pr2-box`'s outputs: `metrics.json`, `report.md` with the acceptance
+//! checks, the PB space (PNG and SVG), `theta_dist.csv` (the paper's
+//! `||theta_t - theta_init||_2` of every trial) and camera frames beside
+//! their reconstructions (`frames.png`).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::{Pr2Metrics, Pr2Outcome, Trial, YawResult};
+use crate::experiment::report::{fmt_opt, markdown_table, plot_pb_space, PbPoint, UpdatedPb};
+use crate::experiment::ExperimentError;
+use crate::wire::image::{encode_png, Frame};
+
+/// One acceptance check of the issue.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Check {
+    /// What is checked, with the figures.
+    pub what: String,
+    /// Whether it holds.
+    pub pass: bool,
+}
+
+fn mean_time(trials: &[Trial]) -> Option<f64> {
+    let times: Vec<f64> = trials.iter().filter_map(|t| t.time_to_open_s).collect();
+    (times.len() == trials.len() && !times.is_empty())
+        .then(|| times.iter().sum::<f64>() / times.len() as f64)
+}
+
+/// The issue's acceptance checks on `m`.
+pub fn acceptance(m: &Pr2Metrics) -> Vec<Check> {
+    let mut checks = Vec::new();
+    let all_open = m
+        .conditions
+        .values()
+        .flatten()
+        .all(|y| y.before.iter().chain(&y.after).all(|t| t.opened))
+        && m.disturbance.reopened;
+    checks.push(Check {
+        what:
+            "the box opens in every run (before, after, both yaws) and again after the disturbance"
+                .into(),
+        pass: all_open,
+    });
+    let ratio_check = |name: &str, want_faster: bool| {
+        let mut ok = true;
+        let mut parts = Vec::new();
+        for y in m.conditions.get(name).into_iter().flatten() {
+            let (b, a) = (mean_time(&y.before), mean_time(&y.after));
+            let pass = match (b, a) {
+                (Some(b), Some(a)) if want_faster => a <= 0.85 * b,
+                (Some(b), Some(a)) => a >= 1.15 * b,
+                _ => false,
+            };
+            ok &= pass;
+            parts.push(format!(
+                "yaw {:.0}: {} -> {} s",
+                y.yaw_deg,
+                fmt_opt(b, 1),
+                fmt_opt(a, 1)
+            ));
+        }
+        (ok, parts.join(", "))
+    };
+    let (ok, text) = ratio_check("jvelocity-max", true);
+    checks.push(Check {
+        what: format!("maximising jvelocity opens >= 15% sooner at each yaw ({text})"),
+        pass: ok,
+    });
+    let (ok, text) = ratio_check("jvelocity-min", false);
+    checks.push(Check {
+        what: format!("minimising jvelocity opens >= 15% later at each yaw ({text})"),
+        pass: ok,
+    });
+    let ae = &m.autoencoder;
+    checks.push(Check {
+        what: format!(
+            "autoencoder held-out mean abs pixel error <= 0.03 ({:.4})",
+            ae.mean_abs_pixel_error
+        ),
+        pass: ae.mean_abs_pixel_error <= 0.03,
+    });
+    checks.push(Check {
+        what: format!(
+            "lid angle linear in z, held-out R^2 >= 0.9 ({:.3})",
+            ae.lid_r2
+        ),
+        pass: ae.lid_r2 >= 0.9,
+    });
+    let speed_r2 = m
+        .training
+        .r2_quadratic
+        .get("speed")
+        .copied()
+        .unwrap_or(f64::NAN);
+    checks.push(Check {
+        what: format!("p_k organise by speed, quadratic R^2 >= 0.6 ({speed_r2:.3})"),
+        pass: speed_r2 >= 0.6,
+    });
+    checks
+}
+
+fn io_err(path: &Path, e: impl std::fmt::Display) -> ExperimentError {
+    ExperimentError::Write {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<PathBuf, ExperimentError> {
+    crate::durable::write_atomic(path, bytes).map_err(|e| io_err(path, e))?;
+    Ok(path.to_path_buf())
+}
+
+/// Camera frames (top row) over their reconstructions (bottom row), as one
+/// frame.
+fn frame_sheet(pairs: &[(Frame, Frame)]) -> Option<Frame> {
+    let (first, _) = pairs.first()?;
+    let (w, h) = (first.width as usize, first.height as usize);
+    let cols = pairs.len();
+    let mut rgb = vec![0u8; cols * w * 2 * h * 3];
+    for (c, (orig, recon)) in pairs.iter().enumerate() {
+        for (r, f) in [orig, recon].into_iter().enumerate() {
+            if f.width as usize != w || f.height as usize != h {
+                return None;
+            }
+            for y in 0..h {
+                let src = &f.rgb[y * w * 3..(y + 1) * w * 3];
+                let row = r * h + y;
+                let at = (row * cols * w + c * w) * 3;
+                rgb[at..at + w * 3].copy_from_slice(src);
+            }
+        }
+    }
+    Frame::new((cols * w) as u32, (2 * h) as u32, rgb).ok()
+}
+
+fn trial_cells(trials: &[Trial]) -> String {
+    trials
+        .iter()
+        .map(|t| fmt_opt(t.time_to_open_s, 1))
+        .collect::<Vec<_>>()
+        .join(" / ")
+}
+
+fn speed_cells(trials: &[Trial]) -> String {
+    trials
+        .iter()
+        .map(|t| format!("{:.3}", t.mean_joint_speed_rad_s))
+        .collect::<Vec<_>>()
+        .join(" / ")
+}
+
+/// Write every output of `outcome` into `dir`; returns the files.
+pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, ExperimentError> {
+    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    let m = &outcome.metrics;
+    let mut files = Vec::new();
+    let json = serde_json::to_vec_pretty(m).map_err(|e| io_err(&dir.join("metrics.json"), e))?;
+    files.push(write(&dir.join("metrics.json"), &json)?);
+
+    // The PB space: every p_k, coloured by its speed bin, and the online trails.
+    let points: Vec<PbPoint> = outcome
+        .pks
+        .iter()
+        .zip(&outcome.labels)
+        .map(|(p, l)| {
+            let speed: f64 = l
+                .get("speed")
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(f64::NAN);
+            let yaw: f64 = l
+                .get("yaw_deg")
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(f64::NAN);
+            let bin = if speed < 0.93 {
+                "slow (<0.93)"
+            } else if speed < 1.27 {
+                "medium"
+            } else {
+                "fast (>=1.27)"
+            };
+            PbPoint {
+                label: format!("{speed:.2}x {yaw:.0}deg"),
+                p: p.clone(),
+                group: format!("speed {bin}"),
+            }
+        })
+        .collect();
+    let updated: Vec<UpdatedPb> = m
+        .conditions
+        .iter()
+        .flat_map(|(name, ys)| {
+            ys.iter().map(move |y: &YawResult| UpdatedPb {
+                condition: format!("{name} {:.0}deg", y.yaw_deg),
+                p: y.p_after.clone(),
+                trail: y.p_trail.clone(),
+            })
+        })
+        .collect();
+    files.extend(
+        plot_pb_space(&dir.join("pb_space"), &points, &updated)
+            .map_err(|e| io_err(&dir.join("pb_space"), e))?,
+    );
+
+    // ||theta_t - theta_init||_2 of every trial, one column each.
+    let mut columns: Vec<(String, &[f64])> = Vec::new();
+    for (name, ys) in &m.conditions {
+        for y in ys {
+            for (k, t) in y.before.iter().enumerate() {
+                columns.push((
+                    format!("{name}_yaw{:.0}_before{}", y.yaw_deg, k + 1),
+                    &t.theta_dist,
+                ));
+            }
+            for (k, t) in y.after.iter().enumerate() {
+                columns.push((
+                    format!("{name}_yaw{:.0}_after{}", y.yaw_deg, k + 1),
+                    &t.theta_dist,
+                ));
+            }
+        }
+    }
+    let rows = columns.iter().map(|(_, c)| c.len()).max().unwrap_or(0);
+    let mut csv = String::from("tick");
+    for (name, _) in &columns {
+        let _ = write!(csv, ",{name}");
+    }
+    csv.push('\n');
+    for t in 0..rows {
+        let _ = write!(csv, "{t}");
+        for (_, c) in &columns {
+            match c.get(t) {
+                Some(v) => {
+                    let _ = write!(csv, ",{v:.5}");
+                }
+                None => csv.push(','),
+            }
+        }
+        csv.push('\n');
+    }
+    files.push(write(&dir.join("theta_dist.csv"), csv.as_bytes())?);
+
+    if let Some(sheet) = frame_sheet(&outcome.frames) {
+        let png = encode_png(&sheet.clone().resized(sheet.width * 3, sheet.height * 3))
+            .map_err(|e| io_err(&dir.join("frames.png"), e))?;
+        files.push(write(&dir.join("frames.png"), &png)?);
+    }
+
+    let mut md = String::new();
+    let _ = writeln!(md, "# pr2-box: seed {}, {} epochs\n", m.seed, m.epochs);
+    let _ = writeln!(
+        md,
+        "{} demonstrations (opened: {} of {}), autoencoder {:.1} s ({:.0} images/s), RNNPB {:.1} s, final loss {:.3e}.\n",
+        m.options.demos,
+        m.demos_opened.0,
+        m.demos_opened.1,
+        m.autoencoder.wall_s,
+        m.autoencoder.images_per_s,
+        m.training.wall_s,
+        m.training.final_loss
+    );
+    let _ = writeln!(md, "## Acceptance\n");
+    for c in acceptance(m) {
+        let _ = writeln!(md, "- [{}] {}", if c.pass { "x" } else { " " }, c.what);
+    }
+    let _ = writeln!(md, "\n## Time to open [s] and mean joint speed [rad/s]\n");
+    let mut rows = Vec::new();
+    for (name, ys) in &m.conditions {
+        for y in ys {
+            rows.push(vec![
+                name.clone(),
+                format!("{:.0}", y.yaw_deg),
+                trial_cells(&y.before),
+                trial_cells(&y.after),
+                speed_cells(&y.before),
+                speed_cells(&y.after),
+                y.p_after
+                    .iter()
+                    .map(|v| format!("{v:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            ]);
+        }
+    }
+    md.push_str(&markdown_table(
+        &[
+            "condition",
+            "yaw [deg]",
+            "before",
+            "after",
+            "speed before",
+            "speed after",
+            "p after",
+        ],
+        &rows,
+    ));
+    let d = &m.disturbance;
+    let _ = writeln!(
+        md,
+        "\nDisturbance (the simulator closes the lid 1 s after it opened): disturbed {}, reopened {}, in {} s.\n",
+        d.disturbed,
+        d.reopened,
+        fmt_opt(d.time_to_reopen_s, 1)
+    );
+    let _ = writeln!(
+        md,
+        "PB space: `pb_space.png`/`.svg` (first two dimensions of the 3-D p). `theta_dist.csv`: the paper's figure's data. `frames.png`: camera frames over their reconstructions."
+    );
+    files.push(write(&dir.join("report.md"), md.as_bytes())?);
+    Ok(files)
+}
