@@ -1,7 +1,8 @@
 //! Benchmarks that print JSON: model speed (training epoch, inference step,
-//! PB updates) and recorder throughput ([`record`]). Plain timed loops over
+//! PB updates), recorder throughput ([`record`]) and the PR2 path ([`pr2`]). Plain timed loops over
 //! the real code paths, run from the CLI, never from tests.
 
+pub mod pr2;
 pub mod record;
 pub mod station;
 
@@ -57,7 +58,14 @@ pub struct ModelBench {
     pub threads: usize,
 }
 
-fn median_min(mut v: Vec<f64>) -> MedianMin {
+/// Median and minimum of `v` (empty: NaN).
+pub fn median_min(mut v: Vec<f64>) -> MedianMin {
+    if v.is_empty() {
+        return MedianMin {
+            median: f64::NAN,
+            min: f64::NAN,
+        };
+    }
     v.sort_by(f64::total_cmp);
     MedianMin {
         median: v[v.len() / 2],

@@ -557,6 +557,17 @@ pub enum BenchKind {
     Record(BenchRecordArgs),
     /// Control-loop jitter of the station while it trains on both cores.
     Station(BenchStationArgs),
+    /// The PR2 path: simulator and camera, IK, encoding a frame,
+    /// autoencoder training, RNNPB epoch, online PB update, whole tick.
+    Pr2(BenchPr2Args),
+}
+
+/// `kata bench pr2`
+#[derive(Debug, Args)]
+pub struct BenchPr2Args {
+    /// Repetitions of the slow parts (simulated demos, training steps).
+    #[arg(long, default_value_t = 10)]
+    pub reps: usize,
 }
 
 /// `kata bench station`
@@ -742,6 +753,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
                 bench::link(&l)
             }
             BenchKind::Record(r) => bench::record(&r),
+            BenchKind::Pr2(a) => bench::pr2(&a),
             BenchKind::Station(s) => {
                 logging::init("bench", true);
                 bench::station(&s)

@@ -156,3 +156,15 @@ pub fn station(args: &super::BenchStationArgs) -> Result<ExitCode> {
     println!("{}", serde_json::to_string_pretty(&result?)?);
     Ok(ExitCode::SUCCESS)
 }
+
+/// `kata bench pr2`: the PR2 path's speeds on the built-in PR2 profile.
+pub fn pr2(args: &super::BenchPr2Args) -> Result<ExitCode> {
+    let profile = crate::profile::RobotProfile::from_toml_str(
+        crate::experiment::pr2::PROFILE_TEXT,
+        std::path::Path::new("builtin:pr2"),
+    )
+    .context("the PR2 profile")?;
+    let result = crate::bench::pr2::run(&profile, args.reps).map_err(anyhow::Error::msg)?;
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    Ok(ExitCode::SUCCESS)
+}
