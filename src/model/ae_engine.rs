@@ -24,9 +24,9 @@ pub use kernels::Threads;
 pub use params::{AeParams, TensorSlot};
 pub use workspace::Workspace;
 
-use rand::seq::SliceRandom;
 use rand::Rng;
 
+use crate::model::autoencoder::train::{epoch_batches, gather};
 use crate::model::autoencoder::{AeError, LayerKind};
 use kernels::{
     add_row_bias, bn_relu_backward, bn_relu_train, cbp_to_fb, col2im, fb_to_cbp, im2col, mm, mm_nt,
@@ -365,26 +365,12 @@ impl Engine {
         rng: &mut R,
     ) -> Result<f32, AeError> {
         let len = self.params.config.image_len();
-        if images.is_empty() || !images.len().is_multiple_of(len) {
-            return Err(AeError::ImageSize {
-                expected: len,
-                found: images.len(),
-            });
-        }
-        if batch_size < 2 {
-            return Err(AeError::Config("batch size must be at least 2".into()));
-        }
-        let n = images.len() / len;
-        let mut order: Vec<usize> = (0..n).collect();
-        order.shuffle(rng);
+        let batches = epoch_batches(&self.params.config, images, batch_size, rng)?;
         let mut ws = self.workspace(batch_size);
         let mut buf = Vec::with_capacity(batch_size * len);
         let (mut total, mut seen) = (0.0f64, 0usize);
-        for chunk in order.chunks(batch_size).filter(|c| c.len() >= 2) {
-            buf.clear();
-            for &i in chunk {
-                buf.extend_from_slice(&images[i * len..(i + 1) * len]);
-            }
+        for chunk in batches {
+            gather(images, &chunk, len, &mut buf);
             if chunk.len() != ws.batch {
                 ws = self.workspace(chunk.len());
             }

@@ -42,7 +42,7 @@ use candle_nn::{
 
 #[cfg(test)]
 pub(crate) mod tests;
-mod train;
+pub(crate) mod train;
 
 pub use train::{trained_vars, AeTrainer};
 

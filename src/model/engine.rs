@@ -14,6 +14,7 @@ mod lstm;
 mod params;
 mod workspace;
 
+pub(crate) use kernels::matmul;
 pub use kernels::{sigmoid_fast, sigmoid_slice, tanh_fast, tanh_slice, Threads};
 pub use params::{Params, TensorSlot};
 pub use workspace::Workspace;

@@ -1,90 +1,14 @@
-//! The engine's numeric kernels, and all of its `unsafe`: the matrix product
-//! through `gemm` (its raw-pointer API, bounds checked once per call; the same
-//! wrapper as kata's RNNPB engine), and safe loops for im2col / col2im of the
-//! 3x3 stride-2 padding-1 geometry, batch norm, ReLU and sigmoid.
+//! The engine's numeric kernels: matrix products through the RNNPB engine's
+//! `gemm` wrapper (where the `unsafe` is), and safe loops for im2col /
+//! col2im of the 3x3 stride-2 padding-1 geometry, batch norm, ReLU and
+//! sigmoid.
 //!
 //! Activations are laid out channel-major, `[C, B, S, S]` ("CBP"): one
 //! convolution over a whole batch is then one product, and every batch-norm
 //! channel is one contiguous row.
 
-/// Threads for the large matrix products.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Threads {
-    /// One thread (the caller's).
-    Single,
-    /// Every core (rayon's global pool, `RAYON_NUM_THREADS`).
-    All,
-}
-
-/// `dst[m, n] (+)= a[m, k] * b[k, n]` with explicit row and column strides.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-pub(super) fn matmul(
-    threads: Threads,
-    m: usize,
-    n: usize,
-    k: usize,
-    dst: &mut [f32],
-    dst_rs: usize,
-    accumulate: bool,
-    a: &[f32],
-    a_rs: usize,
-    a_cs: usize,
-    b: &[f32],
-    b_rs: usize,
-    b_cs: usize,
-) {
-    if m == 0 || n == 0 {
-        return;
-    }
-    if k == 0 {
-        if !accumulate {
-            for r in 0..m {
-                dst[r * dst_rs..r * dst_rs + n].fill(0.0);
-            }
-        }
-        return;
-    }
-    // The bounds the raw call relies on, checked once here.
-    assert!((m - 1) * dst_rs + n <= dst.len(), "matmul: dst too small");
-    assert!(
-        (m - 1) * a_rs + (k - 1) * a_cs < a.len(),
-        "matmul: a too small"
-    );
-    assert!(
-        (k - 1) * b_rs + (n - 1) * b_cs < b.len(),
-        "matmul: b too small"
-    );
-    let parallelism = match threads {
-        Threads::All if m * n * k >= 1 << 17 => gemm::Parallelism::Rayon(0),
-        _ => gemm::Parallelism::None,
-    };
-    // SAFETY: the asserts above keep every index the kernel touches inside
-    // the three slices; `dst` is borrowed mutably and does not alias `a`/`b`.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            dst_rs as isize,
-            accumulate,
-            a.as_ptr(),
-            a_cs as isize,
-            a_rs as isize,
-            b.as_ptr(),
-            b_cs as isize,
-            b_rs as isize,
-            1.0f32,
-            1.0f32,
-            false,
-            false,
-            false,
-            parallelism,
-        );
-    }
-}
+use crate::model::engine::matmul;
+pub use crate::model::engine::Threads;
 
 /// `y[m, n] (+)= a[m, k] b[k, n]`, all row-major and dense.
 #[allow(clippy::too_many_arguments)]

@@ -11,18 +11,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::model::autoencoder::{is_running_stat, AeError, AutoencoderConfig, LayerKind};
 
-/// Where one named tensor sits in [`AeParams::data`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct TensorSlot {
-    /// Tensor name, as in [`AutoencoderConfig::tensor_shapes`].
-    pub name: String,
-    /// Shape (row-major).
-    pub shape: Vec<usize>,
-    /// Offset of the first element.
-    pub offset: usize,
-    /// Number of elements.
-    pub len: usize,
-}
+pub use crate::model::engine::TensorSlot;
 
 /// Every tensor of one autoencoder (weights, biases, batch-norm affine
 /// parameters and running statistics) in one contiguous buffer.
@@ -39,21 +28,10 @@ pub struct AeParams {
 impl AeParams {
     /// All-zero tensors of `config`'s shape.
     pub fn zeros(config: &AutoencoderConfig) -> Self {
-        let mut slots = Vec::new();
-        let mut offset = 0;
-        for (name, shape) in config.tensor_shapes() {
-            let len = shape.iter().product();
-            slots.push(TensorSlot {
-                name,
-                shape,
-                offset,
-                len,
-            });
-            offset += len;
-        }
+        let (slots, len) = TensorSlot::layout(config.tensor_shapes());
         Self {
             config: config.clone(),
-            data: vec![0.0; offset],
+            data: vec![0.0; len],
             slots,
         }
     }

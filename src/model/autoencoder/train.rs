@@ -78,25 +78,10 @@ impl AeTrainer {
     ) -> Result<f32, AeError> {
         let cfg = self.config().clone();
         let len = cfg.image_len();
-        if !images.len().is_multiple_of(len) || images.is_empty() {
-            return Err(AeError::ImageSize {
-                expected: len,
-                found: images.len(),
-            });
-        }
-        if batch_size < 2 {
-            return Err(AeError::Config("batch size must be at least 2".into()));
-        }
-        let n = images.len() / len;
-        let mut order: Vec<usize> = (0..n).collect();
-        order.shuffle(rng);
         let mut buf = Vec::with_capacity(batch_size * len);
         let (mut total, mut seen) = (0.0f64, 0usize);
-        for chunk in order.chunks(batch_size).filter(|c| c.len() >= 2) {
-            buf.clear();
-            for &i in chunk {
-                buf.extend_from_slice(&images[i * len..(i + 1) * len]);
-            }
+        for chunk in epoch_batches(&cfg, images, batch_size, rng)? {
+            gather(images, &chunk, len, &mut buf);
             let s = cfg.image_size;
             let x =
                 Tensor::from_slice(&buf, (chunk.len(), cfg.image_channels, s, s), &self.device)?;
@@ -122,4 +107,40 @@ pub fn trained_vars(varmap: &VarMap) -> candle_core::Result<Vec<Var>> {
         data.iter().filter(|(n, _)| !is_running_stat(n)).collect();
     named.sort_by(|a, b| a.0.cmp(b.0));
     Ok(named.into_iter().map(|(_, v)| v.clone()).collect())
+}
+
+/// The shuffled batches of one epoch over `images` (whole NCHW images of
+/// `cfg`'s size) of `batch_size` each, the last one smaller, a batch of a
+/// single image left out (batch norm needs two). Wrong sizes are errors.
+pub(crate) fn epoch_batches<R: Rng>(
+    cfg: &AutoencoderConfig,
+    images: &[f32],
+    batch_size: usize,
+    rng: &mut R,
+) -> Result<Vec<Vec<usize>>, AeError> {
+    let len = cfg.image_len();
+    if images.is_empty() || !images.len().is_multiple_of(len) {
+        return Err(AeError::ImageSize {
+            expected: len,
+            found: images.len(),
+        });
+    }
+    if batch_size < 2 {
+        return Err(AeError::Config("batch size must be at least 2".into()));
+    }
+    let mut order: Vec<usize> = (0..images.len() / len).collect();
+    order.shuffle(rng);
+    Ok(order
+        .chunks(batch_size)
+        .filter(|c| c.len() >= 2)
+        .map(<[usize]>::to_vec)
+        .collect())
+}
+
+/// Images `chunk` of `images` (each `len` values) into `buf`, in order.
+pub(crate) fn gather(images: &[f32], chunk: &[usize], len: usize, buf: &mut Vec<f32>) {
+    buf.clear();
+    for &i in chunk {
+        buf.extend_from_slice(&images[i * len..(i + 1) * len]);
+    }
 }

@@ -54,10 +54,11 @@ pub enum Threads {
     All,
 }
 
-/// `dst[m, n] (+)= a[m, k] * b[k, n]` with explicit row and column strides.
+/// `dst[m, n] (+)= a[m, k] * b[k, n]` with explicit row and column strides
+/// (also the autoencoder engine's product).
 #[allow(clippy::too_many_arguments)]
 #[inline]
-pub(super) fn matmul(
+pub(crate) fn matmul(
     threads: Threads,
     m: usize,
     n: usize,

@@ -20,6 +20,27 @@ pub struct TensorSlot {
     pub len: usize,
 }
 
+impl TensorSlot {
+    /// Slots for `shapes`, back to back from offset 0, and the total length
+    /// (the one layout of a flat parameter buffer: the RNNPB's and the
+    /// autoencoder's).
+    pub fn layout(shapes: Vec<(String, Vec<usize>)>) -> (Vec<TensorSlot>, usize) {
+        let mut slots = Vec::with_capacity(shapes.len());
+        let mut offset = 0;
+        for (name, shape) in shapes {
+            let len = shape.iter().product();
+            slots.push(TensorSlot {
+                name,
+                shape,
+                offset,
+                len,
+            });
+            offset += len;
+        }
+        (slots, offset)
+    }
+}
+
 /// All weights of one RNNPB in one contiguous buffer (so an optimiser is one loop).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Params {
@@ -34,21 +55,10 @@ pub struct Params {
 impl Params {
     /// All-zero parameters of `config`'s shape.
     pub fn zeros(config: &RnnpbConfig) -> Self {
-        let mut slots = Vec::new();
-        let mut offset = 0;
-        for (name, shape) in config.tensor_shapes() {
-            let len = shape.iter().product();
-            slots.push(TensorSlot {
-                name,
-                shape,
-                offset,
-                len,
-            });
-            offset += len;
-        }
+        let (slots, len) = TensorSlot::layout(config.tensor_shapes());
         Self {
             config: config.clone(),
-            data: vec![0.0; offset],
+            data: vec![0.0; len],
             slots,
         }
     }
