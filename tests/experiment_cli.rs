@@ -86,25 +86,28 @@ fn experiment_writes_metrics_report_and_plots() {
 fn pr2_box_writes_metrics_in_the_documented_shape() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("pr2");
-    let run = Command::new(env!("CARGO_BIN_EXE_kata"))
-        .args([
-            "experiment",
-            "pr2-box",
-            "--demos",
-            "3",
-            "--ae-epochs",
-            "1",
-            "--epochs",
-            "20",
-            "--trials",
-            "1",
-            "--seed",
-            "5",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let run_once = || {
+        Command::new(env!("CARGO_BIN_EXE_kata"))
+            .args([
+                "experiment",
+                "pr2-box",
+                "--demos",
+                "3",
+                "--ae-epochs",
+                "1",
+                "--epochs",
+                "20",
+                "--trials",
+                "1",
+                "--seed",
+                "5",
+                "--out",
+            ])
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let run = run_once();
     assert!(
         run.status.success(),
         "{}",
@@ -157,4 +160,21 @@ fn pr2_box_writes_metrics_in_the_documented_shape() {
     }
     let csv = std::fs::read_to_string(out.join("theta_dist.csv")).unwrap();
     assert!(csv.lines().count() > 80, "one row per tick");
+    // A second run on the same options uses the kept models and gives the
+    // same figures.
+    for f in [
+        "vision.safetensors",
+        "vision.json",
+        "rnnpb.safetensors",
+        "rnnpb.key",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let again = run_once();
+    assert!(again.status.success());
+    let text2 = std::fs::read_to_string(out.join("metrics.json")).unwrap();
+    let m2: serde_json::Value = serde_json::from_str(&text2).unwrap();
+    assert_eq!(m2["autoencoder"], m["autoencoder"]);
+    assert_eq!(m2["training"], m["training"]);
+    assert_eq!(m2["conditions"], m["conditions"]);
 }

@@ -67,6 +67,7 @@ fn run_pr2(args: &super::ExperimentArgs) -> Result<ExitCode> {
         demos: args.demos,
         ae_epochs: args.ae_epochs,
         trials: args.trials,
+        cache_dir: Some(args.out.clone()),
         ..Pr2Options::paper(args.seed, args.epochs)
     };
     eprintln!(

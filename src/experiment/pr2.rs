@@ -59,6 +59,10 @@ pub struct Pr2Options {
     pub eval_yaws_deg: Vec<f64>,
     /// Trials before and after each update.
     pub trials: usize,
+    /// Keep the trained autoencoder and RNNPB here, and use them instead
+    /// of training when they were trained on the same options.
+    #[serde(skip)]
+    pub cache_dir: Option<std::path::PathBuf>,
 }
 
 impl Pr2Options {
@@ -73,6 +77,7 @@ impl Pr2Options {
             steps: 90,
             eval_yaws_deg: vec![-17.0, 23.0],
             trials: 3,
+            cache_dir: None,
         }
     }
 }
@@ -437,19 +442,31 @@ pub fn run(
         .filter(|(k, _)| !held_out(*k))
         .flat_map(|(_, d)| d.frames.iter())
         .collect();
-    let start = Instant::now();
+    let cache = opts
+        .cache_dir
+        .as_ref()
+        .map(|d| Cache::new(d, opts, &profile.source_hash));
     let VisionTraining {
         vision,
         loss_history: ae_loss,
         images_per_s,
-    } = Vision::train(&train_frames, opts.ae_epochs, opts.seed, cancel, |p| {
-        on_progress("autoencoder", p)
-    })
-    .map_err(|e| match e {
-        crate::model::vision::VisionError::Cancelled => ExperimentError::Cancelled,
-        other => ExperimentError::Setup(other.to_string()),
-    })?;
-    let ae_wall_s = start.elapsed().as_secs_f64();
+        wall_s: ae_wall_s,
+    } = match cache.as_ref().and_then(Cache::vision) {
+        Some(v) => v,
+        None => {
+            let t = Vision::train(&train_frames, opts.ae_epochs, opts.seed, cancel, |p| {
+                on_progress("autoencoder", p)
+            })
+            .map_err(|e| match e {
+                crate::model::vision::VisionError::Cancelled => ExperimentError::Cancelled,
+                other => ExperimentError::Setup(other.to_string()),
+            })?;
+            if let Some(c) = &cache {
+                c.keep_vision(&t)?;
+            }
+            t
+        }
+    };
     let mut vision = vision;
     let encode_all = |vision: &mut Vision, d: &Pr2Demo| -> Vec<Vec<f64>> {
         d.frames.iter().map(|f| vision.encode(f)).collect()
@@ -514,16 +531,27 @@ pub fn run(
         pb_dim: profile.pb_dim,
         ..TrainConfig::default()
     };
-    let start = Instant::now();
-    let mut trainer = Trainer::new(&episodes, profile.n_state(), config);
-    if !trainer.run(cancel, |_, p| {
-        on_progress("rnnpb", p);
-        true
-    }) {
-        return Err(ExperimentError::Cancelled);
-    }
-    let wall_s = start.elapsed().as_secs_f64();
-    let ckpt = trainer.to_checkpoint(&episodes, &profile.name, &profile.source_hash, wall_s);
+    let ckpt = match cache.as_ref().and_then(Cache::rnnpb) {
+        Some(c) => c,
+        None => {
+            let start = Instant::now();
+            let mut trainer = Trainer::new(&episodes, profile.n_state(), config);
+            if !trainer.run(cancel, |_, p| {
+                on_progress("rnnpb", p);
+                true
+            }) {
+                return Err(ExperimentError::Cancelled);
+            }
+            let wall_s = start.elapsed().as_secs_f64();
+            let ckpt =
+                trainer.to_checkpoint(&episodes, &profile.name, &profile.source_hash, wall_s);
+            if let Some(c) = &cache {
+                c.keep_rnnpb(&ckpt)?;
+            }
+            ckpt
+        }
+    };
+    let wall_s = ckpt.meta.wall_s;
     let engine = Engine::new(ckpt.params.clone());
     let norm = ckpt.meta.normalizer.clone();
     let pks: Vec<Vec<f64>> = ckpt.meta.pb.iter().map(|e| e.p.clone()).collect();
@@ -639,6 +667,89 @@ pub fn run(
         labels: episodes.iter().map(|e| e.labels.clone()).collect(),
         frames,
     })
+}
+
+/// The trained models of a run, kept in its output directory: the
+/// autoencoder (`vision.safetensors`, with `vision.json`: its loss history,
+/// throughput and the options it was trained with) and the RNNPB
+/// (`rnnpb.safetensors` with its sidecar, and `rnnpb.key`).
+struct Cache {
+    dir: std::path::PathBuf,
+    key: String,
+}
+
+impl Cache {
+    fn new(dir: &std::path::Path, opts: &Pr2Options, profile_hash: &str) -> Cache {
+        Cache {
+            dir: dir.to_path_buf(),
+            key: format!(
+                "seed {} demos {} yaw {} steps {} ae_epochs {} epochs {} profile {}",
+                opts.seed,
+                opts.demos,
+                opts.yaw_range_deg,
+                opts.steps,
+                opts.ae_epochs,
+                opts.epochs,
+                profile_hash
+            ),
+        }
+    }
+
+    fn write_err(&self, file: &str, e: impl std::fmt::Display) -> ExperimentError {
+        ExperimentError::Write {
+            path: self.dir.join(file),
+            message: e.to_string(),
+        }
+    }
+
+    fn vision(&self) -> Option<VisionTraining> {
+        let meta: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(self.dir.join("vision.json")).ok()?).ok()?;
+        if meta["key"].as_str()? != self.key {
+            return None;
+        }
+        let cfg = crate::model::autoencoder::AutoencoderConfig::paper();
+        let params =
+            crate::model::ae_engine::AeParams::load(&cfg, &self.dir.join("vision.safetensors"))
+                .ok()?;
+        Some(VisionTraining {
+            vision: Vision::from_params(params).ok()?,
+            loss_history: serde_json::from_value(meta["loss_history"].clone()).ok()?,
+            images_per_s: meta["images_per_s"].as_f64()?,
+            wall_s: meta["wall_s"].as_f64()?,
+        })
+    }
+
+    fn keep_vision(&self, t: &VisionTraining) -> Result<(), ExperimentError> {
+        t.vision
+            .params()
+            .save(&self.dir.join("vision.safetensors"))
+            .map_err(|e| self.write_err("vision.safetensors", e))?;
+        let meta = serde_json::json!({
+            "key": self.key,
+            "loss_history": t.loss_history,
+            "images_per_s": t.images_per_s,
+            "wall_s": t.wall_s,
+        });
+        crate::durable::write_atomic(&self.dir.join("vision.json"), meta.to_string().as_bytes())
+            .map_err(|e| self.write_err("vision.json", e))
+    }
+
+    fn rnnpb(&self) -> Option<crate::model::checkpoint::Checkpoint> {
+        let key = std::fs::read_to_string(self.dir.join("rnnpb.key")).ok()?;
+        (key == self.key)
+            .then(|| {
+                crate::model::checkpoint::Checkpoint::load(&self.dir.join("rnnpb.safetensors")).ok()
+            })
+            .flatten()
+    }
+
+    fn keep_rnnpb(&self, c: &crate::model::checkpoint::Checkpoint) -> Result<(), ExperimentError> {
+        c.save(&self.dir.join("rnnpb.safetensors"))
+            .map_err(|e| self.write_err("rnnpb.safetensors", e))?;
+        crate::durable::write_atomic(&self.dir.join("rnnpb.key"), self.key.as_bytes())
+            .map_err(|e| self.write_err("rnnpb.key", e))
+    }
 }
 
 /// R^2 on `(test_x, test_y)` of the linear read-out fitted on

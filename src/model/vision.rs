@@ -58,6 +58,8 @@ pub struct VisionTraining {
     pub loss_history: Vec<f64>,
     /// Training throughput [images/s].
     pub images_per_s: f64,
+    /// Training wall time [s].
+    pub wall_s: f64,
 }
 
 impl Vision {
@@ -131,6 +133,7 @@ impl Vision {
             vision: Vision::from_params(engine.params)?,
             loss_history,
             images_per_s,
+            wall_s: wall,
         })
     }
 

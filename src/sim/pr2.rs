@@ -10,7 +10,7 @@
 
 use std::sync::Arc;
 
-use rand::{Rng, SeedableRng};
+use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
@@ -266,12 +266,14 @@ impl Pr2Sim {
         let mut rgb = self.renderer.render(&self.drawing, &camera).to_vec();
         let sd = self.params.pixel_noise;
         if let (Some(rng), true) = (self.noise.as_mut(), sd > 0.0) {
+            // Near-Gaussian noise, cheaply: the sum of four 16-bit uniforms
+            // from one draw (variance 1/3 of a unit uniform's four times).
+            let scale = sd * 3f64.sqrt() / 65536.0;
             for v in rgb.iter_mut() {
-                // Box-Muller-free: a sum of uniforms is close enough for pixel noise.
-                let u: f64 = (0..4).map(|_| rng.random::<f64>()).sum::<f64>() - 2.0;
-                *v = (f64::from(*v) + u * sd * 3f64.sqrt())
-                    .round()
-                    .clamp(0.0, 255.0) as u8;
+                let r = rng.next_u64();
+                let sum: u64 = (0..4).map(|k| (r >> (16 * k)) & 0xffff).sum();
+                let u = sum as f64 - 2.0 * 65536.0;
+                *v = (f64::from(*v) + u * scale).round().clamp(0.0, 255.0) as u8;
             }
         }
         let side = self.params.image_size_px;

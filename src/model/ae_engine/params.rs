@@ -135,6 +135,44 @@ impl AeParams {
         Ok(varmap)
     }
 
+    /// Write every tensor to the safetensors file `path` (through a temp
+    /// file beside it, renamed into place).
+    pub fn save(&self, path: &std::path::Path) -> Result<(), AeError> {
+        let tmp = path.with_extension("safetensors.part");
+        candle_core::safetensors::save(&self.to_tensors(&Device::Cpu)?, &tmp)?;
+        std::fs::rename(&tmp, path).map_err(|e| AeError::Config(format!("{}: {e}", path.display())))
+    }
+
+    /// Parameters of shape `config` from the safetensors file `path` (every
+    /// tensor present and shape-checked).
+    pub fn load(config: &AutoencoderConfig, path: &std::path::Path) -> Result<Self, AeError> {
+        let tensors = candle_core::safetensors::load(path, &Device::Cpu)
+            .map_err(|e| AeError::Config(format!("{}: {e}", path.display())))?;
+        let mut p = Self::zeros(config);
+        for i in 0..p.slots.len() {
+            let s = p.slots[i].clone();
+            let t = tensors.get(&s.name).ok_or_else(|| {
+                AeError::Config(format!(
+                    "{}: tensor `{}` is missing",
+                    path.display(),
+                    s.name
+                ))
+            })?;
+            if t.dims() != s.shape.as_slice() {
+                return Err(AeError::Config(format!(
+                    "{}: tensor `{}` has shape {:?}, expected {:?}",
+                    path.display(),
+                    s.name,
+                    t.dims(),
+                    s.shape
+                )));
+            }
+            let v = t.flatten_all()?.to_vec1::<f32>()?;
+            p.data[s.offset..s.offset + s.len].copy_from_slice(&v);
+        }
+        Ok(p)
+    }
+
     /// Parameters of shape `config` holding the current values of `varmap`
     /// (every tensor shape-checked; extra variables are ignored).
     pub fn from_varmap(config: &AutoencoderConfig, varmap: &VarMap) -> Result<Self, AeError> {
