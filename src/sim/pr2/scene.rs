@@ -62,7 +62,7 @@ impl Default for SceneParams {
             lid_lip_m: 0.02,
             lid_stop_rad: 110f64.to_radians(),
             lid_damping_per_s: 2.0,
-            contact_band_m: 0.04,
+            contact_band_m: 0.06,
             contact_side_margin_m: 0.03,
             contact_clearance_rad: 0.04,
             contact_capture_rad: 0.35,
@@ -310,12 +310,17 @@ impl BoxScene {
         {
             let clearance = self.params.contact_clearance_rad;
             let now = self.side_of(&c);
+            // Past the lid's front edge a tool is over nothing: it can pass
+            // the edge going down, but rising under the lip it lifts it.
+            let over_lid = c.radius_m <= self.lid_length_m();
             match self.tool_side {
                 Side::Below if now != Side::Away && c.angle_rad + clearance > self.lid_rad => {
                     self.lid_rad = c.angle_rad + clearance;
                     self.pushed = true;
                 }
-                Side::Above if now != Side::Away && c.angle_rad - clearance < self.lid_rad => {
+                Side::Above
+                    if over_lid && now != Side::Away && c.angle_rad - clearance < self.lid_rad =>
+                {
                     self.lid_rad = c.angle_rad - clearance;
                     self.pushed = true;
                 }
@@ -454,15 +459,43 @@ mod tests {
     }
 
     #[test]
+    fn a_tool_coming_down_past_the_edge_then_rising_under_the_lip_lifts_it() {
+        let mut s = scene(-17.0);
+        let h = s.hinge_box_m();
+        let at = |s: &BoxScene, r: f64, a: f64| {
+            s.to_world([h[0] - r * a.cos(), 0.0, h[2] + r * a.sin()])
+        };
+        let l = s.lid_length_m();
+        // In front of the edge and above the lid's plane, into the band...
+        s.step(0.05, Some(at(&s, l + 0.035, 0.02)));
+        // ...down past the edge (nothing to push there)...
+        for a in [0.0, -0.03, -0.06] {
+            s.step(0.05, Some(at(&s, l + 0.02, a)));
+            assert_eq!(s.lid_rad(), 0.0);
+        }
+        // ...and up under the lip: the lid rises with it.
+        let mut a = -0.06;
+        while a < 0.5 {
+            a += 0.02;
+            s.step(0.05, Some(at(&s, l + 0.01, a)));
+        }
+        assert!(s.lid_rad() > 0.45, "{}", s.lid_rad());
+    }
+
+    #[test]
     fn a_tool_above_an_open_lid_pushes_it_shut() {
         let mut s = scene(0.0);
         s.command(&SceneCommand::Open);
         let stop = s.params().lid_stop_rad;
-        s.step(0.05, Some(on_arc(&s, stop + 0.1, 0.0)));
+        // Over the lid, a little short of its edge.
+        let h = s.hinge_box_m();
+        let r = s.lid_length_m() - 0.02;
+        let over = |s: &BoxScene, a: f64| s.to_world([h[0] - r * a.cos(), 0.0, h[2] + r * a.sin()]);
+        s.step(0.05, Some(over(&s, stop + 0.1)));
         let mut a = stop + 0.1;
         while a > FRAC_PI_2 - 0.1 {
             a -= 0.02;
-            s.step(0.05, Some(on_arc(&s, a, 0.0)));
+            s.step(0.05, Some(over(&s, a)));
         }
         assert!(!s.is_open());
         for _ in 0..40 {
