@@ -589,6 +589,16 @@ pub fn evaluate(
     })
 }
 
+impl ExperimentError {
+    /// Writing `path` failed with `e`.
+    pub fn write(path: &Path, e: impl std::fmt::Display) -> Self {
+        ExperimentError::Write {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        }
+    }
+}
+
 /// Why an experiment could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {

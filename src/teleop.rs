@@ -14,6 +14,7 @@ use crate::sim::lockstep::LockstepLink;
 use crate::sim::SimRobot;
 
 pub mod keyboard;
+pub mod mirror;
 pub mod pr2_demo;
 pub mod scripted;
 

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 
 use super::progress::ProgressLine;
 use super::ExperimentChoice;
-use crate::experiment::metrics::acceptance;
+use crate::experiment::metrics::{acceptance, Check};
 use crate::experiment::pr2::report::{acceptance as pr2_acceptance, write_pr2};
 use crate::experiment::pr2::Pr2Options;
 use crate::experiment::report::write_experiment;
@@ -50,9 +50,7 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
         .iter()
         .map(|(k, v)| (k.clone(), v.metrics.clone()))
         .collect();
-    for c in acceptance(kind, &metrics) {
-        eprintln!("  [{}] {}", if c.pass { "pass" } else { "FAIL" }, c.what);
-    }
+    print_checks(&acceptance(kind, &metrics));
     eprintln!(
         "wrote {} files, see {}",
         files.len(),
@@ -103,13 +101,18 @@ fn run_pr2(args: &super::ExperimentArgs) -> Result<ExitCode> {
         m.training.final_loss,
         crate::experiment::metrics::r2_summary(&m.training.r2_quadratic)
     );
-    for c in pr2_acceptance(m) {
-        eprintln!("  [{}] {}", if c.pass { "pass" } else { "FAIL" }, c.what);
-    }
+    print_checks(&pr2_acceptance(m));
     eprintln!(
         "wrote {} files, see {}",
         files.len(),
         args.out.join("report.md").display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// One line per acceptance check on stderr.
+fn print_checks(checks: &[Check]) {
+    for c in checks {
+        eprintln!("  [{}] {}", if c.pass { "pass" } else { "FAIL" }, c.what);
+    }
 }

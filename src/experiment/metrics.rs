@@ -60,13 +60,7 @@ impl RunMetrics {
         let lvel: Vec<f64> = ep
             .command
             .windows(2)
-            .map(|w| {
-                w[1].iter()
-                    .zip(&w[0])
-                    .map(|(a, b)| (a - b) * (a - b))
-                    .sum::<f64>()
-                    .sqrt()
-            })
+            .map(|w| distance(&w[1], &w[0]))
             .collect();
         Self {
             p: p.to_vec(),
@@ -76,6 +70,15 @@ impl RunMetrics {
             mean_lvelocity_m_per_tick: lvel.iter().sum::<f64>() / lvel.len().max(1) as f64,
         }
     }
+}
+
+/// `||a - b||_2` over the common length of `a` and `b`.
+pub fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// R^2 of the least-squares fit from every `p_i`, every product `p_i p_j`

@@ -15,7 +15,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use super::metrics::{fit_linear, r2_quadratic};
+use super::metrics::{distance, fit_linear, r2_quadratic};
 use super::ExperimentError;
 use crate::control::{run_closed_loop, RunRecord, RunSettings};
 use crate::episode::Episode;
@@ -29,8 +29,9 @@ use crate::profile::RobotProfile;
 use crate::sim::lockstep::LockstepLink;
 use crate::sim::pr2::kinematics::{Pr2Arms, Side};
 use crate::sim::pr2::scene::SceneCommand;
-use crate::sim::pr2::{mirrored, ArmJoints, Pr2Params, Pr2Sim, REST_LEFT};
+use crate::sim::pr2::{ArmJoints, Pr2Params, Pr2Sim, REST_LEFT};
 use crate::sim::SimRobot;
+use crate::teleop::mirror::MirrorMap;
 use crate::teleop::pr2_demo::{BoxOpeningDemo, DemoStyle};
 use crate::teleop::scripted::episode_seed;
 use crate::wire::image::Frame;
@@ -112,6 +113,9 @@ pub fn record_demos(
     opts: &Pr2Options,
 ) -> Result<Vec<Pr2Demo>, ExperimentError> {
     let period = profile.control_period_s();
+    let mirror = MirrorMap::from_profile(profile).ok_or_else(|| {
+        ExperimentError::Setup(format!("{}: no [[mirror]] map", profile.origin.display()))
+    })?;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5052_3242);
     let mut demos = Vec::with_capacity(opts.demos);
     for k in 0..opts.demos {
@@ -140,7 +144,13 @@ pub fn record_demos(
             let leader = demo.step(period);
             sim.place_leader(&leader);
             let measured = sim.measure();
-            let wanted = mirrored(&measured.right).to_vec();
+            let observed: Vec<f64> = measured
+                .left
+                .iter()
+                .chain(&measured.right)
+                .copied()
+                .collect();
+            let wanted = mirror.follower_command(&[], &observed, &held);
             // A refused command is not sent: the follower holds the last one.
             if let Ok(passed) = filter.filter(&wanted, Some(0.0)) {
                 held = passed.command;
@@ -301,29 +311,15 @@ fn trial_of(ran: &Ran, period_s: f64, settle_s: f64) -> Trial {
         .find(|(_, lid)| *lid > std::f64::consts::FRAC_PI_2)
         .map(|(t, _)| (t - settle_s).max(0.0));
     let start = joints.first().copied().unwrap_or(REST_LEFT);
-    let dist = |q: &ArmJoints| {
-        q.iter()
-            .zip(&start)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>()
-            .sqrt()
-    };
     let speeds: Vec<f64> = joints
         .windows(2)
-        .map(|w| {
-            w[1].iter()
-                .zip(&w[0])
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-                .sqrt()
-                / period_s
-        })
+        .map(|w| distance(&w[1], &w[0]) / period_s)
         .collect();
     Trial {
         opened: open_at.is_some(),
         time_to_open_s: open_at,
         mean_joint_speed_rad_s: speeds.iter().sum::<f64>() / speeds.len().max(1) as f64,
-        theta_dist: joints.iter().map(dist).collect(),
+        theta_dist: joints.iter().map(|q| distance(q, &start)).collect(),
     }
 }
 
@@ -695,13 +691,6 @@ impl Cache {
         }
     }
 
-    fn write_err(&self, file: &str, e: impl std::fmt::Display) -> ExperimentError {
-        ExperimentError::Write {
-            path: self.dir.join(file),
-            message: e.to_string(),
-        }
-    }
-
     fn vision(&self) -> Option<VisionTraining> {
         let meta: serde_json::Value =
             serde_json::from_slice(&std::fs::read(self.dir.join("vision.json")).ok()?).ok()?;
@@ -724,7 +713,7 @@ impl Cache {
         t.vision
             .params()
             .save(&self.dir.join("vision.safetensors"))
-            .map_err(|e| self.write_err("vision.safetensors", e))?;
+            .map_err(|e| ExperimentError::write(&self.dir.join("vision.safetensors"), e))?;
         let meta = serde_json::json!({
             "key": self.key,
             "loss_history": t.loss_history,
@@ -732,7 +721,7 @@ impl Cache {
             "wall_s": t.wall_s,
         });
         crate::durable::write_atomic(&self.dir.join("vision.json"), meta.to_string().as_bytes())
-            .map_err(|e| self.write_err("vision.json", e))
+            .map_err(|e| ExperimentError::write(&self.dir.join("vision.json"), e))
     }
 
     fn rnnpb(&self) -> Option<crate::model::checkpoint::Checkpoint> {
@@ -746,9 +735,9 @@ impl Cache {
 
     fn keep_rnnpb(&self, c: &crate::model::checkpoint::Checkpoint) -> Result<(), ExperimentError> {
         c.save(&self.dir.join("rnnpb.safetensors"))
-            .map_err(|e| self.write_err("rnnpb.safetensors", e))?;
+            .map_err(|e| ExperimentError::write(&self.dir.join("rnnpb.safetensors"), e))?;
         crate::durable::write_atomic(&self.dir.join("rnnpb.key"), self.key.as_bytes())
-            .map_err(|e| self.write_err("rnnpb.key", e))
+            .map_err(|e| ExperimentError::write(&self.dir.join("rnnpb.key"), e))
     }
 }
 

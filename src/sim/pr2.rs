@@ -10,7 +10,7 @@
 
 use std::sync::Arc;
 
-use rand::{Rng, RngCore, SeedableRng};
+use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
@@ -354,18 +354,6 @@ impl Pr2Sim {
                 d.add_segment(f32x3(w[0]), f32x3(w[1]), radius, 8, colour);
             }
         }
-    }
-
-    /// Draw a random box yaw in `-range_deg..range_deg` with `rng` and set
-    /// it (the lid closes); returns the yaw [deg].
-    pub fn randomise_yaw(&mut self, range_deg: f64, rng: &mut impl Rng) -> f64 {
-        let yaw = if range_deg > 0.0 {
-            rng.random_range(-range_deg..range_deg)
-        } else {
-            0.0
-        };
-        self.scene.command(&SceneCommand::Yaw(yaw));
-        yaw
     }
 }
 

@@ -47,18 +47,6 @@ pub enum ImageError {
         /// The decoder's message.
         message: String,
     },
-    /// A frame of the wrong size was given where a size is fixed.
-    #[error("frame is {got_w}x{got_h} px, expected {want_w}x{want_h}")]
-    Size {
-        /// Width given.
-        got_w: u32,
-        /// Height given.
-        got_h: u32,
-        /// Width expected.
-        want_w: u32,
-        /// Height expected.
-        want_h: u32,
-    },
 }
 
 impl Frame {

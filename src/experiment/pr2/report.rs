@@ -7,18 +7,10 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::{Pr2Metrics, Pr2Outcome, Trial, YawResult};
+use crate::experiment::metrics::Check;
 use crate::experiment::report::{fmt_opt, markdown_table, plot_pb_space, PbPoint, UpdatedPb};
 use crate::experiment::ExperimentError;
 use crate::wire::image::{encode_png, Frame};
-
-/// One acceptance check of the issue.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Check {
-    /// What is checked, with the figures.
-    pub what: String,
-    /// Whether it holds.
-    pub pass: bool,
-}
 
 fn mean_time(trials: &[Trial]) -> Option<f64> {
     let times: Vec<f64> = trials.iter().filter_map(|t| t.time_to_open_s).collect();
@@ -99,15 +91,8 @@ pub fn acceptance(m: &Pr2Metrics) -> Vec<Check> {
     checks
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> ExperimentError {
-    ExperimentError::Write {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
-}
-
 fn write(path: &Path, bytes: &[u8]) -> Result<PathBuf, ExperimentError> {
-    crate::durable::write_atomic(path, bytes).map_err(|e| io_err(path, e))?;
+    crate::durable::write_atomic(path, bytes).map_err(|e| ExperimentError::write(path, e))?;
     Ok(path.to_path_buf())
 }
 
@@ -152,10 +137,11 @@ fn speed_cells(trials: &[Trial]) -> String {
 
 /// Write every output of `outcome` into `dir`; returns the files.
 pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, ExperimentError> {
-    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    std::fs::create_dir_all(dir).map_err(|e| ExperimentError::write(dir, e))?;
     let m = &outcome.metrics;
     let mut files = Vec::new();
-    let json = serde_json::to_vec_pretty(m).map_err(|e| io_err(&dir.join("metrics.json"), e))?;
+    let json = serde_json::to_vec_pretty(m)
+        .map_err(|e| ExperimentError::write(&dir.join("metrics.json"), e))?;
     files.push(write(&dir.join("metrics.json"), &json)?);
 
     // The PB space: every p_k, coloured by its speed bin, and the online trails.
@@ -199,7 +185,7 @@ pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, Exper
         .collect();
     files.extend(
         plot_pb_space(&dir.join("pb_space"), &points, &updated)
-            .map_err(|e| io_err(&dir.join("pb_space"), e))?,
+            .map_err(|e| ExperimentError::write(&dir.join("pb_space"), e))?,
     );
 
     // ||theta_t - theta_init||_2 of every trial, one column each.
@@ -242,7 +228,7 @@ pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, Exper
 
     if let Some(sheet) = frame_sheet(&outcome.frames) {
         let png = encode_png(&sheet.clone().resized(sheet.width * 3, sheet.height * 3))
-            .map_err(|e| io_err(&dir.join("frames.png"), e))?;
+            .map_err(|e| ExperimentError::write(&dir.join("frames.png"), e))?;
         files.push(write(&dir.join("frames.png"), &png)?);
     }
 

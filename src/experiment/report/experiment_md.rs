@@ -10,13 +10,6 @@ use super::{
 use crate::experiment::metrics::{acceptance, force_curve_n, theta_curve_deg, RunMetrics};
 use crate::experiment::{ConditionResult, ExperimentError, ExperimentOutcome};
 
-fn write_err(path: &Path, e: impl std::fmt::Display) -> ExperimentError {
-    ExperimentError::Write {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
-}
-
 fn curve(
     profile: &crate::profile::RobotProfile,
     label: &str,
@@ -84,14 +77,15 @@ pub fn write(
     outcome: &ExperimentOutcome,
     theta_task_deg: f64,
 ) -> Result<Vec<PathBuf>, ExperimentError> {
-    std::fs::create_dir_all(dir).map_err(|e| write_err(dir, e))?;
+    std::fs::create_dir_all(dir).map_err(|e| ExperimentError::write(dir, e))?;
     let m = &outcome.metrics;
     let kind = m.experiment;
     let mut files = Vec::new();
 
     let json_path = dir.join("metrics.json");
-    let json = serde_json::to_string_pretty(m).map_err(|e| write_err(&json_path, e))?;
-    std::fs::write(&json_path, json + "\n").map_err(|e| write_err(&json_path, e))?;
+    let json =
+        serde_json::to_string_pretty(m).map_err(|e| ExperimentError::write(&json_path, e))?;
+    std::fs::write(&json_path, json + "\n").map_err(|e| ExperimentError::write(&json_path, e))?;
     files.push(json_path);
 
     let labels = kind.style_labels();
@@ -133,8 +127,8 @@ pub fn write(
         methods.push((name.as_str(), res));
     }
 
-    let loss =
-        plot_loss(&dir.join("loss"), &outcome.loss_history).map_err(|e| write_err(dir, e))?;
+    let loss = plot_loss(&dir.join("loss"), &outcome.loss_history)
+        .map_err(|e| ExperimentError::write(dir, e))?;
     files.extend(loss);
     let mut md = String::new();
     let _ = writeln!(
@@ -208,7 +202,7 @@ pub fn write(
             .collect();
         files.extend(
             plot_pb_space(&dir.join(format!("pb_space{suffix}")), &pb_points, &updated)
-                .map_err(|e| write_err(dir, e))?,
+                .map_err(|e| ExperimentError::write(dir, e))?,
         );
         files.extend(
             plot_curves(
@@ -217,7 +211,7 @@ pub fn write(
                 &runs,
                 theta_task_deg,
             )
-            .map_err(|e| write_err(dir, e))?,
+            .map_err(|e| ExperimentError::write(dir, e))?,
         );
         let method = m.methods.iter().find(|x| x.name == *name);
         let _ = writeln!(
@@ -259,7 +253,7 @@ pub fn write(
         );
     }
     let md_path = dir.join("report.md");
-    std::fs::write(&md_path, md).map_err(|e| write_err(&md_path, e))?;
+    std::fs::write(&md_path, md).map_err(|e| ExperimentError::write(&md_path, e))?;
     files.push(md_path);
     Ok(files)
 }
