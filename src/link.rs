@@ -3,7 +3,10 @@
 //! behind [`RobotLink`]: [`zenoh`] (ROS 2 messages over Zenoh); simulators
 //! add their own in-process one (`sim::lockstep`).
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+use crate::wire::image::Frame;
 
 pub mod safety;
 pub mod zenoh;
@@ -11,8 +14,15 @@ pub mod zenoh;
 /// One state reading.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StateSample {
-    /// State `s`, profile order and units.
+    /// State `s`, profile order and units. A camera latent (`image_latent`)
+    /// is NaN here: the station computes it from `frame`.
     pub values: Vec<f64>,
+    /// The observed signals (read, recorded, not a network input), profile
+    /// order and units; empty for a profile without any.
+    pub observed: Vec<f64>,
+    /// The latest camera frame, at the profile's camera size, for a profile
+    /// with a `[camera]`.
+    pub frame: Option<Arc<Frame>>,
     /// Robot time at which it was measured [s] (the message stamps).
     pub stamp_s: f64,
     /// Station clock time at which it was received [s] (see [`RobotLink::now_s`]).
@@ -71,12 +81,42 @@ pub trait RobotLink {
         let _ = engaged;
         Ok(())
     }
+    /// Send a scene command to a simulated robot (`sim/command`: e.g. set
+    /// the box's yaw, place the leader arm). A real robot has no scene: the
+    /// command goes nowhere.
+    fn scene_command(&mut self, text: &str) -> Result<(), LinkError> {
+        let _ = text;
+        Ok(())
+    }
 }
 
 /// The robot's end of a link: what a robot (or its simulator) does with it.
 pub trait RobotPort {
-    /// Publish state `s` measured at robot time `stamp_s` [s].
-    fn publish_state(&mut self, state: &[f64], stamp_s: f64) -> Result<(), LinkError>;
+    /// Publish state `s` and the observed signals, measured at robot time
+    /// `stamp_s` [s].
+    fn publish_state(
+        &mut self,
+        state: &[f64],
+        observed: &[f64],
+        stamp_s: f64,
+    ) -> Result<(), LinkError>;
+    /// Publish a camera frame taken at robot time `stamp_s` [s] (a robot
+    /// with a camera).
+    fn publish_frame(&mut self, frame: &Frame, stamp_s: f64) -> Result<(), LinkError> {
+        let _ = (frame, stamp_s);
+        Ok(())
+    }
+    /// Publish a simulator's probes (`(name, value)`, e.g. a lid angle),
+    /// for tests and metrics; never a model input.
+    fn publish_probes(&mut self, probes: &[(&'static str, f64)]) -> Result<(), LinkError> {
+        let _ = probes;
+        Ok(())
+    }
+    /// The next scene command sent to a simulator (its own `sim/command`
+    /// topic), if one is waiting.
+    fn take_scene_command(&mut self) -> Option<String> {
+        None
+    }
     /// Wait until `deadline` for a command newer than `after_seq`:
     /// `(seq, command)`, or `None` if none came (or an e-stop is waiting).
     fn wait_command(&mut self, after_seq: u64, deadline: Instant) -> Option<(u64, Vec<f64>)>;

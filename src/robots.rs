@@ -9,22 +9,26 @@ use std::sync::Arc;
 
 use crate::profile::{ProfileError, RobotProfile};
 use crate::sim::SimRobot;
+use crate::teleop::mirror::MirrorSourceKind;
 use crate::teleop::{ParamSpec, Sources};
 
+pub mod pr2;
 pub mod tendon;
 
 /// The profile `kata` alone (and every `--profile` default) runs.
 pub const DEFAULT_PROFILE: &str = "tendon-1dof";
 
 /// The profiles embedded in the binary: `(name, TOML source)`.
-pub const BUILTIN_PROFILES: &[(&str, &str)] =
-    &[("tendon-1dof", include_str!("../profiles/tendon-1dof.toml"))];
+pub const BUILTIN_PROFILES: &[(&str, &str)] = &[
+    ("tendon-1dof", include_str!("../profiles/tendon-1dof.toml")),
+    ("pr2", include_str!("../profiles/pr2.toml")),
+];
 
 /// Homing time of a robot without a simulator to say otherwise [s].
 pub const DEFAULT_HOME_S: f64 = 2.0;
 
 /// Every simulator kata has, by the name of its `[sim.NAME]` table.
-pub static SIMULATORS: &[&dyn SimKind] = &[&tendon::Tendon];
+pub static SIMULATORS: &[&dyn SimKind] = &[&tendon::Tendon, &pr2::Pr2];
 
 /// A constant of a simulator that the command line may set
 /// (`kata sim NAME serve --FLAG VALUE`), overriding the profile's table.
@@ -158,9 +162,15 @@ impl Robot {
         Robot::from_profile(profile)
     }
 
-    /// Its demonstration sources (none for a robot kata does not simulate).
+    /// Its demonstration sources: its simulator's (scripted demonstrators
+    /// first, then jog), then the mirrored leader arm where the profile has
+    /// a `[[mirror]]` map (a real robot's too).
     pub fn sources(&self) -> Sources {
-        self.sim.as_ref().map_or_else(Vec::new, |s| s.sources())
+        let mut sources = self.sim.as_ref().map_or_else(Vec::new, |s| s.sources());
+        if let Some(m) = MirrorSourceKind::from_profile(&self.profile, self.home_command()) {
+            sources.push(Arc::new(m));
+        }
+        sources
     }
 
     /// The command that homes it, when kata knows one (its simulator's).

@@ -9,13 +9,14 @@ use std::fmt;
 use std::sync::Arc;
 
 use crate::episode::Episode;
-use crate::link::RobotLink;
+use crate::link::{RobotLink, StateSample};
 use crate::sim::lockstep::LockstepLink;
 use crate::sim::SimRobot;
 
 pub mod keyboard;
 pub mod mirror;
 pub mod pr2_demo;
+pub mod pr2_person;
 pub mod scripted;
 
 /// A key a source binds on the Capture tab (the station maps it to the
@@ -200,8 +201,14 @@ pub trait CommandSource: Send {
     fn start_command(&self) -> Vec<f64>;
     /// Forget the episode so far (the next call starts a new one).
     fn reset(&mut self);
-    /// The next command from state `state` (profile order and units).
-    fn next_command(&mut self, state: &[f64]) -> Vec<f64>;
+    /// The next command from what the robot reports now.
+    fn next_command(&mut self, reading: &Reading<'_>) -> Vec<f64>;
+    /// Scene commands for a simulated robot (its `sim/command` topic: a
+    /// simulated person placing the leader arm, turning the box), taken
+    /// once a tick after [`CommandSource::next_command`]. None by default.
+    fn scene_commands(&mut self) -> Vec<String> {
+        Vec::new()
+    }
     /// New parameter values (in [`SourceInfo`] order) from now on.
     fn set_params(&mut self, params: &[f64]) {
         let _ = params;
@@ -209,6 +216,35 @@ pub trait CommandSource: Send {
     /// Move along the jog axes by `deltas` (one per axis, in its unit).
     fn jog(&mut self, deltas: &[f64]) {
         let _ = deltas;
+    }
+}
+
+/// What a source sees of the robot in one tick: the state `s` and the
+/// observed signals (profile order and units).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Reading<'a> {
+    /// State `s` (NaN where the station computes it, e.g. a camera latent).
+    pub state: &'a [f64],
+    /// The observed signals (e.g. a leader arm's joints).
+    pub observed: &'a [f64],
+}
+
+impl<'a> Reading<'a> {
+    /// A reading of a state alone.
+    pub fn of_state(state: &'a [f64]) -> Self {
+        Reading {
+            state,
+            observed: &[],
+        }
+    }
+}
+
+impl<'a> From<&'a StateSample> for Reading<'a> {
+    fn from(s: &'a StateSample) -> Self {
+        Reading {
+            state: &s.values,
+            observed: &s.observed,
+        }
     }
 }
 
@@ -245,7 +281,12 @@ pub fn record_lockstep(
         let Ok(Some(sample)) = link.latest_state() else {
             break;
         };
-        let next = source.next_command(&sample.values);
+        let next = source.next_command(&Reading::from(&sample));
+        for text in source.scene_commands() {
+            // The lockstep link applies scene commands at once; it
+            // refuses none.
+            let _ = link.scene_command(&text);
+        }
         state.push(sample.values);
         command.push(u);
         u = next;

@@ -20,7 +20,7 @@ use crate::link::safety::SafetyFilter;
 use crate::link::{RobotLink, StateSample};
 use crate::model::pb::{OnlinePb, StyleTerm};
 use crate::profile::{RobotProfile, Timing};
-use crate::teleop::{CommandSource, Sources};
+use crate::teleop::{CommandSource, Reading, Sources};
 
 /// A request to play, with what the runtime resolved for it.
 #[derive(Clone)]
@@ -336,8 +336,13 @@ impl Loop {
                     // u_0: the command in force when s_0 is measured.
                     source.start_command()
                 } else {
-                    source.next_command(&sample.values)
+                    source.next_command(&Reading::from(sample))
                 };
+                for text in source.scene_commands() {
+                    if let Err(e) = self.link.scene_command(&text) {
+                        tracing::warn!("scene command `{text}` not sent: {e}");
+                    }
+                }
                 report.held = self.send(&u, age_s);
                 *done += 1;
                 report.ticks_in_mode = *done;

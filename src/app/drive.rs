@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use crate::link::safety::SafetyFilter;
 use crate::link::{LinkError, RobotLink, StateSample};
-use crate::teleop::CommandSource;
+use crate::teleop::{CommandSource, Reading};
 
 /// Wait up to `timeout` for the robot to be alive and to have sent a state.
 /// The error says which keys were watched, for the message to the user.
@@ -75,7 +75,10 @@ pub fn teleop_tick(
     timeout: Duration,
 ) -> Result<(StateSample, Option<Vec<f64>>), LinkError> {
     let s = next_state(link, after_seq, timeout)?;
-    let command = source.next_command(&s.values);
+    let command = source.next_command(&Reading::from(&s));
+    for text in source.scene_commands() {
+        link.scene_command(&text)?;
+    }
     let sent = send_filtered(link, filter, &s, &command)?;
     Ok((s, sent))
 }

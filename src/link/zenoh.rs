@@ -18,11 +18,22 @@ use super::{LinkError, RobotLink, StateSample};
 use crate::clock::Clock;
 use crate::profile::RobotProfile;
 use crate::wire::codec::{CommandCodec, StateAssembler, StateCodec};
+use crate::wire::image::{decode_camera, Frame};
 use crate::wire::msg::{self, Bool, JointState, RosMessage};
 use crate::wire::topics::key_expr;
 
 pub mod robot;
 pub mod tap;
+
+/// A simulator's scene commands (`std_msgs/msg/String`), relative to the
+/// robot name; its probes are on `sim/NAME` (`std_msgs/msg/Float64`).
+pub const SCENE_COMMAND_TOPIC: &str = "sim/command";
+
+/// The topic of a simulator's probe `name` (e.g. `sim/lid`), relative to the
+/// robot name.
+pub fn probe_topic(name: &str) -> String {
+    format!("sim/{name}")
+}
 
 /// The TCP port robots listen on by default (Zenoh's own default).
 pub const DEFAULT_PORT: u16 = 7447;
@@ -186,6 +197,8 @@ pub struct LinkCounters {
     pub decode_errors: AtomicU64,
     /// Commands sent.
     pub commands_sent: AtomicU64,
+    /// Camera frames decoded.
+    pub frames: AtomicU64,
 }
 
 /// The state topics' messages turned into [`StateSample`]s: the wire's
@@ -195,6 +208,8 @@ struct Assembly {
     /// Station time each state topic last arrived [s].
     received_s: Vec<f64>,
     latest: Option<StateSample>,
+    /// The latest camera frame.
+    frame: Option<Arc<Frame>>,
     seq: u64,
     /// The last decode error, for display.
     last_error: Option<String>,
@@ -206,6 +221,7 @@ impl Assembly {
             received_s: vec![0.0; codec.n_topics()],
             assembler: StateAssembler::new(codec),
             latest: None,
+            frame: None,
             seq: 0,
             last_error: None,
         }
@@ -229,6 +245,8 @@ impl Assembly {
         self.seq += 1;
         self.latest = Some(StateSample {
             values: state.values,
+            observed: state.observed,
+            frame: self.frame.clone(),
             stamp_s: state.stamp_s,
             received_s: self
                 .received_s
@@ -242,6 +260,13 @@ impl Assembly {
 
     fn latest(&self) -> Option<&StateSample> {
         self.latest.as_ref()
+    }
+
+    /// Note a failure to decode a message; `true` when it is a new one.
+    fn note_error(&mut self, e: String) -> bool {
+        let new = self.last_error.as_ref() != Some(&e);
+        self.last_error = Some(e);
+        new
     }
 }
 
@@ -269,6 +294,7 @@ pub struct ZenohLink {
     commands: CommandCodec,
     command_pubs: Vec<Publisher<'static>>,
     estop_pub: Option<Publisher<'static>>,
+    scene_pub: Option<Publisher<'static>>,
     uses_token: bool,
     state_timeout_s: f64,
     clock: Arc<dyn Clock>,
@@ -329,10 +355,37 @@ impl ZenohLink {
                                 .counters
                                 .decode_errors
                                 .fetch_add(1, Ordering::Relaxed);
-                            if asm.last_error.as_ref() != Some(&e) {
+                            if asm.note_error(e.clone()) {
                                 tracing::warn!(key = %sample.key_expr(), "bad state message: {e}");
                             }
-                            asm.last_error = Some(e);
+                        }
+                    }
+                })
+                .wait()
+                .map_err(setup("subscribe to", &key))?;
+            subscribers.push(sub);
+        }
+        if let Some(camera) = profile.camera.clone() {
+            let key = key_expr(robot, &camera.topic);
+            let shared = shared.clone();
+            let sub = session
+                .declare_subscriber(key.clone())
+                .callback(move |sample: Sample| {
+                    // Decoded outside the lock: a frame takes a while.
+                    match decode_camera(&sample.payload().to_bytes(), &camera) {
+                        Ok((_, frame)) => {
+                            shared.counters.frames.fetch_add(1, Ordering::Relaxed);
+                            shared.lock().frame = Some(Arc::new(frame));
+                        }
+                        Err(e) => {
+                            shared
+                                .counters
+                                .decode_errors
+                                .fetch_add(1, Ordering::Relaxed);
+                            let e = e.to_string();
+                            if shared.lock().note_error(e.clone()) {
+                                tracing::warn!(key = %sample.key_expr(), "bad camera frame: {e}");
+                            }
                         }
                     }
                 })
@@ -378,7 +431,15 @@ impl ZenohLink {
             Some(t) => Some(control_publisher(&session, key_expr(robot, t))?),
             None => None,
         };
+        let scene_pub = match &profile.sim {
+            Some(_) => Some(control_publisher(
+                &session,
+                key_expr(robot, SCENE_COMMAND_TOPIC),
+            )?),
+            None => None,
+        };
         Ok(Self {
+            scene_pub,
             session,
             robot: robot.to_string(),
             shared,
@@ -515,6 +576,19 @@ impl RobotLink for ZenohLink {
             )
             .wait()
             .map_err(|e| LinkError::Down(format!("cannot send the e-stop: {e}")))?;
+        }
+        Ok(())
+    }
+
+    fn scene_command(&mut self, text: &str) -> Result<(), LinkError> {
+        if let Some(p) = &self.scene_pub {
+            let bytes = msg::encode(&msg::StringMsg {
+                data: text.to_string(),
+            })
+            .map_err(|e| LinkError::Down(e.to_string()))?;
+            p.put(bytes)
+                .wait()
+                .map_err(|e| LinkError::Down(format!("cannot send a scene command: {e}")))?;
         }
         Ok(())
     }

@@ -41,6 +41,8 @@ impl<R: SimRobot> LockstepLink<R> {
     fn sample(&mut self) -> StateSample {
         StateSample {
             values: self.robot.measure(),
+            observed: self.robot.observe(),
+            frame: self.robot.camera().map(std::sync::Arc::new),
             stamp_s: self.robot.time_s(),
             received_s: self.robot.time_s(),
             seq: self.seq,
@@ -93,6 +95,13 @@ impl<R: SimRobot> RobotLink for LockstepLink<R> {
 
     fn estop(&mut self, engaged: bool) -> Result<(), LinkError> {
         self.estopped = engaged;
+        Ok(())
+    }
+
+    fn scene_command(&mut self, text: &str) -> Result<(), LinkError> {
+        if let Err(e) = self.robot.scene_command(text) {
+            tracing::warn!("scene command refused: {e}");
+        }
         Ok(())
     }
 }

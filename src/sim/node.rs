@@ -79,6 +79,12 @@ pub struct NodeStatus {
     pub held_command: Vec<f64>,
     /// Ticks that started late by more than a period (the machine was too slow).
     pub overruns: u64,
+    /// Scene commands taken (`sim/command`).
+    #[serde(default)]
+    pub scene_commands: u64,
+    /// What the last scene command did, or why it was refused.
+    #[serde(default)]
+    pub last_scene_reply: Option<String>,
 }
 
 /// Run `robot` as a node on `port` until `stop` is set or `max_ticks` ran.
@@ -107,6 +113,8 @@ pub fn run_node(
         estopped: false,
         held_command: settings.home_command.clone(),
         overruns: 0,
+        scene_commands: 0,
+        last_scene_reply: None,
     };
     robot.apply(&status.held_command);
     let mut last_seq = 0;
@@ -114,9 +122,26 @@ pub fn run_node(
     let mut next_tick = Instant::now();
     let mut last_status: Option<Instant> = None;
     while !stop.load(Ordering::Relaxed) && settings.max_ticks.is_none_or(|m| status.ticks < m) {
-        port.publish_state(&robot.measure(), robot.time_s())?;
-        let deadline = next_tick + wall_period;
         let mut changed = false;
+        while let Some(text) = port.take_scene_command() {
+            let reply = robot.scene_command(&text).unwrap_or_else(|e| {
+                tracing::warn!("scene command refused: {e}");
+                format!("refused: {e}")
+            });
+            status.scene_commands += 1;
+            status.last_scene_reply = Some(reply);
+            changed = true;
+        }
+        // The frame goes first, so that a station assembling this tick's
+        // state already has it.
+        let stamp_s = robot.time_s();
+        if let Some(frame) = robot.camera() {
+            port.publish_frame(&frame, stamp_s)?;
+        }
+        let observed = robot.observe();
+        port.publish_state(&robot.measure(), &observed, stamp_s)?;
+        port.publish_probes(&robot.probes())?;
+        let deadline = next_tick + wall_period;
         let arrived = port.wait_command(last_seq, deadline);
         if let Some(engaged) = port.take_estop() {
             if engaged != status.estopped {

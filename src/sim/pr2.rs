@@ -20,6 +20,7 @@ use crate::sim::render::{self, Camera, Renderer, Rgb, Vec3};
 use crate::wire::image::Frame;
 
 pub mod kinematics;
+pub mod robot;
 pub mod scene;
 
 /// Joint angles of one arm [rad], URDF order (pan, lift, upper-arm roll,

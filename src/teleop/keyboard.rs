@@ -2,7 +2,7 @@
 //! co-contraction force references, and the body image turns them into
 //! muscle lengths, as a demonstrator would with a teach pendant.
 
-use super::{CommandSource, JogAxis, SourceInfo, SourceKey, SourceKind};
+use super::{CommandSource, JogAxis, Reading, SourceInfo, SourceKey, SourceKind};
 use crate::sim::tendon::{body_image, TendonParams};
 
 /// The device an episode jogged from the keyboard records.
@@ -112,7 +112,7 @@ impl CommandSource for TendonJog {
         *self = TendonJog::new(&self.params);
     }
 
-    fn next_command(&mut self, _state: &[f64]) -> Vec<f64> {
+    fn next_command(&mut self, _reading: &Reading<'_>) -> Vec<f64> {
         body_image(&self.params, self.theta_ref_rad, self.f_ref_n).to_vec()
     }
 }
@@ -126,15 +126,15 @@ mod tests {
         let profile = crate::robots::profile("tendon-1dof").unwrap();
         let params = TendonParams::from_profile(&profile).unwrap();
         let mut jog = TendonJog::new(&params);
-        let rest = jog.next_command(&[]);
+        let rest = jog.next_command(&Reading::default());
         jog.jog(-30.0, 0.0);
-        let bent = jog.next_command(&[]);
+        let bent = jog.next_command(&Reading::default());
         assert!((jog.theta_ref_rad + 30f64.to_radians()).abs() < 1e-12);
         assert_ne!(rest, bent);
         jog.jog(0.0, 1e6);
         assert_eq!(jog.f_ref_n, 3000.0);
         jog.reset();
-        assert_eq!(jog.next_command(&[]), rest);
+        assert_eq!(jog.next_command(&Reading::default()), rest);
         CommandSource::jog(&mut jog, &[10.0, -5.0]);
         assert!((jog.theta_ref_rad - 10f64.to_radians()).abs() < 1e-12);
         assert_eq!(jog.f_ref_n, params.f_ref_start_n - 5.0);

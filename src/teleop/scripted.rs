@@ -7,7 +7,9 @@
 //! [`record_tendon_demo`] runs one episode in lockstep; [`exp1_demos`] and
 //! [`exp2_demos`] build the paper's two data sets.
 
-use super::{record_lockstep, CommandSource, ParamSpec, SourceInfo, SourceKey, SourceKind};
+use super::{
+    record_lockstep, CommandSource, ParamSpec, Reading, SourceInfo, SourceKey, SourceKind,
+};
 use crate::episode::Episode;
 use crate::sim::tendon::{body_image, TendonArm, TendonParams, N_MUSCLES};
 
@@ -169,7 +171,8 @@ impl CommandSource for TendonDemonstrator {
     }
 
     /// The angle is state entry 0 (the tendon profile's `theta`).
-    fn next_command(&mut self, state: &[f64]) -> Vec<f64> {
+    fn next_command(&mut self, reading: &Reading<'_>) -> Vec<f64> {
+        let state = reading.state;
         let theta = state.first().copied().unwrap_or(f64::NAN);
         TendonDemonstrator::next_command(self, theta).to_vec()
     }

@@ -44,36 +44,77 @@ pub enum CodecError {
     },
 }
 
-/// One JointState topic's entries: `(state index, field, joint name)`.
+/// Where a JointState entry goes: the state `s` or the observed signals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Slot {
+    /// Index into the state.
+    State(usize),
+    /// Index into the observed signals.
+    Observed(usize),
+}
+
+impl Slot {
+    fn get(self, state: &[f64], observed: &[f64]) -> f64 {
+        match self {
+            Slot::State(i) => state.get(i),
+            Slot::Observed(i) => observed.get(i),
+        }
+        .copied()
+        .unwrap_or(f64::NAN)
+    }
+
+    fn get_mut<'a>(self, state: &'a mut [f64], observed: &'a mut [f64]) -> Option<&'a mut f64> {
+        match self {
+            Slot::State(i) => state.get_mut(i),
+            Slot::Observed(i) => observed.get_mut(i),
+        }
+    }
+}
+
+/// One JointState topic's entries: `(slot, field, joint name)`.
 #[derive(Debug, Clone)]
 struct StateTopic {
     topic: String,
-    entries: Vec<(usize, JointField, String)>,
+    entries: Vec<(Slot, JointField, String)>,
     /// Position of each entry's joint in the last message's `name` list, cached
     /// while the list stays the same.
     lookup: Option<(Vec<String>, Vec<Option<usize>>)>,
 }
 
-/// Reads state `s` out of JointState messages, and writes it into them (for
-/// simulated robots), as the profile lays it out.
+/// Reads state `s` and the observed signals out of JointState messages, and
+/// writes them into them (for simulated robots), as the profile lays them
+/// out.
 #[derive(Debug, Clone)]
 pub struct StateCodec {
     topics: Vec<StateTopic>,
     n_state: usize,
+    n_observed: usize,
 }
 
 impl StateCodec {
-    /// The state layout of `profile`.
+    /// The state and observed layout of `profile`.
     pub fn new(profile: &RobotProfile) -> Self {
         let mut topics: Vec<StateTopic> = Vec::new();
-        for (i, s) in profile.state_signals().iter().enumerate() {
+        let slots = profile
+            .state_signals()
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (Slot::State(i), s))
+            .chain(
+                profile
+                    .observed
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| (Slot::Observed(i), s)),
+            );
+        for (slot, s) in slots {
             if let Wire::JointState {
                 topic,
                 field,
                 joint,
             } = &s.wire
             {
-                let entry = (i, *field, joint.clone());
+                let entry = (slot, *field, joint.clone());
                 match topics.iter_mut().find(|t| &t.topic == topic) {
                     Some(t) => t.entries.push(entry),
                     None => topics.push(StateTopic {
@@ -87,6 +128,7 @@ impl StateCodec {
         Self {
             topics,
             n_state: profile.n_state(),
+            n_observed: profile.observed.len(),
         }
     }
 
@@ -106,12 +148,14 @@ impl StateCodec {
     }
 
     /// Write the signals carried by topic `topic_index` from `msg` into
-    /// `state` (length `n_state`); other entries are left alone.
+    /// `state` (length `n_state`) and `observed` (length `n_observed`);
+    /// other entries are left alone.
     pub fn decode_into(
         &mut self,
         topic_index: usize,
         msg: &JointState,
         state: &mut [f64],
+        observed: &mut [f64],
     ) -> Result<(), CodecError> {
         let Some(t) = self.topics.get_mut(topic_index) else {
             return Ok(());
@@ -131,7 +175,7 @@ impl StateCodec {
         let Some((_, positions)) = &t.lookup else {
             return Ok(());
         };
-        for ((state_index, field, joint), pos) in t.entries.iter().zip(positions) {
+        for ((slot, field, joint), pos) in t.entries.iter().zip(positions) {
             let Some(pos) = *pos else {
                 return Err(CodecError::MissingJoint {
                     topic: t.topic.clone(),
@@ -150,17 +194,18 @@ impl StateCodec {
                 len: array.len(),
                 names: msg.name.len(),
             })?;
-            if let Some(slot) = state.get_mut(*state_index) {
-                *slot = *value;
+            if let Some(v) = slot.get_mut(state, observed) {
+                *v = *value;
             }
         }
         Ok(())
     }
 
-    /// The JointState messages that carry `state` measured at robot time
-    /// `stamp_s`, one per topic: `(topic, message)`. Fields the profile does
-    /// not use are left empty, as ROS allows.
-    pub fn encode(&self, state: &[f64], stamp_s: f64) -> Vec<(&str, JointState)> {
+    /// The JointState messages that carry `state` and `observed` measured
+    /// at robot time `stamp_s`, one per topic: `(topic, message)`. Fields the
+    /// profile does not use are left empty, as ROS allows; a missing value
+    /// is NaN.
+    pub fn encode(&self, state: &[f64], observed: &[f64], stamp_s: f64) -> Vec<(&str, JointState)> {
         self.topics
             .iter()
             .map(|t| {
@@ -190,14 +235,14 @@ impl StateCodec {
                         *array = vec![f64::NAN; n];
                     }
                 }
-                for (state_index, field, joint) in &t.entries {
+                for (slot, field, joint) in &t.entries {
                     let pos = msg.name.iter().position(|n| n == joint).unwrap_or(0);
                     let array = match field {
                         JointField::Position => &mut msg.position,
                         JointField::Velocity => &mut msg.velocity,
                         JointField::Effort => &mut msg.effort,
                     };
-                    array[pos] = state.get(*state_index).copied().unwrap_or(f64::NAN);
+                    array[pos] = slot.get(state, observed);
                 }
                 (t.topic.as_str(), msg)
             })
@@ -207,6 +252,11 @@ impl StateCodec {
     /// Number of state channels.
     pub fn n_state(&self) -> usize {
         self.n_state
+    }
+
+    /// Number of observed signals.
+    pub fn n_observed(&self) -> usize {
+        self.n_observed
     }
 }
 
@@ -315,7 +365,7 @@ mod tests {
         let profile = tendon();
         let mut codec = StateCodec::new(&profile);
         let state = [-0.5, 10.0, 20.0, 30.0];
-        let msgs = codec.encode(&state, 1.25);
+        let msgs = codec.encode(&state, &[], 1.25);
         assert_eq!(msgs.len(), 2);
         assert_eq!(msgs[0].0, "joint_states");
         assert_eq!(msgs[0].1.name, ["theta"]);
@@ -327,16 +377,35 @@ mod tests {
         let mut back = [0.0; 4];
         for (topic, msg) in &msgs {
             let i = codec.topic_index(topic).unwrap();
-            codec.decode_into(i, msg, &mut back).unwrap();
+            codec.decode_into(i, msg, &mut back, &mut []).unwrap();
         }
         assert_eq!(back, state);
+    }
+
+    #[test]
+    fn observed_signals_travel_beside_the_state() {
+        let profile = crate::robots::profile("pr2").unwrap();
+        let codec = StateCodec::new(&profile);
+        assert_eq!((codec.n_state(), codec.n_observed()), (12, 14));
+        let observed: Vec<f64> = (0..14).map(|i| i as f64 * 0.1 - 0.7).collect();
+        let msgs = codec.encode(&[f64::NAN; 12], &observed, 2.0);
+        assert_eq!(msgs.len(), 1);
+        assert_eq!(msgs[0].0, "joint_states");
+        assert_eq!(msgs[0].1.name.len(), 14);
+        assert_eq!(msgs[0].1.name[0], "l_shoulder_pan_joint");
+        let mut asm = StateAssembler::new(codec.clone());
+        let msg = msgs[0].1.clone();
+        let got = asm.on_message(0, &msg).unwrap().unwrap();
+        assert_eq!(got.observed, observed);
+        assert!(got.values.iter().all(|v| v.is_nan()));
+        assert_eq!(got.stamp_s, 2.0);
     }
 
     #[test]
     fn decoding_finds_joints_by_name_in_any_order() {
         let profile = tendon();
         let mut codec = StateCodec::new(&profile);
-        let mut msg = codec.encode(&[0.0, 1.0, 2.0, 3.0], 0.0)[1].1.clone();
+        let mut msg = codec.encode(&[0.0, 1.0, 2.0, 3.0], &[], 0.0)[1].1.clone();
         msg.name = vec![
             "muscle2".into(),
             "extra".into(),
@@ -345,17 +414,17 @@ mod tests {
         ];
         msg.effort = vec![3.0, 99.0, 1.0, 2.0];
         let mut s = [0.0; 4];
-        codec.decode_into(1, &msg, &mut s).unwrap();
+        codec.decode_into(1, &msg, &mut s, &mut []).unwrap();
         assert_eq!(s, [0.0, 1.0, 2.0, 3.0]);
         msg.name.truncate(2);
         assert!(matches!(
-            codec.decode_into(1, &msg, &mut s),
+            codec.decode_into(1, &msg, &mut s, &mut []),
             Err(CodecError::MissingJoint { joint, .. }) if joint == "muscle0"
         ));
         msg.name = vec!["muscle0".into(), "muscle1".into(), "muscle2".into()];
         msg.effort = vec![1.0];
         assert!(matches!(
-            codec.decode_into(1, &msg, &mut s),
+            codec.decode_into(1, &msg, &mut s, &mut []),
             Err(CodecError::MissingField { joint, .. }) if joint == "muscle1"
         ));
     }
@@ -379,8 +448,11 @@ mod tests {
 /// One complete state as the messages carried it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WireState {
-    /// State `s`, profile order and units.
+    /// State `s`, profile order and units (NaN where the wire does not
+    /// carry it, e.g. a camera latent).
     pub values: Vec<f64>,
+    /// The observed signals, profile order and units.
+    pub observed: Vec<f64>,
     /// Robot time of the state [s]: the oldest stamp among its topics.
     pub stamp_s: f64,
 }
@@ -391,6 +463,7 @@ pub struct WireState {
 pub struct StateAssembler {
     codec: StateCodec,
     values: Vec<f64>,
+    observed: Vec<f64>,
     stamps_s: Vec<Option<f64>>,
     last_stamp_s: f64,
 }
@@ -401,6 +474,7 @@ impl StateAssembler {
         let n = codec.n_topics();
         Self {
             values: vec![f64::NAN; codec.n_state()],
+            observed: vec![f64::NAN; codec.n_observed()],
             stamps_s: vec![None; n],
             last_stamp_s: f64::NEG_INFINITY,
             codec,
@@ -413,7 +487,8 @@ impl StateAssembler {
         i: usize,
         msg: &JointState,
     ) -> Result<Option<WireState>, CodecError> {
-        self.codec.decode_into(i, msg, &mut self.values)?;
+        self.codec
+            .decode_into(i, msg, &mut self.values, &mut self.observed)?;
         self.stamps_s[i] = Some(msg.header.stamp.as_secs_f64());
         let mut oldest = f64::INFINITY;
         for s in &self.stamps_s {
@@ -428,6 +503,7 @@ impl StateAssembler {
         self.last_stamp_s = oldest;
         Ok(Some(WireState {
             values: self.values.clone(),
+            observed: self.observed.clone(),
             stamp_s: oldest,
         }))
     }

@@ -6,7 +6,8 @@
 use image::imageops::FilterType;
 use image::{ImageBuffer, Rgb, RgbImage};
 
-use super::msg::{CompressedImage, Header, Image};
+use super::msg::{self, CompressedImage, Header, Image};
+use crate::profile::{CameraSpec, ImageFormat};
 
 /// An 8-bit RGB frame, rows top to bottom, three bytes a pixel.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -47,6 +48,30 @@ pub enum ImageError {
         /// The decoder's message.
         message: String,
     },
+    /// The message itself did not decode (CDR).
+    #[error("camera message: {0}")]
+    Message(String),
+}
+
+/// Decode one camera message of `camera` (CDR bytes of an `Image` or a
+/// `CompressedImage`, as the profile says) into a frame at the camera's
+/// size, with its stamp [s].
+pub fn decode_camera(bytes: &[u8], camera: &CameraSpec) -> Result<(f64, Frame), ImageError> {
+    let (w, h) = (camera.width_px, camera.height_px);
+    match camera.format {
+        ImageFormat::Raw => {
+            let m = msg::decode::<Image>(bytes).map_err(|e| ImageError::Message(e.to_string()))?;
+            Ok((m.header.stamp.as_secs_f64(), frame_from_image(&m, w, h)?))
+        }
+        ImageFormat::Compressed => {
+            let m = msg::decode::<CompressedImage>(bytes)
+                .map_err(|e| ImageError::Message(e.to_string()))?;
+            Ok((
+                m.header.stamp.as_secs_f64(),
+                frame_from_compressed(&m, w, h)?,
+            ))
+        }
+    }
 }
 
 impl Frame {

@@ -556,6 +556,22 @@ impl RosMessage for Bool {
     }
 }
 
+/// `std_msgs/msg/Float64`: one number (a simulator's probes, e.g. the PR2
+/// box's lid angle [rad]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Float64 {
+    /// The value.
+    pub data: f64,
+}
+
+impl RosMessage for Float64 {
+    const TYPE_NAME: &'static str = "std_msgs/msg/Float64";
+    const SCHEMA: &'static str = "float64 data";
+    fn encoded_len_hint(&self) -> usize {
+        8
+    }
+}
+
 /// `std_msgs/msg/String`: one text (kata's status topic). Named so it does
 /// not shadow Rust's `String`.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]

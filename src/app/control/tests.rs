@@ -33,6 +33,8 @@ impl RobotLink for FreeRunning {
         let t = self.robot.time_s();
         Ok(Some(StateSample {
             values: self.robot.measure(),
+            observed: Vec::new(),
+            frame: None,
             stamp_s: t,
             received_s: t,
             seq: self.seq,

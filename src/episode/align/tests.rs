@@ -47,7 +47,7 @@ fn record_with(dir: &Path, n: u64, first_cmd: u64, last_cmd: u64, missing: &[u64
         let log = k * 200 * MS;
         if !missing.contains(&k) {
             let s = [k as f64, 1.0, 2.0, 3.0];
-            for (i, (_, js)) in codec.encode(&s, k as f64 * 0.2).iter().enumerate() {
+            for (i, (_, js)) in codec.encode(&s, &[], k as f64 * 0.2).iter().enumerate() {
                 rec.write(state_ch[i], log + i as u64, log, &msg::encode(js).unwrap())
                     .unwrap();
             }

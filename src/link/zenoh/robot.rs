@@ -11,11 +11,14 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::sample::Sample;
 use zenoh::Wait;
 
-use super::{control_publisher, setup, Role, ZenohOptions};
+use zenoh::qos::{CongestionControl, Priority};
+
+use super::{control_publisher, probe_topic, setup, Role, ZenohOptions, SCENE_COMMAND_TOPIC};
 use crate::link::LinkError;
 use crate::profile::RobotProfile;
 use crate::wire::codec::{CommandCodec, StateCodec};
-use crate::wire::msg::{self, Bool, Float64MultiArray, StringMsg};
+use crate::wire::image::Frame;
+use crate::wire::msg::{self, Bool, Float64, Float64MultiArray, Header, StringMsg, Time};
 use crate::wire::topics::key_expr;
 
 /// Commands as they arrive, assembled across the command topics.
@@ -28,6 +31,8 @@ struct Inbox {
     received: u64,
     rejected: u64,
     estop: Option<bool>,
+    /// Scene commands not yet taken, oldest first.
+    scene: std::collections::VecDeque<String>,
 }
 
 struct Shared {
@@ -52,9 +57,12 @@ pub struct InboxCounts {
 
 /// The robot side of the link for robot `robot` laid out as a profile says.
 pub struct ZenohRobotPort {
-    _session: zenoh::Session,
+    session: zenoh::Session,
+    robot: String,
     state: StateCodec,
     state_pubs: Vec<Publisher<'static>>,
+    camera_pub: Option<Publisher<'static>>,
+    probe_pubs: Vec<(&'static str, Publisher<'static>)>,
     status_pub: Option<Publisher<'static>>,
     shared: Arc<Shared>,
     _token: Option<LivelinessToken>,
@@ -78,6 +86,22 @@ impl ZenohRobotPort {
             Some(t) => Some(control_publisher(&session, key_expr(robot, t))?),
             None => None,
         };
+        // Frames are big: sent in order, never dropped half-way, but not
+        // ahead of the control traffic.
+        let camera_pub = match &profile.camera {
+            Some(c) => {
+                let key = key_expr(robot, &c.topic);
+                Some(
+                    session
+                        .declare_publisher(key.clone())
+                        .congestion_control(CongestionControl::Drop)
+                        .priority(Priority::DataHigh)
+                        .wait()
+                        .map_err(setup("publish on", &key))?,
+                )
+            }
+            None => None,
+        };
         let codec = CommandCodec::new(profile);
         let topics: Vec<String> = codec.topics().map(str::to_string).collect();
         let shared = Arc::new(Shared {
@@ -89,6 +113,7 @@ impl ZenohRobotPort {
                 received: 0,
                 rejected: 0,
                 estop: None,
+                scene: Default::default(),
             }),
             arrived: Condvar::new(),
         });
@@ -115,6 +140,20 @@ impl ZenohRobotPort {
                     if inbox.seen.iter().all(|s| *s) {
                         inbox.seq += 1;
                         shared.arrived.notify_all();
+                    }
+                })
+                .wait()
+                .map_err(setup("subscribe to", &key))?;
+            subscribers.push(sub);
+        }
+        if profile.sim.is_some() {
+            let key = key_expr(robot, SCENE_COMMAND_TOPIC);
+            let shared = shared.clone();
+            let sub = session
+                .declare_subscriber(key.clone())
+                .callback(move |sample: Sample| {
+                    if let Ok(m) = msg::decode::<StringMsg>(&sample.payload().to_bytes()) {
+                        shared.lock().scene.push_back(m.data);
                     }
                 })
                 .wait()
@@ -150,9 +189,12 @@ impl ZenohRobotPort {
             None => None,
         };
         Ok(Self {
-            _session: session,
+            session,
+            robot: robot.to_string(),
             state,
             state_pubs,
+            camera_pub,
+            probe_pubs: Vec::new(),
             status_pub,
             shared,
             _token: token,
@@ -160,11 +202,17 @@ impl ZenohRobotPort {
         })
     }
 
-    /// Publish state `s` measured at robot time `stamp_s` [s].
-    pub fn publish_state(&self, state: &[f64], stamp_s: f64) -> Result<(), LinkError> {
+    /// Publish state `s` and the observed signals measured at robot time
+    /// `stamp_s` [s].
+    pub fn publish_state(
+        &self,
+        state: &[f64],
+        observed: &[f64],
+        stamp_s: f64,
+    ) -> Result<(), LinkError> {
         for ((topic, message), publisher) in self
             .state
-            .encode(state, stamp_s)
+            .encode(state, observed, stamp_s)
             .into_iter()
             .zip(&self.state_pubs)
         {
@@ -232,8 +280,54 @@ impl ZenohRobotPort {
 }
 
 impl crate::link::RobotPort for ZenohRobotPort {
-    fn publish_state(&mut self, state: &[f64], stamp_s: f64) -> Result<(), LinkError> {
-        ZenohRobotPort::publish_state(self, state, stamp_s)
+    fn publish_state(
+        &mut self,
+        state: &[f64],
+        observed: &[f64],
+        stamp_s: f64,
+    ) -> Result<(), LinkError> {
+        ZenohRobotPort::publish_state(self, state, observed, stamp_s)
+    }
+    fn publish_frame(&mut self, frame: &Frame, stamp_s: f64) -> Result<(), LinkError> {
+        let Some(p) = &self.camera_pub else {
+            return Ok(());
+        };
+        let msg = frame.to_image_msg(Header {
+            stamp: Time::from_secs_f64(stamp_s),
+            frame_id: "head_camera".into(),
+        });
+        let bytes = msg::encode(&msg).map_err(|e| LinkError::Down(e.to_string()))?;
+        p.put(bytes)
+            .wait()
+            .map_err(|e| LinkError::Down(format!("cannot publish a frame: {e}")))
+    }
+    fn publish_probes(&mut self, probes: &[(&'static str, f64)]) -> Result<(), LinkError> {
+        for &(name, value) in probes {
+            let i = match self.probe_pubs.iter().position(|(n, _)| *n == name) {
+                Some(i) => i,
+                None => {
+                    let key = key_expr(&self.robot, &probe_topic(name));
+                    let p = self
+                        .session
+                        .declare_publisher(key.clone())
+                        .wait()
+                        .map_err(setup("publish on", &key))?;
+                    self.probe_pubs.push((name, p));
+                    self.probe_pubs.len() - 1
+                }
+            };
+            let bytes = msg::encode(&Float64 { data: value })
+                .map_err(|e| LinkError::Down(e.to_string()))?;
+            self.probe_pubs[i]
+                .1
+                .put(bytes)
+                .wait()
+                .map_err(|e| LinkError::Down(format!("cannot publish `{name}`: {e}")))?;
+        }
+        Ok(())
+    }
+    fn take_scene_command(&mut self) -> Option<String> {
+        self.shared.lock().scene.pop_front()
     }
     fn wait_command(&mut self, after_seq: u64, deadline: Instant) -> Option<(u64, Vec<f64>)> {
         ZenohRobotPort::wait_command(self, after_seq, deadline)

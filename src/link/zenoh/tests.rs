@@ -45,7 +45,7 @@ fn deliver(
 ) -> StateSample {
     let until = Instant::now() + Duration::from_secs(10);
     while Instant::now() < until {
-        port.publish_state(state, stamp_s).unwrap();
+        port.publish_state(state, &[], stamp_s).unwrap();
         if let Some(s) = link.next_state(after, Duration::from_millis(50)).unwrap() {
             return s;
         }
@@ -70,7 +70,7 @@ fn state_commands_estop_and_liveliness_cross_loopback() {
     assert!(s2.seq > s1.seq);
     assert_eq!(s2.values[0], -0.5);
     // An older stamp is not a new state.
-    port.publish_state(&[9.0, 9.0, 9.0, 9.0], 0.5).unwrap();
+    port.publish_state(&[9.0, 9.0, 9.0, 9.0], &[], 0.5).unwrap();
     assert!(link
         .next_state(Some(s2.seq), Duration::from_millis(200))
         .unwrap()

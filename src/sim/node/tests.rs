@@ -15,7 +15,12 @@ struct ScriptedPort {
 }
 
 impl RobotPort for ScriptedPort {
-    fn publish_state(&mut self, state: &[f64], stamp_s: f64) -> Result<(), LinkError> {
+    fn publish_state(
+        &mut self,
+        state: &[f64],
+        _observed: &[f64],
+        stamp_s: f64,
+    ) -> Result<(), LinkError> {
         self.states.push((state.to_vec(), stamp_s));
         Ok(())
     }

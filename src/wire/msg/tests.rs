@@ -72,6 +72,11 @@ fn big_endian_joint_state_has_the_same_layout_with_swapped_bytes() {
 #[test]
 fn bool_string_and_float_array_layouts() {
     assert_eq!(encode(&Bool { data: true }).unwrap(), [0, 1, 0, 0, 1]);
+    // A float64 sits at offset 0 of the body: no padding after the header.
+    let f = encode(&Float64 { data: 1.5 }).unwrap();
+    assert_eq!(f[..4], [0, 1, 0, 0]);
+    assert_eq!(f[4..], 1.5f64.to_le_bytes());
+    assert_eq!(decode::<Float64>(&f).unwrap().data, 1.5);
     assert_eq!(
         encode(&StringMsg { data: "ok".into() }).unwrap(),
         [0, 1, 0, 0, 3, 0, 0, 0, b'o', b'k', 0]
