@@ -11,6 +11,10 @@ use crate::model::engine::{Engine, Workspace};
 use crate::model::norm::Normalizer;
 use crate::model::pb::{OnlinePb, PbIteration};
 
+pub mod perception;
+
+pub use perception::Perception;
+
 /// The network as a controller: one step per tick, LSTM state carried.
 #[derive(Debug, Clone)]
 pub struct Policy {
@@ -212,11 +216,30 @@ pub fn run_closed_loop(
     online: Option<&mut OnlinePb>,
     settings: &RunSettings,
 ) -> Result<RunRecord, LinkError> {
+    run_closed_loop_seeing(link, filter, engine, normalizer, p0, online, settings, None)
+}
+
+/// [`run_closed_loop`] on a robot with a camera: each state's latents are
+/// `perception`'s encoding of its frame.
+#[allow(clippy::too_many_arguments)]
+pub fn run_closed_loop_seeing(
+    link: &mut dyn RobotLink,
+    filter: &mut SafetyFilter,
+    engine: &Engine,
+    normalizer: &Normalizer,
+    p0: &[f64],
+    online: Option<&mut OnlinePb>,
+    settings: &RunSettings,
+    mut perception: Option<&mut Perception>,
+) -> Result<RunRecord, LinkError> {
     let timeout = Duration::from_secs_f64(settings.state_timeout_s.max(0.0));
     let mut last_seq = None;
     let mut last_stamp_s = None;
     let mut next = |link: &mut dyn RobotLink| -> Result<(Vec<f64>, f64), LinkError> {
-        let sample = next_state(link, last_seq, timeout)?;
+        let mut sample = next_state(link, last_seq, timeout)?;
+        if let Some(p) = perception.as_deref_mut() {
+            p.fill(&mut sample);
+        }
         last_seq = Some(sample.seq);
         last_stamp_s = Some(sample.stamp_s);
         let age_s = sample.age_s(link.now_s());

@@ -17,6 +17,7 @@ use crate::app::session::Session;
 use crate::app::state::{App, Binding, Popup, Scope, FORM_FIELDS};
 use crate::app::Event;
 
+mod camera;
 mod capture;
 mod episodes;
 mod play;

@@ -13,12 +13,13 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use super::event::{ControlCmd, ControlNotice, Event, ModeKind, RobotTick};
+use super::event::{ControlCmd, ControlNotice, Event, ModeKind, RobotTick, Seen};
 use super::policy::LoadedPolicy;
-use crate::control::{send_filtered, ClosedLoop};
+use crate::control::{send_filtered, ClosedLoop, Perception};
 use crate::link::safety::SafetyFilter;
 use crate::link::{RobotLink, StateSample};
 use crate::model::pb::{OnlinePb, StyleTerm};
+use crate::model::vision::Vision;
 use crate::profile::{RobotProfile, Timing};
 use crate::teleop::{CommandSource, Reading, Sources};
 
@@ -63,7 +64,14 @@ pub enum ControlMsg {
     /// none has). Messages are handled in order, so a run stopped by an
     /// earlier message has ended by the time this is answered.
     LastRun(Sender<Option<RunRows>>),
+    /// The autoencoder of the current policy, for a camera profile (`None`:
+    /// none yet): every frame is encoded to the state's latents with it.
+    Vision(Option<Box<Vision>>),
 }
+
+/// How often the control thread reconstructs a frame for the station to
+/// show [s of robot time].
+pub const RECONSTRUCTION_EVERY_S: f64 = 0.4;
 
 struct PlayState {
     policy: Arc<LoadedPolicy>,
@@ -149,6 +157,7 @@ impl ControlThread {
                     mode: Mode::Idle,
                     paused: false,
                     last_run: None,
+                    perception: None,
                 }
                 .run(rx)
             })
@@ -196,6 +205,7 @@ struct Loop {
     mode: Mode,
     paused: bool,
     last_run: Option<RunRows>,
+    perception: Option<Perception>,
 }
 
 impl Loop {
@@ -234,9 +244,12 @@ impl Loop {
                     ControlMsg::LastRun(reply) => {
                         let _ = reply.send(self.last_run.clone());
                     }
+                    ControlMsg::Vision(vision) => {
+                        self.perception = vision.and_then(|v| Perception::new(*v, &self.profile));
+                    }
                 }
             }
-            let sample: StateSample = match self.link.next_state(last_seq, poll) {
+            let mut sample: StateSample = match self.link.next_state(last_seq, poll) {
                 Ok(Some(s)) => s,
                 Ok(None) => {
                     let silent_s = last_state_at.elapsed().as_secs_f64();
@@ -270,6 +283,17 @@ impl Loop {
                 down = false;
                 self.emit(Event::Control(ControlNotice::LinkUp));
             }
+            let mut seen = Seen {
+                observed: sample.observed.clone(),
+                frame: sample.frame.clone(),
+                reconstruction: None,
+            };
+            if let Some(p) = self.perception.as_mut() {
+                p.fill(&mut sample);
+                seen.reconstruction = p
+                    .reconstruction(&sample, RECONSTRUCTION_EVERY_S)
+                    .map(Arc::new);
+            }
             let age_s = sample.age_s(self.link.now_s());
             let kind = self.mode.kind();
             let report = if self.paused {
@@ -294,6 +318,7 @@ impl Loop {
                 estopped: self.filter.is_estopped(),
                 state_age_s: age_s,
                 jitter_s,
+                seen,
             })));
         }
     }

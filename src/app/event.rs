@@ -11,6 +11,7 @@ use serde::Serialize;
 use crate::episode::meta::{EpisodeInfo, Outcome};
 use crate::link::safety::SafetyCounts;
 use crate::model::pb::{PbTerms, StyleCost, StyleTerm};
+use crate::wire::image::Frame;
 
 use super::policy::LoadedPolicy;
 
@@ -343,6 +344,21 @@ pub struct RobotTick {
     /// How far this tick came from its period after the previous one [s]
     /// (the loop's jitter).
     pub jitter_s: f64,
+    /// The observed signals and the camera this tick.
+    #[serde(skip)]
+    pub seen: Seen,
+}
+
+/// What the robot showed in a tick beyond its state: the observed signals
+/// (a leader arm, say), the camera frame, and what the network sees of it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Seen {
+    /// The observed signals (profile order and units).
+    pub observed: Vec<f64>,
+    /// The camera frame.
+    pub frame: Option<Arc<Frame>>,
+    /// The frame through the autoencoder (once a trained one is loaded).
+    pub reconstruction: Option<Arc<Frame>>,
 }
 
 /// Control thread notices.

@@ -198,6 +198,9 @@ pub struct App {
     pub log: VecDeque<Notice>,
     /// Jitter of the last ticks [s].
     pub jitter_s: VecDeque<f64>,
+    /// The latest observed signals, camera frame and reconstruction (the
+    /// history keeps only the states and commands).
+    pub seen: super::event::Seen,
     /// Set when the station should end.
     pub should_quit: bool,
 }
@@ -271,6 +274,7 @@ impl App {
             estopped: false,
             log: VecDeque::new(),
             jitter_s: VecDeque::new(),
+            seen: Default::default(),
             should_quit: false,
             settings,
         }
@@ -427,7 +431,15 @@ impl App {
         }
     }
 
-    fn on_tick(&mut self, tick: RobotTick) -> Vec<Effect> {
+    fn on_tick(&mut self, mut tick: RobotTick) -> Vec<Effect> {
+        let seen = std::mem::take(&mut tick.seen);
+        self.seen.observed = seen.observed;
+        if seen.frame.is_some() {
+            self.seen.frame = seen.frame;
+        }
+        if seen.reconstruction.is_some() {
+            self.seen.reconstruction = seen.reconstruction;
+        }
         self.link.last_state_s = Some(self.now_s);
         self.link.down = None;
         self.mode = tick.mode;

@@ -90,6 +90,23 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     let [charts, side] =
         Layout::horizontal([Constraint::Percentage(64), Constraint::Percentage(36)]).areas(area);
     let groups = signal_groups(app);
+    // A robot with a camera shows it (and what the network sees) on top,
+    // a mirrored one its leader beside the follower.
+    let mut charts = charts;
+    if app.profile.camera.is_some() {
+        let [camera, rest] =
+            Layout::vertical([Constraint::Percentage(55), Constraint::Min(4)]).areas(charts);
+        super::camera::draw_camera(frame, app, theme, camera);
+        charts = rest;
+    }
+    if !app.profile.mirror.is_empty() {
+        let height =
+            (app.profile.mirror.len() as u16 + 3).min(charts.height.saturating_sub(6).max(3));
+        let [table, rest] =
+            Layout::vertical([Constraint::Length(height), Constraint::Min(3)]).areas(charts);
+        super::camera::draw_mirror(frame, app, table);
+        charts = rest;
+    }
     let rows = Layout::vertical(vec![
         Constraint::Ratio(1, groups.len().max(1) as u32);
         groups.len().max(1)

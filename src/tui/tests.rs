@@ -43,6 +43,7 @@ fn tick(k: usize, mode: ModeKind, p: Option<Vec<f64>>) -> Event {
         estopped: false,
         state_age_s: 0.002,
         jitter_s: 0.0015,
+        seen: Default::default(),
     }))
 }
 
@@ -221,6 +222,7 @@ fn a_tension_command_profile_plays_and_draws() {
             estopped: false,
             state_age_s: 0.0,
             jitter_s: 0.0,
+            seen: Default::default(),
         })));
     }
     assert!(app.play.tension.is_empty());
@@ -229,4 +231,53 @@ fn a_tension_command_profile_plays_and_draws() {
         let screen = render(&app, 100, 30);
         assert!(screen.contains("tension-command"), "{screen}");
     }
+}
+
+/// The PR2's Capture tab: the camera (a grey ramp without colour), what
+/// the autoencoder sees, the leader beside the follower command.
+#[test]
+fn capture_pr2_camera_and_mirror() {
+    use crate::sim::SimRobot;
+    use std::sync::Arc;
+    let kit = crate::robots::Robot::resolve("pr2").unwrap();
+    let clock = Arc::new(crate::clock::ManualClock::new());
+    let mut app = App::new(
+        crate::app::state::tests::spec_of(&kit),
+        clock.clone(),
+        crate::app::settings::StationSettingsV2::default(),
+        true,
+    );
+    let mut robot = kit.sim.as_ref().unwrap().robot(None);
+    robot.scene_command("open").unwrap();
+    let frame = Arc::new(robot.camera().unwrap());
+    let observed = robot.observe();
+    let command = observed[..7].to_vec();
+    for k in 0..3u64 {
+        clock.advance(0.2);
+        app.update(Event::Robot(Box::new(RobotTick {
+            seq: k,
+            stamp_s: k as f64 * 0.2,
+            state: vec![f64::NAN; 12],
+            command: Some(command.clone()),
+            mode: ModeKind::Teleop,
+            paused: false,
+            ticks_in_mode: k as usize,
+            p: None,
+            pb_terms: None,
+            safety: SafetyCounts::default(),
+            estopped: false,
+            state_age_s: 0.0,
+            jitter_s: 0.0,
+            seen: crate::app::event::Seen {
+                observed: observed.clone(),
+                frame: Some(frame.clone()),
+                reconstruction: None,
+            },
+        })));
+    }
+    let screen = render(&app, 120, 44);
+    assert!(screen.contains("camera head_camera/image_raw"), "{screen}");
+    assert!(screen.contains("appears after training"), "{screen}");
+    assert!(screen.contains("r_shoulder_pan_joint"), "{screen}");
+    insta::assert_snapshot!(screen);
 }
