@@ -4,11 +4,6 @@
 //! nudged up and down. The measured mean tension must go up and then down,
 //! in the station's own report and in the recorded episode files.
 
-use std::io::{BufRead, BufReader, Write};
-use std::process::{Child, ChildStdin, Command, Stdio};
-use std::sync::mpsc::{self, Receiver};
-use std::time::{Duration, Instant};
-
 use serde_json::Value;
 
 use kata::episode::align::load_episode;
@@ -17,117 +12,10 @@ use kata::episode::store::EpisodeStore;
 
 #[path = "common/busy.rs"]
 mod busy;
+#[path = "common/station.rs"]
+mod station;
 
-struct Station {
-    child: Child,
-    stdin: ChildStdin,
-    events: Receiver<Value>,
-    seen: Vec<Value>,
-}
-
-impl Station {
-    fn start(data: &std::path::Path) -> Self {
-        Self::start_with(data, &["--embedded", "--rate-scale", "10"])
-    }
-
-    fn start_with(data: &std::path::Path, robot: &[&str]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_kata"))
-            .args(["station", "--headless"])
-            .args(robot)
-            .arg("--data")
-            .arg(data)
-            .env("KATA_LOG_DIR", data.join("logs"))
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start kata station --headless");
-        let stdin = child.stdin.take().unwrap();
-        let stdout = child.stdout.take().unwrap();
-        let (tx, events) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let Ok(line) = line else { break };
-                let v: Value = serde_json::from_str(&line)
-                    .unwrap_or_else(|e| panic!("not a JSON line: {line}: {e}"));
-                if tx.send(v).is_err() {
-                    break;
-                }
-            }
-        });
-        Self {
-            child,
-            stdin,
-            events,
-            seen: Vec::new(),
-        }
-    }
-
-    fn send(&mut self, line: &str) {
-        writeln!(self.stdin, "{line}").unwrap();
-        self.stdin.flush().unwrap();
-    }
-
-    /// Wait for an event matching `pred`, failing after `secs`.
-    fn expect(&mut self, secs: u64, what: &str, pred: impl Fn(&Value) -> bool) -> Value {
-        let until = Instant::now() + Duration::from_secs(secs);
-        loop {
-            let left = until.saturating_duration_since(Instant::now());
-            match self.events.recv_timeout(left) {
-                Ok(v) => {
-                    assert_ne!(v["event"], "error", "the station refused a command: {v}");
-                    self.seen.push(v.clone());
-                    if pred(&v) {
-                        return v;
-                    }
-                }
-                Err(_) => panic!("no {what} within {secs} s; seen: {:#?}", self.seen),
-            }
-        }
-    }
-
-    /// The answer to the command just sent: `ok` or `error`, with its text.
-    fn answer(&mut self, command: &str) -> Value {
-        let until = Instant::now() + Duration::from_secs(30);
-        loop {
-            let left = until.saturating_duration_since(Instant::now());
-            match self.events.recv_timeout(left) {
-                Ok(v) => {
-                    self.seen.push(v.clone());
-                    if v["command"] == command && (v["event"] == "ok" || v["event"] == "error") {
-                        return v;
-                    }
-                }
-                Err(_) => panic!("no answer to `{command}`; seen: {:#?}", self.seen),
-            }
-        }
-    }
-
-    /// Send `command` and return the text of its `error` answer.
-    fn refused(&mut self, command: &str) -> String {
-        self.send(command);
-        let v = self.answer(command);
-        assert_eq!(v["event"], "error", "`{command}` was not refused: {v}");
-        v["text"].as_str().unwrap_or_default().to_string()
-    }
-
-    fn kept(&mut self) -> String {
-        let v = self.expect(60, "a kept episode", |v| v["detail"]["notice"] == "kept");
-        v["detail"]["id"].as_str().unwrap().to_string()
-    }
-
-    fn played(&mut self) -> f64 {
-        let v = self.expect(60, "a finished play run", |v| v["event"] == "played");
-        v["mean_tension_n"].as_f64().unwrap()
-    }
-}
-
-impl Drop for Station {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
+use station::Station;
 
 #[test]
 fn headless_record_train_play_with_force_alpha_up_and_down() {

@@ -44,6 +44,15 @@ pub fn demo(sim: &SimArgs, args: &DemoArgs) -> Result<ExitCode> {
     }
     let (robot, kit) = sim_robot(sim, args.profile.as_deref())?;
     let profile = &robot.profile;
+    if let Some(camera) = &profile.camera {
+        bail!(
+            "{}: a CSV episode cannot carry the camera (`{}`); record MCAP episodes with the \
+             simulator served (`kata sim {} serve`) and `kata record` or the station",
+            profile.origin.display(),
+            camera.topic,
+            sim.kind
+        );
+    }
     let sources = kit.sources();
     let source = match &args.source {
         Some(name) => sources.iter().find(|s| s.info().name == name),

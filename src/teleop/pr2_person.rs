@@ -196,6 +196,7 @@ impl CommandSource for ScriptedPerson {
             speed: value(0),
             pauses_s: [value(1), 0.0, 0.0, 0.0],
             approach_height_m: value(2),
+            ..DemoStyle::default()
         };
         self.yaw_deg = value(3);
     }
