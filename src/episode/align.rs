@@ -12,16 +12,27 @@
 //! before them are skipped, and the episode ends at the first state after the
 //! last command (the robot only held it after that); a tick whose state is
 //! missing holds the previous one and is counted.
+//!
+//! With a `[camera]` in the profile, each tick also gets the latest camera
+//! frame received (log time) at or before its state, decoded and scaled to
+//! the camera's size; states before the first frame are skipped like those
+//! before the first command. The state's image-latent entries stay NaN:
+//! the autoencoder fills them in when it is trained
+//! ([`crate::model::policy_train`]).
 
 use std::path::{Path, PathBuf};
 
 use crate::episode::meta::{EpisodeInfo, EpisodeKind, Status};
+use crate::episode::reading::RecordedMessage;
 use crate::episode::reading::{EpisodeFile, ReadError};
 use crate::episode::store::{EpisodeStore, StoreError};
 use crate::episode::Episode;
-use crate::profile::RobotProfile;
+use crate::profile::{CameraSpec, ImageFormat, RobotProfile};
 use crate::wire::codec::{CodecError, CommandCodec, StateAssembler, StateCodec};
-use crate::wire::msg::{self, Float64MultiArray, JointState, WireError};
+use crate::wire::image::{frame_from_compressed, frame_from_image, Frame, ImageError};
+use crate::wire::msg::{
+    self, CompressedImage, Float64MultiArray, Image, JointState, RosMessage, WireError,
+};
 use crate::wire::topics::relative_topic;
 
 /// Label that keeps an episode out of training when set to `true`.
@@ -70,6 +81,26 @@ pub enum AlignError {
         /// Profile in use.
         expected: String,
     },
+    /// A camera message did not decode into a frame.
+    #[error("{path}: message {index} on `{topic}`: {source}")]
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// Topic.
+        topic: String,
+        /// Message number in the file (0-based).
+        index: u64,
+        /// What was wrong.
+        source: Box<ImageError>,
+    },
+    /// The profile has a camera and the episode no frames from it.
+    #[error("{path}: no camera frames on `{topic}` (the profile's [camera] topic)")]
+    NoFrames {
+        /// The file.
+        path: PathBuf,
+        /// The camera topic looked for.
+        topic: String,
+    },
     /// Too little data for even two ticks.
     #[error("{path}: {what}")]
     TooShort {
@@ -91,7 +122,8 @@ pub struct AlignReport {
     pub ticks: usize,
     /// Ticks that held the previous state (no new state on time).
     pub held_ticks: usize,
-    /// Leading states dropped because no command had been sent yet.
+    /// Leading states dropped because no command had been sent yet (or, with
+    /// a camera, no frame had been received).
     pub skipped_leading: usize,
     /// Trailing states dropped: after the first state that followed the last
     /// command, the robot was only holding it.
@@ -105,9 +137,16 @@ pub struct LoadedEpisode {
     pub info: EpisodeInfo,
     /// The aligned ticks.
     pub episode: Episode,
+    /// The camera frame of each tick (scaled to the profile's camera size);
+    /// empty when the profile has no camera.
+    pub frames: Vec<Frame>,
     /// How they were aligned.
     pub report: AlignReport,
 }
+
+/// One state as read: robot stamp [s], log time [ns], `s`, and the index
+/// of the latest camera frame received by then.
+type ReadState = (f64, u64, Vec<f64>, Option<usize>);
 
 /// Read episode file `path` and align it to `profile`'s control rate.
 pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode, AlignError> {
@@ -121,15 +160,20 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
         });
     }
     let mut assembler = StateAssembler::new(StateCodec::new(profile));
+    // A profile whose state is all derived (the camera latent) has no state
+    // topics for the assembler; it ticks on its observed JointStates.
+    let mut ticker =
+        (assembler.codec().n_topics() == 0).then(|| StampTicker::new(profile.state_topics()));
+    let mut camera = profile.camera.as_ref().map(CameraTrack::new);
     let commands = CommandCodec::new(profile);
-    // (stamp [s], log time [ns], s)
-    let mut states: Vec<(f64, u64, Vec<f64>)> = Vec::new();
+    let mut states: Vec<ReadState> = Vec::new();
     // (log time [ns], u)
     let mut sent: Vec<(u64, Vec<f64>)> = Vec::new();
     let mut command = vec![f64::NAN; commands.n_command()];
     for (index, m) in file.messages()?.enumerate() {
         let m = m?;
         let index = index as u64;
+        let log_ns = m.log_time_ns;
         let topic = relative_topic(&m.channel.topic, &info.meta.robot);
         let wire = |source| AlignError::Wire {
             path: path.to_path_buf(),
@@ -143,44 +187,188 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
             index,
             source: Box::new(source),
         };
-        if let Some(i) = assembler.codec().topic_index(topic) {
+        let state = if let Some(i) = assembler.codec().topic_index(topic) {
             let js = msg::decode::<JointState>(&m.data).map_err(wire)?;
-            if let Some(s) = assembler.on_message(i, &js).map_err(codec)? {
-                states.push((s.stamp_s, m.log_time_ns, s.values));
-            }
+            assembler
+                .on_message(i, &js)
+                .map_err(codec)?
+                .map(|s| (s.stamp_s, s.values))
+        } else if let Some((t, i)) = ticker
+            .as_mut()
+            .and_then(|t| t.topic_index(topic).map(|i| (t, i)))
+        {
+            let js = msg::decode::<JointState>(&m.data).map_err(wire)?;
+            t.on_stamp(i, js.header.stamp.as_secs_f64())
+                .map(|stamp| (stamp, vec![f64::NAN; profile.n_state()]))
         } else if let Some(i) = commands.topic_index(topic) {
             let a = msg::decode::<Float64MultiArray>(&m.data).map_err(wire)?;
             commands.decode_into(i, &a, &mut command).map_err(codec)?;
             if command.iter().all(|v| v.is_finite()) {
-                sent.push((m.log_time_ns, command.clone()));
+                sent.push((log_ns, command.clone()));
             }
+            None
+        } else {
+            if let Some(c) = camera.as_mut().filter(|c| c.spec.topic == topic) {
+                c.pending = Some((index, m));
+            }
+            None
+        };
+        if let Some((stamp_s, values)) = state {
+            let frame = match camera.as_mut() {
+                Some(c) => c.latest(path)?,
+                None => None,
+            };
+            states.push((stamp_s, log_ns, values, frame));
         }
     }
-    let (episode, report) =
-        align(&info, &states, &sent, profile.control_period_s()).ok_or_else(|| {
-            AlignError::TooShort {
+    let mut skipped_no_frame = 0;
+    if let Some(c) = &camera {
+        if c.frames.is_empty() && c.pending.is_none() {
+            return Err(AlignError::NoFrames {
                 path: path.to_path_buf(),
-                what: format!(
-                    "{} states and {} commands do not make two ticks with a command before them",
-                    states.len(),
-                    sent.len()
-                ),
-            }
+                topic: c.spec.topic.clone(),
+            });
+        }
+        skipped_no_frame = states.iter().take_while(|s| s.3.is_none()).count();
+        states.drain(..skipped_no_frame);
+    }
+    let (episode, used, mut report) = align(&info, &states, &sent, profile.control_period_s())
+        .ok_or_else(|| AlignError::TooShort {
+            path: path.to_path_buf(),
+            what: format!(
+                "{} states{} and {} commands do not make two ticks with a command before them",
+                states.len() + skipped_no_frame,
+                if camera.is_some() {
+                    format!(" ({skipped_no_frame} before the first camera frame)")
+                } else {
+                    String::new()
+                },
+                sent.len()
+            ),
         })?;
+    report.states += skipped_no_frame;
+    report.skipped_leading += skipped_no_frame;
+    let frames = match camera {
+        Some(c) => used
+            .iter()
+            .filter_map(|&si| states[si].3.and_then(|f| c.frames.get(f).cloned()))
+            .collect(),
+        None => Vec::new(),
+    };
     Ok(LoadedEpisode {
         info,
         episode,
+        frames,
         report,
     })
 }
 
-/// Put `states` on a grid at `period_s` and pair each with its command.
+/// The camera messages of an episode: the latest one is kept as it came
+/// and decoded only when a state follows it, so frames no tick uses are
+/// never decoded.
+struct CameraTrack<'p> {
+    spec: &'p CameraSpec,
+    /// The latest camera message not decoded yet, with its number.
+    pending: Option<(u64, RecordedMessage)>,
+    /// The frames decoded so far.
+    frames: Vec<Frame>,
+}
+
+impl<'p> CameraTrack<'p> {
+    fn new(spec: &'p CameraSpec) -> Self {
+        CameraTrack {
+            spec,
+            pending: None,
+            frames: Vec::new(),
+        }
+    }
+
+    /// Index into `frames` of the latest frame received so far.
+    fn latest(&mut self, path: &Path) -> Result<Option<usize>, AlignError> {
+        if let Some((index, m)) = self.pending.take() {
+            let frame = self.decode(&m).map_err(|e| match e {
+                Ok(wire) => AlignError::Wire {
+                    path: path.to_path_buf(),
+                    topic: m.channel.topic.clone(),
+                    index,
+                    source: Box::new(wire),
+                },
+                Err(image) => AlignError::Image {
+                    path: path.to_path_buf(),
+                    topic: m.channel.topic.clone(),
+                    index,
+                    source: Box::new(image),
+                },
+            })?;
+            self.frames.push(frame);
+        }
+        Ok(self.frames.len().checked_sub(1))
+    }
+
+    /// The frame in `m` at the camera's size: the message's recorded type
+    /// says raw or compressed (the profile's format when it names neither).
+    fn decode(&self, m: &RecordedMessage) -> Result<Frame, Result<WireError, ImageError>> {
+        let (w, h) = (self.spec.width_px, self.spec.height_px);
+        let compressed = match m.channel.schema_name.as_str() {
+            CompressedImage::TYPE_NAME => true,
+            Image::TYPE_NAME => false,
+            _ => self.spec.format == ImageFormat::Compressed,
+        };
+        if compressed {
+            let msg = msg::decode::<CompressedImage>(&m.data).map_err(Ok)?;
+            frame_from_compressed(&msg, w, h).map_err(Err)
+        } else {
+            let msg = msg::decode::<Image>(&m.data).map_err(Ok)?;
+            frame_from_image(&msg, w, h).map_err(Err)
+        }
+    }
+}
+
+/// States from stamps alone, for a profile with no JointState-wired state
+/// signals: as [`StateAssembler`] does, a new state when every one of
+/// `topics` has caught up to a newer stamp than the last state's.
+struct StampTicker {
+    topics: Vec<String>,
+    stamps: Vec<Option<f64>>,
+    last_s: f64,
+}
+
+impl StampTicker {
+    fn new(topics: Vec<&str>) -> Self {
+        StampTicker {
+            stamps: vec![None; topics.len()],
+            topics: topics.into_iter().map(str::to_string).collect(),
+            last_s: f64::NEG_INFINITY,
+        }
+    }
+
+    fn topic_index(&self, topic: &str) -> Option<usize> {
+        self.topics.iter().position(|t| t == topic)
+    }
+
+    /// The new state's stamp when a message of topic `i` stamped `stamp_s`
+    /// completed one.
+    fn on_stamp(&mut self, i: usize, stamp_s: f64) -> Option<f64> {
+        *self.stamps.get_mut(i)? = Some(stamp_s);
+        let oldest = self
+            .stamps
+            .iter()
+            .try_fold(f64::INFINITY, |o, s| s.map(|s| o.min(s)))?;
+        (oldest > self.last_s).then(|| {
+            self.last_s = oldest;
+            oldest
+        })
+    }
+}
+
+/// Put `states` on a grid at `period_s` and pair each with its command;
+/// also which state each tick took.
 fn align(
     info: &EpisodeInfo,
-    states: &[(f64, u64, Vec<f64>)],
+    states: &[ReadState],
     sent: &[(u64, Vec<f64>)],
     period_s: f64,
-) -> Option<(Episode, AlignReport)> {
+) -> Option<(Episode, Vec<usize>, AlignReport)> {
     let mut report = AlignReport {
         states: states.len(),
         commands: sent.len(),
@@ -195,9 +383,9 @@ fn align(
         .position(|s| s.1 > last_cmd_ns)
         .map_or(states.len(), |i| i + 1);
     report.skipped_trailing = states.len() - end;
-    let states = states.get(start..end)?;
-    let t0 = states[0].0;
-    let t_end = states.last()?.0;
+    let window = states.get(start..end)?;
+    let t0 = window[0].0;
+    let t_end = window.last()?.0;
     let n_ticks = ((t_end - t0) / period_s + 0.5).floor() as usize + 1;
     let mut episode = Episode {
         id: info.id.clone(),
@@ -205,26 +393,28 @@ fn align(
         state: Vec::with_capacity(n_ticks),
         command: Vec::with_capacity(n_ticks),
     };
+    let mut used = Vec::with_capacity(n_ticks);
     let (mut si, mut ci) = (0usize, 0usize);
     let mut last_used = None;
     for k in 0..n_ticks {
         let grid_s = t0 + k as f64 * period_s;
-        while si + 1 < states.len() && states[si + 1].0 <= grid_s + 0.5 * period_s {
+        while si + 1 < window.len() && window[si + 1].0 <= grid_s + 0.5 * period_s {
             si += 1;
         }
         if last_used == Some(si) {
             report.held_ticks += 1;
         }
         last_used = Some(si);
-        let (_, log_ns, s) = &states[si];
+        let (_, log_ns, s, _) = &window[si];
         while ci + 1 < sent.len() && sent[ci + 1].0 < *log_ns {
             ci += 1;
         }
         episode.state.push(s.clone());
         episode.command.push(sent[ci].1.clone());
+        used.push(start + si);
     }
     report.ticks = episode.len();
-    (episode.len() >= 2).then_some((episode, report))
+    (episode.len() >= 2).then_some((episode, used, report))
 }
 
 /// Whether an episode is training data: a finished demonstration not labelled

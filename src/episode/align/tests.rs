@@ -148,3 +148,138 @@ fn states_after_the_last_command_end_the_episode() {
     assert_eq!(loaded.episode.state.last().unwrap()[0], 6.0);
     assert_eq!(loaded.report.skipped_trailing, 3);
 }
+
+fn pr2() -> RobotProfile {
+    RobotProfile::from_toml_str(
+        crate::experiment::pr2::PROFILE_TEXT,
+        Path::new("builtin:pr2"),
+    )
+    .unwrap()
+}
+
+/// How a fake PR2 episode's camera behaves.
+#[derive(Clone, Copy, PartialEq)]
+enum Camera {
+    /// Frame `k` (8x8, every byte `10 k`) at `200 k + 100` ms.
+    Frames,
+    /// No camera messages.
+    None,
+    /// Frame 2 has an encoding kata does not read.
+    BadEncoding,
+}
+
+/// A fake PR2 episode: both arms' JointState `k` stamped `0.2 k` s at
+/// `200 k` ms, command `k` at `200 k + 50` ms, and the camera as `camera`.
+fn record_pr2(dir: &Path, n: u64, camera: Camera) -> PathBuf {
+    use crate::wire::msg::{Header, Time};
+    let profile = pr2();
+    let mut m = meta();
+    m.robot = "pr2".into();
+    m.robot_profile = "pr2".into();
+    let mut rec = Recorder::create(dir, "ep", m, RecordOptions::default()).unwrap();
+    let mut ch = std::collections::HashMap::new();
+    for t in crate::wire::topics::robot_topics(&profile, "pr2") {
+        let id = rec
+            .add_channel(&t.ros_topic, t.type_name, t.schema)
+            .unwrap();
+        ch.insert(t.key.clone(), id);
+    }
+    let commands = CommandCodec::new(&profile);
+    let names: Vec<String> = profile.observed.iter().map(|s| s.name.clone()).collect();
+    for k in 0..n {
+        let log = k * 200 * MS;
+        let js = JointState {
+            header: Header {
+                stamp: Time::from_secs_f64(k as f64 * 0.2),
+                frame_id: String::new(),
+            },
+            name: names.clone(),
+            position: vec![-0.1; names.len()],
+            velocity: Vec::new(),
+            effort: Vec::new(),
+        };
+        rec.write(ch["pr2/joint_states"], log, log, &msg::encode(&js).unwrap())
+            .unwrap();
+        let u = vec![k as f64 / 100.0; 7];
+        let (topic, a) = &commands.encode(&u)[0];
+        let at = log + 50 * MS;
+        rec.write(
+            ch[&format!("pr2/{topic}")],
+            at,
+            at,
+            &msg::encode(a).unwrap(),
+        )
+        .unwrap();
+        if camera != Camera::None {
+            let frame = Frame::new(8, 8, vec![(10 * k) as u8; 8 * 8 * 3]).unwrap();
+            let mut img = frame.to_image_msg(Header::default());
+            if camera == Camera::BadEncoding && k == 2 {
+                img.encoding = "yuv422".into();
+            }
+            let at = log + 100 * MS;
+            rec.write(
+                ch["pr2/head_camera/image_raw"],
+                at,
+                at,
+                &msg::encode(&img).unwrap(),
+            )
+            .unwrap();
+        }
+    }
+    rec.finish(Outcome::Success, "").unwrap();
+    dir.join("ep.mcap")
+}
+
+#[test]
+fn a_camera_profile_ticks_on_joint_states_with_the_latest_frame_and_nan_latents() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = record_pr2(tmp.path(), 8, Camera::Frames);
+    let loaded = load_episode(&path, &pr2()).unwrap();
+    let ep = &loaded.episode;
+    // State 0 comes before any frame; state 1 is the first after the first
+    // command and a frame: ticks are states 1..=7.
+    assert_eq!(ep.len(), 7);
+    assert_eq!(loaded.frames.len(), 7);
+    assert_eq!(loaded.report.skipped_leading, 1);
+    assert_eq!(loaded.report.states, 8);
+    for (t, (s, f)) in ep.state.iter().zip(&loaded.frames).enumerate() {
+        assert_eq!(s.len(), 12);
+        assert!(s.iter().all(|z| z.is_nan()), "tick {t}: {s:?}");
+        // State t + 1 at 200 (t + 1) ms: the latest frame is t (200 t + 100).
+        assert_eq!((f.width, f.height), (96, 96));
+        assert!(f.rgb.iter().all(|&b| b == (10 * t) as u8), "tick {t}");
+        assert_eq!(ep.command[t], vec![t as f64 / 100.0; 7], "tick {t}");
+    }
+}
+
+#[test]
+fn a_camera_profile_episode_without_frames_or_with_a_bad_one_is_an_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = record_pr2(tmp.path(), 6, Camera::None);
+    let err = load_episode(&path, &pr2()).unwrap_err();
+    assert!(matches!(err, AlignError::NoFrames { .. }), "{err}");
+    let text = err.to_string();
+    assert!(
+        text.contains("ep.mcap") && text.contains("head_camera/image_raw"),
+        "{text}"
+    );
+
+    let tmp = tempfile::tempdir().unwrap();
+    let path = record_pr2(tmp.path(), 6, Camera::BadEncoding);
+    let err = load_episode(&path, &pr2()).unwrap_err();
+    assert!(matches!(err, AlignError::Image { .. }), "{err}");
+    let text = err.to_string();
+    assert!(
+        text.contains("ep.mcap")
+            && text.contains("/pr2/head_camera/image_raw")
+            && text.contains("yuv422"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_profile_without_a_camera_has_no_frames() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = record(tmp.path(), 6, 0, &[]);
+    assert!(load_episode(&path, &tendon()).unwrap().frames.is_empty());
+}
