@@ -137,6 +137,30 @@ impl Adam {
         }
     }
 
+    /// Steps taken and the first and second moments ([`AeParams::data`]
+    /// layout), to save a run that will resume.
+    pub fn moments(&self) -> (u64, &[f32], &[f32]) {
+        (u64::try_from(self.t).unwrap_or(0), &self.m, &self.v)
+    }
+
+    /// Resume from saved [`Self::moments`]; refused when their lengths do
+    /// not fit the parameters.
+    pub fn set_moments(&mut self, step: u64, m: &[f32], v: &[f32]) -> Result<(), AeError> {
+        let n = self.m.len();
+        if m.len() != n || v.len() != n {
+            return Err(AeError::Config(format!(
+                "Adam moments have {} and {} values, the parameters {n}",
+                m.len(),
+                v.len()
+            )));
+        }
+        self.t = i32::try_from(step)
+            .map_err(|_| AeError::Config(format!("Adam step {step} is out of range")))?;
+        self.m.copy_from_slice(m);
+        self.v.copy_from_slice(v);
+        Ok(())
+    }
+
     fn step(&mut self, data: &mut [f32], grads: &[f32]) {
         self.t += 1;
         let (b1, b2, eps) = (0.9f32, 0.999f32, 1e-8f32);

@@ -9,6 +9,10 @@
 //! - `model.safetensors.json` ([`sidecar_path`]): the [`CheckpointMeta`]
 //!   fields, `optimizer` (`{"step": n}` or `null`) and `weights_sha256`.
 //!
+//! A policy for a robot with a camera also holds its autoencoder
+//! ([`VisionPart`], `vision.rs`): its tensors under `vision.` in the same
+//! weights file and its settings as the sidecar's optional `vision` field.
+//!
 //! Each file is written to a temp file in the same directory, fsynced,
 //! renamed over the target, then the directory is fsynced. The weights go
 //! first and the sidecar last, so a sidecar marks a complete checkpoint; its
@@ -26,6 +30,13 @@ use super::engine::Params;
 use super::norm::Normalizer;
 use super::rnnpb::{params_from_tensors, params_to_tensors, ParamsError, RnnpbConfig};
 use crate::durable::{self, FileError, Staged};
+
+mod vision;
+
+pub use vision::{
+    AeConfigV1, AeMoments, VisionMeta, VisionOptimizer, VisionPart, VISION_FORMAT_VERSION,
+    VISION_PREFIX,
+};
 
 /// The sidecar format this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
@@ -100,6 +111,8 @@ pub struct Checkpoint {
     pub params: Params,
     /// Adam's state, when training may resume.
     pub adam: Option<AdamMoments>,
+    /// The camera's autoencoder, for a robot whose state is the image latent.
+    pub vision: Option<VisionPart>,
 }
 
 /// Why a checkpoint could not be saved or loaded. Every variant names the file.
@@ -186,6 +199,9 @@ struct Sidecar {
     meta: CheckpointMeta,
     optimizer: Option<OptimizerState>,
     weights_sha256: String,
+    /// Absent in checkpoints without an autoencoder (and in every older one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    vision: Option<VisionMeta>,
 }
 
 const ADAM_M: &str = "adam.m";
@@ -216,6 +232,9 @@ impl Checkpoint {
                 tensors.insert(name.to_string(), t);
             }
         }
+        if let Some(v) = &self.vision {
+            v.insert_tensors(&mut tensors, &dev).map_err(candle_err)?;
+        }
         // Order, so that a crash anywhere leaves a loadable checkpoint: the
         // new weights staged, their sidecar as `pending`, the weights renamed
         // into place, the sidecar renamed into place.
@@ -226,6 +245,7 @@ impl Checkpoint {
             meta: self.meta.clone(),
             optimizer: self.adam.as_ref().map(|a| OptimizerState { step: a.step }),
             weights_sha256: digest,
+            vision: self.vision.as_ref().map(|v| v.meta.clone()),
         };
         let side = sidecar_path(path);
         let json = serde_json::to_vec_pretty(&sidecar).map_err(|source| CheckpointError::Json {
@@ -296,7 +316,16 @@ impl Checkpoint {
                 })
             }
         };
-        let ckpt = Checkpoint { meta, params, adam };
+        let vision = match sidecar.vision {
+            None => None,
+            Some(v) => Some(VisionPart::from_tensors(v, &tensors, path)?),
+        };
+        let ckpt = Checkpoint {
+            meta,
+            params,
+            adam,
+            vision,
+        };
         ckpt.validate(&sidecar_path(path))?;
         Ok(ckpt)
     }
@@ -358,6 +387,9 @@ impl Checkpoint {
                     return invalid(format!("`{name}` has {len} values, expected {want}"));
                 }
             }
+        }
+        if let Some(problem) = self.vision.as_ref().and_then(VisionPart::problem) {
+            return invalid(problem);
         }
         Ok(())
     }

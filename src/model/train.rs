@@ -378,6 +378,9 @@ pub struct CheckpointPlan<'a> {
     pub last: &'a Path,
     /// Wall time of the run before this one, when resuming [s].
     pub wall_before_s: f64,
+    /// The autoencoder every checkpoint of the run holds (for a robot whose
+    /// state is the camera latent).
+    pub vision: Option<&'a super::checkpoint::VisionPart>,
 }
 
 /// How a checkpointed run ended.
@@ -410,12 +413,13 @@ impl Trainer {
         let finished = self.run(cancel, |t, p| {
             on_progress(t, p);
             if p.epoch.is_multiple_of(every) && p.epoch < p.epochs {
-                let ckpt = t.to_checkpoint(
+                let mut ckpt = t.to_checkpoint(
                     plan.episodes,
                     plan.profile_name,
                     plan.profile_hash,
                     wall(&start),
                 );
+                ckpt.vision = plan.vision.cloned();
                 if let Err(e) = ckpt.save(plan.intermediate) {
                     save_error = Some(e);
                     return false;
@@ -430,8 +434,9 @@ impl Trainer {
             return Ok(TrainOutcome::Cancelled);
         }
         let wall_s = wall(&start);
-        let checkpoint =
+        let mut checkpoint =
             self.to_checkpoint(plan.episodes, plan.profile_name, plan.profile_hash, wall_s);
+        checkpoint.vision = plan.vision.cloned();
         checkpoint.save(plan.last)?;
         Ok(TrainOutcome::Finished {
             checkpoint: Box::new(checkpoint),
@@ -479,6 +484,7 @@ impl Trainer {
                 pb_m: self.adam_pb.m.clone(),
                 pb_v: self.adam_pb.v.clone(),
             }),
+            vision: None,
         }
     }
 

@@ -16,6 +16,9 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::model::ae_engine::{AeParams, Engine as AeEngine, FoldedEncoder};
 use crate::model::autoencoder::{hwc_u8_into_chw_f32, AeError, Autoencoder, AutoencoderConfig};
+use crate::model::checkpoint::{
+    AeMoments, VisionMeta, VisionOptimizer, VisionPart, VISION_FORMAT_VERSION,
+};
 use crate::model::train::TrainProgress;
 use crate::wire::image::Frame;
 
@@ -39,6 +42,9 @@ pub enum VisionError {
     /// Training was cancelled.
     #[error("cancelled")]
     Cancelled,
+    /// A saved run does not fit the frames it is to resume on.
+    #[error("cannot resume the autoencoder: {0}")]
+    Resume(String),
 }
 
 /// A trained autoencoder, ready to encode frames.
@@ -93,48 +99,32 @@ impl Vision {
         cancel: &AtomicBool,
         mut on_progress: impl FnMut(&TrainProgress),
     ) -> Result<VisionTraining, VisionError> {
-        if frames.is_empty() {
-            return Err(VisionError::NoFrames);
-        }
-        let cfg = AutoencoderConfig::paper();
-        let side = cfg.image_size as u32;
-        let len = cfg.image_len();
-        let mut images = vec![0.0f32; frames.len() * len];
-        for (f, out) in frames.iter().zip(images.chunks_exact_mut(len)) {
-            let sized = if f.width == side && f.height == side {
-                std::borrow::Cow::Borrowed(*f)
-            } else {
-                std::borrow::Cow::Owned((*f).clone().resized(side, side))
-            };
-            hwc_u8_into_chw_f32(&cfg, &sized.rgb, out)?;
-        }
-        let mut engine = AeEngine::new(AeParams::init_pytorch(&cfg, seed), AE_LR);
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0041_4531);
-        let mut loss_history = Vec::with_capacity(epochs);
+        let mut trainer = VisionTrainer::new(frames, seed)?;
         let start = Instant::now();
-        for epoch in 0..epochs {
-            if cancel.load(Ordering::Relaxed) {
-                return Err(VisionError::Cancelled);
-            }
-            let loss = f64::from(engine.train_epoch(&images, AE_BATCH, &mut rng)?);
-            loss_history.push(loss);
-            let elapsed = start.elapsed().as_secs_f64();
-            on_progress(&TrainProgress {
-                epoch: epoch + 1,
-                epochs,
-                loss,
-                elapsed_s: elapsed,
-                eta_s: elapsed / (epoch + 1) as f64 * (epochs - epoch - 1) as f64,
-            });
+        if !trainer.run(epochs, cancel, |_, p| {
+            on_progress(p);
+            true
+        })? {
+            return Err(VisionError::Cancelled);
         }
         let wall = start.elapsed().as_secs_f64();
         let images_per_s = (frames.len() * epochs) as f64 / wall.max(1e-9);
         Ok(VisionTraining {
-            vision: Vision::from_params(engine.params)?,
-            loss_history,
+            vision: trainer.vision()?,
+            loss_history: trainer.loss_history,
             images_per_s,
             wall_s: wall,
         })
+    }
+
+    /// Vision from a checkpoint's autoencoder.
+    pub fn from_part(part: &VisionPart) -> Result<Vision, VisionError> {
+        Vision::from_params(part.params.clone())
+    }
+
+    /// Its latent dimension (the length of [`Self::encode`]'s `z`).
+    pub fn latent_dim(&self) -> usize {
+        self.params.config.latent
     }
 
     /// `frame`'s latent code `z` (scaled to the input size first if needed).
@@ -199,6 +189,177 @@ impl Vision {
             rgb,
         })
     }
+}
+
+/// A resumable autoencoder training run on a fixed set of frames: the
+/// engine, Adam, the batch-shuffling generator and the loss history, saved
+/// into a checkpoint's [`VisionPart`] and resumed from one exactly.
+#[derive(Debug)]
+pub struct VisionTrainer {
+    engine: AeEngine,
+    images: Vec<f32>,
+    frames: usize,
+    rng: ChaCha8Rng,
+    seed: u64,
+    /// Mean loss of every epoch done so far.
+    pub loss_history: Vec<f64>,
+}
+
+impl VisionTrainer {
+    /// A fresh run of the paper's autoencoder on `frames`, weights and batch
+    /// order seeded by `seed`.
+    pub fn new(frames: &[&Frame], seed: u64) -> Result<VisionTrainer, VisionError> {
+        let cfg = AutoencoderConfig::paper();
+        let images = images_of(&cfg, frames)?;
+        Ok(VisionTrainer {
+            engine: AeEngine::new(AeParams::init_pytorch(&cfg, seed), AE_LR),
+            images,
+            frames: frames.len(),
+            rng: shuffler(seed),
+            seed,
+            loss_history: Vec::new(),
+        })
+    }
+
+    /// Resume the run saved in `part` on the same `frames`.
+    pub fn resume(frames: &[&Frame], part: &VisionPart) -> Result<VisionTrainer, VisionError> {
+        let meta = &part.meta;
+        if meta.frames != frames.len() {
+            return Err(VisionError::Resume(format!(
+                "it was trained on {} frames, there are {} now",
+                meta.frames,
+                frames.len()
+            )));
+        }
+        let images = images_of(&part.params.config, frames)?;
+        let mut engine = AeEngine::new(part.params.clone(), AE_LR);
+        let mut rng = shuffler(meta.seed);
+        match (&meta.optimizer, &part.moments) {
+            (Some(opt), Some(a)) => {
+                engine.adam.set_moments(opt.step, &a.m, &a.v)?;
+                rng.set_word_pos(u128::from(opt.shuffle_word_pos));
+            }
+            _ if meta.epochs_done == 0 => {}
+            _ => {
+                return Err(VisionError::Resume(
+                    "the checkpoint has no optimizer state to continue from".into(),
+                ))
+            }
+        }
+        Ok(VisionTrainer {
+            engine,
+            images,
+            frames: frames.len(),
+            rng,
+            seed: meta.seed,
+            loss_history: meta.loss_history.clone(),
+        })
+    }
+
+    /// Epochs done so far.
+    pub fn epoch(&self) -> usize {
+        self.loss_history.len()
+    }
+
+    /// Train until `epochs` epochs are done in all or `cancel` is set;
+    /// `on_progress` after every epoch, its `false` stops the run. Returns
+    /// whether the run finished.
+    pub fn run(
+        &mut self,
+        epochs: usize,
+        cancel: &AtomicBool,
+        mut on_progress: impl FnMut(&VisionTrainer, &TrainProgress) -> bool,
+    ) -> Result<bool, VisionError> {
+        let start = Instant::now();
+        let first = self.epoch();
+        while self.epoch() < epochs {
+            if cancel.load(Ordering::Relaxed) {
+                return Ok(false);
+            }
+            let loss = f64::from(
+                self.engine
+                    .train_epoch(&self.images, AE_BATCH, &mut self.rng)?,
+            );
+            self.loss_history.push(loss);
+            let elapsed = start.elapsed().as_secs_f64();
+            let done_here = (self.epoch() - first) as f64;
+            let progress = TrainProgress {
+                epoch: self.epoch(),
+                epochs,
+                loss,
+                elapsed_s: elapsed,
+                eta_s: elapsed / done_here * (epochs - self.epoch()) as f64,
+            };
+            if !on_progress(self, &progress) {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
+    /// The autoencoder as it stands, ready to encode.
+    pub fn vision(&self) -> Result<Vision, VisionError> {
+        Vision::from_params(self.engine.params.clone())
+    }
+
+    /// The run as a checkpoint's part: with Adam's state and the shuffle
+    /// position when `resumable`, for `epochs_target` epochs in all, after
+    /// `wall_s` of training.
+    pub fn to_part(&self, epochs_target: usize, wall_s: f64, resumable: bool) -> VisionPart {
+        let (step, m, v) = self.engine.adam.moments();
+        let word_pos = u64::try_from(self.rng.get_word_pos()).ok();
+        let resume = word_pos.filter(|_| resumable).map(|w| {
+            (
+                VisionOptimizer {
+                    step,
+                    shuffle_word_pos: w,
+                },
+                AeMoments {
+                    m: m.to_vec(),
+                    v: v.to_vec(),
+                },
+            )
+        });
+        VisionPart {
+            meta: VisionMeta {
+                format_version: VISION_FORMAT_VERSION,
+                config: (&self.engine.params.config).into(),
+                seed: self.seed,
+                frames: self.frames,
+                epochs_done: self.epoch(),
+                epochs_target,
+                loss_history: self.loss_history.clone(),
+                wall_s,
+                optimizer: resume.as_ref().map(|r| r.0),
+            },
+            params: self.engine.params.clone(),
+            moments: resume.map(|r| r.1),
+        }
+    }
+}
+
+/// The batch-shuffling generator of a run seeded by `seed`.
+fn shuffler(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed ^ 0x0041_4531)
+}
+
+/// `frames` scaled to `cfg`'s input and laid out as the engine takes them.
+fn images_of(cfg: &AutoencoderConfig, frames: &[&Frame]) -> Result<Vec<f32>, VisionError> {
+    if frames.is_empty() {
+        return Err(VisionError::NoFrames);
+    }
+    let side = cfg.image_size as u32;
+    let len = cfg.image_len();
+    let mut images = vec![0.0f32; frames.len() * len];
+    for (f, out) in frames.iter().zip(images.chunks_exact_mut(len)) {
+        let sized = if f.width == side && f.height == side {
+            std::borrow::Cow::Borrowed(*f)
+        } else {
+            std::borrow::Cow::Owned((*f).clone().resized(side, side))
+        };
+        hwc_u8_into_chw_f32(cfg, &sized.rgb, out)?;
+    }
+    Ok(images)
 }
 
 #[cfg(test)]

@@ -148,26 +148,36 @@ impl AeParams {
     pub fn load(config: &AutoencoderConfig, path: &std::path::Path) -> Result<Self, AeError> {
         let tensors = candle_core::safetensors::load(path, &Device::Cpu)
             .map_err(|e| AeError::Config(format!("{}: {e}", path.display())))?;
+        Self::from_tensors(config, &tensors, "")
+            .map_err(|e| AeError::Config(format!("{}: {e}", path.display())))
+    }
+
+    /// Parameters of shape `config` from named tensors, each under its name
+    /// with `prefix` before it (every tensor present and shape-checked;
+    /// others are ignored).
+    pub fn from_tensors(
+        config: &AutoencoderConfig,
+        tensors: &HashMap<String, Tensor>,
+        prefix: &str,
+    ) -> Result<Self, AeError> {
         let mut p = Self::zeros(config);
         for i in 0..p.slots.len() {
             let s = p.slots[i].clone();
-            let t = tensors.get(&s.name).ok_or_else(|| {
-                AeError::Config(format!(
-                    "{}: tensor `{}` is missing",
-                    path.display(),
-                    s.name
-                ))
-            })?;
+            let name = format!("{prefix}{}", s.name);
+            let t = tensors
+                .get(&name)
+                .ok_or_else(|| AeError::Config(format!("tensor `{name}` is missing")))?;
             if t.dims() != s.shape.as_slice() {
                 return Err(AeError::Config(format!(
-                    "{}: tensor `{}` has shape {:?}, expected {:?}",
-                    path.display(),
-                    s.name,
+                    "tensor `{name}` has shape {:?}, expected {:?}",
                     t.dims(),
                     s.shape
                 )));
             }
-            let v = t.flatten_all()?.to_vec1::<f32>()?;
+            let v = t
+                .to_dtype(candle_core::DType::F32)?
+                .flatten_all()?
+                .to_vec1::<f32>()?;
             p.data[s.offset..s.offset + s.len].copy_from_slice(&v);
         }
         Ok(p)

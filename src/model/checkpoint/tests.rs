@@ -49,6 +49,43 @@ fn sample(adam: bool) -> Checkpoint {
         },
         params,
         adam,
+        vision: None,
+    }
+}
+
+/// A small autoencoder's part, with Adam's state when `moments`.
+fn vision_part(moments: bool) -> VisionPart {
+    use crate::model::ae_engine::AeParams;
+    use crate::model::autoencoder::AutoencoderConfig;
+    let config = AutoencoderConfig {
+        image_size: 16,
+        image_channels: 3,
+        channels: vec![4, 8],
+        hidden: 8,
+        latent: 3,
+    };
+    let params = AeParams::init_pytorch(&config, 5);
+    let n = params.data.len();
+    VisionPart {
+        meta: VisionMeta {
+            format_version: VISION_FORMAT_VERSION,
+            config: (&config).into(),
+            seed: 5,
+            frames: 40,
+            epochs_done: 2,
+            epochs_target: 30,
+            loss_history: vec![0.08, f64::NAN],
+            wall_s: 3.5,
+            optimizer: moments.then_some(VisionOptimizer {
+                step: 6,
+                shuffle_word_pos: 1234,
+            }),
+        },
+        moments: moments.then(|| AeMoments {
+            m: (0..n).map(|i| i as f32 * 1e-4).collect(),
+            v: (0..n).map(|i| i as f32 * 1e-7).collect(),
+        }),
+        params,
     }
 }
 
@@ -246,4 +283,108 @@ fn a_crash_between_the_two_renames_leaves_a_loadable_checkpoint() {
     old.save(&path).unwrap();
     fs::copy(sidecar_path(&other), pending_sidecar_path(&path)).unwrap();
     assert_eq!(Checkpoint::load(&path).unwrap(), old);
+}
+
+#[test]
+fn a_checkpoint_with_vision_round_trips_in_one_file_pair() {
+    let dir = tempfile::tempdir().unwrap();
+    for moments in [true, false] {
+        let path = dir.path().join(format!("v{moments}.safetensors"));
+        let mut ck = sample(true);
+        ck.vision = Some(vision_part(moments));
+        ck.save(&path).unwrap();
+        let back = Checkpoint::load(&path).unwrap();
+        let (a, b) = (back.vision.as_ref().unwrap(), ck.vision.as_ref().unwrap());
+        // NaN != NaN: compare the loss history apart.
+        assert_eq!(a.meta.loss_history[0], 0.08);
+        assert!(a.meta.loss_history[1].is_nan());
+        let strip = |c: &Checkpoint| {
+            let mut c = c.clone();
+            if let Some(v) = c.vision.as_mut() {
+                v.meta.loss_history.clear();
+            }
+            c
+        };
+        assert_eq!(strip(&back), strip(&ck));
+        assert_eq!(a.params, b.params);
+        // The autoencoder's tensors sit beside the RNNPB's, under `vision.`.
+        let tensors = candle_core::safetensors::load(&path, &Device::Cpu).unwrap();
+        assert!(tensors.contains_key("pre.0.weight"));
+        assert!(
+            tensors.contains_key("vision.enc.conv0.weight"),
+            "{:?}",
+            tensors.keys()
+        );
+        assert_eq!(tensors.contains_key("vision.adam.m"), moments);
+        let side: serde_json::Value =
+            serde_json::from_slice(&fs::read(sidecar_path(&path)).unwrap()).unwrap();
+        assert_eq!(side["vision"]["format_version"], 1);
+        assert_eq!(side["vision"]["config"]["latent"], 3);
+    }
+    assert_eq!(files_in(dir.path()).len(), 4);
+}
+
+#[test]
+fn a_checkpoint_without_vision_keeps_the_old_sidecar_and_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    sample(true).save(&path).unwrap();
+    let side: serde_json::Value =
+        serde_json::from_slice(&fs::read(sidecar_path(&path)).unwrap()).unwrap();
+    // Exactly the fields of format 1 as written before the autoencoder.
+    let mut keys: Vec<&str> = side
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
+    keys.sort_unstable();
+    assert_eq!(
+        keys,
+        [
+            "config",
+            "epochs_done",
+            "epochs_target",
+            "format_version",
+            "loss_history",
+            "normalizer",
+            "optimizer",
+            "pb",
+            "profile_hash",
+            "profile_name",
+            "seed",
+            "wall_s",
+            "weights_sha256"
+        ]
+    );
+    let back = Checkpoint::load(&path).unwrap();
+    assert!(back.vision.is_none());
+    assert_eq!(back, sample(true));
+}
+
+#[test]
+fn a_bad_vision_part_is_an_error_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    let mut ck = sample(false);
+    ck.vision = Some(vision_part(true));
+
+    ck.save(&path).unwrap();
+    let err = tamper(&path, |v| v["vision"]["format_version"] = 2.into());
+    let msg = err.to_string();
+    assert!(
+        msg.contains("vision format_version 2") && msg.contains("m.safetensors"),
+        "{msg}"
+    );
+
+    ck.save(&path).unwrap();
+    let err = tamper(&path, |v| v["vision"]["config"]["hidden"] = 9.into());
+    assert!(matches!(err, CheckpointError::Invalid { .. }), "{err}");
+    assert!(err.to_string().contains("vision.enc.fc0"), "{err}");
+
+    // Moments without the optimizer state that goes with them.
+    let mut odd = ck.clone();
+    odd.vision.as_mut().unwrap().meta.optimizer = None;
+    let err = odd.save(&path).unwrap_err();
+    assert!(err.to_string().contains("together"), "{err}");
 }
