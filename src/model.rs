@@ -11,6 +11,7 @@ pub mod dataset;
 pub mod engine;
 pub mod norm;
 pub mod pb;
+pub mod policy_train;
 pub mod rnnpb;
 pub mod train;
 pub mod vision;

@@ -11,7 +11,8 @@ use crate::model::checkpoint::{Checkpoint, CheckpointError, PbEntry};
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{Channels, OnlinePb, PbRegion, PbSettings, StyleCost, StyleTerm};
-use crate::profile::RobotProfile;
+use crate::model::vision::Vision;
+use crate::profile::{RobotProfile, SignalKind};
 use crate::robots::Robot;
 
 /// Why a policy could not be set up.
@@ -41,6 +42,15 @@ pub enum PolicyError {
         profile: String,
         /// Signals the profile has.
         has: usize,
+    },
+    /// A robot whose state is the camera latent needs the checkpoint's
+    /// autoencoder, trained through to the RNNPB.
+    #[error("{path}: {problem}")]
+    Vision {
+        /// Checkpoint.
+        path: PathBuf,
+        /// What is missing or wrong.
+        problem: String,
     },
     /// A `p` of the wrong length.
     #[error("p has {got} values, the policy's p has {expected}")]
@@ -94,6 +104,8 @@ pub struct LoadedPolicy {
     pub pb_dim: usize,
     /// Final training loss.
     pub final_loss: Option<f64>,
+    /// The camera's autoencoder, for a robot whose state is the image latent.
+    pub vision: Option<Vision>,
 }
 
 impl LoadedPolicy {
@@ -116,8 +128,43 @@ impl LoadedPolicy {
                 has: n_x,
             });
         }
+        let vision = match &ckpt.vision {
+            Some(part) => {
+                let vision_err = |problem: String| PolicyError::Vision {
+                    path: path.to_path_buf(),
+                    problem,
+                };
+                if ckpt.meta.epochs_done == 0 {
+                    return Err(vision_err(
+                        "training stopped in its autoencoder phase, before the RNNPB; \
+                         resume it with `kata train --resume`"
+                            .into(),
+                    ));
+                }
+                let latent = profile.state_indices_of_kind(SignalKind::ImageLatent).len();
+                if part.meta.config.latent != latent {
+                    return Err(vision_err(format!(
+                        "its autoencoder gives {} numbers, profile `{}` has {latent} image-latent signals",
+                        part.meta.config.latent, profile.name
+                    )));
+                }
+                Some(Vision::from_part(part).map_err(|e| vision_err(e.to_string()))?)
+            }
+            None if profile.camera.is_some() || profile.has_state_kind(SignalKind::ImageLatent) => {
+                return Err(PolicyError::Vision {
+                    path: path.to_path_buf(),
+                    problem: format!(
+                        "profile `{}` sees the robot through its camera, and this checkpoint has no autoencoder; \
+                         train it again with this build's `kata train`",
+                        profile.name
+                    ),
+                });
+            }
+            None => None,
+        };
         Ok(Self {
             path: path.to_path_buf(),
+            vision,
             pb_dim: ckpt.meta.config.n_pb,
             final_loss: ckpt.meta.loss_history.last().copied(),
             engine: Engine::new(ckpt.params),

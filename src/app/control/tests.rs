@@ -78,6 +78,7 @@ fn policy(profile: &RobotProfile) -> LoadedPolicy {
             .collect(),
         pb_dim: 2,
         final_loss: None,
+        vision: None,
     }
 }
 
