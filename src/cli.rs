@@ -487,6 +487,10 @@ pub struct TrainArgs {
     /// Write a checkpoint every N epochs.
     #[arg(long = "checkpoint-every", default_value_t = 500)]
     pub checkpoint_every: usize,
+    /// Autoencoder epochs, for a robot whose state is its camera's latent
+    /// (trained first, on every episode's frames).
+    #[arg(long = "ae-epochs", default_value_t = crate::model::policy_train::DEFAULT_AE_EPOCHS)]
+    pub ae_epochs: usize,
     /// Resume from the checkpoint at `--out`.
     #[arg(long)]
     pub resume: bool,

@@ -34,6 +34,7 @@ fn event_json(event: &Event, last_progress: &mut Instant) -> Option<Value> {
         Event::Recording(r) => json!({"event": "recording", "detail": r}),
         Event::Control(c) => json!({"event": "control", "detail": c}),
         Event::Trainer(TrainerEvent::Progress {
+            phase,
             epoch,
             epochs,
             loss,
@@ -44,7 +45,7 @@ fn event_json(event: &Event, last_progress: &mut Instant) -> Option<Value> {
                 return None;
             }
             *last_progress = Instant::now();
-            json!({"event": "training", "epoch": epoch, "epochs": epochs, "loss": loss, "eta_s": eta_s})
+            json!({"event": "training", "phase": phase, "epoch": epoch, "epochs": epochs, "loss": loss, "eta_s": eta_s})
         }
         Event::Trainer(t) => json!({"event": "trainer", "detail": t}),
         Event::PolicyLoaded(Some(policy)) => {

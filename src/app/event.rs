@@ -11,6 +11,7 @@ use serde::Serialize;
 use crate::episode::meta::{EpisodeInfo, Outcome};
 use crate::link::safety::SafetyCounts;
 use crate::model::pb::{PbTerms, StyleCost, StyleTerm};
+pub use crate::model::policy_train::TrainPhase;
 
 use super::policy::LoadedPolicy;
 
@@ -430,15 +431,18 @@ pub enum TrainerEvent {
     },
     /// Progress (a few times per second).
     Progress {
-        /// Epochs done.
+        /// What is training: the camera's autoencoder first (robots whose
+        /// state is the image latent), then the RNNPB.
+        phase: TrainPhase,
+        /// Epochs done in this phase.
         epoch: usize,
-        /// Epochs in all.
+        /// Epochs of this phase in all.
         epochs: usize,
         /// Loss of the last epoch.
         loss: f64,
-        /// Estimated time left [s].
+        /// Estimated time left in this phase [s].
         eta_s: f64,
-        /// Every `p_k` now.
+        /// Every `p_k` now (empty in the autoencoder phase).
         pks: Vec<Vec<f64>>,
     },
     /// Done: the checkpoint is the current policy.

@@ -355,6 +355,7 @@ impl Session {
                     episodes: self.store.dir().to_path_buf(),
                     checkpoint: self.checkpoint_path(),
                     epochs,
+                    ae_epochs: crate::model::policy_train::DEFAULT_AE_EPOCHS,
                     seed: self.config.seed,
                 };
                 self.trainer = Some(TrainerWorker::spawn(

@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use super::event::{
     Action, ControlCmd, ControlNotice, Effect, Event, LabelForm, ModeKind, Notice, PolicyInfo,
-    RobotTick, Tab,
+    RobotTick, Tab, TrainPhase,
 };
 use super::settings::StationSettingsV2;
 use crate::clock::Clock;
@@ -83,6 +83,8 @@ pub struct PendingRecording {
 pub struct TrainerView {
     /// Training now.
     pub running: bool,
+    /// The phase of the last progress report (`None` before the first).
+    pub phase: Option<TrainPhase>,
     /// Epochs done.
     pub epoch: usize,
     /// Epochs asked for.

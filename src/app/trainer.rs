@@ -1,7 +1,9 @@
 //! The trainer worker: trains on the episode directory's training episodes
-//! on its own thread, reports progress a few times per second, writes an
-//! intermediate checkpoint every few hundred epochs, and at the end writes
-//! the checkpoint that becomes the current policy. Cancel leaves the current
+//! on its own thread ([`train_policy`]: for a robot with a camera latent, the
+//! autoencoder and then the RNNPB), reports progress of each phase a few
+//! times per second, writes an intermediate checkpoint every few hundred
+//! RNNPB epochs (every few autoencoder epochs), and at the end writes the
+//! checkpoint that becomes the current policy. Cancel leaves the current
 //! policy as it was.
 
 use std::path::PathBuf;
@@ -13,7 +15,10 @@ use std::time::{Duration, Instant};
 
 use super::event::{Event, TrainerEvent};
 use crate::episode::align::load_training_set;
-use crate::model::train::{CheckpointPlan, TrainConfig, TrainOutcome, Trainer};
+use crate::model::policy_train::{
+    train_policy, PhaseProgress, PolicyTrainJob, DEFAULT_AE_CHECKPOINT_EVERY,
+};
+use crate::model::train::{TrainConfig, TrainOutcome, Trainer};
 use crate::profile::RobotProfile;
 
 /// Epochs between intermediate checkpoints.
@@ -28,8 +33,10 @@ pub struct TrainJob {
     pub episodes: PathBuf,
     /// Checkpoint to write (the current policy).
     pub checkpoint: PathBuf,
-    /// Epochs.
+    /// RNNPB epochs.
     pub epochs: usize,
+    /// Autoencoder epochs (robots with a camera latent).
+    pub ae_epochs: usize,
     /// Weight seed.
     pub seed: u64,
 }
@@ -125,7 +132,8 @@ fn train(
             job.episodes.display()
         ));
     }
-    let episodes: Vec<_> = loaded.iter().map(|l| l.episode.clone()).collect();
+    let (mut episodes, frames): (Vec<_>, Vec<_>) =
+        loaded.into_iter().map(|l| (l.episode, l.frames)).unzip();
     let _ = events.send(Event::Trainer(TrainerEvent::Started {
         episodes: episodes.iter().map(|e| e.id.clone()).collect(),
         labels: episodes.iter().map(|e| e.labels.clone()).collect(),
@@ -137,35 +145,42 @@ fn train(
         pb_dim: profile.pb_dim,
         ..TrainConfig::default()
     };
-    let mut trainer = Trainer::new(&episodes, profile.n_state(), config);
     if let Some(dir) = job.checkpoint.parent() {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
     let intermediate = job.in_progress();
-    let plan = CheckpointPlan {
-        episodes: &episodes,
-        profile_name: &profile.name,
-        profile_hash: &profile.source_hash,
-        every: CHECKPOINT_EVERY,
+    let policy_job = PolicyTrainJob {
+        profile,
+        rnnpb: &config,
+        ae_epochs: job.ae_epochs,
+        checkpoint_every: CHECKPOINT_EVERY,
+        ae_checkpoint_every: DEFAULT_AE_CHECKPOINT_EVERY,
         intermediate: &intermediate,
         last: &job.checkpoint,
-        wall_before_s: 0.0,
+        resume: None,
     };
     let mut last_sent = Instant::now() - PROGRESS_EVERY;
-    let outcome = trainer
-        .run_checkpointed(&plan, cancel, |t, p| {
+    let outcome = train_policy(
+        &policy_job,
+        &mut episodes,
+        &frames,
+        cancel,
+        |pp: &PhaseProgress<'_>| {
+            let p = pp.progress;
             if last_sent.elapsed() >= PROGRESS_EVERY || p.epoch == p.epochs {
                 last_sent = Instant::now();
                 let _ = events.send(Event::Trainer(TrainerEvent::Progress {
+                    phase: pp.phase,
                     epoch: p.epoch,
                     epochs: p.epochs,
                     loss: p.loss,
                     eta_s: p.eta_s,
-                    pks: pks_of(t),
+                    pks: pp.trainer.map(pks_of).unwrap_or_default(),
                 }));
             }
-        })
-        .map_err(|e| format!("writing a checkpoint: {e}"))?;
+        },
+    )
+    .map_err(|e| e.to_string())?;
     Ok(match outcome {
         TrainOutcome::Cancelled => None,
         TrainOutcome::Finished { checkpoint, wall_s } => Some(TrainerEvent::Finished {

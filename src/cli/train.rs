@@ -12,8 +12,12 @@ use crate::episode::align::load_training_set;
 use crate::episode::csv::read_dir;
 use crate::episode::Episode;
 use crate::model::checkpoint::{sidecar_path, Checkpoint};
-use crate::model::train::{CheckpointPlan, TrainConfig, TrainOutcome, Trainer};
+use crate::model::policy_train::{
+    train_policy, PolicyTrainJob, TrainPhase, DEFAULT_AE_CHECKPOINT_EVERY,
+};
+use crate::model::train::{TrainConfig, TrainOutcome};
 use crate::profile::RobotProfile;
+use crate::wire::image::Frame;
 
 /// `kata train`.
 pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
@@ -35,7 +39,7 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("cannot create directory {}", parent.display()))?;
     }
-    let episodes = read_episodes(&dir, &profile)?;
+    let (mut episodes, frames) = read_episodes(&dir, &profile)?;
     if episodes.is_empty() {
         bail!(
             "{}: no training episodes (recorded demonstrations or *.csv); record some with `kata record`",
@@ -43,61 +47,87 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         );
     }
     let out = &out;
-    let mut wall_before = 0.0;
-    let mut trainer = if args.resume && sidecar_path(out).exists() {
+    let resume = if args.resume && sidecar_path(out).exists() {
         let ckpt = Checkpoint::load(out)?;
-        if ckpt.meta.profile_hash != profile.source_hash {
-            bail!(
-                "{}: trained for profile `{}` ({}), not `{}` ({})",
-                out.display(),
-                ckpt.meta.profile_name,
-                ckpt.meta.profile_hash,
-                profile.name,
-                profile.source_hash
-            );
+        match &ckpt.vision {
+            Some(v) if ckpt.meta.epochs_done == 0 => eprintln!(
+                "resuming the autoencoder at epoch {} of {}",
+                v.meta.epochs_done, args.ae_epochs
+            ),
+            _ => eprintln!(
+                "resuming at epoch {} of {}",
+                ckpt.meta.epochs_done, args.epochs
+            ),
         }
-        let t = Trainer::resume(&ckpt, &episodes, args.epochs)
-            .with_context(|| format!("resuming from {}", out.display()))?;
-        eprintln!("resuming at epoch {} of {}", t.epoch(), args.epochs);
-        wall_before = ckpt.meta.wall_s;
-        t
+        Some(ckpt)
     } else {
-        let config = TrainConfig {
-            epochs: args.epochs,
-            seed: args.seed,
-            pb_dim: args.pb_dim.unwrap_or(profile.pb_dim),
-            ..TrainConfig::default()
-        };
-        Trainer::new(&episodes, profile.n_state(), config)
+        None
     };
+    let config = TrainConfig {
+        epochs: args.epochs,
+        seed: args.seed,
+        pb_dim: args.pb_dim.unwrap_or(profile.pb_dim),
+        ..TrainConfig::default()
+    };
+    let n_frames: usize = frames.iter().map(Vec::len).sum();
     eprintln!(
-        "training on {} episodes ({} ticks in all), {} parameters, writing {}",
+        "training on {} episodes ({} ticks in all{}), writing {}",
         episodes.len(),
         episodes.iter().map(|e| e.len()).sum::<usize>(),
-        trainer.engine.params.data.len(),
+        if n_frames > 0 {
+            format!(", {n_frames} camera frames for the autoencoder first")
+        } else {
+            String::new()
+        },
         out.display()
     );
-    let cancel = AtomicBool::new(false);
-    let mut bar = ProgressLine::new("training");
-    let plan = CheckpointPlan {
-        episodes: &episodes,
-        profile_name: &profile.name,
-        profile_hash: &profile.source_hash,
-        every: args.checkpoint_every.max(1),
+    let job = PolicyTrainJob {
+        profile: &profile,
+        rnnpb: &config,
+        ae_epochs: args.ae_epochs,
+        checkpoint_every: args.checkpoint_every.max(1),
+        ae_checkpoint_every: DEFAULT_AE_CHECKPOINT_EVERY,
         intermediate: out,
         last: out,
-        wall_before_s: wall_before,
+        resume: resume.as_ref(),
     };
-    let outcome = trainer.run_checkpointed(&plan, &cancel, |_, p| bar.update(p));
-    bar.finish();
-    let ckpt = match outcome.context("writing a checkpoint")? {
+    let cancel = AtomicBool::new(false);
+    let mut ae_bar = ProgressLine::new("autoencoder");
+    let mut bar = ProgressLine::new("training");
+    let mut phase = None;
+    let outcome = train_policy(&job, &mut episodes, &frames, &cancel, |pp| {
+        if phase != Some(pp.phase) {
+            if phase == Some(TrainPhase::Autoencoder) {
+                ae_bar.finish();
+            }
+            phase = Some(pp.phase);
+        }
+        match pp.phase {
+            TrainPhase::Autoencoder => ae_bar.update(pp.progress),
+            TrainPhase::Rnnpb => bar.update(pp.progress),
+        }
+    });
+    match phase {
+        Some(TrainPhase::Autoencoder) => ae_bar.finish(),
+        Some(TrainPhase::Rnnpb) => bar.finish(),
+        None => {}
+    }
+    let ckpt = match outcome.with_context(|| format!("training into {}", out.display()))? {
         TrainOutcome::Finished { checkpoint, .. } => checkpoint,
         TrainOutcome::Cancelled => bail!("training stopped before the last epoch"),
     };
+    if let Some(v) = &ckpt.vision {
+        eprintln!(
+            "autoencoder: {} epochs on {} frames, final loss {:.3e}",
+            v.meta.epochs_done,
+            v.meta.frames,
+            v.meta.loss_history.last().copied().unwrap_or(f64::NAN)
+        );
+    }
     eprintln!(
         "done: {} epochs, final loss {:.3e}; checkpoint {} (+ .json)",
-        trainer.epoch(),
-        trainer.loss_history.last().copied().unwrap_or(f64::NAN),
+        ckpt.meta.epochs_done,
+        ckpt.meta.loss_history.last().copied().unwrap_or(f64::NAN),
         out.display()
     );
     for e in &ckpt.meta.pb {
@@ -112,9 +142,12 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Training episodes with each one's camera frames (one per tick, or none).
+type EpisodesAndFrames = (Vec<Episode>, Vec<Vec<Frame>>);
+
 /// Recorded MCAP episodes when `dir` has any (an index or `.mcap` files),
-/// else CSV files.
-fn read_episodes(dir: &std::path::Path, profile: &RobotProfile) -> Result<Vec<Episode>> {
+/// else CSV files (without frames).
+fn read_episodes(dir: &std::path::Path, profile: &RobotProfile) -> Result<EpisodesAndFrames> {
     let has_mcap = dir.join("episodes.json").exists()
         || std::fs::read_dir(dir)
             .map(|rd| {
@@ -123,7 +156,9 @@ fn read_episodes(dir: &std::path::Path, profile: &RobotProfile) -> Result<Vec<Ep
             })
             .unwrap_or(false);
     if !has_mcap {
-        return Ok(read_dir(dir, profile)?);
+        let episodes = read_dir(dir, profile)?;
+        let frames = vec![Vec::new(); episodes.len()];
+        return Ok((episodes, frames));
     }
     let loaded = load_training_set(dir, profile)?;
     for l in &loaded {
@@ -149,5 +184,5 @@ fn read_episodes(dir: &std::path::Path, profile: &RobotProfile) -> Result<Vec<Ep
             }
         );
     }
-    Ok(loaded.into_iter().map(|l| l.episode).collect())
+    Ok(loaded.into_iter().map(|l| (l.episode, l.frames)).unzip())
 }

@@ -109,6 +109,7 @@ fn training_with_a_loss_curve() {
     for e in (10..=600).step_by(10) {
         let s = e as f64 / 600.0;
         app.update(Event::Trainer(TrainerEvent::Progress {
+            phase: crate::app::event::TrainPhase::Rnnpb,
             epoch: e,
             epochs: 1500,
             loss: 0.9 * (-(e as f64) / 120.0).exp() + 1e-4,

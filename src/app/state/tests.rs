@@ -501,6 +501,7 @@ fn training_needs_episodes_and_reports_progress() {
     let effects = app.update(key(KeyCode::Char('t')));
     assert!(effects.contains(&Effect::StartTraining { epochs: 1500 }));
     app.update(Event::Trainer(TrainerEvent::Progress {
+        phase: crate::app::event::TrainPhase::Rnnpb,
         epoch: 10,
         epochs: 1500,
         loss: 0.5,
@@ -509,6 +510,38 @@ fn training_needs_episodes_and_reports_progress() {
     }));
     assert_eq!(app.trainer.loss, vec![(10, 0.5)]);
     assert_eq!(app.trainer.pks, vec![vec![0.1, 0.2]]);
+}
+
+#[test]
+fn each_training_phase_has_its_own_loss_curve_and_is_announced() {
+    use crate::app::event::TrainPhase;
+    let (mut app, _) = test_app();
+    let progress = |phase, epoch, loss| {
+        Event::Trainer(TrainerEvent::Progress {
+            phase,
+            epoch,
+            epochs: 30,
+            loss,
+            eta_s: 5.0,
+            pks: Vec::new(),
+        })
+    };
+    let announced = |effects: &[Effect], what: &str| {
+        effects
+            .iter()
+            .any(|e| matches!(e, Effect::Emit(n) if n.text.contains(what)))
+    };
+    let effects = app.update(progress(TrainPhase::Autoencoder, 1, 0.08));
+    assert!(announced(&effects, "autoencoder"), "{effects:?}");
+    assert!(app
+        .update(progress(TrainPhase::Autoencoder, 2, 0.05))
+        .is_empty());
+    assert_eq!(app.trainer.phase, Some(TrainPhase::Autoencoder));
+    assert_eq!(app.trainer.loss, vec![(1, 0.08), (2, 0.05)]);
+    let effects = app.update(progress(TrainPhase::Rnnpb, 1, 0.9));
+    assert!(announced(&effects, "RNNPB"), "{effects:?}");
+    assert_eq!(app.trainer.phase, Some(TrainPhase::Rnnpb));
+    assert_eq!(app.trainer.loss, vec![(1, 0.9)]);
 }
 
 #[test]

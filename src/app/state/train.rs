@@ -2,7 +2,7 @@
 //! label the PB plot is coloured by.
 
 use super::{App, TrainerView};
-use crate::app::event::{Effect, Notice, TrainerEvent};
+use crate::app::event::{Effect, Notice, TrainPhase, TrainerEvent};
 
 impl App {
     pub(super) fn train_start(&mut self, epochs: Option<usize>) -> Vec<Effect> {
@@ -71,18 +71,34 @@ impl App {
                 )))]
             }
             TrainerEvent::Progress {
+                phase,
                 epoch,
                 epochs,
                 loss,
                 eta_s,
                 pks,
             } => {
+                let mut effects = Vec::new();
+                if self.trainer.phase != Some(phase) {
+                    // A new phase: its own loss curve.
+                    self.trainer.loss.clear();
+                    if self.trainer.phase.is_some() || phase == TrainPhase::Autoencoder {
+                        effects.push(self.notice(Notice::info(format!(
+                            "training the {}",
+                            match phase {
+                                TrainPhase::Autoencoder => "camera's autoencoder",
+                                TrainPhase::Rnnpb => "RNNPB",
+                            }
+                        ))));
+                    }
+                    self.trainer.phase = Some(phase);
+                }
                 self.trainer.epoch = epoch;
                 self.trainer.epochs = epochs;
                 self.trainer.eta_s = eta_s;
                 self.trainer.loss.push((epoch, loss));
                 self.trainer.pks = pks;
-                Vec::new()
+                effects
             }
             TrainerEvent::Finished {
                 checkpoint,
