@@ -117,11 +117,12 @@ pub fn run(mut session: Session) {
             // that hears `played` may start the next one.
             if session.app.play.runs_ended != runs_ended && !session.app.play_in_progress() {
                 runs_ended = session.app.play.runs_ended;
-                if let Some(t) = session.app.play.last_mean_tension_n {
-                    print(
-                        json!({"event": "played", "mean_tension_n": t, "p_final": session.app.play.trail.back()}),
-                    );
-                }
+                // The mean tension is null for a robot without tensions.
+                print(json!({
+                    "event": "played",
+                    "mean_tension_n": session.app.play.last_mean_tension_n,
+                    "p_final": session.app.play.trail.back(),
+                }));
             }
             if session.app.should_quit {
                 session.shutdown();

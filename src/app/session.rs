@@ -245,6 +245,10 @@ impl Session {
         let event = match event {
             Event::PolicyLoaded(p) => {
                 let info = p.as_deref().map(policy_info);
+                // A camera robot's frames are encoded with the policy's
+                // autoencoder from now on, in every mode.
+                let vision = p.as_ref().and_then(|p| p.vision.clone()).map(Box::new);
+                self.control(ControlMsg::Vision(vision));
                 self.policy = p;
                 Event::Policy(info)
             }

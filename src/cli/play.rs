@@ -13,7 +13,7 @@ use crate::app::drive::hold;
 use crate::app::paths;
 use crate::app::policy::{p_text as fmt_p, parse_alphas, run_labels, start_command, LoadedPolicy};
 use crate::app::take::{Ending, Take, TakeEnd};
-use crate::control::{run_closed_loop, RunSettings};
+use crate::control::{run_closed_loop_seeing, Perception, RunSettings};
 use crate::episode::meta::{self, EpisodeKind, EpisodeMeta, Outcome};
 use crate::episode::store::EpisodeStore;
 use crate::link::safety::SafetyFilter;
@@ -141,7 +141,12 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
         start_command: start,
         state_timeout_s: timeout.as_secs_f64(),
     };
-    let result = run_closed_loop(
+    // A camera robot: each frame encoded with the checkpoint's autoencoder.
+    let mut perception = policy
+        .vision
+        .clone()
+        .and_then(|v| Perception::new(v, &profile));
+    let result = run_closed_loop_seeing(
         &mut link,
         &mut filter,
         &policy.engine,
@@ -149,6 +154,7 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
         &p0,
         online.as_mut(),
         &settings,
+        perception.as_mut(),
     );
     let info = match take {
         None => None,

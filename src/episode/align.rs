@@ -159,11 +159,9 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
             expected: profile.name.clone(),
         });
     }
+    // A profile whose state is all derived (the camera latent) ticks on its
+    // observed JointStates, which the codec reads beside the state.
     let mut assembler = StateAssembler::new(StateCodec::new(profile));
-    // A profile whose state is all derived (the camera latent) has no state
-    // topics for the assembler; it ticks on its observed JointStates.
-    let mut ticker =
-        (assembler.codec().n_topics() == 0).then(|| StampTicker::new(profile.state_topics()));
     let mut camera = profile.camera.as_ref().map(CameraTrack::new);
     let commands = CommandCodec::new(profile);
     let mut states: Vec<ReadState> = Vec::new();
@@ -193,13 +191,6 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
                 .on_message(i, &js)
                 .map_err(codec)?
                 .map(|s| (s.stamp_s, s.values))
-        } else if let Some((t, i)) = ticker
-            .as_mut()
-            .and_then(|t| t.topic_index(topic).map(|i| (t, i)))
-        {
-            let js = msg::decode::<JointState>(&m.data).map_err(wire)?;
-            t.on_stamp(i, js.header.stamp.as_secs_f64())
-                .map(|stamp| (stamp, vec![f64::NAN; profile.n_state()]))
         } else if let Some(i) = commands.topic_index(topic) {
             let a = msg::decode::<Float64MultiArray>(&m.data).map_err(wire)?;
             commands.decode_into(i, &a, &mut command).map_err(codec)?;
@@ -321,43 +312,6 @@ impl<'p> CameraTrack<'p> {
             let msg = msg::decode::<Image>(&m.data).map_err(Ok)?;
             frame_from_image(&msg, w, h).map_err(Err)
         }
-    }
-}
-
-/// States from stamps alone, for a profile with no JointState-wired state
-/// signals: as [`StateAssembler`] does, a new state when every one of
-/// `topics` has caught up to a newer stamp than the last state's.
-struct StampTicker {
-    topics: Vec<String>,
-    stamps: Vec<Option<f64>>,
-    last_s: f64,
-}
-
-impl StampTicker {
-    fn new(topics: Vec<&str>) -> Self {
-        StampTicker {
-            stamps: vec![None; topics.len()],
-            topics: topics.into_iter().map(str::to_string).collect(),
-            last_s: f64::NEG_INFINITY,
-        }
-    }
-
-    fn topic_index(&self, topic: &str) -> Option<usize> {
-        self.topics.iter().position(|t| t == topic)
-    }
-
-    /// The new state's stamp when a message of topic `i` stamped `stamp_s`
-    /// completed one.
-    fn on_stamp(&mut self, i: usize, stamp_s: f64) -> Option<f64> {
-        *self.stamps.get_mut(i)? = Some(stamp_s);
-        let oldest = self
-            .stamps
-            .iter()
-            .try_fold(f64::INFINITY, |o, s| s.map(|s| o.min(s)))?;
-        (oldest > self.last_s).then(|| {
-            self.last_s = oldest;
-            oldest
-        })
     }
 }
 

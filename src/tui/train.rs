@@ -52,7 +52,8 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     let eta = t.eta_s.max(0.0).round() as u64;
     let label = if t.running {
         format!(
-            "epoch {}/{}  ETA {}:{:02}",
+            "{}epoch {}/{}  ETA {}:{:02}",
+            t.phase.map_or(String::new(), |p| format!("{}: ", p.name())),
             t.epoch,
             t.epochs,
             eta / 60,
