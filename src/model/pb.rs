@@ -666,6 +666,13 @@ pub struct OnlinePb {
     pub n_thre: usize,
     /// Iterations per tick.
     pub iterations_per_tick: usize,
+    /// Update only in the first this many ticks of a run, then hold `p`
+    /// (`None`: to the end). A run that goes on after its task is done (the
+    /// arm back at rest) feeds the update windows in which a slow style
+    /// still moves and a fast one has stopped, and maximising the joint
+    /// velocity there walks `p` towards the slow styles.
+    pub update_ticks: Option<usize>,
+    ticks: usize,
     buffer: VecDeque<Vec<f64>>,
     channels: Channels,
     objective: Option<PbObjective>,
@@ -679,6 +686,8 @@ impl OnlinePb {
             n_max: 20,
             n_thre: 10,
             iterations_per_tick: 1,
+            update_ticks: None,
+            ticks: 0,
             buffer: VecDeque::new(),
             channels,
             objective: None,
@@ -699,10 +708,13 @@ impl OnlinePb {
     /// Returns the iterations run this tick (empty while filling).
     pub fn tick(&mut self, engine: &Engine, norm: &Normalizer, x_t: Vec<f64>) -> Vec<PbIteration> {
         self.buffer.push_back(x_t);
+        self.ticks += 1;
         while self.buffer.len() > self.n_max {
             self.buffer.pop_front();
         }
-        if self.buffer.len() < self.n_thre.max(MIN_WINDOW_TICKS) {
+        if self.buffer.len() < self.n_thre.max(MIN_WINDOW_TICKS)
+            || self.update_ticks.is_some_and(|n| self.ticks > n)
+        {
             return Vec::new();
         }
         let window: Vec<Vec<f64>> = self.buffer.iter().cloned().collect();

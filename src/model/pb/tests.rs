@@ -212,6 +212,37 @@ fn online_update_waits_for_the_threshold_then_moves_p() {
 }
 
 #[test]
+fn online_update_holds_p_after_its_update_ticks() {
+    let (engine, norm, channels, window) = setup(4);
+    let settings = PbSettings::paper(
+        true,
+        vec![StyleTerm {
+            cost: StyleCost::Tension,
+            alpha: 1.0,
+        }],
+    );
+    let mut online = OnlinePb::new(vec![0.0, 0.0], settings, channels);
+    online.update_ticks = Some(14);
+    let mut held = Vec::new();
+    for (t, x) in window.iter().cycle().take(25).enumerate() {
+        let its = online.tick(&engine, &norm, x.clone());
+        match t + 1 {
+            1..=9 => assert!(its.is_empty()),
+            10..=14 => assert_eq!(its.len(), 1, "tick {t}"),
+            15 => {
+                assert!(its.is_empty());
+                held = online.p().to_vec();
+            }
+            _ => {
+                assert!(its.is_empty(), "updated at tick {t}");
+                assert_eq!(online.p(), held.as_slice());
+            }
+        }
+    }
+    assert_ne!(held, vec![0.0, 0.0]);
+}
+
+#[test]
 fn near_demos_region_projects_onto_the_nearest_ball() {
     let pks = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![3.0, 0.0]];
     let region = PbRegion::near_demos(&pks, 0.5).unwrap();
