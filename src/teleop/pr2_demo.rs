@@ -27,12 +27,17 @@ pub struct DemoStyle {
     pub pauses_s: [f64; 4],
     /// Extra height of the approach's via point above the lid [m].
     pub approach_height_m: f64,
+    /// A first try that comes down over the lid's lip instead of in front
+    /// of it, hesitates there this long [s], then goes out, down and under
+    /// the lip (a recovery from the closed loop's typical miss); 0 for none.
+    pub hover_first_s: f64,
 }
 
 impl DemoStyle {
     /// A style drawn with `rng`: speed uniform in 0.6..1.6, each pause
     /// taken with probability 0.3 and lasting 0.4..1.2 s, approach height
-    /// 0.02..0.12 m.
+    /// 0.02..0.12 m, a first try over the lip with probability 0.3 and a
+    /// hesitation there of 0.3..0.8 s.
     pub fn draw(rng: &mut impl Rng) -> DemoStyle {
         let speed = rng.random_range(0.6..1.6);
         let pauses_s = std::array::from_fn(|_| {
@@ -42,10 +47,17 @@ impl DemoStyle {
                 0.0
             }
         });
+        let approach_height_m = rng.random_range(0.02..0.12);
+        let hover_first_s = if rng.random_bool(0.3) {
+            rng.random_range(0.3..0.8)
+        } else {
+            0.0
+        };
         DemoStyle {
             speed,
             pauses_s,
-            approach_height_m: rng.random_range(0.02..0.12),
+            approach_height_m,
+            hover_first_s,
         }
     }
 
@@ -63,6 +75,7 @@ impl DemoStyle {
                 "approach_height_m".into(),
                 format!("{:.3}", self.approach_height_m),
             ),
+            ("hover_first_s".into(), format!("{:.2}", self.hover_first_s)),
             ("yaw_deg".into(), format!("{yaw_deg:.2}")),
         ]
     }
@@ -74,6 +87,7 @@ impl Default for DemoStyle {
             speed: 1.0,
             pauses_s: [0.0; 4],
             approach_height_m: 0.06,
+            hover_first_s: 0.0,
         }
     }
 }
@@ -89,6 +103,94 @@ enum Leg {
     Pause(f64),
 }
 
+/// How deep below the closed lid's plane the hand goes under the lip [m]:
+/// deep enough that a policy a few centimetres short of it is still under
+/// the lid, and not below the capture angle of the lid's contact.
+pub const UNDER_LIP_DEPTH_M: f64 = 0.05;
+
+/// The fixed points of the hand path for one box pose and style.
+#[derive(Debug, Clone, PartialEq)]
+struct Plan {
+    style: DemoStyle,
+    /// Above and in front of the lid's edge (world) [m].
+    via: [f64; 3],
+    /// Just above the closed lid, inside its edge: where a first try that
+    /// misses the lip ends up (world) [m].
+    over_lip: [f64; 3],
+    /// In front of the box's front wall, below the lip (world) [m].
+    front_low: [f64; 3],
+    /// Radius of the lifting arc about the hinge [m].
+    radius_m: f64,
+    /// Lid angle of the tool under the lip, where the lift starts [rad].
+    lip_angle_rad: f64,
+    /// Under the lip, on the arc (world) [m].
+    under: [f64; 3],
+    /// Back and up, out of the lid's way (world) [m].
+    withdraw: [f64; 3],
+    /// The hand at rest (world) [m].
+    rest: [f64; 3],
+    /// The lid angle the arc ends at, past the stop [rad].
+    end_rad: f64,
+}
+
+impl Plan {
+    fn new(scene: &BoxScene, style: &DemoStyle, rest: [f64; 3]) -> Plan {
+        let params = scene.params();
+        let radius = scene.lid_length_m() + 0.005;
+        let h = scene.hinge_box_m();
+        let lip_angle = (-UNDER_LIP_DEPTH_M / radius).asin();
+        let front = -params.box_size_m[0] / 2.0 - params.lid_lip_m;
+        Plan {
+            style: style.clone(),
+            via: scene.to_world([front - 0.10, 0.0, 0.03 + style.approach_height_m]),
+            over_lip: scene.to_world([front + 0.015, 0.0, 0.025]),
+            front_low: scene.to_world([front - 0.05, 0.0, -UNDER_LIP_DEPTH_M - 0.01]),
+            radius_m: radius,
+            lip_angle_rad: lip_angle,
+            under: scene.to_world([
+                h[0] - radius * lip_angle.cos(),
+                0.0,
+                h[2] + radius * lip_angle.sin(),
+            ]),
+            withdraw: scene.to_world([front - 0.18, 0.0, 0.22]),
+            rest,
+            end_rad: params.lid_stop_rad + 0.06,
+        }
+    }
+
+    /// The legs of one opening from wherever the hand is: (after `react_s`
+    /// of stillness) to the via point, a first try over the lip held
+    /// `hover_s` when that is > 0, in front of the box and down, in under
+    /// the lip, up along the arc past the stop, back and to rest.
+    fn opening(&self, hover_s: f64, react_s: f64) -> Vec<Leg> {
+        let p = &self.style.pauses_s;
+        let mut legs = vec![Leg::Pause(react_s), Leg::Line(self.via)];
+        if hover_s > 0.0 {
+            legs.push(Leg::Line(self.over_lip));
+            legs.push(Leg::Pause(hover_s));
+        }
+        legs.extend([
+            Leg::Line(self.front_low),
+            Leg::Line(self.under),
+            Leg::Pause(p[0]),
+            Leg::Arc {
+                radius_m: self.radius_m,
+                to_rad: 0.9,
+            },
+            Leg::Pause(p[1]),
+            Leg::Arc {
+                radius_m: self.radius_m,
+                to_rad: self.end_rad,
+            },
+            Leg::Pause(p[2]),
+            Leg::Line(self.withdraw),
+            Leg::Pause(p[3]),
+            Leg::Line(self.rest),
+        ]);
+        legs
+    }
+}
+
 /// The scripted demonstrator for one episode: call [`BoxOpeningDemo::step`]
 /// once a tick for the leader arm's joints.
 #[derive(Debug, Clone)]
@@ -99,6 +201,7 @@ pub struct BoxOpeningDemo {
     legs: Vec<Leg>,
     leg: usize,
     arc_angle_rad: f64,
+    plan: Plan,
     pause_left_s: f64,
     hand: [f64; 3],
     left: ArmJoints,
@@ -116,49 +219,16 @@ impl BoxOpeningDemo {
         style: DemoStyle,
     ) -> BoxOpeningDemo {
         let rest_hand = arms.tool_pose(Side::Left, &left_start).position;
-        let params = scene.params();
-        let length = scene.lid_length_m();
-        let h = scene.hinge_box_m();
-        let radius = length + 0.005;
-        let lip_angle: f64 = -0.12;
-        let on_arc = |angle: f64| {
-            scene.to_world([
-                h[0] - radius * angle.cos(),
-                0.0,
-                h[2] + radius * angle.sin(),
-            ])
-        };
-        let front = -params.box_size_m[0] / 2.0 - params.lid_lip_m;
-        let via = scene.to_world([front - 0.10, 0.0, 0.03 + style.approach_height_m]);
-        let near_lip = scene.to_world([front - 0.04, 0.0, radius * lip_angle.sin()]);
-        let withdraw = scene.to_world([front - 0.18, 0.0, 0.22]);
-        let half_open = 0.9;
-        let legs = vec![
-            Leg::Line(via),
-            Leg::Line(near_lip),
-            Leg::Line(on_arc(lip_angle)),
-            Leg::Pause(style.pauses_s[0]),
-            Leg::Arc {
-                radius_m: radius,
-                to_rad: half_open,
-            },
-            Leg::Pause(style.pauses_s[1]),
-            Leg::Arc {
-                radius_m: radius,
-                to_rad: params.lid_stop_rad + 0.06,
-            },
-            Leg::Pause(style.pauses_s[2]),
-            Leg::Line(withdraw),
-            Leg::Pause(style.pauses_s[3]),
-            Leg::Line(rest_hand),
-        ];
+        let plan = Plan::new(scene, &style, rest_hand);
+        let legs = plan.opening(style.hover_first_s, 0.0);
         BoxOpeningDemo {
             arms,
             scene: scene.clone(),
             style,
             legs,
             leg: 0,
-            arc_angle_rad: lip_angle,
+            arc_angle_rad: plan.lip_angle_rad,
+            plan,
             pause_left_s: f64::NAN,
             hand: rest_hand,
             left: left_start,
@@ -179,6 +249,16 @@ impl BoxOpeningDemo {
     /// Whether the hand is back at rest.
     pub fn is_done(&self) -> bool {
         self.leg >= self.legs.len()
+    }
+
+    /// The lid fell shut (the box was disturbed): after `react_s` [s] the
+    /// hand goes back in front of the box, under the lip and opens it
+    /// again, from wherever it is.
+    pub fn reopen(&mut self, react_s: f64) {
+        self.legs = self.plan.opening(0.0, react_s);
+        self.leg = 0;
+        self.arc_angle_rad = self.plan.lip_angle_rad;
+        self.pause_left_s = f64::NAN;
     }
 
     /// Where the hand is now, world [m].
@@ -339,6 +419,62 @@ mod tests {
     }
 
     #[test]
+    fn a_first_try_over_the_lip_still_opens_the_box() {
+        for yaw in [-30.0, 15.0] {
+            let style = DemoStyle {
+                hover_first_s: 0.6,
+                ..DemoStyle::default()
+            };
+            let (opened, open_at_end, _, ik_miss) = episode(yaw, style, 5.0);
+            assert!(opened.is_some() && open_at_end, "yaw {yaw}");
+            assert!(ik_miss < 0.005, "yaw {yaw}: IK missed by {ik_miss} m");
+        }
+    }
+
+    #[test]
+    fn after_the_lid_is_dropped_the_demonstrator_opens_it_again() {
+        for yaw in [-25.0, 20.0] {
+            let mut sim = Pr2Sim::with_defaults(Some(4)).unwrap();
+            sim.scene_command(&SceneCommand::Yaw(yaw));
+            let mut demo = BoxOpeningDemo::new(
+                sim.arms().clone(),
+                sim.scene(),
+                sim.joints(Side::Left),
+                DemoStyle::default(),
+            );
+            let dt = 0.2;
+            let (mut t, mut opened_at, mut dropped_at, mut reopened_at) = (0.0, None, None, None);
+            while !demo.is_done() && t < 40.0 {
+                let leader = demo.step(dt);
+                sim.place_leader(&leader);
+                let measured = sim.measure();
+                sim.command_left(&mirrored(&measured.right));
+                sim.advance(dt);
+                t += dt;
+                let open = sim.scene().is_open();
+                match (opened_at, dropped_at) {
+                    (None, _) if open => opened_at = Some(t),
+                    (Some(o), None) if t - o >= 1.0 => {
+                        sim.scene_command(&SceneCommand::Close);
+                        demo.reopen(0.4);
+                        dropped_at = Some(t);
+                    }
+                    (_, Some(_)) if open && reopened_at.is_none() => reopened_at = Some(t),
+                    _ => {}
+                }
+            }
+            let (d, r) = (dropped_at.unwrap(), reopened_at.expect("not reopened"));
+            assert!(
+                r - d < 8.0,
+                "yaw {yaw}: reopened {} s after the drop",
+                r - d
+            );
+            sim.advance(2.0);
+            assert!(sim.scene().is_open());
+        }
+    }
+
+    #[test]
     fn styles_are_drawn_in_range_and_labelled() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         for _ in 0..50 {
@@ -349,6 +485,7 @@ mod tests {
                 .iter()
                 .all(|p| *p == 0.0 || (0.4..1.2).contains(p)));
             assert!((0.02..0.12).contains(&s.approach_height_m));
+            assert!(s.hover_first_s == 0.0 || (0.3..0.8).contains(&s.hover_first_s));
         }
         let labels = DemoStyle::default().labels(-12.0);
         assert!(labels.contains(&("yaw_deg".into(), "-12.00".into())));
