@@ -99,6 +99,26 @@ pub struct Pr2Demo {
     pub time_to_open_s: Option<f64>,
 }
 
+/// Which demonstrations the cached models were trained on: bump it when the
+/// scripted demonstrator or the recording changes, so that a rerun in the
+/// same `--out` trains afresh.
+pub const DEMONSTRATOR_VERSION: u32 = 2;
+
+/// The disturbance: the lid is closed this long after it first opened [s].
+pub const DISTURB_AFTER_OPEN_S: f64 = 1.0;
+
+/// The share of demonstrations in which the lid is dropped shut
+/// [`DISTURB_AFTER_OPEN_S`] after it opened and the demonstrator opens it
+/// again.
+pub const DEMO_DROP_PROBABILITY: f64 = 0.25;
+
+/// A drop in a demonstration leaves at least this much of it for the
+/// second opening [s].
+pub const DEMO_REOPEN_TIME_S: f64 = 8.0;
+
+/// How long the demonstrator takes to react to a dropped lid [s].
+pub const DEMO_REACTION_S: f64 = 0.4;
+
 fn sim_at(arms: &Arc<Pr2Arms>, yaw_deg: f64, noise_seed: u64) -> Pr2Sim {
     let mut sim = Pr2Sim::new(Pr2Params::default(), arms.clone(), Some(noise_seed));
     sim.scene_command(&SceneCommand::Yaw(yaw_deg));
@@ -138,6 +158,13 @@ pub fn record_demos(
             time_to_open_s: None,
         };
         let mut held: Vec<f64> = REST_LEFT.to_vec();
+        // In some demonstrations the lid is dropped shut a while after it
+        // opened, as in the disturbance trial, and the demonstrator opens it
+        // again: only where there is time left for a second opening.
+        let mut drop_rng = ChaCha8Rng::seed_from_u64(episode_seed(opts.seed ^ 0x4452_4f50, k));
+        let drop_lid = drop_rng.random_bool(DEMO_DROP_PROBABILITY);
+        let latest_drop_s = opts.steps as f64 * period - DEMO_REOPEN_TIME_S;
+        let mut dropped = false;
         for t in 0..opts.steps {
             rec.frames.push(sim.render());
             rec.lid_rad.push(sim.scene().lid_rad());
@@ -158,13 +185,36 @@ pub fn record_demos(
             rec.commands.push(held.clone());
             sim.command_left(&to_arm(&held));
             sim.advance(period);
+            let now_s = (t + 1) as f64 * period;
             if rec.time_to_open_s.is_none() && sim.scene().is_open() {
-                rec.time_to_open_s = Some((t + 1) as f64 * period);
+                rec.time_to_open_s = Some(now_s);
+            }
+            if let Some(opened) = rec.time_to_open_s {
+                if drop_lid
+                    && !dropped
+                    && now_s - opened >= DISTURB_AFTER_OPEN_S
+                    && now_s <= latest_drop_s
+                {
+                    sim.scene_command(&SceneCommand::Close);
+                    demo.reopen(DEMO_REACTION_S);
+                    dropped = true;
+                }
             }
         }
+        rec.labels
+            .insert("lid_dropped".into(), u8::from(dropped).to_string());
         demos.push(rec);
     }
     Ok(demos)
+}
+
+/// Ticks of a closed-loop run for the online update: the demonstrations'
+/// mean time to open the box, plus the run's two settling ticks (at least
+/// the update's threshold, 10 ticks, plus one).
+pub fn online_update_ticks(demos: &[Pr2Demo], period_s: f64) -> usize {
+    let times: Vec<f64> = demos.iter().filter_map(|d| d.time_to_open_s).collect();
+    let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
+    ((mean / period_s).round() as usize + 2).max(11)
 }
 
 fn to_arm(v: &[f64]) -> ArmJoints {
@@ -245,6 +295,9 @@ pub struct Trial {
     pub time_to_open_s: Option<f64>,
     /// Mean follower joint speed `||theta'||_2` over the run [rad/s].
     pub mean_joint_speed_rad_s: f64,
+    /// The lowest the tool came at the lid's edge before the lid moved,
+    /// relative to the closed lid's plane [m] (< 0: under the lip).
+    pub lowest_at_lip_m: Option<f64>,
     /// `||theta_t - theta_init||_2` per tick [rad].
     #[serde(skip)]
     pub theta_dist: Vec<f64>,
@@ -302,7 +355,30 @@ impl Bench<'_> {
     }
 }
 
-fn trial_of(ran: &Ran, period_s: f64, settle_s: f64) -> Trial {
+/// The lowest the tool frame came, relative to the closed lid's plane, while
+/// radially within the contact band of the lid's edge and before the lid
+/// first moved [m]: below 0 it got under the lip, above 0 it hovered over it
+/// (the closed loop's typical miss). `None`: it never came near the edge.
+fn lowest_at_lip_m(
+    arms: &Pr2Arms,
+    yaw_deg: f64,
+    joints: &[ArmJoints],
+    lid_trace: &[(f64, f64)],
+) -> Option<f64> {
+    let mut scene = crate::sim::pr2::scene::BoxScene::new(Default::default());
+    scene.command(&SceneCommand::Yaw(yaw_deg));
+    let (length, band) = (scene.lid_length_m(), scene.params().contact_band_m);
+    joints
+        .iter()
+        .zip(lid_trace)
+        .take_while(|(_, (_, lid))| *lid < 0.01)
+        .map(|(q, _)| scene.lid_coordinates(arms.tool_pose(Side::Left, q).position))
+        .filter(|c| (c.radius_m - length).abs() <= band)
+        .map(|c| c.radius_m * c.angle_rad.sin())
+        .reduce(f64::min)
+}
+
+fn trial_of(ran: &Ran, period_s: f64, settle_s: f64, arms: &Pr2Arms, yaw_deg: f64) -> Trial {
     let joints = &ran.robot.joint_trace;
     let open_at = ran
         .robot
@@ -319,6 +395,7 @@ fn trial_of(ran: &Ran, period_s: f64, settle_s: f64) -> Trial {
         opened: open_at.is_some(),
         time_to_open_s: open_at,
         mean_joint_speed_rad_s: speeds.iter().sum::<f64>() / speeds.len().max(1) as f64,
+        lowest_at_lip_m: lowest_at_lip_m(arms, yaw_deg, joints, &ran.robot.lid_trace),
         theta_dist: joints.iter().map(|q| distance(q, &start)).collect(),
     }
 }
@@ -400,6 +477,10 @@ pub struct Pr2Metrics {
     pub disturbance: Disturbance,
     /// Demonstrations that opened the box, of all.
     pub demos_opened: (usize, usize),
+    /// Demonstrations in which the lid was dropped and opened again.
+    pub demos_reopened: usize,
+    /// Ticks of the online runs in which `p` was updated.
+    pub online_update_ticks: usize,
 }
 
 /// Everything the experiment produced.
@@ -578,13 +659,18 @@ pub fn run(
     let p0 = vec![0.0; profile.pb_dim];
     let channels = Channels::from_profile(&profile);
     let seed_of = |i: usize| episode_seed(opts.seed.wrapping_add(7_000_001), i);
+    // The online update runs while the task is being done: for as long as
+    // the demonstrations took on average to open the box (settling ticks
+    // included); after that the arm withdraws and rests, where a slow style
+    // is still moving when a fast one has stopped.
+    let online_update_ticks = online_update_ticks(&demos, period);
     // The trials before any update, once per yaw: both conditions share them.
     let mut befores: Vec<Vec<Trial>> = Vec::new();
     for (yi, &yaw) in opts.eval_yaws_deg.iter().enumerate() {
         let mut trials = Vec::new();
         for k in 0..opts.trials {
             let ran = bench.run(yaw, &p0, None, seed_of(100 * yi + k), None)?;
-            trials.push(trial_of(&ran, period, settle_s));
+            trials.push(trial_of(&ran, period, settle_s, &arms, yaw));
         }
         befores.push(trials);
     }
@@ -602,13 +688,14 @@ pub fn run(
                 PbSettings::robust(true, style, region),
                 channels.clone(),
             );
+            online.update_ticks = Some(online_update_ticks);
             let ran = bench.run(yaw, &p0, Some(&mut online), seed_of(100 * yi + 50), None)?;
             let p_after = online.p().to_vec();
-            let online_trial = trial_of(&ran, period, settle_s);
+            let online_trial = trial_of(&ran, period, settle_s, &arms, yaw);
             let mut after = Vec::new();
             for k in 0..opts.trials {
                 let ran = bench.run(yaw, &p_after, None, seed_of(100 * yi + 60 + k), None)?;
-                after.push(trial_of(&ran, period, settle_s));
+                after.push(trial_of(&ran, period, settle_s, &arms, yaw));
             }
             per_yaw.push(YawResult {
                 yaw_deg: yaw,
@@ -622,7 +709,7 @@ pub fn run(
         conditions.insert(name.to_string(), per_yaw);
     }
     let yaw = opts.eval_yaws_deg.first().copied().unwrap_or(0.0);
-    let ran = bench.run(yaw, &p0, None, seed_of(999), Some(1.0))?;
+    let ran = bench.run(yaw, &p0, None, seed_of(999), Some(DISTURB_AFTER_OPEN_S))?;
     let disturbance = match ran.robot.disturbed_at_s {
         None => Disturbance {
             disturbed: false,
@@ -647,6 +734,15 @@ pub fn run(
         demos.iter().filter(|d| d.time_to_open_s.is_some()).count(),
         demos.len(),
     );
+    let demos_reopened = demos
+        .iter()
+        .filter(|d| {
+            d.labels.get("lid_dropped").map(String::as_str) == Some("1")
+                && d.lid_rad
+                    .last()
+                    .is_some_and(|l| *l > std::f64::consts::FRAC_PI_2)
+        })
+        .count();
     Ok(Pr2Outcome {
         metrics: Pr2Metrics {
             experiment: "pr2-box",
@@ -658,6 +754,8 @@ pub fn run(
             conditions,
             disturbance,
             demos_opened,
+            demos_reopened,
+            online_update_ticks,
         },
         pks,
         labels: episodes.iter().map(|e| e.labels.clone()).collect(),
@@ -679,14 +777,15 @@ impl Cache {
         Cache {
             dir: dir.to_path_buf(),
             key: format!(
-                "seed {} demos {} yaw {} steps {} ae_epochs {} epochs {} profile {}",
+                "seed {} demos {} yaw {} steps {} ae_epochs {} epochs {} profile {} demonstrator {}",
                 opts.seed,
                 opts.demos,
                 opts.yaw_range_deg,
                 opts.steps,
                 opts.ae_epochs,
                 opts.epochs,
-                profile_hash
+                profile_hash,
+                DEMONSTRATOR_VERSION
             ),
         }
     }

@@ -236,14 +236,16 @@ pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, Exper
     let _ = writeln!(md, "# pr2-box: seed {}, {} epochs\n", m.seed, m.epochs);
     let _ = writeln!(
         md,
-        "{} demonstrations (opened: {} of {}), autoencoder {:.1} s ({:.0} images/s), RNNPB {:.1} s, final loss {:.3e}.\n",
+        "{} demonstrations (opened: {} of {}; in {} the lid was dropped after it opened and opened again), autoencoder {:.1} s ({:.0} images/s), RNNPB {:.1} s, final loss {:.3e}. The online updates run over the first {} ticks of their runs (the demonstrations' mean time to open).\n",
         m.options.demos,
         m.demos_opened.0,
         m.demos_opened.1,
+        m.demos_reopened,
         m.autoencoder.wall_s,
         m.autoencoder.images_per_s,
         m.training.wall_s,
-        m.training.final_loss
+        m.training.final_loss,
+        m.online_update_ticks
     );
     let _ = writeln!(md, "## Acceptance\n");
     for c in acceptance(m) {
