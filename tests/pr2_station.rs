@@ -22,10 +22,7 @@ fn pr2_record_train_play_headless() {
     let _one = busy::one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
-    let mut st = Station::start_with(
-        data,
-        &["--embedded", "--robot", "pr2", "--rate-scale", "8"],
-    );
+    let mut st = Station::start_with(data, &["--embedded", "--robot", "pr2", "--rate-scale", "8"]);
     st.expect(30, "ready", |v| v["event"] == "ready");
     st.send("wait robot");
     st.expect(60, "the robot", |v| v["event"] == "waited");
@@ -77,5 +74,8 @@ fn pr2_record_train_play_headless() {
         .map(|(a, b)| (a - b).powi(2))
         .sum::<f64>()
         .sqrt();
-    assert!(moved > 0.01, "the policy moved the follower ({run_id}): {moved} rad");
+    assert!(
+        moved > 0.01,
+        "the policy moved the follower ({run_id}): {moved} rad"
+    );
 }

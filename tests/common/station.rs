@@ -125,4 +125,3 @@ impl Drop for Station {
         let _ = self.child.wait();
     }
 }
-
