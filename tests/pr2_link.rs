@@ -97,12 +97,8 @@ fn the_simulated_pr2_speaks_joint_states_camera_and_scene_over_zenoh() {
     assert!(s.values.iter().all(|v| v.is_nan()));
     let frame = s.frame.as_ref().unwrap();
     assert_eq!((frame.width, frame.height), (96, 96));
-    for i in 0..7 {
-        assert!(
-            (s.observed[i] - REST_LEFT[i]).abs() < 0.02,
-            "{:?}",
-            s.observed
-        );
+    for (got, rest) in s.observed.iter().zip(REST_LEFT) {
+        assert!((got - rest).abs() < 0.02, "{:?}", s.observed);
     }
 
     // A scene command opens the lid; the probe says so.

@@ -4,8 +4,6 @@
 //! nudged up and down. The measured mean tension must go up and then down,
 //! in the station's own report and in the recorded episode files.
 
-use serde_json::Value;
-
 use kata::episode::align::load_episode;
 use kata::episode::meta::EpisodeKind;
 use kata::episode::store::EpisodeStore;
