@@ -19,12 +19,10 @@ use kata::sim::pr2::{mirrored, REST_LEFT};
 use kata::wire::msg::{self, Float64};
 use zenoh::Wait;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .unwrap()
-}
+#[path = "common/sim_node.rs"]
+mod sim_node;
+
+use sim_node::free_port;
 
 /// Wait up to 20 s for `f` to hold, reading fresh states.
 fn until(link: &mut ZenohLink, what: &str, mut f: impl FnMut(&kata::link::StateSample) -> bool) {

@@ -12,7 +12,7 @@ use serde::Deserialize;
 
 use super::kinematics::{Pr2Arms, Side, ARM_JOINTS};
 use super::scene::SceneCommand;
-use super::{ArmJoints, Pr2Params, Pr2Sim};
+use super::{ArmJoints, Pr2Measurement, Pr2Params, Pr2Sim};
 use crate::profile::{FieldChecker, JointField, ProfileError, RobotProfile, Wire};
 use crate::sim::SimRobot;
 use crate::wire::image::Frame;
@@ -185,6 +185,7 @@ impl Pr2Setup {
             sim,
             state: self.state.clone(),
             observed: self.observed.clone(),
+            reading: None,
         }
     }
 }
@@ -194,6 +195,9 @@ pub struct Pr2Robot {
     sim: Pr2Sim,
     state: Vec<Joint>,
     observed: Vec<Joint>,
+    /// This instant's sensor reading, shared by `measure` and `observe`
+    /// (one noise draw per instant); cleared when the arms move.
+    reading: Option<Pr2Measurement>,
 }
 
 impl std::fmt::Debug for Pr2Robot {
@@ -210,12 +214,19 @@ impl Pr2Robot {
         &self.sim
     }
 
-    fn read(layout: &[Joint], left: &ArmJoints, right: &ArmJoints) -> Vec<f64> {
+    /// `layout`'s signals from this instant's sensor reading.
+    fn read(&mut self, of_state: bool) -> Vec<f64> {
+        let m = self.reading.get_or_insert_with(|| self.sim.measure());
+        let layout = if of_state {
+            &self.state
+        } else {
+            &self.observed
+        };
         layout
             .iter()
             .map(|j| match j {
-                Joint::Arm(Side::Left, i) => left[*i],
-                Joint::Arm(Side::Right, i) => right[*i],
+                Joint::Arm(Side::Left, i) => m.left[*i],
+                Joint::Arm(Side::Right, i) => m.right[*i],
                 Joint::None => f64::NAN,
             })
             .collect()
@@ -244,13 +255,11 @@ fn parse_leader(words: &[&str]) -> Result<ArmJoints, String> {
 
 impl SimRobot for Pr2Robot {
     fn measure(&mut self) -> Vec<f64> {
-        let m = self.sim.measure();
-        Self::read(&self.state, &m.left, &m.right)
+        self.read(true)
     }
 
     fn observe(&mut self) -> Vec<f64> {
-        let m = self.sim.measure();
-        Self::read(&self.observed, &m.left, &m.right)
+        self.read(false)
     }
 
     fn apply(&mut self, command: &[f64]) {
@@ -259,6 +268,7 @@ impl SimRobot for Pr2Robot {
     }
 
     fn advance(&mut self, duration_s: f64) {
+        self.reading = None;
         self.sim.advance(duration_s);
     }
 
@@ -278,6 +288,7 @@ impl SimRobot for Pr2Robot {
         {
             let q = parse_leader(&words[1..])?;
             self.sim.place_leader(&q);
+            self.reading = None;
             return Ok("leader placed".into());
         }
         let command = SceneCommand::parse(text)
