@@ -156,6 +156,12 @@ pub struct LinkTopics {
     /// Liveliness token the robot declares while it runs; without one, the
     /// robot counts as alive while its state is fresh.
     pub liveliness: Option<String>,
+    /// The robot is a ROS 2 robot behind `zenoh-bridge-ros2dds`, and this is
+    /// one of its state topics: it counts as alive while the bridge routes a
+    /// DDS publisher of the topic (the bridge's liveliness token
+    /// `@/*/@ros2_lv/MP/NAME§TOPIC/**`), so kata sees the robot's DDS
+    /// participant come and go. Exclusive with `liveliness`.
+    pub ros2dds_publisher: Option<String>,
     /// `std_msgs/msg/Bool` the robot obeys as an e-stop: `true` stops, `false` resets.
     pub estop: Option<String>,
     /// `std_msgs/msg/String` with the robot's status as JSON (kata's simulators).

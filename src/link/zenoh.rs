@@ -422,6 +422,33 @@ impl ZenohLink {
                 .map_err(setup("watch the liveliness of", &key))?;
             subscribers.push(sub);
         }
+        if let Some(topic) = &profile.link.ros2dds_publisher {
+            // The bridge declares one token per routed DDS publisher, the
+            // zenoh key with its slashes escaped as `§`.
+            let routed = key_expr(robot, topic).replace('/', "§");
+            let key = format!("@/*/@ros2_lv/MP/{routed}/**");
+            let shared = shared.clone();
+            let present = Mutex::new(std::collections::HashSet::<String>::new());
+            let sub = session
+                .liveliness()
+                .declare_subscriber(key.clone())
+                .history(true)
+                .callback(move |sample: Sample| {
+                    let mut present = present.lock().unwrap_or_else(|e| e.into_inner());
+                    let token = sample.key_expr().as_str().to_string();
+                    if sample.kind() == SampleKind::Put {
+                        present.insert(token);
+                    } else {
+                        present.remove(&token);
+                    }
+                    shared
+                        .token_alive
+                        .store(!present.is_empty(), Ordering::SeqCst);
+                })
+                .wait()
+                .map_err(setup("watch the bridge's liveliness tokens", &key))?;
+            subscribers.push(sub);
+        }
         let commands = CommandCodec::new(profile);
         let command_pubs = commands
             .topics()
@@ -446,7 +473,8 @@ impl ZenohLink {
             commands,
             command_pubs,
             estop_pub,
-            uses_token: profile.link.liveliness.is_some(),
+            uses_token: profile.link.liveliness.is_some()
+                || profile.link.ros2dds_publisher.is_some(),
             state_timeout_s: profile.state_timeout_s,
             clock,
             _subscribers: subscribers,

@@ -136,6 +136,30 @@ fn tendon_profile_wire_layout() {
     assert_eq!(p.link.liveliness.as_deref(), Some("alive"));
 }
 
+#[test]
+fn a_bridged_robot_names_its_publisher_instead_of_a_token() {
+    let text = include_str!("../../profiles/tendon-1dof.toml");
+    let bridged = text.replace(
+        "liveliness = \"alive\"",
+        "ros2dds_publisher = \"joint_states\"",
+    );
+    let p = RobotProfile::from_toml_str(&bridged, Path::new("b.toml")).unwrap();
+    assert_eq!(p.link.liveliness, None);
+    assert_eq!(p.link.ros2dds_publisher.as_deref(), Some("joint_states"));
+
+    let both = text.replace(
+        "liveliness = \"alive\"",
+        "liveliness = \"alive\"\nros2dds_publisher = \"joint_states\"",
+    );
+    let err = RobotProfile::from_toml_str(&both, Path::new("b.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("b.toml") && err.contains("link.ros2dds_publisher"),
+        "{err}"
+    );
+}
+
 /// A minimal profile with one state and two command signals; `extra` is
 /// appended to the first command signal's table.
 fn wire_profile(state_wire: &str, command_wire: &str) -> String {

@@ -71,6 +71,8 @@ struct RawLink {
     #[serde(default)]
     liveliness: Option<String>,
     #[serde(default)]
+    ros2dds_publisher: Option<String>,
+    #[serde(default)]
     estop: Option<String>,
     #[serde(default)]
     status: Option<String>,
@@ -198,9 +200,21 @@ impl RawProfile {
         let mirror = validate_mirror(&ck, self.mirror, &read, &commands)?;
         let link = LinkTopics {
             liveliness: optional_topic(&ck, "link.liveliness", self.link.liveliness)?,
+            ros2dds_publisher: optional_topic(
+                &ck,
+                "link.ros2dds_publisher",
+                self.link.ros2dds_publisher,
+            )?,
             estop: optional_topic(&ck, "link.estop", self.link.estop)?,
             status: optional_topic(&ck, "link.status", self.link.status)?,
         };
+        if link.liveliness.is_some() && link.ros2dds_publisher.is_some() {
+            return Err(ck.err(
+                "link.ros2dds_publisher",
+                "either `liveliness` (a token the robot declares) or `ros2dds_publisher` \
+                 (a robot behind zenoh-bridge-ros2dds), not both",
+            ));
+        }
         if states.is_empty() {
             return Err(ck.err(
                 "signals",
