@@ -246,8 +246,11 @@ impl ExperimentOptions {
 /// Training figures of metrics.json.
 #[derive(Debug, Clone, Serialize)]
 pub struct TrainingMetrics {
-    /// Loss of the last epoch.
+    /// Loss of the weights kept: the best epoch's.
     pub final_loss: f64,
+    /// Epochs the run took (the plateau rule stops a converged run before
+    /// `epochs`).
+    pub epochs_run: usize,
     /// Training wall time [s].
     pub wall_s: f64,
     /// R^2 of a quadratic fit from `p` to each style/configuration label.
@@ -426,7 +429,7 @@ pub fn train(
             let same_data = ids_match && c.meta.normalizer == fit_normalizer(&demos);
             if same_data
                 && c.meta.seed == opts.seed
-                && c.meta.epochs_done == opts.epochs
+                && c.meta.epochs_target == opts.epochs
                 && c.meta.profile_hash == profile.source_hash
             {
                 return Ok(from_ckpt(&c));
@@ -569,7 +572,12 @@ pub fn evaluate(
         seed: opts.seed,
         epochs: opts.epochs,
         training: TrainingMetrics {
-            final_loss: trained.loss_history.last().copied().unwrap_or(f64::NAN),
+            final_loss: trained
+                .loss_history
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min),
+            epochs_run: trained.loss_history.len(),
             wall_s: trained.wall_s,
             r2_quadratic: r2,
             replay_mean_force_abs_err_n: err_sum / demos.len().max(1) as f64,

@@ -185,12 +185,7 @@ fn train(
         TrainOutcome::Cancelled => None,
         TrainOutcome::Finished { checkpoint, wall_s } => Some(TrainerEvent::Finished {
             checkpoint: job.checkpoint.clone(),
-            final_loss: checkpoint
-                .meta
-                .loss_history
-                .last()
-                .copied()
-                .unwrap_or(f64::NAN),
+            final_loss: checkpoint.meta.best_loss().map_or(f64::NAN, |(l, _)| l),
             wall_s,
         }),
     })

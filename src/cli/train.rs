@@ -124,10 +124,15 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
             v.meta.loss_history.last().copied().unwrap_or(f64::NAN)
         );
     }
+    let (best, best_epoch) = ckpt.meta.best_loss().unwrap_or((f64::NAN, 0));
+    let why = if ckpt.meta.epochs_done < ckpt.meta.epochs_target {
+        "converged"
+    } else {
+        "the --epochs limit"
+    };
     eprintln!(
-        "done: {} epochs, final loss {:.3e}; checkpoint {} (+ .json)",
+        "done: {} epochs ({why}), kept epoch {best_epoch} with loss {best:.3e}; checkpoint {} (+ .json)",
         ckpt.meta.epochs_done,
-        ckpt.meta.loss_history.last().copied().unwrap_or(f64::NAN),
         out.display()
     );
     for e in &ckpt.meta.pb {

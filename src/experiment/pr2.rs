@@ -644,7 +644,7 @@ pub fn run(
         r2.insert(label.to_string(), r2_quadratic(&pks, &ys));
     }
     let training = Pr2Training {
-        final_loss: ckpt.meta.loss_history.last().copied().unwrap_or(f64::NAN),
+        final_loss: ckpt.meta.best_loss().map_or(f64::NAN, |(l, _)| l),
         wall_s,
         r2_quadratic: r2,
     };

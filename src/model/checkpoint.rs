@@ -80,6 +80,20 @@ pub struct CheckpointMeta {
     pub wall_s: f64,
 }
 
+impl CheckpointMeta {
+    /// The best epoch's loss and that epoch (1-based): what a finished run's
+    /// weights give, since a run ends at its best epoch. `None` without a
+    /// finite loss.
+    pub fn best_loss(&self) -> Option<(f64, usize)> {
+        self.loss_history
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| l.is_finite())
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, &l)| (l, i + 1))
+    }
+}
+
 /// Adam's state, to resume training exactly.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AdamMoments {

@@ -12,6 +12,10 @@ use super::norm::Normalizer;
 use super::rnnpb::RnnpbConfig;
 use crate::episode::Episode;
 
+mod converge;
+
+pub use converge::{Convergence, Plateau, Schedule};
+
 /// Default number of training epochs (one epoch = one Adam step on the whole batch).
 pub const DEFAULT_EPOCHS: usize = 3000;
 
@@ -82,6 +86,10 @@ pub struct TrainConfig {
     pub pb_dim: usize,
     /// Threads (episode shards) to train on; `None` for every core.
     pub threads: Option<usize>,
+    /// Reduce-on-plateau and stopping at convergence; `None`: the paper's
+    /// constant rate for exactly `epochs`. Either way the run ends at its
+    /// best epoch's weights.
+    pub plateau: Option<Plateau>,
 }
 
 impl Default for TrainConfig {
@@ -92,6 +100,7 @@ impl Default for TrainConfig {
             seed: 0,
             pb_dim: 2,
             threads: None,
+            plateau: Some(Plateau::default()),
         }
     }
 }
@@ -107,8 +116,12 @@ pub struct TrainProgress {
     pub loss: f64,
     /// Wall time of this run so far [s].
     pub elapsed_s: f64,
-    /// Estimated wall time left [s].
+    /// Estimated wall time left [s] (at most: a converged run stops early).
     pub eta_s: f64,
+    /// The lowest loss so far.
+    pub best_loss: f64,
+    /// The weights' learning rate now (cut at plateaus).
+    pub lr: f32,
 }
 
 /// A training run in progress: the network, every `p_k`, the optimisers.
@@ -130,6 +143,8 @@ pub struct Trainer {
     pub config: TrainConfig,
     /// Ids of the episodes, in batch order.
     pub episode_ids: Vec<String>,
+    /// The best epoch so far and the plateau bookkeeping.
+    pub convergence: Convergence,
     shards: Vec<Shard>,
     n_valid: usize,
     grads: Vec<f32>,
@@ -253,6 +268,7 @@ impl Trainer {
             loss_history: Vec::new(),
             config,
             episode_ids: episodes.iter().map(|e| e.id.clone()).collect(),
+            convergence: Convergence::default(),
             shards,
             n_valid,
         }
@@ -310,9 +326,12 @@ impl Trainer {
         self.loss_and_grads().0
     }
 
-    /// One epoch: forward, backward, one Adam step. Returns the epoch's loss.
+    /// One epoch: forward, backward, one Adam step. Returns the epoch's loss
+    /// (at the weights before the step, which are kept if it is the best).
     pub fn step(&mut self) -> f64 {
         let (loss, g_pb) = self.loss_and_grads();
+        self.convergence
+            .observe(self.epoch() + 1, loss, &self.engine.params.data, &self.pb);
         self.adam.update(&mut self.engine.params.data, &self.grads);
         self.adam_pb.update(&mut self.pb, &g_pb);
         self.loss_history.push(loss);
@@ -325,9 +344,11 @@ impl Trainer {
         (loss, self.grads.clone(), g_pb)
     }
 
-    /// Train until `config.epochs` epochs are done or `cancel` is set. Calls
-    /// `on_progress` after every epoch; its `false` also stops the run.
-    /// Returns whether the run finished (rather than being stopped).
+    /// Train until `config.epochs` epochs are done, the plateau rule finds
+    /// the run converged, or `cancel` is set. Calls `on_progress` after every
+    /// epoch; its `false` also stops the run. A finished run ends at its best
+    /// epoch's weights and `p_k`. Returns whether the run finished (rather
+    /// than being stopped).
     pub fn run(
         &mut self,
         cancel: &AtomicBool,
@@ -335,11 +356,20 @@ impl Trainer {
     ) -> bool {
         let start = Instant::now();
         let first = self.epoch();
-        while self.epoch() < self.config.epochs {
+        while self.epoch() < self.config.epochs && !self.convergence.converged {
             if cancel.load(Ordering::Relaxed) {
                 return false;
             }
             let loss = self.step();
+            if let Some(plateau) = &self.config.plateau {
+                match self.convergence.schedule(plateau) {
+                    Schedule::Continue | Schedule::Stop => {}
+                    Schedule::Cut => {
+                        self.adam.lr *= plateau.factor;
+                        self.adam_pb.lr *= plateau.factor;
+                    }
+                }
+            }
             let done_here = (self.epoch() - first) as f64;
             let elapsed_s = start.elapsed().as_secs_f64();
             let left = (self.config.epochs - self.epoch()) as f64;
@@ -349,12 +379,34 @@ impl Trainer {
                 loss,
                 elapsed_s,
                 eta_s: elapsed_s / done_here * left,
+                best_loss: self.convergence.best_loss,
+                lr: self.adam.lr,
             };
             if !on_progress(self, &progress) {
                 return false;
             }
         }
+        self.restore_best();
         true
+    }
+
+    /// Put the best epoch's weights and `p_k` back (a finished run ends there).
+    pub fn restore_best(&mut self) {
+        if let Some((params, pb)) = self.convergence.best() {
+            if params.len() == self.engine.params.data.len() && pb.len() == self.pb.len() {
+                self.engine.params.data.copy_from_slice(params);
+                self.pb.copy_from_slice(pb);
+            }
+        }
+    }
+
+    /// The loss of the weights a finished run ends with: its best epoch's.
+    pub fn final_loss(&self) -> f64 {
+        self.loss_history
+            .iter()
+            .copied()
+            .filter(|l| l.is_finite())
+            .fold(f64::INFINITY, f64::min)
     }
 }
 

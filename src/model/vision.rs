@@ -289,6 +289,12 @@ impl VisionTrainer {
                 loss,
                 elapsed_s: elapsed,
                 eta_s: elapsed / done_here * (epochs - self.epoch()) as f64,
+                best_loss: self
+                    .loss_history
+                    .iter()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min),
+                lr: self.engine.adam.lr,
             };
             if !on_progress(self, &progress) {
                 return Ok(false);

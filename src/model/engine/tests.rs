@@ -221,6 +221,7 @@ fn training_gradients_match_finite_differences() {
         seed: 5,
         pb_dim: 2,
         threads: None,
+        plateau: None,
     };
     let mut trainer = Trainer::new(&episodes, 2, config);
     // Swap in the tiny network so finite differences are cheap and exact.
@@ -299,6 +300,7 @@ fn training_lowers_the_loss() {
             seed: 1,
             pb_dim: 2,
             threads: None,
+            plateau: None,
         },
     );
     let first = trainer.loss();
@@ -307,6 +309,50 @@ fn training_lowers_the_loss() {
     let last = trainer.loss();
     assert!(last < 0.7 * first, "loss {first} -> {last}");
     assert_eq!(trainer.loss_history.len(), 60);
+}
+
+#[test]
+fn a_converged_run_stops_early_and_ends_at_its_best_epoch() {
+    use crate::model::train::Plateau;
+    let episodes = random_episodes(&[12, 12, 10], 4);
+    let epochs = 4000;
+    let mut trainer = Trainer::new(
+        &episodes,
+        2,
+        TrainConfig {
+            epochs,
+            // A rate high enough that the loss stalls and oscillates.
+            lr: 1e-2,
+            seed: 1,
+            pb_dim: 2,
+            threads: None,
+            plateau: Some(Plateau {
+                patience: 25,
+                factor: 0.5,
+                min_rel_gain: 0.01,
+                max_cuts: 2,
+            }),
+        },
+    );
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let mut lrs = Vec::new();
+    assert!(trainer.run(&cancel, |_, p| {
+        lrs.push(p.lr);
+        true
+    }));
+    let run = trainer.loss_history.len();
+    assert!(trainer.convergence.converged, "ran all {run} epochs");
+    assert!(run < epochs, "{run} epochs");
+    // Two cuts, each halving both rates.
+    assert_eq!(trainer.convergence.cuts, 2);
+    assert_eq!(trainer.adam.lr, 2.5e-3);
+    assert_eq!(trainer.adam_pb.lr, 2.5e-3);
+    assert!(lrs.windows(2).all(|w| w[1] <= w[0]));
+    // The weights the run ends with are its best epoch's, not its last.
+    let best = trainer.convergence.best_loss;
+    assert!(trainer.loss_history.iter().all(|&l| l >= best));
+    assert_eq!(trainer.loss(), best);
+    assert_eq!(trainer.final_loss(), best);
 }
 
 #[test]
@@ -319,6 +365,7 @@ fn sharded_training_gradients_equal_single_thread_ones() {
             seed: 2,
             pb_dim: 2,
             threads: Some(threads),
+            plateau: None,
         };
         let mut trainer = Trainer::new(&episodes, 2, config);
         trainer.gradients()
