@@ -154,6 +154,8 @@ fn pr2_box_writes_metrics_in_the_documented_shape() {
         "pb_space.png",
         "pb_space.svg",
         "theta_dist.csv",
+        "theta_dist.png",
+        "theta_dist.svg",
         "frames.png",
     ] {
         assert!(out.join(f).is_file(), "{f} missing");

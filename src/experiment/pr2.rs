@@ -496,6 +496,8 @@ pub struct Pr2Outcome {
     pub labels: Vec<BTreeMap<String, String>>,
     /// A few held-out frames with their reconstructions.
     pub frames: Vec<(Frame, Frame)>,
+    /// The control period the trials ran at [s].
+    pub period_s: f64,
 }
 
 /// Run the experiment end to end.
@@ -763,6 +765,7 @@ pub fn run(
         pks,
         labels: episodes.iter().map(|e| e.labels.clone()).collect(),
         frames,
+        period_s: period,
     })
 }
 

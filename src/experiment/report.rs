@@ -61,6 +61,28 @@ pub struct Curve {
     pub force_n: Vec<f64>,
 }
 
+/// One line of a [`SeriesPanel`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeriesLine {
+    /// Legend text of its kind (lines of one `group` and weight share it).
+    pub legend: String,
+    /// One value per sample.
+    pub values: Vec<f64>,
+    /// Colour group (a palette index).
+    pub group: usize,
+    /// Drawn bold (an average) rather than thin (a trial).
+    pub bold: bool,
+}
+
+/// One titled panel of [`plot_panels`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeriesPanel {
+    /// Caption above the panel.
+    pub title: String,
+    /// Its lines.
+    pub lines: Vec<SeriesLine>,
+}
+
 /// Everything [`write_all_plots`] draws for one experiment.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct PlotSet {
@@ -207,6 +229,30 @@ pub fn plot_curves(
             demos,
             runs,
             theta_task_deg,
+        },
+    )
+}
+
+/// Plots `panels` in a grid of `columns` columns with one legend, every
+/// line sampled every `dt_s` seconds from 0 (the paper's
+/// `||theta_t - theta_init||_2` figure: trials and their averages per
+/// condition). Writes `stem.png` and `stem.svg` and returns their paths.
+pub fn plot_panels(
+    stem: &Path,
+    title: &str,
+    panels: &[SeriesPanel],
+    columns: usize,
+    dt_s: f64,
+    y_desc: &str,
+) -> Result<Vec<PathBuf>, ReportError> {
+    render(
+        stem,
+        &figures::PanelsFigure {
+            title,
+            panels,
+            columns,
+            dt_s,
+            y_desc,
         },
     )
 }

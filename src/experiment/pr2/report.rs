@@ -8,7 +8,10 @@ use std::path::{Path, PathBuf};
 
 use super::{Pr2Metrics, Pr2Outcome, Trial, YawResult};
 use crate::experiment::metrics::Check;
-use crate::experiment::report::{fmt_opt, markdown_table, plot_pb_space, PbPoint, UpdatedPb};
+use crate::experiment::report::{
+    fmt_opt, markdown_table, plot_panels, plot_pb_space, PbPoint, SeriesLine, SeriesPanel,
+    UpdatedPb,
+};
 use crate::experiment::ExperimentError;
 use crate::wire::image::{encode_png, Frame};
 
@@ -135,6 +138,54 @@ fn speed_cells(trials: &[Trial]) -> String {
         .join(" / ")
 }
 
+/// Per tick, the mean over the trials that reach it.
+fn average(trials: &[Trial]) -> Vec<f64> {
+    let len = trials.iter().map(|t| t.theta_dist.len()).max().unwrap_or(0);
+    (0..len)
+        .map(|i| {
+            let at: Vec<f64> = trials
+                .iter()
+                .filter_map(|t| t.theta_dist.get(i).copied())
+                .collect();
+            at.iter().sum::<f64>() / at.len().max(1) as f64
+        })
+        .collect()
+}
+
+/// The paper's evaluation figure: a panel per condition and yaw with the
+/// trials before and after the update and their averages.
+fn theta_dist_panels(m: &Pr2Metrics) -> Vec<SeriesPanel> {
+    let mut panels = Vec::new();
+    for (name, ys) in &m.conditions {
+        for y in ys {
+            let mut lines = Vec::new();
+            for (when, group, trials) in [("before", 0, &y.before), ("after", 3, &y.after)] {
+                for t in trials.iter() {
+                    lines.push(SeriesLine {
+                        legend: format!("{when}-1..{}", trials.len()),
+                        values: t.theta_dist.clone(),
+                        group,
+                        bold: false,
+                    });
+                }
+                if !trials.is_empty() {
+                    lines.push(SeriesLine {
+                        legend: format!("{when}-ave"),
+                        values: average(trials),
+                        group,
+                        bold: true,
+                    });
+                }
+            }
+            panels.push(SeriesPanel {
+                title: format!("{name}, box yaw {:.0}°", y.yaw_deg),
+                lines,
+            });
+        }
+    }
+    panels
+}
+
 /// Write every output of `outcome` into `dir`; returns the files.
 pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, ExperimentError> {
     std::fs::create_dir_all(dir).map_err(|e| ExperimentError::write(dir, e))?;
@@ -225,6 +276,17 @@ pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, Exper
         csv.push('\n');
     }
     files.push(write(&dir.join("theta_dist.csv"), csv.as_bytes())?);
+    files.extend(
+        plot_panels(
+            &dir.join("theta_dist"),
+            "||θ_t - θ_init||: before (p = 0) and after the online update",
+            &theta_dist_panels(m),
+            2,
+            outcome.period_s,
+            "||θ - θ_init|| [rad]",
+        )
+        .map_err(|e| ExperimentError::write(&dir.join("theta_dist"), e))?,
+    );
 
     if let Some(sheet) = frame_sheet(&outcome.frames) {
         let png = encode_png(&sheet.clone().resized(sheet.width * 3, sheet.height * 3))
@@ -292,7 +354,7 @@ pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, Exper
     );
     let _ = writeln!(
         md,
-        "PB space: `pb_space.png`/`.svg` (first two dimensions of the 3-D p). `theta_dist.csv`: the paper's figure's data. `frames.png`: camera frames over their reconstructions."
+        "PB space: `pb_space.png`/`.svg` (first two dimensions of the 3-D p). `theta_dist.png`/`.svg`: the paper's figure, every trial before and after the update and their averages; `theta_dist.csv`: its data. `frames.png`: camera frames over their reconstructions."
     );
     files.push(write(&dir.join("report.md"), md.as_bytes())?);
     Ok(files)

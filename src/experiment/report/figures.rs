@@ -7,6 +7,10 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::{Curve, Figure, PbPoint, UpdatedPb, FONT_FAMILY};
 
+mod panels;
+
+pub(super) use panels::PanelsFigure;
+
 /// Result of drawing onto a backend `DB`.
 type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 

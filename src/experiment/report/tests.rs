@@ -145,6 +145,55 @@ fn curves_plot_writes_png_and_svg() {
 }
 
 #[test]
+fn panels_plot_writes_png_and_svg_with_every_panel_and_one_legend() {
+    let dir = tempfile::tempdir().unwrap();
+    let line = |legend: &str, group, bold, scale: f64| SeriesLine {
+        legend: legend.into(),
+        values: (0..40)
+            .map(|i| scale * (i as f64 / 10.0).min(1.5))
+            .collect(),
+        group,
+        bold,
+    };
+    let panels: Vec<SeriesPanel> = ["max, box yaw -17°", "min, box yaw 23°"]
+        .iter()
+        .map(|title| SeriesPanel {
+            title: title.to_string(),
+            lines: vec![
+                line("before-1..3", 0, false, 1.0),
+                line("before-ave", 0, true, 1.1),
+                line("after-1..3", 3, false, 0.8),
+                line("after-ave", 3, true, 0.9),
+            ],
+        })
+        .collect();
+    let out = plot_panels(
+        &dir.path().join("td"),
+        "θ distance",
+        &panels,
+        2,
+        0.2,
+        "dist [rad]",
+    )
+    .unwrap();
+    check_outputs(
+        &out,
+        &[
+            "θ distance",
+            "max, box yaw -17°",
+            "min, box yaw 23°",
+            "time [s]",
+            "dist [rad]",
+            "before-ave",
+            "after-1..3",
+        ],
+    );
+    // The legend names each kind once, not once per panel.
+    let svg = std::fs::read_to_string(&out[1]).unwrap();
+    assert_eq!(svg.matches("\nbefore-ave\n").count(), 1, "{svg}");
+}
+
+#[test]
 fn write_all_plots_writes_six_files_and_creates_dir() {
     let dir = tempfile::tempdir().unwrap();
     let sub = dir.path().join("nested").join("plots");
