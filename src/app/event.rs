@@ -488,6 +488,41 @@ pub struct Preview {
     pub state: Vec<Vec<f64>>,
     /// Command per tick.
     pub command: Vec<Vec<f64>>,
+    /// A few camera frames spread over the episode, with their ticks
+    /// (empty for a robot without a camera).
+    pub frames: Vec<(usize, std::sync::Arc<crate::wire::image::Frame>)>,
+}
+
+/// Frames a preview keeps of a camera episode.
+pub const PREVIEW_FRAMES: usize = 4;
+
+impl Preview {
+    /// `frames` (one per tick) thinned to [`PREVIEW_FRAMES`] spread evenly
+    /// from the first tick to the last, with their ticks.
+    pub fn sample_frames(
+        frames: Vec<crate::wire::image::Frame>,
+    ) -> Vec<(usize, std::sync::Arc<crate::wire::image::Frame>)> {
+        let n = frames.len();
+        if n == 0 {
+            return Vec::new();
+        }
+        let want = PREVIEW_FRAMES.min(n);
+        let ticks: Vec<usize> = (0..want)
+            .map(|i| {
+                if want == 1 {
+                    0
+                } else {
+                    i * (n - 1) / (want - 1)
+                }
+            })
+            .collect();
+        frames
+            .into_iter()
+            .enumerate()
+            .filter(|(k, _)| ticks.contains(k))
+            .map(|(k, f)| (k, std::sync::Arc::new(f)))
+            .collect()
+    }
 }
 
 /// The current policy, as the UI shows it.

@@ -212,6 +212,7 @@ fn run(ctx: WorkerContext, rx: Receiver<Job>) {
                         id,
                         state: l.episode.state,
                         command: l.episode.command,
+                        frames: Preview::sample_frames(l.frames),
                     }))),
                     Err(e) => tracing::debug!("no preview of {id}: {e}"),
                 }

@@ -20,6 +20,33 @@ fn labels_text(l: &std::collections::BTreeMap<String, String>) -> String {
         .join(" ")
 }
 
+/// The preview's camera frames side by side, each captioned with its tick.
+fn draw_frames(
+    frame: &mut Frame,
+    theme: &Theme,
+    area: Rect,
+    frames: &[(usize, std::sync::Arc<crate::wire::image::Frame>)],
+) {
+    let block = Block::bordered().title(" Camera ");
+    let inner = block.inner(area);
+    frame.render_widget(block, area);
+    let cells = Layout::horizontal(vec![
+        Constraint::Ratio(1, frames.len() as u32);
+        frames.len()
+    ])
+    .split(inner);
+    for ((tick, image), cell) in frames.iter().zip(cells.iter()) {
+        let mut lines = vec![Line::from(format!("tick {tick}"))];
+        lines.extend(super::camera::frame_lines(
+            image,
+            cell.width.saturating_sub(1),
+            cell.height.saturating_sub(1),
+            theme,
+        ));
+        frame.render_widget(Paragraph::new(lines), *cell);
+    }
+}
+
 pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     let [table_area, preview] =
         Layout::vertical([Constraint::Percentage(55), Constraint::Percentage(45)]).areas(area);
@@ -95,9 +122,18 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
         .filter(|p| selected.is_some_and(|e| e.id == p.id));
     match shown {
         Some(p) => {
+            let charts = if p.frames.is_empty() {
+                preview
+            } else {
+                let [charts, frames] =
+                    Layout::horizontal([Constraint::Percentage(55), Constraint::Percentage(45)])
+                        .areas(preview);
+                draw_frames(frame, theme, frames, &p.frames);
+                charts
+            };
             let [left, right] =
                 Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)])
-                    .areas(preview);
+                    .areas(charts);
             let groups = super::capture::signal_groups(app);
             for (area, group) in [left, right].into_iter().zip(groups.iter()) {
                 let (title, idx, scale, unit) = group;

@@ -87,6 +87,7 @@ fn episodes_with_preview() {
             .map(|k| vec![-(k as f64) * 0.05, 10.0 + k as f64, 8.0, 5.0])
             .collect(),
         command: (0..30).map(|_| vec![0.3, 0.28, 0.3]).collect(),
+        frames: Vec::new(),
     })));
     insta::assert_snapshot!(render(&app, 100, 30));
 }
@@ -280,5 +281,52 @@ fn capture_pr2_camera_and_mirror() {
     assert!(screen.contains("camera head_camera/image_raw"), "{screen}");
     assert!(screen.contains("appears after training"), "{screen}");
     assert!(screen.contains("r_shoulder_pan_joint"), "{screen}");
+    insta::assert_snapshot!(screen);
+}
+
+/// A camera robot's Episodes preview shows frames spread over the episode,
+/// each with its tick, beside the plots.
+#[test]
+fn episodes_preview_with_camera_frames() {
+    use crate::sim::SimRobot;
+    let kit = crate::robots::Robot::resolve("pr2").unwrap();
+    let clock = std::sync::Arc::new(crate::clock::ManualClock::new());
+    let mut app = App::new(
+        crate::app::state::tests::spec_of(&kit),
+        clock,
+        crate::app::settings::StationSettingsV2::default(),
+        true,
+    );
+    app.tab = Tab::Episodes;
+    app.update(Event::Episodes(vec![episode("box-1", "1")]));
+    let mut robot = kit.sim.as_ref().unwrap().robot(None);
+    // Ten ticks: the lid closed for five, then open.
+    let frames: Vec<_> = (0..10)
+        .map(|k| {
+            if k == 5 {
+                robot.scene_command("open").unwrap();
+            }
+            robot.camera().unwrap()
+        })
+        .collect();
+    let sampled = Preview::sample_frames(frames.clone());
+    let ticks: Vec<usize> = sampled.iter().map(|(k, _)| *k).collect();
+    assert_eq!(
+        ticks,
+        [0, 3, 6, 9],
+        "spread from the first tick to the last"
+    );
+    assert_eq!(*sampled[3].1, frames[9]);
+    app.update(Event::Preview(Box::new(Preview {
+        id: "box-1".into(),
+        state: vec![vec![f64::NAN; 12]; 10],
+        command: vec![vec![0.0; 7]; 10],
+        frames: sampled,
+    })));
+    let screen = render(&app, 140, 44);
+    for tick in ["tick 0", "tick 3", "tick 6", "tick 9"] {
+        assert!(screen.contains(tick), "{tick}: {screen}");
+    }
+    assert!(screen.contains("Camera"), "{screen}");
     insta::assert_snapshot!(screen);
 }
