@@ -5,6 +5,8 @@
 
 #[path = "common/bridge.rs"]
 mod bridge;
+#[path = "common/cli.rs"]
+mod cli;
 #[path = "common/python.rs"]
 mod python;
 #[path = "common/sim_node.rs"]
@@ -13,11 +15,11 @@ mod sim_node;
 mod station;
 
 use std::path::Path;
-use std::process::{Command, Output};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use bridge::{bridged_tendon_profile, dds_robot, finish, fresh_domain, Bridge};
+use cli::{finished, json_lines, kata};
 use kata::clock::MonotonicClock;
 use kata::episode::align::load_episode;
 use kata::episode::meta::EpisodeKind;
@@ -26,7 +28,6 @@ use kata::episode::store::EpisodeStore;
 use kata::link::zenoh::{ZenohLink, ZenohOptions};
 use kata::link::RobotLink;
 use kata::wire::msg::{self, Float64MultiArray, JointState};
-use serde_json::Value;
 use sim_node::SimNode;
 use station::Station;
 
@@ -35,37 +36,6 @@ fn tools(test: &str) -> Option<(std::path::PathBuf, std::path::PathBuf)> {
     let py = python::interpreter(test)?;
     let exe = bridge::binary(test)?;
     Some((py, exe))
-}
-
-fn kata(data: &Path, args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_kata"))
-        .args(args)
-        .env("KATA_DATA_DIR", data)
-        .env("KATA_LOG_DIR", data.join("logs"))
-        .stdin(std::process::Stdio::null())
-        .output()
-        .expect("run kata");
-    assert!(
-        out.status.success(),
-        "kata {args:?} failed:\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn json_lines(out: &Output) -> Vec<Value> {
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("a JSON line"))
-        .collect()
-}
-
-fn finished(out: &Output) -> Value {
-    json_lines(out)
-        .into_iter()
-        .find(|e| e["event"] == "finished")
-        .expect("a finished event")
 }
 
 /// (1) A DDS robot publishes JointStates; through the bridge `kata record`

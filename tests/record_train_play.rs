@@ -3,40 +3,16 @@
 //! twice at two force styles, `kata train` on the recorded MCAP episodes, and
 //! `kata play` from each trained `p_k`, every step a real kata process.
 
+#[path = "common/cli.rs"]
+mod cli;
 #[path = "common/sim_node.rs"]
 mod sim_node;
 
-use std::path::Path;
-use std::process::{Command, Output};
-
+use cli::{json_lines, kata};
 use kata::episode::align::load_episode;
 use kata::episode::meta::EpisodeKind;
 use kata::episode::store::EpisodeStore;
 use sim_node::SimNode;
-
-fn kata(data: &Path, args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_kata"))
-        .args(args)
-        .env("KATA_DATA_DIR", data)
-        .env("KATA_LOG_DIR", data.join("logs"))
-        .stdin(std::process::Stdio::null())
-        .output()
-        .expect("run kata");
-    assert!(
-        out.status.success(),
-        "kata {args:?} failed:\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn json_lines(out: &Output) -> Vec<serde_json::Value> {
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("a JSON line"))
-        .collect()
-}
 
 #[test]
 fn record_train_and_play_over_zenoh() {
