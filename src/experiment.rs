@@ -22,7 +22,7 @@ use crate::model::norm::Normalizer;
 use crate::model::pb::{
     robust_alpha, update_offline, Channels, PbIteration, PbRegion, PbSettings, StyleCost, StyleTerm,
 };
-use crate::model::train::{TrainConfig, TrainProgress, Trainer};
+use crate::model::train::{best_epoch, TrainConfig, TrainProgress, Trainer};
 use crate::profile::RobotProfile;
 use crate::sim::lockstep::LockstepLink;
 use crate::sim::tendon::{body_image, TendonArm, TendonParams, N_MUSCLES};
@@ -572,11 +572,7 @@ pub fn evaluate(
         seed: opts.seed,
         epochs: opts.epochs,
         training: TrainingMetrics {
-            final_loss: trained
-                .loss_history
-                .iter()
-                .copied()
-                .fold(f64::INFINITY, f64::min),
+            final_loss: best_epoch(&trained.loss_history).map_or(f64::INFINITY, |(l, _)| l),
             epochs_run: trained.loss_history.len(),
             wall_s: trained.wall_s,
             r2_quadratic: r2,

@@ -85,12 +85,7 @@ impl CheckpointMeta {
     /// weights give, since a run ends at its best epoch. `None` without a
     /// finite loss.
     pub fn best_loss(&self) -> Option<(f64, usize)> {
-        self.loss_history
-            .iter()
-            .enumerate()
-            .filter(|(_, l)| l.is_finite())
-            .min_by(|a, b| a.1.total_cmp(b.1))
-            .map(|(i, &l)| (l, i + 1))
+        super::train::best_epoch(&self.loss_history)
     }
 }
 

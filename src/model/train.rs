@@ -14,7 +14,7 @@ use crate::episode::Episode;
 
 mod converge;
 
-pub use converge::{Convergence, Plateau, Schedule};
+pub use converge::{best_epoch, Convergence, Plateau, Schedule};
 
 /// Default number of training epochs (one epoch = one Adam step on the whole batch).
 pub const DEFAULT_EPOCHS: usize = 3000;
@@ -402,11 +402,7 @@ impl Trainer {
 
     /// The loss of the weights a finished run ends with: its best epoch's.
     pub fn final_loss(&self) -> f64 {
-        self.loss_history
-            .iter()
-            .copied()
-            .filter(|l| l.is_finite())
-            .fold(f64::INFINITY, f64::min)
+        best_epoch(&self.loss_history).map_or(f64::INFINITY, |(l, _)| l)
     }
 }
 

@@ -289,11 +289,8 @@ impl VisionTrainer {
                 loss,
                 elapsed_s: elapsed,
                 eta_s: elapsed / done_here * (epochs - self.epoch()) as f64,
-                best_loss: self
-                    .loss_history
-                    .iter()
-                    .copied()
-                    .fold(f64::INFINITY, f64::min),
+                best_loss: super::train::best_epoch(&self.loss_history)
+                    .map_or(f64::INFINITY, |(l, _)| l),
                 lr: self.engine.adam.lr,
             };
             if !on_progress(self, &progress) {

@@ -17,6 +17,18 @@ fn render(app: &App, w: u16, h: u16) -> String {
     t.backend().to_string()
 }
 
+/// A fresh app for `kit`'s robot on a manual clock.
+fn app_of(kit: &crate::robots::Robot) -> (App, std::sync::Arc<crate::clock::ManualClock>) {
+    let clock = std::sync::Arc::new(crate::clock::ManualClock::new());
+    let app = App::new(
+        crate::app::state::tests::spec_of(kit),
+        clock.clone(),
+        crate::app::settings::StationSettingsV2::default(),
+        true,
+    );
+    (app, clock)
+}
+
 fn tick(k: usize, mode: ModeKind, p: Option<Vec<f64>>) -> Event {
     let theta = -(k as f64 * 0.05).min(1.57);
     let f = 10.0 + 4.0 * k as f64;
@@ -193,19 +205,12 @@ fn any_size_draws_without_panicking() {
 /// plays and draws: every tension lookup reads the state.
 #[test]
 fn a_tension_command_profile_plays_and_draws() {
-    use std::sync::Arc;
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/tests/fixtures/profiles/tension_command.toml"
     );
     let kit = crate::robots::Robot::resolve(path).unwrap();
-    let clock = Arc::new(crate::clock::ManualClock::new());
-    let mut app = App::new(
-        crate::app::state::tests::spec_of(&kit),
-        clock.clone(),
-        crate::app::settings::StationSettingsV2::default(),
-        true,
-    );
+    let (mut app, clock) = app_of(&kit);
     app.update(Event::Policy(Some(policy())));
     app.play.running = true;
     for k in 0..10u64 {
@@ -242,13 +247,7 @@ fn capture_pr2_camera_and_mirror() {
     use crate::sim::SimRobot;
     use std::sync::Arc;
     let kit = crate::robots::Robot::resolve("pr2").unwrap();
-    let clock = Arc::new(crate::clock::ManualClock::new());
-    let mut app = App::new(
-        crate::app::state::tests::spec_of(&kit),
-        clock.clone(),
-        crate::app::settings::StationSettingsV2::default(),
-        true,
-    );
+    let (mut app, clock) = app_of(&kit);
     let mut robot = kit.sim.as_ref().unwrap().robot(None);
     robot.scene_command("open").unwrap();
     let frame = Arc::new(robot.camera().unwrap());
@@ -290,13 +289,7 @@ fn capture_pr2_camera_and_mirror() {
 fn episodes_preview_with_camera_frames() {
     use crate::sim::SimRobot;
     let kit = crate::robots::Robot::resolve("pr2").unwrap();
-    let clock = std::sync::Arc::new(crate::clock::ManualClock::new());
-    let mut app = App::new(
-        crate::app::state::tests::spec_of(&kit),
-        clock,
-        crate::app::settings::StationSettingsV2::default(),
-        true,
-    );
+    let (mut app, _) = app_of(&kit);
     app.tab = Tab::Episodes;
     app.update(Event::Episodes(vec![episode("box-1", "1")]));
     let mut robot = kit.sim.as_ref().unwrap().robot(None);

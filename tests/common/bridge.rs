@@ -5,11 +5,11 @@
 //! The bridge is a workspace package of its own (it needs cmake and libclang
 //! to build Cyclone DDS), so `cargo test` does not build it: `.ci/run` does,
 //! with `cargo build --profile bridge -p kata-bridge-ros2dds`. Without it a test
-//! skips loudly, or fails when `KATA_REQUIRE_INTEROP=1`.
+//! skips loudly, or fails when `KATA_REQUIRE_INTEROP=1` (a test crate that
+//! includes this module includes `common/python.rs` as `python` too).
 
 #![allow(dead_code)]
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -44,18 +44,11 @@ pub fn binary(test: &str) -> Option<PathBuf> {
         return Some(exe.clone());
     }
     let exe = &candidates[0];
-    let why = format!(
+    crate::python::skip_unless_required(&format!(
         "no {} (build it with `cargo build --profile bridge -p kata-bridge-ros2dds`, or \
          set KATA_BRIDGE_ROS2DDS): {test}",
         exe.display()
-    );
-    if std::env::var("KATA_REQUIRE_INTEROP").as_deref() == Ok("1") {
-        panic!("KATA_REQUIRE_INTEROP=1 but there is {why}");
-    }
-    let _ = writeln!(
-        std::io::stderr(),
-        "\n**********\nSKIPPED: {why}\n**********"
-    );
+    ));
     None
 }
 

@@ -22,10 +22,17 @@ pub fn interpreter(test: &str) -> Option<PathBuf> {
     if candidate.exists() {
         return Some(candidate);
     }
-    let why = format!(
+    skip_unless_required(&format!(
         "no python venv (run .ci/run or set KATA_PYTHON): {test} looked for {}",
         candidate.display()
-    );
+    ));
+    None
+}
+
+/// An interop test lacks what it needs (`why` says what): panic when interop
+/// is required (`KATA_REQUIRE_INTEROP=1`, as in CI), else print a loud
+/// `SKIPPED` so the caller can return.
+pub fn skip_unless_required(why: &str) {
     if std::env::var("KATA_REQUIRE_INTEROP").as_deref() == Ok("1") {
         panic!("KATA_REQUIRE_INTEROP=1 but there is {why}");
     }
@@ -35,7 +42,6 @@ pub fn interpreter(test: &str) -> Option<PathBuf> {
         std::io::stderr(),
         "\n**********\nSKIPPED: {why}\n**********"
     );
-    None
 }
 
 /// `tests/interop/NAME`, the absolute path of an interop script.

@@ -3,6 +3,18 @@
 //! cuts the learning rate when the loss stops falling (reduce-on-plateau),
 //! and stops once it has converged, with `epochs` only the upper bound.
 
+/// The lowest finite loss of `loss_history` and its epoch (1-based), or
+/// `None` without one: what a finished run's weights give, since a run ends
+/// at its best epoch.
+pub fn best_epoch(loss_history: &[f64]) -> Option<(f64, usize)> {
+    loss_history
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| l.is_finite())
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(i, &l)| (l, i + 1))
+}
+
 /// Reduce-on-plateau: after `patience` epochs in which the best loss did not
 /// fall by `min_rel_gain` (relative), the learning rate is multiplied by
 /// `factor`; at the plateau after `max_cuts` cuts the run has converged and
