@@ -15,7 +15,7 @@ mod sim_node;
 mod station;
 
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use bridge::{bridged_tendon_profile, dds_robot, finish, fresh_domain, Bridge};
@@ -38,6 +38,17 @@ fn tools(test: &str) -> Option<(std::path::PathBuf, std::path::PathBuf)> {
     Some((py, exe))
 }
 
+/// Holds the machine for one test at a time. Each test puts a bridge, a
+/// Python DDS participant and kata's processes on the CPU; on CI's two cores
+/// two of them together delay the relay's messages by control periods, and
+/// a closed loop that sees its commands late plays another style.
+fn one_at_a_time() -> MutexGuard<'static, ()> {
+    static MACHINE: Mutex<()> = Mutex::new(());
+    MACHINE
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 /// (1) A DDS robot publishes JointStates; through the bridge `kata record`
 /// records them, and the values in the episode are the values sent, in order.
 #[test]
@@ -45,6 +56,7 @@ fn kata_records_what_a_dds_robot_publishes() {
     let Some((py, exe)) = tools("interop_ros2dds record") else {
         return;
     };
+    let _machine = one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
     let profile_path = bridged_tendon_profile(data);
@@ -118,12 +130,15 @@ fn record_train_and_play_through_the_bridge() {
     let Some((py, exe)) = tools("interop_ros2dds cycle") else {
         return;
     };
+    let _machine = one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
     let profile_path = bridged_tendon_profile(data);
     let profile_arg = profile_path.to_str().unwrap().to_string();
     // The simulator on a zenoh network of its own: only the relay reaches it.
-    let rate_scale = 10.0;
+    // Sped up 4x (20 Hz): the Python relay decodes and re-encodes every
+    // message well inside a period even on a loaded machine.
+    let rate_scale = 4.0;
     let node = SimNode::start("ddsarm", rate_scale, &["--seed", "3"]);
     let bridge = Bridge::start(&exe, fresh_domain(), "ddsarm");
     let domain = bridge.domain.to_string();
@@ -147,9 +162,11 @@ fn record_train_and_play_through_the_bridge() {
     }
     let dir = data.join("ddsarm/episodes");
     let profile = kata::profile::RobotProfile::load(&profile_path).unwrap();
+    let mut demos = Vec::new();
     for id in &ids {
         let l = load_episode(&dir.join(format!("{id}.mcap")), &profile).unwrap();
         assert!(l.episode.len() >= 55, "{id}: {} ticks", l.episode.len());
+        demos.push(format!("{id}: {:?}", l.report));
     }
     let train = kata(
         data,
@@ -167,6 +184,7 @@ fn record_train_and_play_through_the_bridge() {
     );
     let err = String::from_utf8_lossy(&train.stderr);
     assert!(err.contains("training on 2 episodes"), "{err}");
+    let trained = err.lines().find(|l| l.starts_with("done:")).unwrap_or("");
 
     let mut tension = Vec::new();
     let mut runs = Vec::new();
@@ -195,9 +213,11 @@ fn record_train_and_play_through_the_bridge() {
         .expect("the station's play run is an episode");
 
     let got = finish(relay);
+    eprintln!("mean tension through DDS, weak and strong p_k: {tension:?} N; {trained}");
     assert!(
         tension[1] > tension[0] + 100.0,
-        "the policy plays each force style back through DDS: {tension:?} N"
+        "the policy plays each force style back through DDS: {tension:?} N \
+         (demonstrations {demos:#?}, training {trained})"
     );
     let station_tension = played["mean_tension_n"].as_f64().unwrap();
     assert!(
@@ -281,6 +301,7 @@ fn kata_sees_a_dds_robot_come_and_go() {
     let Some((py, exe)) = tools("interop_ros2dds liveliness") else {
         return;
     };
+    let _machine = one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let profile = kata::profile::RobotProfile::load(&bridged_tendon_profile(tmp.path())).unwrap();
     let bridge = Bridge::start(&exe, fresh_domain(), "ddslive");
