@@ -491,9 +491,15 @@ pub struct TrainArgs {
     /// (trained first, on every episode's frames).
     #[arg(long = "ae-epochs", default_value_t = crate::model::policy_train::DEFAULT_AE_EPOCHS)]
     pub ae_epochs: usize,
-    /// Resume from the checkpoint at `--out`.
+    /// Resume from the checkpoint at `--out` (an interrupted run on the same
+    /// episodes).
     #[arg(long)]
     pub resume: bool,
+    /// Train from scratch. Without it, a checkpoint at `--out` is continued
+    /// (warm start): its weights and `p_k` are kept, new episodes get `p_k`,
+    /// removed ones lose theirs, and the run stops at its plateau.
+    #[arg(long, conflicts_with = "resume")]
+    pub scratch: bool,
 }
 
 /// `kata experiment`
@@ -564,6 +570,8 @@ pub enum BenchKind {
     /// The PR2 path: simulator and camera, IK, encoding a frame,
     /// autoencoder training, RNNPB epoch, online PB update, whole tick.
     Pr2(BenchPr2Args),
+    /// Warm-started retraining against a full retrain, on a tendon experiment.
+    Retrain(bench::BenchRetrainArgs),
 }
 
 /// `kata bench pr2`
@@ -758,6 +766,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
             }
             BenchKind::Record(r) => bench::record(&r),
             BenchKind::Pr2(a) => bench::pr2(&a),
+            BenchKind::Retrain(a) => bench::retrain(&a),
             BenchKind::Station(s) => {
                 logging::init("bench", true);
                 bench::station(&s)

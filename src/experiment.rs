@@ -31,8 +31,9 @@ use crate::teleop::scripted::{episode_seed, exp1_demos, exp2_demos};
 pub mod metrics;
 pub mod pr2;
 pub mod report;
+pub mod retrain;
 
-use metrics::{r2_quadratic, RunMetrics};
+use metrics::RunMetrics;
 
 /// Which of the paper's experiments.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -462,6 +463,73 @@ pub fn train(
     Ok(from_ckpt(&ckpt))
 }
 
+/// How well a trained model fits its demonstrations: each one replayed in
+/// closed loop with its own `p_k` at its own r, and how well `p` encodes the
+/// style labels.
+#[derive(Debug, Clone, Serialize)]
+pub struct FitFigures {
+    /// Mean over episodes of |mean force of the replay - mean force of its
+    /// demonstration| [N].
+    pub replay_mean_force_abs_err_n: f64,
+    /// R^2 of a quadratic fit from `p` to each style/configuration label.
+    pub r2_quadratic: BTreeMap<String, f64>,
+    /// Per demonstration: (id, demo mean force, replay mean force) [N].
+    pub replays: Vec<(String, f64, f64)>,
+}
+
+/// [`FitFigures`] of `trained` on experiment `opts`.
+pub fn fit_figures(
+    profile: &RobotProfile,
+    opts: &ExperimentOptions,
+    trained: &TrainedModel,
+) -> Result<FitFigures, ExperimentError> {
+    let bench = TendonBench {
+        params: tendon_params(profile)?,
+        steps: opts.steps,
+        filter: SafetyFilter::new(profile)?,
+    };
+    fit_of(&bench, profile, opts, trained)
+}
+
+fn fit_of(
+    bench: &TendonBench,
+    profile: &RobotProfile,
+    opts: &ExperimentOptions,
+    trained: &TrainedModel,
+) -> Result<FitFigures, ExperimentError> {
+    let (demos, pks) = (&trained.demos, &trained.pks);
+    let run_seed = |i: usize| episode_seed(opts.seed.wrapping_add(1_000_003), i);
+    let mut replays = Vec::new();
+    let mut err_sum = 0.0;
+    for (k, demo) in demos.iter().enumerate() {
+        let r = demo.label_f64("r").unwrap_or(bench.params.r_m);
+        let rec = bench.run(
+            &trained.engine,
+            &trained.normalizer,
+            r,
+            &pks[k],
+            run_seed(100 + k),
+        )?;
+        let demo_f = metrics::mean_force_n(profile, demo);
+        let run_f = metrics::mean_force_n(profile, &rec.episode);
+        err_sum += (demo_f - run_f).abs();
+        replays.push((demo.id.clone(), demo_f, run_f));
+    }
+    let mut r2_quadratic = BTreeMap::new();
+    for label in opts.kind.style_labels() {
+        let ys: Vec<f64> = demos
+            .iter()
+            .map(|d| d.label_f64(label).unwrap_or(f64::NAN))
+            .collect();
+        r2_quadratic.insert(label.to_string(), metrics::r2_quadratic(pks, &ys));
+    }
+    Ok(FitFigures {
+        replay_mean_force_abs_err_n: err_sum / demos.len().max(1) as f64,
+        r2_quadratic,
+        replays,
+    })
+}
+
 /// Run an experiment end to end (train, then [`evaluate`]).
 pub fn run(
     profile: &RobotProfile,
@@ -493,26 +561,7 @@ pub fn evaluate(
     };
     let theta_task_deg = params.theta_task_deg;
     let run_seed = |i: usize| episode_seed(opts.seed.wrapping_add(1_000_003), i);
-
-    // Replays: each demonstration's own p_k at its own r.
-    let mut replays = Vec::new();
-    let mut err_sum = 0.0;
-    for (k, demo) in demos.iter().enumerate() {
-        let r = demo.label_f64("r").unwrap_or(params.r_m);
-        let rec = bench.run(engine, norm, r, &pks[k], run_seed(100 + k))?;
-        let demo_f = metrics::mean_force_n(profile, demo);
-        let run_f = metrics::mean_force_n(profile, &rec.episode);
-        err_sum += (demo_f - run_f).abs();
-        replays.push((demo.id.clone(), demo_f, run_f));
-    }
-    let mut r2 = BTreeMap::new();
-    for label in opts.kind.style_labels() {
-        let ys: Vec<f64> = demos
-            .iter()
-            .map(|d| d.label_f64(label).unwrap_or(f64::NAN))
-            .collect();
-        r2.insert(label.to_string(), r2_quadratic(pks, &ys));
-    }
+    let fit = fit_of(&bench, profile, opts, trained)?;
 
     // The original run, p = 0 at r = 0.04: the data D of every offline update.
     let r_run = 0.04;
@@ -575,13 +624,13 @@ pub fn evaluate(
             final_loss: best_epoch(&trained.loss_history).map_or(f64::INFINITY, |(l, _)| l),
             epochs_run: trained.loss_history.len(),
             wall_s: trained.wall_s,
-            r2_quadratic: r2,
-            replay_mean_force_abs_err_n: err_sum / demos.len().max(1) as f64,
+            r2_quadratic: fit.r2_quadratic,
+            replay_mean_force_abs_err_n: fit.replay_mean_force_abs_err_n,
         },
         conditions,
         other_methods,
         methods: opts.methods.clone(),
-        replays,
+        replays: fit.replays,
     };
     Ok(ExperimentOutcome {
         metrics,
@@ -615,6 +664,9 @@ pub enum ExperimentError {
     /// Training was cancelled.
     #[error("cancelled")]
     Cancelled,
+    /// A warm start did not fit its checkpoint.
+    #[error("no warm start: {0}")]
+    Cold(#[from] crate::model::train::ColdStart),
     /// The simulated robot's link failed.
     #[error("robot link: {0}")]
     Link(#[from] crate::link::LinkError),

@@ -1,5 +1,6 @@
 //! `kata train` end to end: episodes written by `kata sim tendon demo`,
-//! checkpoints, resume after an interrupted and after a killed run.
+//! checkpoints, resume after an interrupted and after a killed run, warm
+//! retraining when episodes come and go.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -9,32 +10,36 @@ use kata::model::checkpoint::{sidecar_path, Checkpoint};
 
 const KATA: &str = env!("CARGO_BIN_EXE_kata");
 
-fn kata(args: &[&str]) {
+/// Run kata; returns what it printed on stderr.
+fn kata(args: &[&str]) -> String {
     let out = Command::new(KATA).args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "kata {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "kata {args:?} failed: {err}");
+    err
 }
 
 fn demos(dir: &Path) {
     for (i, f) in ["20", "100", "180"].iter().enumerate() {
-        let csv = dir.join(format!("demo{i}.csv"));
-        kata(&[
-            "sim",
-            "tendon",
-            "demo",
-            "--f-style",
-            f,
-            "--steps",
-            "20",
-            "--seed",
-            &i.to_string(),
-            "--csv",
-            csv.to_str().unwrap(),
-        ]);
+        demo(dir, i, f);
     }
+}
+
+/// `demo{i}.csv` at force style `f_style`.
+fn demo(dir: &Path, i: usize, f_style: &str) {
+    let csv = dir.join(format!("demo{i}.csv"));
+    kata(&[
+        "sim",
+        "tendon",
+        "demo",
+        "--f-style",
+        f_style,
+        "--steps",
+        "20",
+        "--seed",
+        &i.to_string(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
 }
 
 #[test]
@@ -153,4 +158,49 @@ fn a_killed_training_run_resumes_from_its_last_checkpoint() {
         &resumed.meta.loss_history[..done],
         &saved.meta.loss_history[..]
     );
+}
+
+#[test]
+fn training_again_continues_the_checkpoint_as_episodes_come_and_go() {
+    let dir = tempfile::tempdir().unwrap();
+    demos(dir.path());
+    let ckpt = dir.path().join("model.safetensors");
+    let eps = dir.path().to_str().unwrap();
+    let out = ckpt.to_str().unwrap();
+    let train = |extra: &[&str]| {
+        let mut args = vec!["train", "--episodes", eps, "--epochs", "40", "--out", out];
+        args.extend(extra);
+        kata(&args)
+    };
+    let first_err = train(&[]);
+    assert!(!first_err.contains("warm"), "{first_err}");
+    let first = Checkpoint::load(&ckpt).unwrap();
+    let p_of = |c: &Checkpoint, id: &str| {
+        c.meta
+            .pb
+            .iter()
+            .find(|e| e.episode_id == id)
+            .map(|e| e.p.clone())
+    };
+
+    demo(dir.path(), 3, "140");
+    let err = train(&[]);
+    assert!(err.contains("warm: 3 p_k kept, 1 new, 0 dropped"), "{err}");
+    let second = Checkpoint::load(&ckpt).unwrap();
+    assert_eq!(second.meta.pb.len(), 4);
+    assert!(p_of(&second, "demo3").is_some());
+    // The weights went on from the first run's, not from a fresh seed.
+    assert_eq!(second.meta.normalizer, first.meta.normalizer);
+
+    std::fs::remove_file(dir.path().join("demo0.csv")).unwrap();
+    let err = train(&[]);
+    assert!(err.contains("warm: 3 p_k kept, 0 new, 1 dropped"), "{err}");
+    let third = Checkpoint::load(&ckpt).unwrap();
+    assert_eq!(p_of(&third, "demo0"), None);
+    assert_eq!(third.meta.pb.len(), 3);
+
+    let err = train(&["--scratch"]);
+    assert!(!err.contains("warm"), "{err}");
+    let scratch = Checkpoint::load(&ckpt).unwrap();
+    assert_eq!(scratch.meta.epochs_done, 40);
 }

@@ -201,6 +201,7 @@ fn pr2_episodes_train_one_checkpoint_with_the_autoencoder_and_the_rnnpb() {
         intermediate: &intermediate,
         last: &ckpt,
         resume: None,
+        warm: None,
     };
     let mut phases = Vec::new();
     let cancel = AtomicBool::new(false);

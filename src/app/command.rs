@@ -37,7 +37,7 @@ pub enum Command {
 pub const COMMANDS: &str = "\
 record start [--ticks N] | record stop [--task T] [--label k=v]... [--outcome O] [--notes TEXT] | record discard | record redo
 style PARAM +D|-D|=V (a parameter of the source, e.g. style force =100) | source NAME | jog D... (one change per jog axis)
-train start [--epochs N] | train cancel
+train start [--epochs N] [--scratch] | train cancel
 play start [--origin | --episode ID | --p X,Y] [--ticks N] | play stop | pause
 alpha force|speed|tension|lvelocity|jvelocity +0.5|-0.5|=2 | online on|off | terma on|off | reset-p
 estop | reset-estop | status | wait record|train|play|robot | sleep SECONDS | quit";
@@ -148,12 +148,16 @@ pub fn parse(line: &str) -> Result<Command, String> {
                 .collect::<Result<_, _>>()?,
         )),
         ["train", "start", rest @ ..] => {
-            let epochs = match rest {
-                [] => None,
-                ["--epochs", n] => Some(count(Some(n), "--epochs")?),
-                _ => return Err("train start [--epochs N]".into()),
-            };
-            act(Action::TrainStart { epochs })
+            let (mut epochs, mut scratch) = (None, false);
+            let mut it = rest.iter();
+            while let Some(flag) = it.next() {
+                match *flag {
+                    "--epochs" => epochs = Some(count(it.next(), "--epochs")?),
+                    "--scratch" => scratch = true,
+                    _ => return Err("train start [--epochs N] [--scratch]".into()),
+                }
+            }
+            act(Action::TrainStart { epochs, scratch })
         }
         ["train", "cancel"] => act(Action::TrainCancel),
         ["play", "start", rest @ ..] => {

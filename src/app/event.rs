@@ -214,6 +214,9 @@ pub enum Action {
     TrainStart {
         /// Epochs (default: the settings').
         epochs: Option<usize>,
+        /// From scratch, instead of continuing the current policy's
+        /// checkpoint (warm start).
+        scratch: bool,
     },
     /// Stop training, keeping the last checkpoint.
     TrainCancel,
@@ -469,6 +472,9 @@ pub enum TrainerEvent {
         final_loss: f64,
         /// Wall time [s].
         wall_s: f64,
+        /// How the run started, in words (from scratch, or warm: what it
+        /// kept, added and dropped).
+        start: String,
     },
     /// Cancelled; the last checkpoint stays.
     Cancelled,
@@ -636,8 +642,10 @@ pub enum Effect {
     LoadPreview(String),
     /// Train on the episode directory's training episodes.
     StartTraining {
-        /// Epochs.
+        /// Epochs (the upper bound).
         epochs: usize,
+        /// From scratch rather than warm from the current policy.
+        scratch: bool,
     },
     /// Cancel training.
     CancelTraining,

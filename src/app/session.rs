@@ -351,7 +351,7 @@ impl Session {
             }),
             Effect::VerifyEpisode(id) => self.worker.submit(Job::Verify(id)),
             Effect::LoadPreview(id) => self.worker.submit(Job::Preview(id)),
-            Effect::StartTraining { epochs } => {
+            Effect::StartTraining { epochs, scratch } => {
                 // The app starts a run only after the last one reported its
                 // end; its thread may still be winding down: wait for it.
                 drop(self.trainer.take());
@@ -361,6 +361,7 @@ impl Session {
                     epochs,
                     ae_epochs: crate::model::policy_train::DEFAULT_AE_EPOCHS,
                     seed: self.config.seed,
+                    warm: !scratch,
                 };
                 self.trainer = Some(TrainerWorker::spawn(
                     job,

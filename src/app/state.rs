@@ -580,7 +580,7 @@ impl App {
             Action::DeleteEpisode => self.delete_episode(),
             Action::VerifyEpisode => self.verify_episode(),
             Action::RelabelEpisode => self.relabel_episode(),
-            Action::TrainStart { epochs } => self.train_start(epochs),
+            Action::TrainStart { epochs, scratch } => self.train_start(epochs, scratch),
             Action::TrainCancel => self.train_cancel(),
             Action::CycleColourLabel => self.cycle_colour_label(),
             Action::PlayToggle => {

@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 
 use super::event::{Event, TrainerEvent};
 use crate::episode::align::load_training_set;
+use crate::model::checkpoint::{sidecar_path, Checkpoint};
 use crate::model::policy_train::{
     train_policy, PhaseProgress, PolicyTrainJob, DEFAULT_AE_CHECKPOINT_EVERY,
 };
@@ -39,6 +40,9 @@ pub struct TrainJob {
     pub ae_epochs: usize,
     /// Weight seed.
     pub seed: u64,
+    /// Continue from the checkpoint there is (warm start) rather than
+    /// train from scratch.
+    pub warm: bool,
 }
 
 impl TrainJob {
@@ -149,6 +153,15 @@ fn train(
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
     let intermediate = job.in_progress();
+    // An unreadable checkpoint is trained over from scratch, and the run says so.
+    let (warm, unreadable) = if job.warm && sidecar_path(&job.checkpoint).exists() {
+        match Checkpoint::load(&job.checkpoint) {
+            Ok(c) => (Some(c), None),
+            Err(e) => (None, Some(e.to_string())),
+        }
+    } else {
+        (None, None)
+    };
     let policy_job = PolicyTrainJob {
         profile,
         rnnpb: &config,
@@ -158,6 +171,7 @@ fn train(
         intermediate: &intermediate,
         last: &job.checkpoint,
         resume: None,
+        warm: warm.as_ref(),
     };
     let mut last_sent = Instant::now() - PROGRESS_EVERY;
     let outcome = train_policy(
@@ -183,10 +197,18 @@ fn train(
     .map_err(|e| e.to_string())?;
     Ok(match outcome {
         TrainOutcome::Cancelled => None,
-        TrainOutcome::Finished { checkpoint, wall_s } => Some(TrainerEvent::Finished {
+        TrainOutcome::Finished {
+            checkpoint,
+            wall_s,
+            start,
+        } => Some(TrainerEvent::Finished {
             checkpoint: job.checkpoint.clone(),
             final_loss: checkpoint.meta.best_loss().map_or(f64::NAN, |(l, _)| l),
             wall_s,
+            start: match unreadable {
+                Some(e) => format!("from scratch: the checkpoint could not be read ({e})"),
+                None => start.to_string(),
+            },
         }),
     })
 }

@@ -130,8 +130,10 @@ pub fn run(
     pump_until(&mut session, slack, "homed robot", |e, _| {
         matches!(e, Event::Control(ControlNotice::Homed { .. }))
     })?;
+    // From scratch: every run of the benchmark trains the same way.
     session.handle(Event::Action(Action::TrainStart {
         epochs: Some(cfg.epochs),
+        scratch: true,
     }));
     pump_until(&mut session, 60.0, "training start", |e, _| {
         matches!(e, Event::Trainer(TrainerEvent::Started { .. }))

@@ -168,3 +168,54 @@ pub fn pr2(args: &super::BenchPr2Args) -> Result<ExitCode> {
     println!("{}", serde_json::to_string_pretty(&result)?);
     Ok(ExitCode::SUCCESS)
 }
+
+/// `kata bench retrain`
+#[derive(Debug, clap::Args)]
+pub struct BenchRetrainArgs {
+    /// The experiment whose demonstrations are trained on.
+    #[arg(long, value_enum, default_value = "tendon-1")]
+    pub experiment: ExperimentKind,
+    /// Seed of the demonstrations and the weights.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Numbers of demonstrations to add (the last ones of the experiment's
+    /// list), each measured on its own.
+    #[arg(long, value_delimiter = ',', default_value = "1,3")]
+    pub add: Vec<usize>,
+    /// Upper bound of the epochs of every run.
+    #[arg(long, default_value_t = crate::model::train::DEFAULT_EPOCHS)]
+    pub epochs: usize,
+}
+
+/// `kata bench retrain`: JSON of [`crate::experiment::retrain::RetrainReport`]
+/// on stdout, a summary on stderr.
+pub fn retrain(args: &BenchRetrainArgs) -> Result<ExitCode> {
+    use crate::experiment::{ExperimentOptions, PROFILE};
+    let profile = crate::robots::profile(PROFILE).context("loading the tendon arm's profile")?;
+    let opts = ExperimentOptions::new(args.experiment, args.epochs, args.seed);
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let report = crate::experiment::retrain::measure(&profile, &opts, &args.add, &cancel, |s| {
+        eprintln!("kata: bench retrain: {s}")
+    })?;
+    let f = &report.full;
+    eprintln!(
+        "full retrain: {:.1} s, {} epochs, replay error {:.2} N, R^2 {:?}",
+        f.wall_s, f.epochs, f.fit.replay_mean_force_abs_err_n, f.fit.r2_quadratic
+    );
+    for r in &report.rows {
+        eprintln!(
+            "+{} ({}): {:.1} s ({:.2}x), {} epochs, replay error {:.2} N ({:.2}x), R^2 {:?} (ratios {:?})",
+            r.added,
+            r.start,
+            r.warm.wall_s,
+            r.wall_ratio,
+            r.warm.epochs,
+            r.warm.fit.replay_mean_force_abs_err_n,
+            r.replay_err_ratio,
+            r.warm.fit.r2_quadratic,
+            r.r2_ratio
+        );
+    }
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,5 +1,6 @@
 //! `kata train` glue: read the episodes, train with a progress line, write
-//! checkpoints atomically every N epochs and at the end, resume on request.
+//! checkpoints atomically every N epochs and at the end, resume on request,
+//! continue from the last checkpoint (warm start) unless `--scratch`.
 
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
@@ -63,6 +64,20 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
     } else {
         None
     };
+    let warm = if args.resume || args.scratch || !sidecar_path(out).exists() {
+        None
+    } else {
+        match Checkpoint::load(out) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                eprintln!(
+                    "cannot continue from {} ({e:#}): training from scratch",
+                    out.display()
+                );
+                None
+            }
+        }
+    };
     let config = TrainConfig {
         epochs: args.epochs,
         seed: args.seed,
@@ -90,6 +105,7 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         intermediate: out,
         last: out,
         resume: resume.as_ref(),
+        warm: warm.as_ref(),
     };
     let cancel = AtomicBool::new(false);
     let mut ae_bar = ProgressLine::new("autoencoder");
@@ -101,6 +117,11 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
                 ae_bar.finish();
             }
             phase = Some(pp.phase);
+            if let (TrainPhase::Rnnpb, Some(t)) = (pp.phase, pp.trainer) {
+                if warm.is_some() {
+                    eprintln!("{}", t.start);
+                }
+            }
         }
         match pp.phase {
             TrainPhase::Autoencoder => ae_bar.update(pp.progress),

@@ -24,7 +24,8 @@ use super::engine::Params;
 use super::norm::Normalizer;
 use super::rnnpb::RnnpbConfig;
 use super::train::{
-    CheckpointPlan, ResumeError, TrainConfig, TrainOutcome, TrainProgress, Trainer,
+    CheckpointPlan, ColdStart, ResumeError, RunStart, TrainConfig, TrainOutcome, TrainProgress,
+    Trainer,
 };
 use super::vision::{Vision, VisionError, VisionTrainer};
 use crate::episode::Episode;
@@ -87,6 +88,10 @@ pub struct PolicyTrainJob<'a> {
     pub last: &'a Path,
     /// The checkpoint to resume from (trained on the same episodes).
     pub resume: Option<&'a Checkpoint>,
+    /// A checkpoint of an earlier data set to continue from (warm start),
+    /// when not resuming; a run starts from scratch when it does not fit
+    /// (its `start` says why).
+    pub warm: Option<&'a Checkpoint>,
 }
 
 /// Why a policy could not be trained.
@@ -190,10 +195,7 @@ pub fn train_policy(
             Trainer::resume(c, episodes, job.rnnpb.epochs)?,
             c.meta.wall_s,
         ),
-        None => (
-            Trainer::new(episodes, profile.n_state(), job.rnnpb.clone()),
-            0.0,
-        ),
+        None => (start_trainer(job, episodes), 0.0),
     };
     let plan = CheckpointPlan {
         episodes,
@@ -212,6 +214,29 @@ pub fn train_policy(
             trainer: Some(t),
         });
     })?)
+}
+
+/// A fresh run, or a warm one from `job.warm` where it fits (else fresh,
+/// its `start` saying why not).
+fn start_trainer(job: &PolicyTrainJob<'_>, episodes: &[Episode]) -> Trainer {
+    let profile = job.profile;
+    let fresh = || Trainer::new(episodes, profile.n_state(), job.rnnpb.clone());
+    let Some(c) = job.warm else {
+        return fresh();
+    };
+    let warm = if c.meta.profile_hash != profile.source_hash {
+        Err(ColdStart::OtherProfile {
+            trained: c.meta.profile_name.clone(),
+            trained_hash: c.meta.profile_hash.clone(),
+        })
+    } else {
+        Trainer::warm(c, episodes, profile.n_state(), job.rnnpb.clone())
+    };
+    warm.unwrap_or_else(|why| {
+        let mut t = fresh();
+        t.start = RunStart::Cold(why);
+        t
+    })
 }
 
 /// The autoencoder phase: trained (or resumed, or taken as it is from a

@@ -13,8 +13,10 @@ use super::rnnpb::RnnpbConfig;
 use crate::episode::Episode;
 
 mod converge;
+mod warm;
 
 pub use converge::{best_epoch, Convergence, Plateau, Schedule};
+pub use warm::{ColdStart, PbStart, RunStart, WarmStart, FAR_Z, PB_FIT_STEPS};
 
 /// Default number of training epochs (one epoch = one Adam step on the whole batch).
 pub const DEFAULT_EPOCHS: usize = 3000;
@@ -145,6 +147,12 @@ pub struct Trainer {
     pub episode_ids: Vec<String>,
     /// The best epoch so far and the plateau bookkeeping.
     pub convergence: Convergence,
+    /// How the run started (fresh, resumed, warm from an earlier data set).
+    pub start: RunStart,
+    /// A loss at which the run has converged, whatever the plateau says (a
+    /// warm run: its checkpoint's best loss, the level the model had
+    /// reached on the earlier data set).
+    pub target_loss: Option<f64>,
     shards: Vec<Shard>,
     n_valid: usize,
     grads: Vec<f32>,
@@ -269,6 +277,8 @@ impl Trainer {
             config,
             episode_ids: episodes.iter().map(|e| e.id.clone()).collect(),
             convergence: Convergence::default(),
+            start: RunStart::Fresh,
+            target_loss: None,
             shards,
             n_valid,
         }
@@ -370,6 +380,12 @@ impl Trainer {
                     }
                 }
             }
+            if self
+                .target_loss
+                .is_some_and(|target| self.convergence.best_loss <= target)
+            {
+                self.convergence.converged = true;
+            }
             let done_here = (self.epoch() - first) as f64;
             let elapsed_s = start.elapsed().as_secs_f64();
             let left = (self.config.epochs - self.epoch()) as f64;
@@ -440,6 +456,8 @@ pub enum TrainOutcome {
         checkpoint: Box<super::checkpoint::Checkpoint>,
         /// Wall time of the whole run, resumed parts included [s].
         wall_s: f64,
+        /// How the run started.
+        start: RunStart,
     },
     /// Stopped early; the last intermediate checkpoint stays.
     Cancelled,
@@ -489,6 +507,7 @@ impl Trainer {
         Ok(TrainOutcome::Finished {
             checkpoint: Box::new(checkpoint),
             wall_s,
+            start: self.start.clone(),
         })
     }
 
@@ -571,6 +590,7 @@ impl Trainer {
             config,
         );
         t.loss_history = ckpt.meta.loss_history.clone();
+        t.start = RunStart::Resumed;
         if let Some(a) = &ckpt.adam {
             t.adam.step = a.step;
             t.adam.m = a.m.clone();

@@ -255,8 +255,21 @@ pub static KEYS: &[Binding] = &[
         TRAIN,
         KeyCode::Char('t'),
         "t",
-        "train on the included episodes",
-        Action::TrainStart { epochs: None },
+        "train on the included episodes (continues the current policy)",
+        Action::TrainStart {
+            epochs: None,
+            scratch: false,
+        },
+    ),
+    key(
+        TRAIN,
+        KeyCode::Char('T'),
+        "T",
+        "train from scratch",
+        Action::TrainStart {
+            epochs: None,
+            scratch: true,
+        },
     ),
     key(
         TRAIN,

@@ -500,7 +500,16 @@ fn training_needs_episodes_and_reports_progress() {
         .any(|e| matches!(e, Effect::StartTraining { .. })));
     app.update(Event::Episodes(vec![episode("a", "20")]));
     let effects = app.update(key(KeyCode::Char('t')));
-    assert!(effects.contains(&Effect::StartTraining { epochs: 1500 }));
+    assert!(effects.contains(&Effect::StartTraining {
+        epochs: 1500,
+        scratch: false
+    }));
+    app.update(Event::Trainer(TrainerEvent::Cancelled));
+    let effects = app.update(key(KeyCode::Char('T')));
+    assert!(effects.contains(&Effect::StartTraining {
+        epochs: 1500,
+        scratch: true
+    }));
     app.update(Event::Trainer(TrainerEvent::Progress {
         phase: crate::app::event::TrainPhase::Rnnpb,
         epoch: 10,
@@ -641,7 +650,10 @@ fn recording_is_refused_without_robot_state_and_says_how_to_get_some() {
         matches!(effects.as_slice(), [Effect::Refused(why)] if why.contains("no policy")),
         "{effects:?}"
     );
-    let effects = app.act(Action::TrainStart { epochs: None });
+    let effects = app.act(Action::TrainStart {
+        epochs: None,
+        scratch: false,
+    });
     assert!(
         matches!(effects.as_slice(), [Effect::Refused(why)] if why.contains("no training episodes")),
         "{effects:?}"

@@ -5,7 +5,7 @@ use super::{App, TrainerView};
 use crate::app::event::{Effect, Notice, TrainPhase, TrainerEvent};
 
 impl App {
-    pub(super) fn train_start(&mut self, epochs: Option<usize>) -> Vec<Effect> {
+    pub(super) fn train_start(&mut self, epochs: Option<usize>, scratch: bool) -> Vec<Effect> {
         if self.trainer.running {
             return self.refuse("already training");
         }
@@ -16,7 +16,7 @@ impl App {
         let epochs = epochs.unwrap_or(self.settings.epochs).max(1);
         self.trainer.running = true;
         self.trainer.last_result = None;
-        vec![Effect::StartTraining { epochs }]
+        vec![Effect::StartTraining { epochs, scratch }]
     }
 
     pub(super) fn train_cancel(&mut self) -> Vec<Effect> {
@@ -104,10 +104,11 @@ impl App {
                 checkpoint,
                 final_loss,
                 wall_s,
+                start,
             } => {
                 self.trainer.running = false;
                 let text = format!(
-                    "trained: loss {final_loss:.3e} in {wall_s:.0} s; {} is the current policy",
+                    "trained ({start}): loss {final_loss:.3e} in {wall_s:.0} s; {} is the current policy",
                     checkpoint.display()
                 );
                 self.trainer.last_result = Some(text.clone());

@@ -68,6 +68,7 @@ fn run(dir: &Path, resume: Option<&Checkpoint>, stop: Option<(TrainPhase, usize)
         intermediate: &mid,
         last: &last,
         resume,
+        warm: None,
     };
     let cancel = AtomicBool::new(false);
     let mut phases = Vec::new();
@@ -162,6 +163,7 @@ fn episodes_without_a_frame_per_tick_and_other_profiles_are_refused() {
         intermediate: &path,
         last: &path,
         resume: None,
+        warm: None,
     };
     let cancel = AtomicBool::new(false);
     let err = train_policy(&job, &mut episodes, &frames, &cancel, |_| {}).unwrap_err();

@@ -1,0 +1,327 @@
+//! Warm-started retraining: when episodes are added to (or removed from) the
+//! data set a checkpoint was trained on, training goes on from the
+//! checkpoint's weights and `p_k` instead of starting over.
+//!
+//! - Kept episodes keep their `p_k`; removed episodes' `p_k` are dropped.
+//! - A new episode's `p_k` starts at whichever of the kept `p_k` (or the
+//!   origin) predicts it best under the checkpoint's weights (teacher-forced
+//!   loss), then is fitted alone for [`PB_FIT_STEPS`] Adam steps with the
+//!   weights frozen, so the joint run starts near its optimum.
+//! - The normaliser is kept, unless a new episode lies more than [`FAR_Z`]
+//!   standard deviations outside it: then the weights no longer fit the
+//!   data's scale, the normaliser is refitted and the run starts over
+//!   ([`ColdStart::FarOff`] says where).
+//! - The joint run keeps the checkpoint's Adam moments for the weights and
+//!   has converged once its loss is back at the checkpoint's best (the level
+//!   the model had reached on the earlier data), or at the shorter
+//!   [`Plateau::warm`], whichever comes first.
+
+use super::{Adam, Plateau, Shard, TrainConfig, Trainer};
+use crate::episode::Episode;
+use crate::model::checkpoint::Checkpoint;
+use crate::model::dataset::Batch;
+use crate::model::engine::Engine;
+use crate::model::rnnpb::RnnpbConfig;
+
+/// How far a new episode's value may lie from the checkpoint's channel mean,
+/// in the checkpoint's standard deviations, before the normaliser is
+/// refitted (and training starts over).
+pub const FAR_Z: f64 = 6.0;
+
+/// Adam steps that fit a new episode's `p_k` alone before the joint run.
+pub const PB_FIT_STEPS: usize = 300;
+
+/// Learning rate of that fit (`p` is of order one).
+pub const PB_FIT_LR: f32 = 1e-2;
+
+/// How a training run started.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunStart {
+    /// From scratch: seeded weights, every `p_k = 0`.
+    Fresh,
+    /// Resumed: the same data set, from an intermediate checkpoint.
+    Resumed,
+    /// Warm: from a checkpoint of an earlier data set.
+    Warm(WarmStart),
+    /// From scratch although a checkpoint was there, for this reason.
+    Cold(ColdStart),
+}
+
+impl std::fmt::Display for RunStart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunStart::Fresh => write!(f, "from scratch"),
+            RunStart::Resumed => write!(f, "resumed"),
+            RunStart::Warm(w) => write!(f, "{w}"),
+            RunStart::Cold(why) => write!(f, "from scratch: {why}"),
+        }
+    }
+}
+
+/// Where a new episode's `p_k` started, before its fit.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PbStart {
+    /// At this kept episode's `p_k` (the one that predicted it best).
+    Neighbour(String),
+    /// At the origin.
+    Origin,
+}
+
+/// What a warm start kept, added and dropped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WarmStart {
+    /// Episodes that kept their `p_k`.
+    pub kept: Vec<String>,
+    /// New episodes, with where each one's `p_k` started.
+    pub added: Vec<(String, PbStart)>,
+    /// The checkpoint's episodes no longer in the data set (`p_k` dropped).
+    pub dropped: Vec<String>,
+}
+
+impl std::fmt::Display for WarmStart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "warm: {} p_k kept, {} new, {} dropped",
+            self.kept.len(),
+            self.added.len(),
+            self.dropped.len()
+        )?;
+        for (id, from) in &self.added {
+            match from {
+                PbStart::Neighbour(n) => write!(f, "; {id} from {n}'s p")?,
+                PbStart::Origin => write!(f, "; {id} from p = 0")?,
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why a retrain starts from scratch although a checkpoint is there.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ColdStart {
+    /// The checkpoint was trained for another profile (or another version of it).
+    #[error("the checkpoint was trained for profile `{trained}` ({trained_hash}), not this one")]
+    OtherProfile {
+        /// Its profile's name.
+        trained: String,
+        /// That profile's hash.
+        trained_hash: String,
+    },
+    /// The checkpoint's network does not fit the data (channels or `N_p`).
+    #[error("the checkpoint's network takes {saved}, the data needs {now}")]
+    Network {
+        /// What the checkpoint's network takes.
+        saved: String,
+        /// What the data and settings need.
+        now: String,
+    },
+    /// New data lies far outside the checkpoint's normaliser.
+    #[error(
+        "episode `{episode}` has channel {channel} at {z:.1} standard deviations from the \
+         checkpoint's mean (more than {FAR_Z}), so the normaliser is refitted"
+    )]
+    FarOff {
+        /// The episode.
+        episode: String,
+        /// The channel (state then command, profile order).
+        channel: usize,
+        /// How far, in the checkpoint's standard deviations.
+        z: f64,
+    },
+    /// None of the checkpoint's episodes is in the data set.
+    #[error("none of the checkpoint's episodes is in the data set")]
+    NothingKept,
+    /// The checkpoint came with an autoencoder, which retrains on the new
+    /// frames (so every latent changes).
+    #[error("the autoencoder retrains on the new frames, so every latent changes")]
+    Camera,
+}
+
+impl Plateau {
+    /// The plateau of a warm run: 50 epochs of patience, halving, a 1% gain,
+    /// two cuts. A warm run starts near a minimum, so it needs the full
+    /// run's long patience no more than its four cuts.
+    pub fn warm() -> Self {
+        Self {
+            patience: 50,
+            factor: 0.5,
+            min_rel_gain: 0.01,
+            max_cuts: 2,
+        }
+    }
+}
+
+fn describe(c: &RnnpbConfig) -> String {
+    format!(
+        "{} state + {} command channels and N_p = {}",
+        c.n_state, c.n_command, c.n_pb
+    )
+}
+
+/// Mean squared error of `episode` under `engine` with `p`, and its `p`
+/// gradient: a one-episode shard.
+struct OneEpisode {
+    shard: Shard,
+    count: f32,
+}
+
+impl OneEpisode {
+    fn new(engine: &Engine, episode: &Episode, norm: &crate::model::norm::Normalizer) -> Self {
+        let batch = Batch::new(std::slice::from_ref(episode), norm);
+        let count = batch.n_valid_entries().max(1) as f32;
+        Self {
+            shard: Shard {
+                first: 0,
+                ws: engine.workspace(batch.batch, batch.steps),
+                batch,
+                grads: vec![0.0; engine.params.data.len()],
+            },
+            count,
+        }
+    }
+
+    fn loss_and_grad(&mut self, engine: &Engine, p: &[f32]) -> (f64, Vec<f32>) {
+        self.shard.loss_and_grads(engine, p, p.len(), self.count)
+    }
+}
+
+/// A new episode's starting `p`: the best of `candidates` (named), then
+/// fitted alone with the weights frozen. Returns the `p` and where it began.
+fn fit_new_pb(
+    engine: &Engine,
+    episode: &Episode,
+    norm: &crate::model::norm::Normalizer,
+    candidates: &[(PbStart, Vec<f32>)],
+) -> (Vec<f32>, PbStart) {
+    let mut one = OneEpisode::new(engine, episode, norm);
+    let (mut best_loss, mut best, mut from) = (f64::INFINITY, Vec::new(), PbStart::Origin);
+    for (name, p) in candidates {
+        let (loss, _) = one.loss_and_grad(engine, p);
+        if loss < best_loss || best.is_empty() {
+            (best_loss, best, from) = (loss, p.clone(), name.clone());
+        }
+    }
+    let mut p = best.clone();
+    let mut adam = Adam::new(p.len(), PB_FIT_LR);
+    for _ in 0..PB_FIT_STEPS {
+        let (loss, g) = one.loss_and_grad(engine, &p);
+        if loss.is_finite() && loss < best_loss {
+            (best_loss, best) = (loss, p.clone());
+        }
+        adam.update(&mut p, &g);
+    }
+    (best, from)
+}
+
+impl Trainer {
+    /// A warm run on `episodes` (each of `n_state` + command channels) from
+    /// `ckpt`, trained on an earlier data set; see the module's notes. The
+    /// run's `start` says what it kept, added and dropped. `config.lr` is a
+    /// fresh run's rate; `config.plateau`, when set, becomes
+    /// [`Plateau::warm`].
+    pub fn warm(
+        ckpt: &Checkpoint,
+        episodes: &[Episode],
+        n_state: usize,
+        config: TrainConfig,
+    ) -> Result<Self, ColdStart> {
+        if ckpt.vision.is_some() {
+            return Err(ColdStart::Camera);
+        }
+        let norm = &ckpt.meta.normalizer;
+        let n_x = episodes
+            .iter()
+            .find(|e| !e.is_empty())
+            .map_or(norm.len(), |e| e.x(0).len());
+        let want = RnnpbConfig::paper(n_state, n_x.saturating_sub(n_state), config.pb_dim);
+        let saved = &ckpt.params.config;
+        if *saved != want || norm.len() != n_x {
+            return Err(ColdStart::Network {
+                saved: describe(saved),
+                now: describe(&want),
+            });
+        }
+        let old: Vec<(&str, Vec<f32>)> = ckpt
+            .meta
+            .pb
+            .iter()
+            .map(|e| {
+                (
+                    e.episode_id.as_str(),
+                    e.p.iter().map(|&v| v as f32).collect(),
+                )
+            })
+            .collect();
+        let old_p = |id: &str| old.iter().find(|(o, _)| *o == id).map(|(_, p)| p);
+        let kept: Vec<String> = episodes
+            .iter()
+            .filter(|e| old_p(&e.id).is_some())
+            .map(|e| e.id.clone())
+            .collect();
+        if kept.is_empty() {
+            return Err(ColdStart::NothingKept);
+        }
+        for e in episodes.iter().filter(|e| old_p(&e.id).is_none()) {
+            for t in 0..e.len() {
+                for (c, x) in e.x(t).iter().enumerate() {
+                    let z = (x - norm.mean[c]) / norm.std[c];
+                    if z.abs() > FAR_Z {
+                        return Err(ColdStart::FarOff {
+                            episode: e.id.clone(),
+                            channel: c,
+                            z,
+                        });
+                    }
+                }
+            }
+        }
+        let engine = Engine::new(ckpt.params.clone());
+        let mut candidates: Vec<(PbStart, Vec<f32>)> = kept
+            .iter()
+            .filter_map(|id| Some((PbStart::Neighbour(id.clone()), old_p(id)?.clone())))
+            .collect();
+        candidates.push((PbStart::Origin, vec![0.0; config.pb_dim]));
+        let mut pb = Vec::with_capacity(episodes.len() * config.pb_dim);
+        let mut added = Vec::new();
+        for e in episodes {
+            match old_p(&e.id) {
+                Some(p) => pb.extend_from_slice(p),
+                None => {
+                    let (p, from) = fit_new_pb(&engine, e, norm, &candidates);
+                    pb.extend_from_slice(&p);
+                    added.push((e.id.clone(), from));
+                }
+            }
+        }
+        let dropped = old
+            .iter()
+            .filter(|(id, _)| !episodes.iter().any(|e| e.id == *id))
+            .map(|(id, _)| id.to_string())
+            .collect();
+        let config = TrainConfig {
+            plateau: config.plateau.map(|_| Plateau::warm()),
+            ..config
+        };
+        let mut t = Self::with_state(
+            episodes,
+            ckpt.params.clone(),
+            pb,
+            norm.clone(),
+            config.clone(),
+        );
+        t.target_loss = ckpt.meta.best_loss().map(|(loss, _)| loss);
+        if let Some(a) = ckpt.adam.as_ref().filter(|a| a.m.len() == t.adam.m.len()) {
+            (t.adam.step, t.adam.m, t.adam.v) = (a.step, a.m.clone(), a.v.clone());
+        }
+        t.start = RunStart::Warm(WarmStart {
+            kept,
+            added,
+            dropped,
+        });
+        Ok(t)
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,158 @@
+use std::collections::BTreeMap;
+use std::sync::atomic::AtomicBool;
+
+use super::*;
+
+/// One state and one command channel: a sine and a cosine of amplitude `amp`.
+fn episode(id: &str, amp: f64) -> Episode {
+    let ticks = 30;
+    Episode {
+        id: id.to_string(),
+        labels: BTreeMap::new(),
+        state: (0..ticks)
+            .map(|t| vec![amp * (t as f64 * 0.3).sin()])
+            .collect(),
+        command: (0..ticks)
+            .map(|t| vec![amp * (t as f64 * 0.3).cos()])
+            .collect(),
+    }
+}
+
+fn config(epochs: usize) -> TrainConfig {
+    TrainConfig {
+        epochs,
+        seed: 1,
+        pb_dim: 2,
+        threads: Some(1),
+        ..TrainConfig::default()
+    }
+}
+
+fn trained(episodes: &[Episode], epochs: usize) -> Checkpoint {
+    let mut t = Trainer::new(episodes, 1, config(epochs));
+    assert!(t.run(&AtomicBool::new(false), |_, _| true));
+    t.to_checkpoint(episodes, "test", "hash", 0.0)
+}
+
+fn p_of(ckpt: &Checkpoint, id: &str) -> Vec<f32> {
+    let e = ckpt.meta.pb.iter().find(|e| e.episode_id == id).unwrap();
+    e.p.iter().map(|&v| v as f32).collect()
+}
+
+/// The loss on `episodes` of `params` with the `p_k` of `pb_by_id`.
+fn loss_on(
+    episodes: &[Episode],
+    params: &crate::model::engine::Params,
+    pb: Vec<f32>,
+    norm: &crate::model::norm::Normalizer,
+) -> f64 {
+    Trainer::with_state(episodes, params.clone(), pb, norm.clone(), config(1)).loss()
+}
+
+fn old_set() -> Vec<Episode> {
+    vec![episode("a", 1.0), episode("b", 2.0), episode("c", 3.0)]
+}
+
+#[test]
+fn new_episodes_get_a_fitted_p_old_ones_keep_theirs_and_the_old_loss_does_not_jump() {
+    let old = old_set();
+    let ckpt = trained(&old, 300);
+    let norm = &ckpt.meta.normalizer;
+    let old_pb: Vec<f32> = ["a", "b", "c"]
+        .iter()
+        .flat_map(|id| p_of(&ckpt, id))
+        .collect();
+    let before = loss_on(&old, &ckpt.params, old_pb, norm);
+
+    let mut all = old.clone();
+    all.push(episode("d", 2.5));
+    let mut t = Trainer::warm(&ckpt, &all, 1, config(300)).unwrap();
+    let RunStart::Warm(w) = &t.start else {
+        panic!("{:?}", t.start)
+    };
+    assert_eq!(w.kept, ["a", "b", "c"]);
+    assert_eq!(w.added.len(), 1);
+    assert_eq!(w.added[0].0, "d");
+    assert!(w.dropped.is_empty());
+    for (k, id) in ["a", "b", "c"].iter().enumerate() {
+        assert_eq!(t.pb_of(k), &p_of(&ckpt, id)[..], "{id} keeps its p_k");
+    }
+    assert_eq!(t.target_loss, ckpt.meta.best_loss().map(|(l, _)| l));
+    assert_eq!(t.config.plateau, Some(Plateau::warm()));
+
+    // The new p_d predicts d better than the origin and every kept p_k.
+    let engine = Engine::new(ckpt.params.clone());
+    let mut one = OneEpisode::new(&engine, &all[3], norm);
+    let at = |one: &mut OneEpisode, p: &[f32]| one.loss_and_grad(&engine, p).0;
+    let fitted = at(&mut one, t.pb_of(3));
+    for (name, p) in [
+        ("the origin", vec![0.0, 0.0]),
+        ("a", p_of(&ckpt, "a")),
+        ("b", p_of(&ckpt, "b")),
+        ("c", p_of(&ckpt, "c")),
+    ] {
+        assert!(fitted <= at(&mut one, &p), "fitted {fitted} vs {name}");
+    }
+
+    // Ten warm epochs, then the whole run: the old data's loss stays put.
+    let old_loss_now = |t: &Trainer| {
+        let pb = t.pb[..3 * 2].to_vec();
+        loss_on(&old, &t.engine.params, pb, norm)
+    };
+    let mut epochs = 0;
+    let stopped = !t.run(&AtomicBool::new(false), |_, _| {
+        epochs += 1;
+        epochs < 10
+    });
+    assert!(stopped);
+    let early = old_loss_now(&t);
+    assert!(t.run(&AtomicBool::new(false), |_, _| true));
+    let after = old_loss_now(&t);
+    eprintln!("old data's loss: {before:.3e} before, {early:.3e} after 10 warm epochs, {after:.3e} at the end ({} epochs)", t.epoch());
+    assert!(early < 1.5 * before, "{early} vs {before}");
+    assert!(after < 1.5 * before, "{after} vs {before}");
+}
+
+#[test]
+fn removed_episodes_lose_their_p_and_the_rest_go_on() {
+    let ckpt = trained(&old_set(), 20);
+    let kept = vec![episode("a", 1.0), episode("c", 3.0)];
+    let t = Trainer::warm(&ckpt, &kept, 1, config(20)).unwrap();
+    let RunStart::Warm(w) = &t.start else {
+        panic!("{:?}", t.start)
+    };
+    assert_eq!(
+        (w.kept.clone(), w.dropped.clone()),
+        (vec!["a".into(), "c".into()], vec!["b".to_string()])
+    );
+    assert!(w.added.is_empty());
+    assert_eq!(t.pb.len(), 2 * 2);
+    assert_eq!(t.pb_of(1), &p_of(&ckpt, "c")[..]);
+}
+
+#[test]
+fn a_run_starts_over_when_the_checkpoint_does_not_fit() {
+    let ckpt = trained(&old_set(), 5);
+    let mut far = old_set();
+    far.push(episode("far", 100.0));
+    match Trainer::warm(&ckpt, &far, 1, config(5)) {
+        Err(ColdStart::FarOff { episode, z, .. }) => {
+            assert_eq!(episode, "far");
+            assert!(z.abs() > FAR_Z);
+        }
+        other => panic!("{:?}", other.map(|t| t.start)),
+    }
+    let wider = TrainConfig {
+        pb_dim: 3,
+        ..config(5)
+    };
+    assert!(matches!(
+        Trainer::warm(&ckpt, &old_set(), 1, wider).map(|t| t.start),
+        Err(ColdStart::Network { .. })
+    ));
+    let strangers = [episode("x", 1.0), episode("y", 2.0)];
+    assert_eq!(
+        Trainer::warm(&ckpt, &strangers, 1, config(5)).map(|t| t.start),
+        Err(ColdStart::NothingKept)
+    );
+}
