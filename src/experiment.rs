@@ -664,9 +664,6 @@ pub enum ExperimentError {
     /// Training was cancelled.
     #[error("cancelled")]
     Cancelled,
-    /// A warm start did not fit its checkpoint.
-    #[error("no warm start: {0}")]
-    Cold(#[from] crate::model::train::ColdStart),
     /// The simulated robot's link failed.
     #[error("robot link: {0}")]
     Link(#[from] crate::link::LinkError),

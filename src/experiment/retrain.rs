@@ -15,7 +15,7 @@ use super::{
 };
 use crate::episode::Episode;
 use crate::model::engine::Engine;
-use crate::model::train::{TrainConfig, Trainer};
+use crate::model::train::{RunStart, TrainConfig, Trainer};
 use crate::profile::RobotProfile;
 
 /// One way of training, measured.
@@ -31,7 +31,9 @@ pub struct RetrainRun {
     pub fit: FitFigures,
 }
 
-/// Adding `added` demonstrations: the warm run beside the full retrain.
+/// Adding `added` demonstrations: the warm run (or, where the checkpoint
+/// does not fit, the run from scratch that `kata train` would do instead)
+/// beside the full retrain.
 #[derive(Debug, Clone, Serialize)]
 pub struct RetrainRow {
     /// Demonstrations added to the trained set.
@@ -130,7 +132,14 @@ pub fn measure(
         }
         let ckpt = base.to_checkpoint(base_demos, &profile.name, &profile.source_hash, 0.0);
         let start = Instant::now();
-        let mut warm = Trainer::warm(&ckpt, &demos, profile.n_state(), config.clone())?;
+        // Where the checkpoint does not fit, kata train starts over: so does
+        // this row, and says why.
+        let mut warm = Trainer::warm(&ckpt, &demos, profile.n_state(), config.clone())
+            .unwrap_or_else(|why| {
+                let mut t = Trainer::new(&demos, profile.n_state(), config.clone());
+                t.start = RunStart::Cold(why);
+                t
+            });
         let start_text = warm.start.to_string();
         let run = measured(profile, opts, &demos, &mut warm, start, cancel)?;
         let r2_ratio = run
