@@ -365,6 +365,20 @@ pub struct TrainedModel {
     pub wall_s: f64,
 }
 
+impl TrainedModel {
+    /// The model `ckpt` holds, trained on `demos`.
+    pub fn from_checkpoint(demos: &[Episode], ckpt: &Checkpoint) -> Self {
+        Self {
+            demos: demos.to_vec(),
+            engine: Engine::new(ckpt.params.clone()),
+            normalizer: ckpt.meta.normalizer.clone(),
+            pks: ckpt.meta.pb.iter().map(|e| e.p.clone()).collect(),
+            loss_history: ckpt.meta.loss_history.clone(),
+            wall_s: ckpt.meta.wall_s,
+        }
+    }
+}
+
 /// The demonstrations of an experiment.
 pub fn demonstrations(params: &TendonParams, opts: &ExperimentOptions) -> Vec<Episode> {
     match opts.kind {
@@ -411,14 +425,7 @@ pub fn train(
 ) -> Result<TrainedModel, ExperimentError> {
     let params = tendon_params(profile)?;
     let demos = demonstrations(&params, opts);
-    let from_ckpt = |c: &Checkpoint| TrainedModel {
-        demos: demos.clone(),
-        engine: Engine::new(c.params.clone()),
-        normalizer: c.meta.normalizer.clone(),
-        pks: c.meta.pb.iter().map(|e| e.p.clone()).collect(),
-        loss_history: c.meta.loss_history.clone(),
-        wall_s: c.meta.wall_s,
-    };
+    let from_ckpt = |c: &Checkpoint| TrainedModel::from_checkpoint(&demos, c);
     if let Some(path) = cache {
         if let Ok(c) = Checkpoint::load(path) {
             let ids_match = c

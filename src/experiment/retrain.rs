@@ -14,8 +14,7 @@ use super::{
     TrainedModel,
 };
 use crate::episode::Episode;
-use crate::model::engine::Engine;
-use crate::model::train::{RunStart, TrainConfig, Trainer};
+use crate::model::train::{TrainConfig, Trainer};
 use crate::profile::RobotProfile;
 
 /// One way of training, measured.
@@ -75,19 +74,8 @@ fn measured(
         return Err(ExperimentError::Cancelled);
     }
     let wall_s = start.elapsed().as_secs_f64();
-    let d = trainer.config.pb_dim;
-    let model = TrainedModel {
-        demos: demos.to_vec(),
-        engine: Engine::new(trainer.engine.params.clone()),
-        normalizer: trainer.normalizer.clone(),
-        pks: trainer
-            .pb
-            .chunks(d)
-            .map(|p| p.iter().map(|&v| v as f64).collect())
-            .collect(),
-        loss_history: trainer.loss_history.clone(),
-        wall_s,
-    };
+    let ckpt = trainer.to_checkpoint(demos, &profile.name, &profile.source_hash, wall_s);
+    let model = TrainedModel::from_checkpoint(demos, &ckpt);
     Ok(RetrainRun {
         wall_s,
         epochs: trainer.epoch(),
@@ -134,12 +122,13 @@ pub fn measure(
         let start = Instant::now();
         // Where the checkpoint does not fit, kata train starts over: so does
         // this row, and says why.
-        let mut warm = Trainer::warm(&ckpt, &demos, profile.n_state(), config.clone())
-            .unwrap_or_else(|why| {
-                let mut t = Trainer::new(&demos, profile.n_state(), config.clone());
-                t.start = RunStart::Cold(why);
-                t
-            });
+        let mut warm = Trainer::warm_or_fresh(
+            &ckpt,
+            &profile.source_hash,
+            &demos,
+            profile.n_state(),
+            config.clone(),
+        );
         let start_text = warm.start.to_string();
         let run = measured(profile, opts, &demos, &mut warm, start, cancel)?;
         let r2_ratio = run

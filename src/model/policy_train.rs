@@ -24,8 +24,7 @@ use super::engine::Params;
 use super::norm::Normalizer;
 use super::rnnpb::RnnpbConfig;
 use super::train::{
-    CheckpointPlan, ColdStart, ResumeError, RunStart, TrainConfig, TrainOutcome, TrainProgress,
-    Trainer,
+    CheckpointPlan, ResumeError, TrainConfig, TrainOutcome, TrainProgress, Trainer,
 };
 use super::vision::{Vision, VisionError, VisionTrainer};
 use crate::episode::Episode;
@@ -219,24 +218,13 @@ pub fn train_policy(
 /// A fresh run, or a warm one from `job.warm` where it fits (else fresh,
 /// its `start` saying why not).
 fn start_trainer(job: &PolicyTrainJob<'_>, episodes: &[Episode]) -> Trainer {
-    let profile = job.profile;
-    let fresh = || Trainer::new(episodes, profile.n_state(), job.rnnpb.clone());
-    let Some(c) = job.warm else {
-        return fresh();
-    };
-    let warm = if c.meta.profile_hash != profile.source_hash {
-        Err(ColdStart::OtherProfile {
-            trained: c.meta.profile_name.clone(),
-            trained_hash: c.meta.profile_hash.clone(),
-        })
-    } else {
-        Trainer::warm(c, episodes, profile.n_state(), job.rnnpb.clone())
-    };
-    warm.unwrap_or_else(|why| {
-        let mut t = fresh();
-        t.start = RunStart::Cold(why);
-        t
-    })
+    let (profile, config) = (job.profile, job.rnnpb.clone());
+    match job.warm {
+        Some(c) => {
+            Trainer::warm_or_fresh(c, &profile.source_hash, episodes, profile.n_state(), config)
+        }
+        None => Trainer::new(episodes, profile.n_state(), config),
+    }
 }
 
 /// The autoencoder phase: trained (or resumed, or taken as it is from a

@@ -216,16 +216,23 @@ fn fit_new_pb(
 
 impl Trainer {
     /// A warm run on `episodes` (each of `n_state` + command channels) from
-    /// `ckpt`, trained on an earlier data set; see the module's notes. The
-    /// run's `start` says what it kept, added and dropped. `config.lr` is a
-    /// fresh run's rate; `config.plateau`, when set, becomes
-    /// [`Plateau::warm`].
+    /// `ckpt`, trained on an earlier data set for the profile whose hash is
+    /// `profile_hash`; see the module's notes. The run's `start` says what it
+    /// kept, added and dropped. `config.lr` is a fresh run's rate;
+    /// `config.plateau`, when set, becomes [`Plateau::warm`].
     pub fn warm(
         ckpt: &Checkpoint,
+        profile_hash: &str,
         episodes: &[Episode],
         n_state: usize,
         config: TrainConfig,
     ) -> Result<Self, ColdStart> {
+        if ckpt.meta.profile_hash != profile_hash {
+            return Err(ColdStart::OtherProfile {
+                trained: ckpt.meta.profile_name.clone(),
+                trained_hash: ckpt.meta.profile_hash.clone(),
+            });
+        }
         if ckpt.vision.is_some() {
             return Err(ColdStart::Camera);
         }
@@ -320,6 +327,22 @@ impl Trainer {
             dropped,
         });
         Ok(t)
+    }
+
+    /// [`Self::warm`] where the checkpoint fits, else a fresh run whose
+    /// `start` says why not: what `kata train` and the station do.
+    pub fn warm_or_fresh(
+        ckpt: &Checkpoint,
+        profile_hash: &str,
+        episodes: &[Episode],
+        n_state: usize,
+        config: TrainConfig,
+    ) -> Self {
+        Self::warm(ckpt, profile_hash, episodes, n_state, config.clone()).unwrap_or_else(|why| {
+            let mut t = Self::new(episodes, n_state, config);
+            t.start = RunStart::Cold(why);
+            t
+        })
     }
 }
 

@@ -66,7 +66,7 @@ fn new_episodes_get_a_fitted_p_old_ones_keep_theirs_and_the_old_loss_does_not_ju
 
     let mut all = old.clone();
     all.push(episode("d", 2.5));
-    let mut t = Trainer::warm(&ckpt, &all, 1, config(300)).unwrap();
+    let mut t = Trainer::warm(&ckpt, "hash", &all, 1, config(300)).unwrap();
     let RunStart::Warm(w) = &t.start else {
         panic!("{:?}", t.start)
     };
@@ -117,7 +117,7 @@ fn new_episodes_get_a_fitted_p_old_ones_keep_theirs_and_the_old_loss_does_not_ju
 fn removed_episodes_lose_their_p_and_the_rest_go_on() {
     let ckpt = trained(&old_set(), 20);
     let kept = vec![episode("a", 1.0), episode("c", 3.0)];
-    let t = Trainer::warm(&ckpt, &kept, 1, config(20)).unwrap();
+    let t = Trainer::warm(&ckpt, "hash", &kept, 1, config(20)).unwrap();
     let RunStart::Warm(w) = &t.start else {
         panic!("{:?}", t.start)
     };
@@ -135,7 +135,7 @@ fn a_run_starts_over_when_the_checkpoint_does_not_fit() {
     let ckpt = trained(&old_set(), 5);
     let mut far = old_set();
     far.push(episode("far", 100.0));
-    match Trainer::warm(&ckpt, &far, 1, config(5)) {
+    match Trainer::warm(&ckpt, "hash", &far, 1, config(5)) {
         Err(ColdStart::FarOff { episode, z, .. }) => {
             assert_eq!(episode, "far");
             assert!(z.abs() > FAR_Z);
@@ -147,12 +147,16 @@ fn a_run_starts_over_when_the_checkpoint_does_not_fit() {
         ..config(5)
     };
     assert!(matches!(
-        Trainer::warm(&ckpt, &old_set(), 1, wider).map(|t| t.start),
+        Trainer::warm(&ckpt, "hash", &old_set(), 1, wider).map(|t| t.start),
         Err(ColdStart::Network { .. })
+    ));
+    assert!(matches!(
+        Trainer::warm(&ckpt, "another", &old_set(), 1, config(5)).map(|t| t.start),
+        Err(ColdStart::OtherProfile { .. })
     ));
     let strangers = [episode("x", 1.0), episode("y", 2.0)];
     assert_eq!(
-        Trainer::warm(&ckpt, &strangers, 1, config(5)).map(|t| t.start),
+        Trainer::warm(&ckpt, "hash", &strangers, 1, config(5)).map(|t| t.start),
         Err(ColdStart::NothingKept)
     );
 }
