@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use super::event::{Event, TrainerEvent};
 use crate::episode::align::load_training_set;
-use crate::model::checkpoint::{sidecar_path, Checkpoint};
+use crate::model::checkpoint::Checkpoint;
 use crate::model::policy_train::{
     train_policy, PhaseProgress, PolicyTrainJob, DEFAULT_AE_CHECKPOINT_EVERY,
 };
@@ -154,9 +154,9 @@ fn train(
     }
     let intermediate = job.in_progress();
     // An unreadable checkpoint is trained over from scratch, and the run says so.
-    let (warm, unreadable) = if job.warm && sidecar_path(&job.checkpoint).exists() {
-        match Checkpoint::load(&job.checkpoint) {
-            Ok(c) => (Some(c), None),
+    let (warm, unreadable) = if job.warm {
+        match Checkpoint::load_if_present(&job.checkpoint) {
+            Ok(c) => (c, None),
             Err(e) => (None, Some(e.to_string())),
         }
     } else {

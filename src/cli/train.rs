@@ -12,7 +12,7 @@ use crate::app::paths;
 use crate::episode::align::load_training_set;
 use crate::episode::csv::read_dir;
 use crate::episode::Episode;
-use crate::model::checkpoint::{sidecar_path, Checkpoint};
+use crate::model::checkpoint::Checkpoint;
 use crate::model::policy_train::{
     train_policy, PolicyTrainJob, TrainPhase, DEFAULT_AE_CHECKPOINT_EVERY,
 };
@@ -48,8 +48,12 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         );
     }
     let out = &out;
-    let resume = if args.resume && sidecar_path(out).exists() {
-        let ckpt = Checkpoint::load(out)?;
+    let resume = if args.resume {
+        Checkpoint::load_if_present(out)?
+    } else {
+        None
+    };
+    if let Some(ckpt) = &resume {
         match &ckpt.vision {
             Some(v) if ckpt.meta.epochs_done == 0 => eprintln!(
                 "resuming the autoencoder at epoch {} of {}",
@@ -60,15 +64,12 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
                 ckpt.meta.epochs_done, args.epochs
             ),
         }
-        Some(ckpt)
-    } else {
-        None
-    };
-    let warm = if args.resume || args.scratch || !sidecar_path(out).exists() {
+    }
+    let warm = if args.resume || args.scratch {
         None
     } else {
-        match Checkpoint::load(out) {
-            Ok(c) => Some(c),
+        match Checkpoint::load_if_present(out) {
+            Ok(c) => c,
             Err(e) => {
                 eprintln!(
                     "cannot continue from {} ({e:#}): training from scratch",

@@ -268,6 +268,16 @@ impl Checkpoint {
         Ok(durable::rename(&pending, &side)?)
     }
 
+    /// [`Self::load`], or `None` when there is no checkpoint at `path` (no
+    /// sidecar): what resuming and warm starts read.
+    pub fn load_if_present(path: &Path) -> Result<Option<Checkpoint>, CheckpointError> {
+        if sidecar_path(path).exists() {
+            Self::load(path).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
     /// Reads the checkpoint at `path` (weights) and its sidecar, checking the
     /// format version, the weights hash and every tensor's shape.
     pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
