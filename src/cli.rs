@@ -514,6 +514,12 @@ pub struct ExperimentArgs {
     /// Seed of the weights, the noise and everything else.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
+    /// A seed sweep instead of one seed (`0-9`, `0,3,5-7`; tendon-1 and
+    /// tendon-2): every seed in turn into `--out`/seed-N with the headline
+    /// PB method, one table of every check at every seed in `--out`/sweep.md
+    /// (and sweep.json), rewritten after each seed.
+    #[arg(long, conflicts_with = "seed")]
+    pub seeds: Option<String>,
     /// Output directory for metrics.json, report.md and the plots.
     #[arg(long)]
     pub out: PathBuf,

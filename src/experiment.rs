@@ -32,6 +32,7 @@ pub mod metrics;
 pub mod pr2;
 pub mod report;
 pub mod retrain;
+pub mod sweep;
 
 use metrics::RunMetrics;
 
@@ -297,6 +298,24 @@ pub struct Metrics {
     pub methods: Vec<PbMethod>,
     /// Replay of every demonstration with its own p_k: (id, demo mean force, replay mean force).
     pub replays: Vec<(String, f64, f64)>,
+}
+
+impl Metrics {
+    /// Every criterion of the issue, training first, then the headline
+    /// method's conditions.
+    pub fn checks(&self) -> Vec<metrics::Check> {
+        let conditions = self
+            .conditions
+            .iter()
+            .map(|(k, v)| (k.clone(), v.metrics.clone()))
+            .collect();
+        let mut out = metrics::training_checks(
+            &self.training.r2_quadratic,
+            self.training.replay_mean_force_abs_err_n,
+        );
+        out.extend(metrics::acceptance(self.experiment, &conditions));
+        out
+    }
 }
 
 /// Everything an experiment produced.

@@ -18,6 +18,7 @@ pub mod experiment;
 pub mod headless;
 pub mod link;
 pub mod model;
+pub mod priority;
 pub mod profile;
 pub mod robots;
 pub mod sim;

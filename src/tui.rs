@@ -165,6 +165,13 @@ fn draw_status(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
         (_, None) => Span::styled("link waiting", theme.fg(Color::Yellow)),
     };
     spans.push(link);
+    // The control loop's scheduling, once it has said (the log says why
+    // when it is not real-time).
+    match app.link.realtime {
+        Some(true) => spans.push(Span::styled(" rt", theme.fg(Color::Green))),
+        Some(false) => spans.push(Span::styled(" no-rt", theme.fg(Color::Yellow))),
+        None => {}
+    }
     spans.push(Span::raw(" | "));
     spans.push(match (&app.recording, &app.pending) {
         (Some(r), _) => Span::styled(

@@ -6,7 +6,7 @@
 
 use std::sync::atomic::AtomicBool;
 
-use kata::experiment::metrics::{acceptance, Check};
+use kata::experiment::metrics::Check;
 use kata::experiment::{run, ExperimentKind, ExperimentOptions};
 use kata::model::train::DEFAULT_EPOCHS;
 
@@ -27,27 +27,7 @@ fn failures(kind: ExperimentKind) -> Vec<(u64, Vec<Check>)> {
             let mut opts = ExperimentOptions::new(kind, DEFAULT_EPOCHS, seed);
             opts.methods.truncate(1);
             let out = run(&profile, &opts, None, &cancel, |_| {}).unwrap();
-            let m = &out.metrics;
-            let mut checks: Vec<Check> = m
-                .training
-                .r2_quadratic
-                .iter()
-                .map(|(label, r2)| Check {
-                    what: format!("r2_quadratic {label} {r2:.3} >= 0.7"),
-                    pass: *r2 >= 0.7,
-                })
-                .collect();
-            let err = m.training.replay_mean_force_abs_err_n;
-            checks.push(Check {
-                what: format!("replay mean force error {err:.1} N <= 40"),
-                pass: err <= 40.0,
-            });
-            let conds = m
-                .conditions
-                .iter()
-                .map(|(k, v)| (k.clone(), v.metrics.clone()))
-                .collect();
-            checks.extend(acceptance(kind, &conds));
+            let checks = out.metrics.checks();
             for c in &checks {
                 eprintln!(
                     "{} seed {seed}: [{}] {}",

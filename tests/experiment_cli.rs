@@ -180,3 +180,75 @@ fn pr2_box_writes_metrics_in_the_documented_shape() {
     assert_eq!(m2["training"], m["training"]);
     assert_eq!(m2["conditions"], m["conditions"]);
 }
+
+/// `kata experiment tendon-2 --seeds 4-5`, reduced: every seed gets its own
+/// directory and a row of every check in sweep.md and sweep.json.
+#[test]
+fn seed_sweep_writes_one_table_of_every_check_at_every_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let run = Command::new(env!("CARGO_BIN_EXE_kata"))
+        .args([
+            "experiment",
+            "tendon-2",
+            "--epochs",
+            "30",
+            "--seeds",
+            "4-5",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(s["experiment"], "tendon-2");
+    let rows = s["rows"].as_array().unwrap();
+    assert_eq!(
+        rows.iter().map(|r| r["seed"].as_u64()).collect::<Vec<_>>(),
+        [Some(4), Some(5)]
+    );
+    for r in rows {
+        let checks = r["checks"].as_array().unwrap();
+        // r^2 of both labels, the replay error, two separations, four task ends.
+        assert_eq!(checks.len(), 9, "{r}");
+        assert!(checks.iter().all(|c| c["pass"].is_boolean()));
+        let seed = r["seed"].as_u64().unwrap();
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join(format!("seed-{seed}/metrics.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(m["seed"], seed);
+        assert_eq!(m["training"]["final_loss"], r["final_loss"]);
+    }
+    let passing = rows
+        .iter()
+        .filter(|r| {
+            r["checks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|c| c["pass"] == true)
+        })
+        .count();
+    let table = std::fs::read_to_string(out.join("sweep.md")).unwrap();
+    assert!(
+        table.contains(&format!("{passing} of 2 seeds pass every check")),
+        "{table}"
+    );
+    assert!(
+        table.contains("| 4 |") && table.contains("| 5 |"),
+        "{table}"
+    );
+    assert!(stderr.contains("seeds pass every check"), "{stderr}");
+    // --seeds is for the tendon experiments, and says so.
+    let pr2 = Command::new(env!("CARGO_BIN_EXE_kata"))
+        .args(["experiment", "pr2-box", "--seeds", "0-1", "--out"])
+        .arg(dir.path().join("pr2"))
+        .output()
+        .unwrap();
+    assert!(!pr2.status.success());
+    assert!(String::from_utf8_lossy(&pr2.stderr).contains("--seeds"));
+}

@@ -20,6 +20,7 @@ use crate::link::safety::SafetyFilter;
 use crate::link::{RobotLink, StateSample};
 use crate::model::pb::{OnlinePb, StyleTerm};
 use crate::model::vision::Vision;
+use crate::priority::{RealtimeThread, CONTROL_PRIORITY};
 use crate::profile::{RobotProfile, Timing};
 use crate::teleop::{CommandSource, Reading, Sources};
 
@@ -224,6 +225,11 @@ impl Loop {
     }
 
     fn run(mut self, rx: Receiver<ControlMsg>) {
+        let mut realtime = RealtimeThread::promote(CONTROL_PRIORITY);
+        self.emit(Event::Control(ControlNotice::Priority {
+            promotion: realtime.promotion().clone(),
+        }));
+        let period = Duration::from_secs_f64(self.timing.period_s.max(0.0));
         let mut last_seq: Option<u64> = None;
         let mut last_tick: Option<Instant> = None;
         let mut last_state_at = Instant::now();
@@ -320,6 +326,13 @@ impl Loop {
                 jitter_s,
                 seen,
             })));
+            if now.elapsed() > period {
+                if let Some(p) = realtime.overran() {
+                    self.emit(Event::Control(ControlNotice::Priority {
+                        promotion: p.clone(),
+                    }));
+                }
+            }
         }
     }
 

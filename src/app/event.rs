@@ -398,6 +398,12 @@ pub enum ControlNotice {
         /// In words.
         reason: String,
     },
+    /// How the control thread is scheduled (at its start, and when it gives
+    /// real time up).
+    Priority {
+        /// The scheduling it has now.
+        promotion: crate::priority::Promotion,
+    },
 }
 
 /// Recorder notices.

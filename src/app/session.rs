@@ -145,6 +145,8 @@ impl Session {
                 let mut settings =
                     NodeSettings::from_profile(&profile, &config.robot, kit.home_command());
                 settings.rate_scale = *rate_scale;
+                // It stands in for a robot's own real-time controller.
+                settings.realtime_priority = Some(crate::priority::SIM_PRIORITY);
                 let (sim, opts) =
                     EmbeddedSim::start(kit.robot(*noise_seed), &profile, &config.robot, settings)?;
                 (Some(sim), opts, *rate_scale)

@@ -110,6 +110,8 @@ pub struct LinkView {
     pub last_state_s: Option<f64>,
     /// Why it is down, when it is.
     pub down: Option<String>,
+    /// Whether the control loop runs real-time (`None`: not yet told).
+    pub realtime: Option<bool>,
 }
 
 /// What the station knows of its robot, fixed for a session.
@@ -517,6 +519,15 @@ impl App {
             ControlNotice::Failed { reason } => {
                 self.pending = None;
                 vec![self.notice(Notice::error(reason))]
+            }
+            ControlNotice::Priority { promotion: p } => {
+                let line = p.describe("the control loop");
+                self.link.realtime = Some(p.is_realtime());
+                vec![self.notice(if p.is_realtime() {
+                    Notice::info(line)
+                } else {
+                    Notice::warn(line)
+                })]
             }
             ControlNotice::PlayRefused { reason } => {
                 self.play.running = false;

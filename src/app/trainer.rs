@@ -68,7 +68,7 @@ impl TrainerWorker {
         let handle = std::thread::Builder::new()
             .name("kata-trainer".into())
             .spawn(move || {
-                lower_priority();
+                crate::priority::lower_current_thread();
                 let result = train(&job, &profile, &flag, &events);
                 let event = match result {
                     Ok(Some(e)) => e,
@@ -97,21 +97,6 @@ impl Drop for TrainerWorker {
         self.cancel();
         if let Some(h) = self.handle.take() {
             let _ = h.join();
-        }
-    }
-}
-
-/// Make this thread (and the shard threads it spawns, which inherit it)
-/// yield to the control loop: nice 19. Linux keeps a nice value per thread;
-/// elsewhere, or if it fails, training just runs at normal priority.
-fn lower_priority() {
-    #[cfg(target_os = "linux")]
-    {
-        // SAFETY: setpriority only reads its integer arguments; `who = 0`
-        // names the calling thread on Linux.
-        let rc = unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, 19) };
-        if rc != 0 {
-            tracing::debug!("could not lower the trainer's priority");
         }
     }
 }

@@ -14,6 +14,7 @@ use crate::app::event::{
     Action, Change, ControlNotice, Event, ModeKind, RecordingNotice, TrainerEvent,
 };
 use crate::app::session::{RobotChoice, Session, SessionConfig, SessionError};
+use crate::priority::Promotion;
 use crate::robots::Robot;
 
 /// What to run.
@@ -42,6 +43,9 @@ pub struct StationBench {
     pub epochs_during: usize,
     /// Training was running for the whole measurement.
     pub trained_throughout: bool,
+    /// How the control thread was scheduled at the end (`None`: it never
+    /// said).
+    pub control_scheduling: Option<Promotion>,
 }
 
 /// Why the benchmark failed.
@@ -58,8 +62,11 @@ pub enum StationBenchError {
     NoSource(String),
 }
 
+/// Handle events until `done` says so; the control thread's scheduling
+/// notices go to `scheduling`.
 fn pump_until(
     session: &mut Session,
+    scheduling: &mut Option<Promotion>,
     secs: f64,
     what: &str,
     mut done: impl FnMut(&Event, &Session) -> bool,
@@ -67,6 +74,9 @@ fn pump_until(
     let until = Instant::now() + Duration::from_secs_f64(secs);
     while Instant::now() < until {
         if let Some(ev) = session.next_event(Duration::from_millis(20)) {
+            if let Event::Control(ControlNotice::Priority { promotion }) = &ev {
+                *scheduling = Some(promotion.clone());
+            }
             let hit = done(&ev, session);
             session.handle(ev);
             if hit {
@@ -110,40 +120,60 @@ pub fn run(
         seed: 0,
     })?;
     let slack = 30.0 + 200.0 * period_s;
-    pump_until(&mut session, slack, "robot state", |e, _| {
-        matches!(e, Event::Robot(_))
-    })?;
+    let mut scheduling = None;
+    pump_until(
+        &mut session,
+        &mut scheduling,
+        slack,
+        "robot state",
+        |e, _| matches!(e, Event::Robot(_)),
+    )?;
     for value in [param.default, param.snap(param.default + 2.0 * param.step)] {
         session.handle(Event::Action(Action::Param {
             name: param.key.to_string(),
             change: Change::To(value),
         }));
         session.handle(Event::Action(Action::RecordStart { ticks: Some(20) }));
-        pump_until(&mut session, slack, "recorded demonstration", |e, _| {
-            matches!(e, Event::Recording(RecordingNotice::Kept { .. }))
-        })?;
+        pump_until(
+            &mut session,
+            &mut scheduling,
+            slack,
+            "recorded demonstration",
+            |e, _| matches!(e, Event::Recording(RecordingNotice::Kept { .. })),
+        )?;
     }
     // Teleoperate (recording) while training runs.
     session.handle(Event::Action(Action::RecordStart {
         ticks: Some(usize::MAX),
     }));
-    pump_until(&mut session, slack, "homed robot", |e, _| {
-        matches!(e, Event::Control(ControlNotice::Homed { .. }))
-    })?;
+    pump_until(
+        &mut session,
+        &mut scheduling,
+        slack,
+        "homed robot",
+        |e, _| matches!(e, Event::Control(ControlNotice::Homed { .. })),
+    )?;
     // From scratch: every run of the benchmark trains the same way.
     session.handle(Event::Action(Action::TrainStart {
         epochs: Some(cfg.epochs),
         scratch: true,
     }));
-    pump_until(&mut session, 60.0, "training start", |e, _| {
-        matches!(e, Event::Trainer(TrainerEvent::Started { .. }))
-    })?;
+    pump_until(
+        &mut session,
+        &mut scheduling,
+        60.0,
+        "training start",
+        |e, _| matches!(e, Event::Trainer(TrainerEvent::Started { .. })),
+    )?;
     let first_epoch = session.app.trainer.epoch;
     let mut jitter = Vec::new();
     let until = Instant::now() + Duration::from_secs_f64(cfg.seconds);
     let mut first = true;
     while Instant::now() < until {
         if let Some(ev) = session.next_event(Duration::from_millis(20)) {
+            if let Event::Control(ControlNotice::Priority { promotion }) = &ev {
+                scheduling = Some(promotion.clone());
+            }
             if let Event::Robot(t) = &ev {
                 // The first tick's interval spans the start of the measurement.
                 if t.mode == ModeKind::Teleop && !first {
@@ -168,5 +198,6 @@ pub fn run(
         jitter_pct_of_period: super::percentiles(pct),
         epochs_during,
         trained_throughout,
+        control_scheduling: scheduling,
     })
 }

@@ -7,10 +7,12 @@ use anyhow::{Context, Result};
 
 use super::progress::ProgressLine;
 use super::ExperimentChoice;
+use crate::durable::write_atomic;
 use crate::experiment::metrics::{acceptance, Check};
 use crate::experiment::pr2::report::{acceptance as pr2_acceptance, write_pr2};
 use crate::experiment::pr2::Pr2Options;
 use crate::experiment::report::write_experiment;
+use crate::experiment::sweep::{parse_seeds, SeedRow, Sweep};
 use crate::experiment::{run, ExperimentKind, ExperimentOptions};
 
 /// `kata experiment`.
@@ -18,9 +20,16 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
     let kind = match args.which {
         ExperimentChoice::Tendon1 => ExperimentKind::Tendon1,
         ExperimentChoice::Tendon2 => ExperimentKind::Tendon2,
+        ExperimentChoice::Pr2Box if args.seeds.is_some() => {
+            anyhow::bail!("--seeds sweeps tendon-1 and tendon-2; run pr2-box one --seed at a time")
+        }
         ExperimentChoice::Pr2Box => return run_pr2(args),
     };
     let profile = crate::robots::profile(&args.profile).context("loading the robot profile")?;
+    if let Some(text) = &args.seeds {
+        let seeds = parse_seeds(text).map_err(|e| anyhow::anyhow!("--seeds: {e}"))?;
+        return run_sweep(kind, &profile, args, &seeds);
+    }
     let opts = ExperimentOptions::new(kind, args.epochs, args.seed);
     eprintln!(
         "kata experiment {}: seed {}, {} epochs, writing to {}",
@@ -55,6 +64,83 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
         "wrote {} files, see {}",
         files.len(),
         args.out.join("report.md").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `kata experiment tendon-N --seeds`: every seed in turn, the table
+/// rewritten after each, so an interrupted sweep keeps what it finished (and
+/// a rerun reuses each seed's saved model).
+fn run_sweep(
+    kind: ExperimentKind,
+    profile: &crate::profile::RobotProfile,
+    args: &super::ExperimentArgs,
+    seeds: &[u64],
+) -> Result<ExitCode> {
+    eprintln!(
+        "kata experiment {} sweep: seeds {:?}, {} epochs, writing to {}",
+        kind.name(),
+        seeds,
+        args.epochs,
+        args.out.display()
+    );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let cancel = AtomicBool::new(false);
+    let mut sweep = Sweep {
+        experiment: kind,
+        epochs: args.epochs,
+        rows: Vec::new(),
+    };
+    let started = std::time::Instant::now();
+    for (i, &seed) in seeds.iter().enumerate() {
+        let dir = args.out.join(format!("seed-{seed}"));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let mut opts = ExperimentOptions::new(kind, args.epochs, seed);
+        opts.methods.truncate(1);
+        let mut bar = ProgressLine::new(format!("seed {seed} ({}/{})", i + 1, seeds.len()));
+        let outcome = run(
+            profile,
+            &opts,
+            Some(&dir.join("model.safetensors")),
+            &cancel,
+            |p| bar.update(p),
+        )?;
+        bar.finish();
+        write_experiment(&dir, &outcome)?;
+        let row = SeedRow::of(&outcome.metrics);
+        let failed: Vec<&Check> = row.checks.iter().filter(|c| !c.pass).collect();
+        eprintln!(
+            "seed {seed}: {} ({} of {} checks), trained in {:.1} s over {} epochs",
+            if failed.is_empty() { "pass" } else { "FAIL" },
+            row.checks.len() - failed.len(),
+            row.checks.len(),
+            row.train_wall_s,
+            row.epochs_run
+        );
+        for c in failed {
+            eprintln!("  [FAIL] {}", c.what);
+        }
+        sweep.rows.push(row);
+        let md = args.out.join("sweep.md");
+        write_atomic(&md, sweep.markdown().as_bytes())?;
+        let json = serde_json::to_vec_pretty(&sweep)?;
+        write_atomic(&args.out.join("sweep.json"), &json)?;
+        let done = i + 1;
+        if done < seeds.len() {
+            let per_seed = started.elapsed().as_secs_f64() / done as f64;
+            eprintln!(
+                "sweep: {done} of {} seeds, about {:.0} min left",
+                seeds.len(),
+                per_seed * (seeds.len() - done) as f64 / 60.0
+            );
+        }
+    }
+    eprintln!(
+        "{} of {} seeds pass every check; table in {}",
+        sweep.passing(),
+        sweep.rows.len(),
+        args.out.join("sweep.md").display()
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -7,7 +7,7 @@ use crate::model::train::TrainProgress;
 
 /// Redraws at most a few times a second; on a non-terminal prints a line every 10%.
 pub struct ProgressLine {
-    what: &'static str,
+    what: String,
     last: Option<Instant>,
     tty: bool,
     last_decile: usize,
@@ -20,9 +20,9 @@ fn hms(s: f64) -> String {
 
 impl ProgressLine {
     /// A progress line labelled `what`.
-    pub fn new(what: &'static str) -> Self {
+    pub fn new(what: impl Into<String>) -> Self {
         Self {
-            what,
+            what: what.into(),
             last: None,
             tty: std::io::stderr().is_terminal(),
             last_decile: 0,

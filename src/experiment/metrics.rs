@@ -268,6 +268,35 @@ fn check(what: String, pass: bool) -> Check {
     Check { what, pass }
 }
 
+/// The least R^2 of the quadratic fit from `p` to each label.
+pub const R2_MIN: f64 = 0.7;
+
+/// The largest replay error (mean over episodes) [N].
+pub const REPLAY_ERR_MAX_N: f64 = 40.0;
+
+/// The training criteria of the issue: every label's R^2 (`r2`, label ->
+/// R^2) at least [`R2_MIN`], the replay error `replay_err_n` [N] at most
+/// [`REPLAY_ERR_MAX_N`]. Their texts start with `r2` and `replay`.
+pub fn training_checks(
+    r2: &std::collections::BTreeMap<String, f64>,
+    replay_err_n: f64,
+) -> Vec<Check> {
+    let mut out: Vec<Check> = r2
+        .iter()
+        .map(|(label, r2)| {
+            check(
+                format!("r2_quadratic {label} {r2:.3} >= {R2_MIN}"),
+                *r2 >= R2_MIN,
+            )
+        })
+        .collect();
+    out.push(check(
+        format!("replay mean force error {replay_err_n:.1} N <= {REPLAY_ERR_MAX_N}"),
+        replay_err_n <= REPLAY_ERR_MAX_N,
+    ));
+    out
+}
+
 /// The per-condition acceptance criteria of an experiment on `conditions`
 /// (condition name -> metrics).
 pub fn acceptance(

@@ -10,6 +10,7 @@ use serde::Serialize;
 
 use super::SimRobot;
 use crate::link::{LinkError, RobotPort};
+use crate::priority::RealtimeThread;
 use crate::profile::RobotProfile;
 
 /// How the node runs.
@@ -33,6 +34,10 @@ pub struct NodeSettings {
     pub max_ticks: Option<u64>,
     /// Publish the status at least this often [s of wall time].
     pub status_interval_s: f64,
+    /// Ask for real-time scheduling at this `SCHED_FIFO` priority (as a real
+    /// robot's controller has it), given up if ticks overrun
+    /// ([`crate::priority::RealtimeThread`]). `None`: normal priority.
+    pub realtime_priority: Option<i32>,
 }
 
 impl NodeSettings {
@@ -50,6 +55,7 @@ impl NodeSettings {
             command_max: commands.iter().map(|s| s.max).collect(),
             max_ticks: None,
             status_interval_s: 1.0,
+            realtime_priority: None,
         }
     }
 }
@@ -119,6 +125,11 @@ pub fn run_node(
     robot.apply(&status.held_command);
     let mut last_seq = 0;
     let mut last_fresh_s = robot.time_s();
+    let mut realtime = settings.realtime_priority.map(|priority| {
+        let rt = RealtimeThread::promote(priority);
+        tracing::info!("{}", rt.promotion().describe("the simulator"));
+        rt
+    });
     let mut next_tick = Instant::now();
     let mut last_status: Option<Instant> = None;
     while !stop.load(Ordering::Relaxed) && settings.max_ticks.is_none_or(|m| status.ticks < m) {
@@ -209,6 +220,9 @@ pub fn run_node(
         if now > next_tick + wall_period {
             status.overruns += 1;
             next_tick = now;
+            if let Some(p) = realtime.as_mut().and_then(|rt| rt.overran()) {
+                tracing::warn!("{}", p.describe("the simulator"));
+            }
         } else if next_tick > now {
             std::thread::sleep(next_tick - now);
         }
