@@ -7,55 +7,14 @@ use std::time::Duration;
 use crate::episode::Episode;
 use crate::link::safety::{SafetyCounts, SafetyFilter};
 use crate::link::{LinkError, RobotLink, StateSample};
-use crate::model::engine::{Engine, Workspace};
+use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{OnlinePb, PbIteration};
 
 pub mod perception;
 
+pub use crate::model::rollout::Policy;
 pub use perception::Perception;
-
-/// The network as a controller: one step per tick, LSTM state carried.
-#[derive(Debug, Clone)]
-pub struct Policy {
-    ws: Workspace,
-    ticks: usize,
-    normalizer: Normalizer,
-}
-
-impl Policy {
-    /// A controller over `engine`'s network with the model's normaliser.
-    pub fn new(engine: &Engine, normalizer: Normalizer) -> Self {
-        Self {
-            ws: engine.workspace(1, 2),
-            ticks: 0,
-            normalizer,
-        }
-    }
-
-    /// Forget the recurrent state (a new episode).
-    pub fn reset(&mut self) {
-        self.ticks = 0;
-    }
-
-    /// Predict `x_{t+1}` (physical) from `x_t = (s_t, u_t)` (physical) and `p`.
-    pub fn step(&mut self, engine: &Engine, x_t: &[f64], p: &[f64]) -> Vec<f64> {
-        let t = self.ticks.min(1);
-        if self.ticks >= 2 {
-            self.ws.roll_state();
-        }
-        let (n_x, n_in) = (self.ws.n_x(), self.ws.n_in());
-        let row = &mut self.ws.x0[t * n_in..(t + 1) * n_in];
-        self.normalizer.to_z(x_t, &mut row[..n_x]);
-        for (dst, &v) in row[n_x..].iter_mut().zip(p) {
-            *dst = v as f32;
-        }
-        engine.forward_step(&mut self.ws, t);
-        self.ticks += 1;
-        self.normalizer
-            .from_z(&self.ws.output()[t * n_x..(t + 1) * n_x])
-    }
-}
 
 /// How a closed-loop run starts and how long it lasts.
 #[derive(Debug, Clone, PartialEq)]

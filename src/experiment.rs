@@ -20,10 +20,11 @@ use crate::model::dataset::fit_normalizer;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{
-    robust_alpha, update_offline, Channels, PbIteration, PbRegion, PbSettings, StyleCost, StyleTerm,
+    robust_alpha, update_offline, Channels, PbIteration, PbRegion, PbSettings, ReachGuard,
+    StyleCost, StyleTerm,
 };
 use crate::model::train::{best_epoch, TrainConfig, TrainProgress, Trainer};
-use crate::profile::RobotProfile;
+use crate::profile::{RobotProfile, SignalKind};
 use crate::sim::lockstep::LockstepLink;
 use crate::sim::tendon::{body_image, TendonArm, TendonParams, N_MUSCLES};
 use crate::teleop::scripted::{episode_seed, exp1_demos, exp2_demos};
@@ -142,6 +143,9 @@ pub struct PbMethod {
     pub region: Option<RegionRule>,
     /// Start each offline update from the best of `p = 0` and the `p_k`.
     pub start_at_best_pk: bool,
+    /// Refuse a `p` whose rollout falls short of the demonstrations' joint
+    /// travel less this share of it ([`ReachGuard`]); `None`: no guard.
+    pub reach_slack: Option<f64>,
 }
 
 impl PbMethod {
@@ -172,6 +176,7 @@ impl PbMethod {
             settings: PbSettings::paper(false, Vec::new()),
             region: None,
             start_at_best_pk: false,
+            reach_slack: None,
         }
     }
 
@@ -191,9 +196,14 @@ impl PbMethod {
             settings: PbSettings::robust(false, Vec::new(), None),
             region: Some(RegionRule::Hull(0.0)),
             start_at_best_pk: true,
+            reach_slack: Some(REACH_SLACK),
         }
     }
 }
+
+/// kata's default slack of the reach guard: a `p` must move the joints at
+/// least 95% as far as the demonstration that moved them least.
+pub const REACH_SLACK: f64 = 0.05;
 
 /// How the region `p` is kept in is built from the trained `p_k`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -597,6 +607,7 @@ pub fn evaluate(
         .map(|t| original.episode.x(t))
         .collect();
     let channels = Channels::from_profile(profile);
+    let joints = profile.x_indices_of_kind(SignalKind::JointAngle);
     let original_result = ConditionResult {
         metrics: RunMetrics::of(profile, &original.episode, &p0, theta_task_deg),
         trail: Vec::new(),
@@ -616,6 +627,9 @@ pub fn evaluate(
             if method.start_at_best_pk {
                 settings.start_candidates = pks.clone();
             }
+            settings.reach = method
+                .reach_slack
+                .and_then(|slack| ReachGuard::from_demos(demos, &joints, slack));
             let update = update_offline(
                 engine,
                 norm,

@@ -13,5 +13,6 @@ pub mod norm;
 pub mod pb;
 pub mod policy_train;
 pub mod rnnpb;
+pub mod rollout;
 pub mod train;
 pub mod vision;

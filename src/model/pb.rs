@@ -8,8 +8,10 @@
 
 use std::collections::VecDeque;
 
+mod reach;
 mod region;
 
+pub use reach::ReachGuard;
 pub use region::PbRegion;
 
 /// The fewest ticks a PB update's window may have: the velocity costs take
@@ -153,6 +155,11 @@ pub struct PbSettings {
     /// sees later than the robot does. `None`: always take the end.
     #[serde(default)]
     pub min_gain: Option<f64>,
+    /// Offline only: refuse a `p` whose rollout from the window's first row
+    /// moves the joints less far than the demonstrations did, keeping the
+    /// start instead ([`ReachGuard`]). `None`: no such check.
+    #[serde(default)]
+    pub reach: Option<ReachGuard>,
 }
 
 impl PbSettings {
@@ -171,6 +178,7 @@ impl PbSettings {
             region: None,
             start_candidates: Vec::new(),
             min_gain: None,
+            reach: None,
         }
     }
 }
@@ -612,6 +620,9 @@ pub struct OfflineUpdate {
     pub p: Vec<f64>,
     /// `p` stayed at its start: the gain was below `min_gain`.
     pub kept_start: bool,
+    /// The end of the iterations fell short of the demonstrations' reach
+    /// ([`PbSettings::reach`]), so `p` is the start.
+    pub reach_fallback: bool,
 }
 
 /// Offline update over a recorded `window` of physical `x` rows: `settings.iterations`
@@ -646,11 +657,24 @@ pub fn update_offline(
         }
         _ => false,
     };
-    let p = if kept_start { start } else { opt.p.clone() };
+    let mut p = if kept_start {
+        start.clone()
+    } else {
+        opt.p.clone()
+    };
+    let mut reach_fallback = false;
+    if let (Some(guard), Some(x0), false) = (&settings.reach, window.first(), kept_start) {
+        let steps = window.len().saturating_sub(1).max(1);
+        if !guard.admits(engine, norm, x0, &p, steps) {
+            reach_fallback = true;
+            p = start;
+        }
+    }
     OfflineUpdate {
         iterations,
         p,
         kept_start,
+        reach_fallback,
     }
 }
 

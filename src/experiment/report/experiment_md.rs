@@ -223,7 +223,7 @@ pub fn write(
             let s = &method.settings;
             let _ = writeln!(
                 md,
-                "Momentum SGD lr {}, momentum {}, {} iterations, alphas x{} {:?}, term A scaled {}, style terms scaled {}, gradient clip {}, region {}, start {}.\n",
+                "Momentum SGD lr {}, momentum {}, {} iterations, alphas x{} {:?}, term A scaled {}, style terms scaled {}, gradient clip {}, region {}, start {}, reach guard {}.\n",
                 s.lr,
                 s.momentum,
                 s.iterations,
@@ -243,6 +243,10 @@ pub fn write(
                     }
                 },
                 if method.start_at_best_pk { "best of p = 0 and the p_k" } else { "p = 0" },
+                method.reach_slack.map_or("off".to_string(), |slack| format!(
+                    "{:.0}% of the shortest demonstration's joint travel",
+                    (1.0 - slack) * 100.0
+                )),
             );
         }
         let _ = writeln!(md, "{}", condition_table(results, &order));

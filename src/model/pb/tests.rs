@@ -373,3 +373,60 @@ fn an_offline_update_stays_at_its_start_unless_the_gain_is_worth_it() {
     assert!(!went.kept_start);
     assert_eq!(went.p, free.p);
 }
+
+#[test]
+fn the_reach_guard_keeps_the_start_when_the_end_falls_short() {
+    let (engine, norm, channels, window) = setup(2);
+    let style = vec![StyleTerm {
+        cost: StyleCost::Tension,
+        alpha: 1.0,
+    }];
+    let p0 = vec![0.1, 0.1];
+    let settings = PbSettings::robust(false, style, None);
+    let run =
+        |s: &PbSettings| update_offline(&engine, &norm, &channels, &window, p0.clone(), s, |_| {});
+    let free = run(&settings);
+    let (x0, steps) = (&window[0], window.len() - 1);
+    let guard = |min_travel_rad: f64| ReachGuard {
+        joints: vec![0],
+        min_travel_rad,
+    };
+    let end = guard(0.0).travel_of(&engine, &norm, x0, &free.p, steps);
+    assert!(end.is_finite() && end > 0.0, "{end}");
+    // A guard the end meets changes nothing.
+    let met = run(&PbSettings {
+        reach: Some(guard(end)),
+        ..settings.clone()
+    });
+    assert!(!met.reach_fallback);
+    assert_eq!(met.p, free.p);
+    // One it misses keeps the start; the iterations are the same.
+    let missed = run(&PbSettings {
+        reach: Some(guard(end * (1.0 + 1e-6))),
+        ..settings
+    });
+    assert!(missed.reach_fallback);
+    assert_eq!(missed.iterations, free.iterations);
+    assert_eq!(missed.p, p0);
+}
+
+#[test]
+fn the_reach_guard_of_demonstrations_is_their_shortest_joint_travel_less_the_slack() {
+    let demo = |id: &str, end: f64| crate::episode::Episode {
+        id: id.into(),
+        labels: Default::default(),
+        state: vec![
+            vec![0.2, 5.0],
+            vec![0.2 + end / 2.0, 6.0],
+            vec![0.2 + end, 7.0],
+        ],
+        command: vec![vec![0.0]; 3],
+    };
+    let demos = [demo("far", -1.0), demo("near", 0.5)];
+    let g = ReachGuard::from_demos(&demos, &[0], 0.1).unwrap();
+    assert_eq!(g.joints, vec![0]);
+    assert!((g.min_travel_rad - 0.45).abs() < 1e-12, "{g:?}");
+    assert!(ReachGuard::from_demos(&demos, &[], 0.1).is_none());
+    assert!(ReachGuard::from_demos(&[demo("still", 0.0)], &[0], 0.1).is_none());
+    assert!(ReachGuard::from_demos(&[], &[0], 0.1).is_none());
+}
