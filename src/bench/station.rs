@@ -41,8 +41,11 @@ pub struct StationBench {
     pub jitter_pct_of_period: Percentiles,
     /// Training epochs done during the measurement.
     pub epochs_during: usize,
-    /// Training was running for the whole measurement.
+    /// Training was still running at the end (a run that converged before
+    /// then was followed by another at once).
     pub trained_throughout: bool,
+    /// Training runs during the measurement.
+    pub training_runs: usize,
     /// How the control thread was scheduled at the end (`None`: it never
     /// said).
     pub control_scheduling: Option<Promotion>,
@@ -165,14 +168,29 @@ pub fn run(
         "training start",
         |e, _| matches!(e, Event::Trainer(TrainerEvent::Started { .. })),
     )?;
-    let first_epoch = session.app.trainer.epoch;
+    let mut epochs_before = 0;
+    let mut first_epoch = session.app.trainer.epoch;
     let mut jitter = Vec::new();
     let until = Instant::now() + Duration::from_secs_f64(cfg.seconds);
     let mut first = true;
+    let mut runs = 1;
     while Instant::now() < until {
         if let Some(ev) = session.next_event(Duration::from_millis(20)) {
             if let Event::Control(ControlNotice::Priority { promotion }) = &ev {
                 scheduling = Some(promotion.clone());
+            }
+            // A run that converges before the end is followed by another,
+            // so that training goes on for the whole measurement.
+            if let Event::Trainer(TrainerEvent::Finished { .. }) = &ev {
+                epochs_before += session.app.trainer.epoch.saturating_sub(first_epoch);
+                first_epoch = 0;
+                runs += 1;
+                session.handle(ev);
+                session.handle(Event::Action(Action::TrainStart {
+                    epochs: Some(cfg.epochs),
+                    scratch: true,
+                }));
+                continue;
             }
             if let Event::Robot(t) = &ev {
                 // The first tick's interval spans the start of the measurement.
@@ -185,7 +203,7 @@ pub fn run(
         }
     }
     let trained_throughout = session.app.trainer.running;
-    let epochs_during = session.app.trainer.epoch.saturating_sub(first_epoch);
+    let epochs_during = epochs_before + session.app.trainer.epoch.saturating_sub(first_epoch);
     session.handle(Event::Action(Action::TrainCancel));
     session.handle(Event::Action(Action::RecordDiscard));
     session.shutdown();
@@ -198,6 +216,7 @@ pub fn run(
         jitter_pct_of_period: super::percentiles(pct),
         epochs_during,
         trained_throughout,
+        training_runs: runs,
         control_scheduling: scheduling,
     })
 }
