@@ -8,8 +8,9 @@
 use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 
-use kata::experiment::metrics::acceptance;
-use kata::experiment::{evaluate, train, ExperimentKind, ExperimentOptions, PbMethod};
+use kata::experiment::{
+    condition_checks, evaluate, train, ExperimentKind, ExperimentOptions, PbMethod,
+};
 
 fn methods() -> Vec<PbMethod> {
     let mut plain_start = PbMethod::robust();
@@ -52,11 +53,7 @@ fn main() -> anyhow::Result<()> {
             let mut all = vec![(m.methods[0].name.clone(), m.conditions.clone())];
             all.extend(m.other_methods.iter().map(|(k, v)| (k.clone(), v.clone())));
             for (name, conds) in all {
-                let metrics = conds
-                    .iter()
-                    .map(|(k, v)| (k.clone(), v.metrics.clone()))
-                    .collect();
-                let checks = acceptance(kind, &metrics);
+                let checks = condition_checks(kind, &conds);
                 let passed = checks.iter().filter(|c| c.pass).count();
                 let summary: Vec<String> = conds
                     .iter()

@@ -314,18 +314,26 @@ impl Metrics {
     /// Every criterion of the issue, training first, then the headline
     /// method's conditions.
     pub fn checks(&self) -> Vec<metrics::Check> {
-        let conditions = self
-            .conditions
-            .iter()
-            .map(|(k, v)| (k.clone(), v.metrics.clone()))
-            .collect();
         let mut out = metrics::training_checks(
             &self.training.r2_quadratic,
             self.training.replay_mean_force_abs_err_n,
         );
-        out.extend(metrics::acceptance(self.experiment, &conditions));
+        out.extend(condition_checks(self.experiment, &self.conditions));
         out
     }
+}
+
+/// `kind`'s per-condition acceptance checks on one method's `results`
+/// (condition name -> result).
+pub fn condition_checks(
+    kind: ExperimentKind,
+    results: &BTreeMap<String, ConditionResult>,
+) -> Vec<metrics::Check> {
+    let conditions = results
+        .iter()
+        .map(|(k, v)| (k.clone(), v.metrics.clone()))
+        .collect();
+    metrics::acceptance(kind, &conditions)
 }
 
 /// Everything an experiment produced.

@@ -78,14 +78,21 @@ pub fn promote_current_thread(priority: i32) -> Promotion {
     promote(priority.clamp(1, 99))
 }
 
+/// Set the calling thread's scheduling policy (`libc::SCHED_*`) and
+/// priority; returns pthread's error number (0: done).
 #[cfg(target_os = "linux")]
-fn promote(priority: i32) -> Promotion {
+fn set_current_policy(policy: i32, priority: i32) -> i32 {
     let param = libc::sched_param {
         sched_priority: priority,
     };
     // SAFETY: pthread_self() names the calling thread, which is alive for
     // the call; `param` is a valid sched_param that the call only reads.
-    let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    unsafe { libc::pthread_setschedparam(libc::pthread_self(), policy, &param) }
+}
+
+#[cfg(target_os = "linux")]
+fn promote(priority: i32) -> Promotion {
+    let rc = set_current_policy(libc::SCHED_FIFO, priority);
     if rc == 0 {
         Promotion::Realtime { priority }
     } else {
@@ -158,10 +165,7 @@ impl RealtimeThread {
 fn demote_current_thread() {
     #[cfg(target_os = "linux")]
     {
-        let param = libc::sched_param { sched_priority: 0 };
-        // SAFETY: as in `promote`.
-        let rc =
-            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param) };
+        let rc = set_current_policy(libc::SCHED_OTHER, 0);
         if rc != 0 {
             tracing::warn!("could not leave real-time scheduling (error {rc})");
         }
@@ -184,10 +188,7 @@ pub fn lower_current_thread() {
         if rc != 0 {
             tracing::debug!("could not lower the thread's nice value");
         }
-        let param = libc::sched_param { sched_priority: 0 };
-        // SAFETY: as in `promote`.
-        let rc =
-            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_IDLE, &param) };
+        let rc = set_current_policy(libc::SCHED_IDLE, 0);
         if rc != 0 {
             tracing::debug!("SCHED_IDLE refused (error {rc}); the thread stays at nice 19");
         }

@@ -65,6 +65,13 @@ pub enum StationBenchError {
     NoSource(String),
 }
 
+/// Keep what a control thread's scheduling notice says.
+fn note_scheduling(ev: &Event, scheduling: &mut Option<Promotion>) {
+    if let Event::Control(ControlNotice::Priority { promotion }) = ev {
+        *scheduling = Some(promotion.clone());
+    }
+}
+
 /// Handle events until `done` says so; the control thread's scheduling
 /// notices go to `scheduling`.
 fn pump_until(
@@ -77,9 +84,7 @@ fn pump_until(
     let until = Instant::now() + Duration::from_secs_f64(secs);
     while Instant::now() < until {
         if let Some(ev) = session.next_event(Duration::from_millis(20)) {
-            if let Event::Control(ControlNotice::Priority { promotion }) = &ev {
-                *scheduling = Some(promotion.clone());
-            }
+            note_scheduling(&ev, scheduling);
             let hit = done(&ev, session);
             session.handle(ev);
             if hit {
@@ -176,9 +181,7 @@ pub fn run(
     let mut runs = 1;
     while Instant::now() < until {
         if let Some(ev) = session.next_event(Duration::from_millis(20)) {
-            if let Event::Control(ControlNotice::Priority { promotion }) = &ev {
-                scheduling = Some(promotion.clone());
-            }
+            note_scheduling(&ev, &mut scheduling);
             // A run that converges before the end is followed by another,
             // so that training goes on for the whole measurement.
             if let Event::Trainer(TrainerEvent::Finished { .. }) = &ev {

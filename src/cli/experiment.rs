@@ -8,12 +8,12 @@ use anyhow::{Context, Result};
 use super::progress::ProgressLine;
 use super::ExperimentChoice;
 use crate::durable::write_atomic;
-use crate::experiment::metrics::{acceptance, Check};
+use crate::experiment::metrics::Check;
 use crate::experiment::pr2::report::{acceptance as pr2_acceptance, write_pr2};
 use crate::experiment::pr2::Pr2Options;
 use crate::experiment::report::write_experiment;
 use crate::experiment::sweep::{parse_seeds, SeedRow, Sweep};
-use crate::experiment::{run, ExperimentKind, ExperimentOptions};
+use crate::experiment::{condition_checks, run, ExperimentKind, ExperimentOptions};
 
 /// `kata experiment`.
 pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
@@ -54,12 +54,7 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
         crate::experiment::metrics::r2_summary(&m.training.r2_quadratic),
         m.training.replay_mean_force_abs_err_n
     );
-    let metrics = m
-        .conditions
-        .iter()
-        .map(|(k, v)| (k.clone(), v.metrics.clone()))
-        .collect();
-    print_checks(&acceptance(kind, &metrics));
+    print_checks(&condition_checks(kind, &m.conditions));
     eprintln!(
         "wrote {} files, see {}",
         files.len(),

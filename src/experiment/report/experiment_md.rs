@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use super::{
     fmt_opt, markdown_table, plot_curves, plot_loss, plot_pb_space, Curve, PbPoint, UpdatedPb,
 };
-use crate::experiment::metrics::{acceptance, force_curve_n, theta_curve_deg, RunMetrics};
+use crate::experiment::metrics::{force_curve_n, theta_curve_deg};
 use crate::experiment::{ConditionResult, ExperimentError, ExperimentOutcome};
 
 fn curve(
@@ -60,12 +60,8 @@ fn checks_md(
     kind: crate::experiment::ExperimentKind,
     results: &BTreeMap<String, ConditionResult>,
 ) -> String {
-    let metrics: BTreeMap<String, RunMetrics> = results
-        .iter()
-        .map(|(k, v)| (k.clone(), v.metrics.clone()))
-        .collect();
     let mut s = String::new();
-    for c in acceptance(kind, &metrics) {
+    for c in crate::experiment::condition_checks(kind, results) {
         let _ = writeln!(s, "- [{}] {}", if c.pass { "x" } else { " " }, c.what);
     }
     s

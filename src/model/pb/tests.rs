@@ -322,15 +322,28 @@ fn a_reused_objective_gives_what_a_fresh_one_gives() {
     }
 }
 
-#[test]
-fn an_offline_update_stays_at_its_start_unless_the_gain_is_worth_it() {
+/// An offline update that minimises tension from `p0 = (0.1, 0.1)` with the
+/// robust settings, on [`setup`]'s network and window.
+fn tension_update() -> (
+    Engine,
+    Normalizer,
+    Channels,
+    Vec<Vec<f64>>,
+    Vec<f64>,
+    PbSettings,
+) {
     let (engine, norm, channels, window) = setup(2);
     let style = vec![StyleTerm {
         cost: StyleCost::Tension,
         alpha: 1.0,
     }];
-    let p0 = vec![0.1, 0.1];
     let settings = PbSettings::robust(false, style, None);
+    (engine, norm, channels, window, vec![0.1, 0.1], settings)
+}
+
+#[test]
+fn an_offline_update_stays_at_its_start_unless_the_gain_is_worth_it() {
+    let (engine, norm, channels, window, p0, settings) = tension_update();
     let free = update_offline(
         &engine,
         &norm,
@@ -376,13 +389,7 @@ fn an_offline_update_stays_at_its_start_unless_the_gain_is_worth_it() {
 
 #[test]
 fn the_reach_guard_keeps_the_start_when_the_end_falls_short() {
-    let (engine, norm, channels, window) = setup(2);
-    let style = vec![StyleTerm {
-        cost: StyleCost::Tension,
-        alpha: 1.0,
-    }];
-    let p0 = vec![0.1, 0.1];
-    let settings = PbSettings::robust(false, style, None);
+    let (engine, norm, channels, window, p0, settings) = tension_update();
     let run =
         |s: &PbSettings| update_offline(&engine, &norm, &channels, &window, p0.clone(), s, |_| {});
     let free = run(&settings);
