@@ -13,6 +13,7 @@ use crate::teleop::ParamSpec;
 mod bench;
 mod episodes;
 mod experiment;
+mod lerobot;
 mod logging;
 mod play;
 mod progress;
@@ -44,6 +45,10 @@ pub enum Command {
     Bench(BenchArgs),
     /// Recorded episodes: list, show, label, remove, verify, recover.
     Episodes(EpisodesArgs),
+    /// Write episodes in another tool's format (LeRobot).
+    Export(lerobot::ExportArgs),
+    /// Read another tool's dataset (LeRobot) into episodes.
+    Import(lerobot::ImportArgs),
     /// Record one episode from a robot over the link.
     Record(RecordArgs),
     /// Run a trained policy on a robot over the link (recorded as an episode).
@@ -779,6 +784,8 @@ pub fn run() -> anyhow::Result<ExitCode> {
             }
         },
         Some(Command::Episodes(args)) => episodes::run(&args),
+        Some(Command::Export(args)) => lerobot::export(&args),
+        Some(Command::Import(args)) => lerobot::import(&args),
         Some(Command::Record(args)) => {
             logging::init("record", true);
             record::run(&args)

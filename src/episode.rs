@@ -4,11 +4,13 @@
 //! directory with an index: [`recording`] writes it crash-safely, [`recover`]
 //! salvages what a crash left, [`reading`] reads it back, [`store`] manages
 //! the directory and its index, [`meta`] holds the metadata types.
+//! [`lerobot`] writes and reads LeRobot datasets.
 
 use std::collections::BTreeMap;
 
 pub mod align;
 pub mod csv;
+pub mod lerobot;
 pub mod meta;
 pub mod reading;
 pub mod recording;

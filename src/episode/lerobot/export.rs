@@ -1,0 +1,700 @@
+//! kata episodes to a LeRobot dataset v3.0.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::builder::{
+    Float32Builder, Float64Builder, Int64Builder, ListBuilder, StringBuilder,
+};
+use arrow_array::{
+    ArrayRef, BinaryArray, FixedSizeListArray, Float32Array, Int64Array, RecordBatch, StringArray,
+    StructArray,
+};
+use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+use serde_json::{json, Value};
+
+use super::stats::{stats_json, vector_stats, ImageStats, Stats};
+use super::{
+    camera_feature, chunk_file_path, signal_names, FeatureV3, InfoV3, LeRobotError, ACTION_FEATURE,
+    CHUNK_SIZE, CODEBASE_VERSION, DATA_FILE_SIZE_MB, DATA_PATH, EPISODES_FILE, INFO_FILE,
+    KATA_ID_COLUMN, KATA_LABELS_COLUMN, KATA_OUTCOME_COLUMN, KATA_PB_COLUMN, STATE_FEATURE,
+    STATS_FILE, TASKS_FILE, VIDEO_FILE_SIZE_MB,
+};
+use crate::episode::align::{load_training_set, LoadedEpisode};
+use crate::profile::{RobotProfile, SignalRole};
+use crate::wire::image::encode_png;
+
+/// The label whose value is an episode's task text, when it has one.
+pub const TASK_LABEL: &str = "task";
+
+/// What to export, and where.
+#[derive(Debug, Clone)]
+pub struct ExportOptions {
+    /// The episode directory (its training episodes are exported).
+    pub episodes: PathBuf,
+    /// The dataset directory to create (must not exist, or be empty).
+    pub out: PathBuf,
+    /// `robot_type` in `info.json` [default: the profile's name].
+    pub robot_type: Option<String>,
+    /// Embed the camera's frames as PNG images (profiles with a camera).
+    pub images: bool,
+    /// A checkpoint trained on these episodes: its `p_k` go into the
+    /// `kata/p` episode column.
+    pub checkpoint: Option<PathBuf>,
+    /// The task of episodes without a `task` label [default: the
+    /// profile's description, else its name].
+    pub task: Option<String>,
+}
+
+/// What an export wrote.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ExportReport {
+    /// Episodes written.
+    pub episodes: usize,
+    /// Frames (ticks) written.
+    pub frames: usize,
+    /// Data files written.
+    pub data_files: usize,
+    /// Distinct tasks.
+    pub tasks: usize,
+    /// Episodes that got a `p_k` from the checkpoint.
+    pub with_pb: usize,
+    /// Bytes written, every file together.
+    pub bytes: u64,
+}
+
+/// One exported episode's row of `meta/episodes`.
+struct EpisodeRow {
+    index: i64,
+    task: String,
+    length: i64,
+    chunk: u64,
+    file: u64,
+    from: i64,
+    stats: BTreeMap<String, Stats>,
+    id: String,
+    labels: String,
+    outcome: String,
+    pb: Option<Vec<f64>>,
+}
+
+/// Export the training episodes of `opts.episodes`, read as `profile`, to
+/// a new LeRobot dataset at `opts.out`. `progress(done, total)` is called
+/// after each episode.
+pub fn export(
+    opts: &ExportOptions,
+    profile: &RobotProfile,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<ExportReport, LeRobotError> {
+    let out = &opts.out;
+    refuse_non_empty(out)?;
+    let fps = integral_fps(profile)?;
+    let episodes = load_training_set(&opts.episodes, profile)?;
+    if episodes.is_empty() {
+        return Err(LeRobotError::Empty {
+            path: opts.episodes.clone(),
+            what: "no training episodes to export".into(),
+        });
+    }
+    let pbs = match &opts.checkpoint {
+        Some(path) => checkpoint_pbs(path)?,
+        None => BTreeMap::new(),
+    };
+    let camera = camera_feature(profile).filter(|_| opts.images);
+    let state_names = signal_names(profile, SignalRole::State);
+    let action_names = signal_names(profile, SignalRole::Command);
+    let default_task = opts.task.clone().unwrap_or_else(|| {
+        if profile.description.is_empty() {
+            profile.name.clone()
+        } else {
+            profile.description.clone()
+        }
+    });
+    let mut tasks: Vec<String> = Vec::new();
+    let schema = data_schema(state_names.len(), action_names.len(), camera.as_deref());
+    let mut data = DataWriter::new(out, schema);
+    let mut rows = Vec::with_capacity(episodes.len());
+    let mut all = FrameColumns::default();
+    let mut image_stats = ImageStats::default();
+    let mut report = ExportReport::default();
+    for (k, ep) in episodes.iter().enumerate() {
+        let task = ep
+            .episode
+            .labels
+            .get(TASK_LABEL)
+            .cloned()
+            .unwrap_or_else(|| default_task.clone());
+        let task_index = match tasks.iter().position(|t| *t == task) {
+            Some(i) => i,
+            None => {
+                tasks.push(task.clone());
+                tasks.len() - 1
+            }
+        };
+        let from = report.frames as i64;
+        let columns = FrameColumns::of(ep, k as i64, from, task_index as i64, fps);
+        let images = match &camera {
+            Some(_) => Some(episode_images(ep, &opts.episodes, &mut image_stats)?),
+            None => None,
+        };
+        let (chunk, file) = data.write(&columns, images)?;
+        let pb = pbs.get(&ep.info.id).cloned();
+        report.with_pb += usize::from(pb.is_some());
+        rows.push(EpisodeRow {
+            index: k as i64,
+            task,
+            length: ep.episode.len() as i64,
+            chunk,
+            file,
+            from,
+            stats: columns.stats(),
+            id: ep.info.id.clone(),
+            labels: serde_json::to_string(&ep.episode.labels).unwrap_or_else(|_| "{}".into()),
+            outcome: ep.info.outcome.as_str().to_string(),
+            pb,
+        });
+        report.frames += ep.episode.len();
+        all.extend(columns);
+        progress(k + 1, episodes.len());
+    }
+    report.data_files = data.finish()?;
+    report.episodes = rows.len();
+    report.tasks = tasks.len();
+    write_episodes(out, &rows, !pbs.is_empty())?;
+    write_tasks(out, &tasks)?;
+    let mut stats = serde_json::Map::new();
+    for (name, s) in all.stats() {
+        stats.insert(name, stats_json(&s));
+    }
+    if let (Some(cam), Some(s)) = (&camera, image_stats.to_json()) {
+        stats.insert(cam.clone(), s);
+    }
+    write_json(&out.join(STATS_FILE), &Value::Object(stats))?;
+    let info = info(
+        profile,
+        opts,
+        fps,
+        &report,
+        &state_names,
+        &action_names,
+        camera.as_deref(),
+    );
+    write_json(
+        &out.join(INFO_FILE),
+        &serde_json::to_value(&info).unwrap_or(Value::Null),
+    )?;
+    report.bytes = dir_size(out)?;
+    Ok(report)
+}
+
+/// Refuse to write into a directory that holds anything.
+fn refuse_non_empty(out: &Path) -> Result<(), LeRobotError> {
+    match std::fs::read_dir(out) {
+        Ok(mut entries) => {
+            if entries.next().is_some() {
+                return Err(LeRobotError::Io {
+                    path: out.to_path_buf(),
+                    source: std::io::Error::new(
+                        std::io::ErrorKind::AlreadyExists,
+                        "the dataset directory exists and is not empty (nothing is overwritten)",
+                    ),
+                });
+            }
+            Ok(())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(LeRobotError::io(out)(e)),
+    }
+}
+
+/// LeRobot's `fps` is an integer: the profile's control rate must be one.
+fn integral_fps(profile: &RobotProfile) -> Result<u32, LeRobotError> {
+    let hz = profile.control_rate_hz;
+    if (hz - hz.round()).abs() > 1e-9 || hz < 1.0 {
+        return Err(LeRobotError::field(
+            &profile.origin,
+            "control_rate_hz",
+            format!("LeRobot datasets need a whole number of frames per second, found {hz}"),
+        ));
+    }
+    Ok(hz.round() as u32)
+}
+
+/// The `p_k` of every episode of the checkpoint at `path`, by episode id.
+fn checkpoint_pbs(path: &Path) -> Result<BTreeMap<String, Vec<f64>>, LeRobotError> {
+    let ckpt =
+        crate::model::checkpoint::Checkpoint::load(path).map_err(|e| LeRobotError::Json {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+    Ok(ckpt
+        .meta
+        .pb
+        .into_iter()
+        .map(|e| (e.episode_id, e.p))
+        .collect())
+}
+
+/// The frames' per-tick columns of one episode (and of all, extended).
+#[derive(Default)]
+struct FrameColumns {
+    state: Vec<Vec<f64>>,
+    action: Vec<Vec<f64>>,
+    timestamp: Vec<f32>,
+    frame_index: Vec<i64>,
+    episode_index: Vec<i64>,
+    index: Vec<i64>,
+    task_index: Vec<i64>,
+}
+
+impl FrameColumns {
+    fn of(ep: &LoadedEpisode, episode: i64, from: i64, task: i64, fps: u32) -> Self {
+        let n = ep.episode.len() as i64;
+        FrameColumns {
+            state: ep.episode.state.clone(),
+            action: ep.episode.command.clone(),
+            timestamp: (0..n).map(|i| (i as f64 / fps as f64) as f32).collect(),
+            frame_index: (0..n).collect(),
+            episode_index: vec![episode; n as usize],
+            index: (from..from + n).collect(),
+            task_index: vec![task; n as usize],
+        }
+    }
+
+    fn extend(&mut self, other: FrameColumns) {
+        self.state.extend(other.state);
+        self.action.extend(other.action);
+        self.timestamp.extend(other.timestamp);
+        self.frame_index.extend(other.frame_index);
+        self.episode_index.extend(other.episode_index);
+        self.index.extend(other.index);
+        self.task_index.extend(other.task_index);
+    }
+
+    /// Statistics of every numeric feature, by feature name. Values are
+    /// taken as stored (state and action rounded to float32).
+    fn stats(&self) -> BTreeMap<String, Stats> {
+        let as_f32 = |rows: &[Vec<f64>]| -> Vec<Vec<f64>> {
+            rows.iter()
+                .map(|r| r.iter().map(|v| *v as f32 as f64).collect())
+                .collect()
+        };
+        let scalar = |v: &[f64]| -> Stats {
+            let rows: Vec<[f64; 1]> = v.iter().map(|x| [*x]).collect();
+            vector_stats(&rows.iter().map(|r| r.as_slice()).collect::<Vec<_>>())
+        };
+        let ints = |v: &[i64]| scalar(&v.iter().map(|x| *x as f64).collect::<Vec<_>>());
+        let mut out = BTreeMap::new();
+        for (name, rows) in [(STATE_FEATURE, &self.state), (ACTION_FEATURE, &self.action)] {
+            let rows = as_f32(rows);
+            out.insert(
+                name.to_string(),
+                vector_stats(&rows.iter().map(|r| r.as_slice()).collect::<Vec<_>>()),
+            );
+        }
+        out.insert(
+            "timestamp".into(),
+            scalar(&self.timestamp.iter().map(|t| *t as f64).collect::<Vec<_>>()),
+        );
+        out.insert("frame_index".into(), ints(&self.frame_index));
+        out.insert("episode_index".into(), ints(&self.episode_index));
+        out.insert("index".into(), ints(&self.index));
+        out.insert("task_index".into(), ints(&self.task_index));
+        out
+    }
+}
+
+/// Each tick's frame of `ep` as PNG bytes, added to `stats` on the way.
+fn episode_images(
+    ep: &LoadedEpisode,
+    dir: &Path,
+    stats: &mut ImageStats,
+) -> Result<Vec<Vec<u8>>, LeRobotError> {
+    if ep.frames.len() != ep.episode.len() {
+        return Err(LeRobotError::field(
+            &dir.join(&ep.info.id),
+            "camera",
+            format!(
+                "a frame for each of the {} ticks, found {}",
+                ep.episode.len(),
+                ep.frames.len()
+            ),
+        ));
+    }
+    ep.frames
+        .iter()
+        .map(|f| {
+            stats.add(&f.rgb);
+            encode_png(f)
+                .map_err(|e| LeRobotError::field(&dir.join(&ep.info.id), "camera", e.to_string()))
+        })
+        .collect()
+}
+
+fn list_field(item: DataType) -> Arc<Field> {
+    Arc::new(Field::new_list_field(item, true))
+}
+
+/// HuggingFace `datasets.Image()` storage: `struct<bytes: binary, path: string>`.
+fn image_fields() -> Fields {
+    Fields::from(vec![
+        Field::new("bytes", DataType::Binary, true),
+        Field::new("path", DataType::Utf8, true),
+    ])
+}
+
+/// The data files' schema.
+fn data_schema(n_state: usize, n_action: usize, camera: Option<&str>) -> SchemaRef {
+    let vector = |name: &str, n: usize| {
+        Field::new(
+            name,
+            DataType::FixedSizeList(list_field(DataType::Float32), n as i32),
+            false,
+        )
+    };
+    let mut fields = vec![
+        vector(STATE_FEATURE, n_state),
+        vector(ACTION_FEATURE, n_action),
+    ];
+    if let Some(cam) = camera {
+        fields.push(Field::new(cam, DataType::Struct(image_fields()), true));
+    }
+    fields.push(Field::new("timestamp", DataType::Float32, false));
+    for name in ["frame_index", "episode_index", "index", "task_index"] {
+        fields.push(Field::new(name, DataType::Int64, false));
+    }
+    Arc::new(Schema::new(fields))
+}
+
+fn writer_properties() -> WriterProperties {
+    WriterProperties::builder()
+        .set_compression(Compression::SNAPPY)
+        .build()
+}
+
+/// The data files: one row group per episode, a new file once one passes
+/// [`DATA_FILE_SIZE_MB`], a new chunk directory every [`CHUNK_SIZE`] files.
+struct DataWriter<'a> {
+    root: &'a Path,
+    schema: SchemaRef,
+    chunk: u64,
+    file: u64,
+    open: Option<(PathBuf, ArrowWriter<File>)>,
+    files: usize,
+}
+
+impl<'a> DataWriter<'a> {
+    fn new(root: &'a Path, schema: SchemaRef) -> Self {
+        DataWriter {
+            root,
+            schema,
+            chunk: 0,
+            file: 0,
+            open: None,
+            files: 0,
+        }
+    }
+
+    /// Write one episode; returns the chunk and file it went to.
+    fn write(
+        &mut self,
+        c: &FrameColumns,
+        images: Option<Vec<Vec<u8>>>,
+    ) -> Result<(u64, u64), LeRobotError> {
+        if self.open.is_none() {
+            let path = self
+                .root
+                .join(chunk_file_path(DATA_PATH, self.chunk, self.file));
+            let file = create_file(&path)?;
+            let writer = ArrowWriter::try_new(file, self.schema.clone(), Some(writer_properties()))
+                .map_err(LeRobotError::parquet(&path))?;
+            self.open = Some((path, writer));
+            self.files += 1;
+        }
+        let at = (self.chunk, self.file);
+        let Some((path, writer)) = self.open.as_mut() else {
+            return Ok(at);
+        };
+        let batch = frame_batch(&self.schema, c, images).map_err(LeRobotError::arrow(path))?;
+        writer.write(&batch).map_err(LeRobotError::parquet(path))?;
+        writer.flush().map_err(LeRobotError::parquet(path))?;
+        if writer.bytes_written() as u64 >= DATA_FILE_SIZE_MB * 1024 * 1024 {
+            self.close()?;
+            self.file += 1;
+            if self.file == CHUNK_SIZE {
+                self.chunk += 1;
+                self.file = 0;
+            }
+        }
+        Ok(at)
+    }
+
+    fn close(&mut self) -> Result<(), LeRobotError> {
+        if let Some((path, writer)) = self.open.take() {
+            writer.close().map_err(LeRobotError::parquet(&path))?;
+        }
+        Ok(())
+    }
+
+    /// Close the last file; returns how many files were written.
+    fn finish(mut self) -> Result<usize, LeRobotError> {
+        self.close()?;
+        Ok(self.files)
+    }
+}
+
+fn create_file(path: &Path) -> Result<File, LeRobotError> {
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent).map_err(LeRobotError::io(parent))?;
+    }
+    File::create(path).map_err(LeRobotError::io(path))
+}
+
+/// A fixed-size list of float32 from `rows` of width `n`.
+fn f32_rows(rows: &[Vec<f64>], n: usize) -> Result<FixedSizeListArray, arrow_schema::ArrowError> {
+    let values: Float32Array = rows
+        .iter()
+        .flat_map(|r| r.iter().map(|v| *v as f32))
+        .collect();
+    FixedSizeListArray::try_new(
+        list_field(DataType::Float32),
+        n as i32,
+        Arc::new(values),
+        None,
+    )
+}
+
+fn frame_batch(
+    schema: &SchemaRef,
+    c: &FrameColumns,
+    images: Option<Vec<Vec<u8>>>,
+) -> Result<RecordBatch, arrow_schema::ArrowError> {
+    let width = |name: &str| match schema.field_with_name(name).map(|f| f.data_type()) {
+        Ok(DataType::FixedSizeList(_, n)) => *n as usize,
+        _ => 0,
+    };
+    let mut columns: Vec<ArrayRef> = vec![
+        Arc::new(f32_rows(&c.state, width(STATE_FEATURE))?),
+        Arc::new(f32_rows(&c.action, width(ACTION_FEATURE))?),
+    ];
+    if let Some(images) = images {
+        let paths: Vec<Option<String>> = vec![None; images.len()];
+        let bytes = BinaryArray::from_iter_values(images.iter());
+        columns.push(Arc::new(StructArray::try_new(
+            image_fields(),
+            vec![Arc::new(bytes), Arc::new(StringArray::from(paths))],
+            None,
+        )?));
+    }
+    columns.push(Arc::new(Float32Array::from(c.timestamp.clone())));
+    for v in [&c.frame_index, &c.episode_index, &c.index, &c.task_index] {
+        columns.push(Arc::new(Int64Array::from(v.clone())));
+    }
+    RecordBatch::try_new(schema.clone(), columns)
+}
+
+/// `meta/episodes/chunk-000/file-000.parquet`: one row per episode.
+fn write_episodes(out: &Path, rows: &[EpisodeRow], with_pb: bool) -> Result<(), LeRobotError> {
+    let path = out.join(EPISODES_FILE);
+    let int_column = |f: &dyn Fn(&EpisodeRow) -> i64| -> ArrayRef {
+        Arc::new(Int64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
+    };
+    let mut fields = Vec::new();
+    let mut columns: Vec<ArrayRef> = Vec::new();
+    let mut push = |name: &str, column: ArrayRef| {
+        fields.push(Field::new(name, column.data_type().clone(), true));
+        columns.push(column);
+    };
+    push("episode_index", int_column(&|r| r.index));
+    let mut tasks = ListBuilder::new(StringBuilder::new());
+    for r in rows {
+        tasks.values().append_value(&r.task);
+        tasks.append(true);
+    }
+    push("tasks", Arc::new(tasks.finish()));
+    push("length", int_column(&|r| r.length));
+    push("data/chunk_index", int_column(&|r| r.chunk as i64));
+    push("data/file_index", int_column(&|r| r.file as i64));
+    push("dataset_from_index", int_column(&|r| r.from));
+    push("dataset_to_index", int_column(&|r| r.from + r.length));
+    push("meta/episodes/chunk_index", int_column(&|_| 0));
+    push("meta/episodes/file_index", int_column(&|_| 0));
+    if let Some(first) = rows.first() {
+        for (feature, stats) in &first.stats {
+            for stat in stats.keys() {
+                let name = format!("stats/{feature}/{stat}");
+                let column: ArrayRef = if stat == "count" {
+                    let mut b = ListBuilder::new(Int64Builder::new());
+                    for r in rows {
+                        let v = r.stats.get(feature).and_then(|s| s.get(stat));
+                        b.values().append_slice(
+                            &v.map_or(Vec::new(), |v| v.iter().map(|c| *c as i64).collect()),
+                        );
+                        b.append(true);
+                    }
+                    Arc::new(b.finish())
+                } else {
+                    let mut b = ListBuilder::new(Float64Builder::new());
+                    for r in rows {
+                        let v = r.stats.get(feature).and_then(|s| s.get(stat));
+                        b.values().append_slice(v.map_or(&[][..], |v| v.as_slice()));
+                        b.append(true);
+                    }
+                    Arc::new(b.finish())
+                };
+                push(&name, column);
+            }
+        }
+    }
+    let strings = |f: &dyn Fn(&EpisodeRow) -> &str| -> ArrayRef {
+        Arc::new(StringArray::from(rows.iter().map(f).collect::<Vec<_>>()))
+    };
+    push(KATA_ID_COLUMN, strings(&|r| &r.id));
+    push(KATA_LABELS_COLUMN, strings(&|r| &r.labels));
+    push(KATA_OUTCOME_COLUMN, strings(&|r| &r.outcome));
+    if with_pb {
+        let mut b = ListBuilder::new(Float32Builder::new());
+        for r in rows {
+            match &r.pb {
+                Some(p) => {
+                    b.values()
+                        .append_slice(&p.iter().map(|v| *v as f32).collect::<Vec<_>>());
+                    b.append(true);
+                }
+                None => b.append(false),
+            }
+        }
+        push(KATA_PB_COLUMN, Arc::new(b.finish()));
+    }
+    let schema = Arc::new(Schema::new(fields));
+    write_table(&path, schema, columns)
+}
+
+/// `meta/tasks.parquet`: `task_index` with the task text as the pandas
+/// index `task`, as LeRobot's `write_tasks` (`DataFrame.to_parquet`) leaves it.
+fn write_tasks(out: &Path, tasks: &[String]) -> Result<(), LeRobotError> {
+    let path = out.join(TASKS_FILE);
+    let pandas = json!({
+        "index_columns": ["task"],
+        "column_indexes": [{
+            "name": null, "field_name": null, "pandas_type": "unicode",
+            "numpy_type": "object", "metadata": {"encoding": "UTF-8"}
+        }],
+        "columns": [
+            {"name": "task_index", "field_name": "task_index", "pandas_type": "int64",
+             "numpy_type": "int64", "metadata": null},
+            {"name": "task", "field_name": "task", "pandas_type": "unicode",
+             "numpy_type": "object", "metadata": null}
+        ],
+        "creator": {"library": "kata", "version": env!("CARGO_PKG_VERSION")},
+        "pandas_version": "2.2.0"
+    });
+    let schema = Schema::new(vec![
+        Field::new("task_index", DataType::Int64, true),
+        Field::new("task", DataType::Utf8, true),
+    ])
+    .with_metadata(std::collections::HashMap::from([(
+        "pandas".to_string(),
+        pandas.to_string(),
+    )]));
+    let columns: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from_iter_values(0..tasks.len() as i64)),
+        Arc::new(StringArray::from_iter_values(tasks.iter())),
+    ];
+    write_table(&path, Arc::new(schema), columns)
+}
+
+/// One Parquet file holding one record batch.
+fn write_table(path: &Path, schema: SchemaRef, columns: Vec<ArrayRef>) -> Result<(), LeRobotError> {
+    let batch = RecordBatch::try_new(schema.clone(), columns).map_err(LeRobotError::arrow(path))?;
+    let file = create_file(path)?;
+    let mut writer = ArrowWriter::try_new(file, schema, Some(writer_properties()))
+        .map_err(LeRobotError::parquet(path))?;
+    writer.write(&batch).map_err(LeRobotError::parquet(path))?;
+    writer.close().map_err(LeRobotError::parquet(path))?;
+    Ok(())
+}
+
+fn write_json(path: &Path, value: &Value) -> Result<(), LeRobotError> {
+    let file = create_file(path)?;
+    serde_json::to_writer_pretty(std::io::BufWriter::new(file), value).map_err(|e| {
+        LeRobotError::Json {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        }
+    })
+}
+
+/// `meta/info.json`.
+fn info(
+    profile: &RobotProfile,
+    opts: &ExportOptions,
+    fps: u32,
+    report: &ExportReport,
+    state_names: &[String],
+    action_names: &[String],
+    camera: Option<&str>,
+) -> InfoV3 {
+    let mut features = BTreeMap::new();
+    features.insert(
+        STATE_FEATURE.to_string(),
+        FeatureV3::vector(state_names.to_vec()),
+    );
+    features.insert(
+        ACTION_FEATURE.to_string(),
+        FeatureV3::vector(action_names.to_vec()),
+    );
+    if let (Some(cam), Some(spec)) = (camera, &profile.camera) {
+        features.insert(
+            cam.to_string(),
+            FeatureV3 {
+                dtype: "image".into(),
+                shape: vec![spec.height_px as usize, spec.width_px as usize, 3],
+                names: json!(["height", "width", "channel"]),
+            },
+        );
+    }
+    features.insert("timestamp".into(), FeatureV3::scalar("float32"));
+    for name in ["frame_index", "episode_index", "index", "task_index"] {
+        features.insert(name.into(), FeatureV3::scalar("int64"));
+    }
+    InfoV3 {
+        codebase_version: CODEBASE_VERSION.into(),
+        robot_type: Some(
+            opts.robot_type
+                .clone()
+                .unwrap_or_else(|| profile.name.clone()),
+        ),
+        total_episodes: report.episodes as u64,
+        total_frames: report.frames as u64,
+        total_tasks: report.tasks as u64,
+        chunks_size: CHUNK_SIZE,
+        data_files_size_in_mb: DATA_FILE_SIZE_MB,
+        video_files_size_in_mb: VIDEO_FILE_SIZE_MB,
+        fps: fps as f64,
+        splits: [("train".to_string(), format!("0:{}", report.episodes))].into(),
+        data_path: DATA_PATH.into(),
+        video_path: None,
+        features,
+    }
+}
+
+/// Bytes of every file under `dir`.
+fn dir_size(dir: &Path) -> Result<u64, LeRobotError> {
+    let mut total = 0;
+    for entry in std::fs::read_dir(dir).map_err(LeRobotError::io(dir))? {
+        let entry = entry.map_err(LeRobotError::io(dir))?;
+        let meta = entry.metadata().map_err(LeRobotError::io(&entry.path()))?;
+        total += if meta.is_dir() {
+            dir_size(&entry.path())?
+        } else {
+            meta.len()
+        };
+    }
+    Ok(total)
+}

@@ -1,0 +1,240 @@
+//! LeRobot datasets v3.0 with real outside code on the other side
+//! (`tests/interop/lerobot_dataset.py`: Hugging Face `datasets`, pandas and
+//! pyarrow, what LeRobot itself reads and writes with):
+//! - a dataset written the way LeRobot writes one is imported by `kata
+//!   import lerobot`, and every value arrives in kata's episodes;
+//! - episodes recorded by `kata record` from the simulated arm, with a
+//!   checkpoint trained on them, are exported by `kata export lerobot` and
+//!   read back by LeRobot's loading path with the values, tasks, ids,
+//!   labels and `p_k` kata holds.
+
+#[path = "common/python.rs"]
+mod python;
+#[path = "common/sim_node.rs"]
+mod sim_node;
+
+use std::path::Path;
+use std::process::Command;
+
+use kata::episode::align::load_training_set;
+use kata::model::checkpoint::Checkpoint;
+use serde_json::Value;
+
+const KATA: &str = env!("CARGO_BIN_EXE_kata");
+
+fn kata(args: &[&str], logs: &Path) -> String {
+    let out = Command::new(KATA)
+        .args(args)
+        .env("KATA_LOG_DIR", logs)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "kata {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Run the dataset script (`read` or `write`) on `dir`; its JSON.
+fn dataset_script(py: &Path, mode: &str, dir: &Path, cache: &Path) -> Value {
+    let out = Command::new(py)
+        .arg(python::script("lerobot_dataset.py"))
+        .args([mode, dir.to_str().unwrap()])
+        .env("HF_DATASETS_CACHE", cache)
+        .env("HF_HUB_OFFLINE", "1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "lerobot_dataset.py {mode} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn rows(v: &Value) -> Vec<Vec<f64>> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
+        .collect()
+}
+
+fn tendon() -> kata::profile::RobotProfile {
+    kata::robots::profile("tendon-1dof").unwrap()
+}
+
+#[test]
+fn a_dataset_written_as_lerobot_writes_it_imports_with_every_value() {
+    let Some(py) = python::interpreter("interop_lerobot") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("hf-dataset");
+    let written = dataset_script(&py, "write", &src, &tmp.path().join("cache"));
+    let episodes = tmp.path().join("episodes");
+    let logs = tmp.path().join("logs");
+    let said = kata(
+        &[
+            "import",
+            "lerobot",
+            src.to_str().unwrap(),
+            "--profile",
+            "tendon-1dof",
+        ]
+        .into_iter()
+        .chain(["--out", episodes.to_str().unwrap()])
+        .collect::<Vec<_>>(),
+        &logs,
+    );
+    assert!(
+        said.starts_with("imported 3 episodes (19 frames)"),
+        "{said}"
+    );
+    let loaded = load_training_set(&episodes, &tendon()).unwrap();
+    let lengths: Vec<usize> = loaded.iter().map(|l| l.episode.len()).collect();
+    let want: Vec<usize> = written["lengths"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap() as usize)
+        .collect();
+    assert_eq!(lengths, want);
+    let (state, action) = (rows(&written["state"]), rows(&written["action"]));
+    let mut at = 0;
+    for (e, l) in loaded.iter().enumerate() {
+        assert_eq!(
+            l.episode.state,
+            state[at..at + l.episode.len()],
+            "episode {e}"
+        );
+        assert_eq!(
+            l.episode.command,
+            action[at..at + l.episode.len()],
+            "episode {e}"
+        );
+        assert_eq!(
+            l.episode.labels.get("task").map(String::as_str),
+            written["tasks"][e].as_str()
+        );
+        at += l.episode.len();
+    }
+}
+
+#[test]
+fn recorded_episodes_export_for_lerobots_readers_with_their_p_k() {
+    let Some(py) = python::interpreter("interop_lerobot") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let episodes = tmp.path().join("episodes");
+    let node = sim_node::SimNode::start("arm-lerobot", 20.0, &[]);
+    for (id, style) in [("slow", "f_style=100"), ("strong", "f_style=200")] {
+        kata(
+            &[
+                "record",
+                "--robot",
+                "arm-lerobot",
+                "--connect",
+                &node.endpoint,
+                "--ticks",
+                "12",
+                "--id",
+                id,
+                "--label",
+                style,
+                "--label",
+                "task=reach",
+                "--out",
+                episodes.to_str().unwrap(),
+            ],
+            &logs,
+        );
+    }
+    drop(node);
+    let ckpt = tmp.path().join("model.safetensors");
+    kata(
+        &[
+            "train",
+            "--episodes",
+            episodes.to_str().unwrap(),
+            "--profile",
+            "tendon-1dof",
+            "--epochs",
+            "5",
+            "--out",
+            ckpt.to_str().unwrap(),
+        ],
+        &logs,
+    );
+    let dataset = tmp.path().join("dataset");
+    let said = kata(
+        &[
+            "export",
+            "lerobot",
+            "--episodes",
+            episodes.to_str().unwrap(),
+            "--profile",
+            "tendon-1dof",
+            "--robot",
+            "arm-lerobot",
+            "--checkpoint",
+            ckpt.to_str().unwrap(),
+            "--out",
+            dataset.to_str().unwrap(),
+        ],
+        &logs,
+    );
+    assert!(said.contains("exported 2 episodes"), "{said}");
+    assert!(said.contains("2 with p_k"), "{said}");
+
+    let read = dataset_script(&py, "read", &dataset, &tmp.path().join("cache"));
+    assert_eq!(read["fps"], 5);
+    assert_eq!(read["robot_type"], "arm-lerobot");
+    assert_eq!(
+        read["state_names"],
+        serde_json::json!(["theta", "f0", "f1", "f2"])
+    );
+    assert_eq!(read["tasks"], serde_json::json!(["reach"]));
+    assert_eq!(read["row_groups"], 2, "one row group per episode");
+    let pbs = Checkpoint::load(&ckpt).unwrap().meta.pb;
+    let ours = load_training_set(&episodes, &tendon()).unwrap();
+    let theirs = read["episodes"].as_array().unwrap();
+    assert_eq!(theirs.len(), ours.len());
+    for (t, o) in theirs.iter().zip(&ours) {
+        assert_eq!(t["id"], o.info.id.as_str());
+        assert_eq!(t["labels"]["f_style"], o.episode.labels["f_style"].as_str());
+        let f32s = |v: &[Vec<f64>]| -> Vec<Vec<f64>> {
+            v.iter()
+                .map(|r| r.iter().map(|x| *x as f32 as f64).collect())
+                .collect()
+        };
+        assert_eq!(rows(&t["state"]), f32s(&o.episode.state), "{}", o.info.id);
+        assert_eq!(
+            rows(&t["action"]),
+            f32s(&o.episode.command),
+            "{}",
+            o.info.id
+        );
+        let p = pbs.iter().find(|e| e.episode_id == o.info.id).unwrap();
+        let got: Vec<f64> = t["p"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(
+            got,
+            p.p.iter().map(|v| *v as f32 as f64).collect::<Vec<_>>()
+        );
+    }
+}
