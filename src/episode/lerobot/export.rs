@@ -26,7 +26,7 @@ use super::{
     STATS_FILE, TASKS_FILE, VIDEO_FILE_SIZE_MB,
 };
 use crate::episode::align::{load_training_set, LoadedEpisode};
-use crate::profile::{RobotProfile, SignalRole};
+use crate::profile::{RobotProfile, SignalKind, SignalRole};
 use crate::wire::image::encode_png;
 
 /// The label whose value is an episode's task text, when it has one.
@@ -106,7 +106,22 @@ pub fn export(
         None => BTreeMap::new(),
     };
     let camera = camera_feature(profile).filter(|_| opts.images);
-    let state_names = signal_names(profile, SignalRole::State);
+    // A camera latent is computed from the images, not a measurement: it
+    // stays out of `observation.state` (absent when the state is all latent).
+    let state_signals: Vec<usize> = profile
+        .signals
+        .iter()
+        .filter(|s| s.role == SignalRole::State)
+        .enumerate()
+        .filter(|(_, s)| s.kind != SignalKind::ImageLatent)
+        .map(|(i, _)| i)
+        .collect();
+    let state_names: Vec<String> = signal_names(profile, SignalRole::State)
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| state_signals.contains(i))
+        .map(|(_, n)| n)
+        .collect();
     let action_names = signal_names(profile, SignalRole::Command);
     let default_task = opts.task.clone().unwrap_or_else(|| {
         if profile.description.is_empty() {
@@ -137,7 +152,7 @@ pub fn export(
             }
         };
         let from = report.frames as i64;
-        let columns = FrameColumns::of(ep, k as i64, from, task_index as i64, fps);
+        let columns = FrameColumns::of(ep, &state_signals, k as i64, from, task_index as i64, fps);
         let images = match &camera {
             Some(_) => Some(episode_images(ep, &opts.episodes, &mut image_stats)?),
             None => None,
@@ -253,10 +268,23 @@ struct FrameColumns {
 }
 
 impl FrameColumns {
-    fn of(ep: &LoadedEpisode, episode: i64, from: i64, task: i64, fps: u32) -> Self {
+    /// Episode `ep`'s columns, with the state entries `state_signals`.
+    fn of(
+        ep: &LoadedEpisode,
+        state_signals: &[usize],
+        episode: i64,
+        from: i64,
+        task: i64,
+        fps: u32,
+    ) -> Self {
         let n = ep.episode.len() as i64;
         FrameColumns {
-            state: ep.episode.state.clone(),
+            state: ep
+                .episode
+                .state
+                .iter()
+                .map(|s| state_signals.iter().map(|&i| s[i]).collect())
+                .collect(),
             action: ep.episode.command.clone(),
             timestamp: (0..n).map(|i| (i as f64 / fps as f64) as f32).collect(),
             frame_index: (0..n).collect(),
@@ -291,6 +319,9 @@ impl FrameColumns {
         let ints = |v: &[i64]| scalar(&v.iter().map(|x| *x as f64).collect::<Vec<_>>());
         let mut out = BTreeMap::new();
         for (name, rows) in [(STATE_FEATURE, &self.state), (ACTION_FEATURE, &self.action)] {
+            if rows.first().is_some_and(|r| r.is_empty()) {
+                continue;
+            }
             let rows = as_f32(rows);
             out.insert(
                 name.to_string(),
@@ -357,10 +388,11 @@ fn data_schema(n_state: usize, n_action: usize, camera: Option<&str>) -> SchemaR
             false,
         )
     };
-    let mut fields = vec![
-        vector(STATE_FEATURE, n_state),
-        vector(ACTION_FEATURE, n_action),
-    ];
+    let mut fields = Vec::new();
+    if n_state > 0 {
+        fields.push(vector(STATE_FEATURE, n_state));
+    }
+    fields.push(vector(ACTION_FEATURE, n_action));
     if let Some(cam) = camera {
         fields.push(Field::new(cam, DataType::Struct(image_fields()), true));
     }
@@ -478,10 +510,11 @@ fn frame_batch(
         Ok(DataType::FixedSizeList(_, n)) => *n as usize,
         _ => 0,
     };
-    let mut columns: Vec<ArrayRef> = vec![
-        Arc::new(f32_rows(&c.state, width(STATE_FEATURE))?),
-        Arc::new(f32_rows(&c.action, width(ACTION_FEATURE))?),
-    ];
+    let mut columns: Vec<ArrayRef> = Vec::new();
+    if schema.field_with_name(STATE_FEATURE).is_ok() {
+        columns.push(Arc::new(f32_rows(&c.state, width(STATE_FEATURE))?));
+    }
+    columns.push(Arc::new(f32_rows(&c.action, width(ACTION_FEATURE))?));
     if let Some(images) = images {
         let paths: Vec<Option<String>> = vec![None; images.len()];
         let bytes = BinaryArray::from_iter_values(images.iter());
@@ -641,10 +674,12 @@ fn info(
     camera: Option<&str>,
 ) -> InfoV3 {
     let mut features = BTreeMap::new();
-    features.insert(
-        STATE_FEATURE.to_string(),
-        FeatureV3::vector(state_names.to_vec()),
-    );
+    if !state_names.is_empty() {
+        features.insert(
+            STATE_FEATURE.to_string(),
+            FeatureV3::vector(state_names.to_vec()),
+        );
+    }
     features.insert(
         ACTION_FEATURE.to_string(),
         FeatureV3::vector(action_names.to_vec()),

@@ -263,10 +263,11 @@ fn mapping(
             .filter_map(|w| names.iter().position(|n| n == w))
             .collect(),
         _ if width == wanted.len() => (0..width).collect(),
-        names => return Err(LeRobotError::field(
-            path,
-            format!("features.{name}.names"),
-            format!(
+        names => {
+            return Err(LeRobotError::field(
+                path,
+                format!("features.{name}.names"),
+                format!(
                 "the profile's {} [{}] by name, or {} entries to take in order; found {} entries{}",
                 role_name(role),
                 wanted.join(", "),
@@ -274,7 +275,8 @@ fn mapping(
                 width,
                 names.map_or(String::new(), |n| format!(" named [{}]", n.join(", ")))
             ),
-        )),
+            ))
+        }
     };
     Ok(Mapping {
         feature: name.into(),

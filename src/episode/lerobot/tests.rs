@@ -264,3 +264,120 @@ fn malformed_datasets_name_the_file_and_the_field() {
         .list()
         .map_or(true, |l| l.is_empty()));
 }
+
+/// A camera robot: PR2's state is its image latent, so a dataset of
+/// commands and embedded images is all an import needs; the frames come
+/// back pixel for pixel, and export embeds them again.
+#[test]
+fn camera_frames_import_and_export_as_embedded_images() {
+    use arrow_array::{BinaryArray, StringArray, StructArray};
+    let pr2 = crate::robots::profile("pr2").unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("pr2-set");
+    let n = 6usize;
+    let frame = |k: usize| {
+        let rgb: Vec<u8> = (0..96 * 96)
+            .flat_map(|i| [(k * 40) as u8, (i % 96) as u8, (i / 96) as u8])
+            .collect();
+        crate::wire::image::Frame::new(96, 96, rgb).unwrap()
+    };
+    let png: Vec<Vec<u8>> = (0..n)
+        .map(|k| crate::wire::image::encode_png(&frame(k)).unwrap())
+        .collect();
+    let item = Arc::new(Field::new_list_field(DataType::Float32, true));
+    let action: Float32Array = (0..n * 7).map(|i| (i as f32) * 0.01 - 0.2).collect();
+    let image_fields = arrow_schema::Fields::from(vec![
+        Field::new("bytes", DataType::Binary, true),
+        Field::new("path", DataType::Utf8, true),
+    ]);
+    let images = StructArray::try_new(
+        image_fields.clone(),
+        vec![
+            Arc::new(BinaryArray::from_iter_values(png.iter())),
+            Arc::new(StringArray::from(vec![None::<&str>; n])),
+        ],
+        None,
+    )
+    .unwrap();
+    let schema = Arc::new(Schema::new(vec![
+        Field::new("action", DataType::FixedSizeList(item.clone(), 7), true),
+        Field::new(
+            "observation.images.head",
+            DataType::Struct(image_fields),
+            true,
+        ),
+        Field::new("frame_index", DataType::Int64, true),
+        Field::new("episode_index", DataType::Int64, true),
+    ]));
+    let batch = RecordBatch::try_new(
+        schema.clone(),
+        vec![
+            Arc::new(FixedSizeListArray::try_new(item, 7, Arc::new(action), None).unwrap()),
+            Arc::new(images),
+            Arc::new(Int64Array::from_iter_values(0..n as i64)),
+            Arc::new(Int64Array::from(vec![0i64; n])),
+        ],
+    )
+    .unwrap();
+    let path = src.join("data/chunk-000/file-000.parquet");
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    let mut w = ArrowWriter::try_new(std::fs::File::create(&path).unwrap(), schema, None).unwrap();
+    w.write(&batch).unwrap();
+    w.close().unwrap();
+    let rate = pr2.control_rate_hz;
+    let info = serde_json::json!({
+        "codebase_version": "v3.0", "fps": rate, "total_episodes": 1,
+        "features": {
+            "action": {"dtype": "float32", "shape": [7], "names": null},
+            "observation.images.head": {"dtype": "image", "shape": [96, 96, 3],
+                                        "names": ["height", "width", "channel"]},
+            "frame_index": {"dtype": "int64", "shape": [1], "names": null},
+            "episode_index": {"dtype": "int64", "shape": [1], "names": null}
+        }
+    });
+    std::fs::create_dir_all(src.join("meta")).unwrap();
+    std::fs::write(src.join(INFO_FILE), info.to_string()).unwrap();
+
+    let episodes = tmp.path().join("episodes");
+    let report = import(&ImportOptions::new(&src, &episodes), &pr2, &mut |_, _| {}).unwrap();
+    assert_eq!((report.episodes, report.frames), (1, n));
+    let loaded = load_training_set(&episodes, &pr2).unwrap();
+    assert_eq!(loaded.len(), 1);
+    let l = &loaded[0];
+    assert_eq!(l.episode.len(), n);
+    assert_eq!(l.frames.len(), n);
+    for k in 0..n {
+        assert_eq!(l.frames[k], frame(k), "frame {k}");
+        let want: Vec<f64> = (0..7)
+            .map(|j| ((k * 7 + j) as f32 * 0.01 - 0.2) as f64)
+            .collect();
+        assert_eq!(l.episode.command[k], want, "command {k}");
+    }
+
+    let out = tmp.path().join("exported");
+    let opts = ExportOptions {
+        episodes: episodes.clone(),
+        out: out.clone(),
+        robot_type: None,
+        images: true,
+        checkpoint: None,
+        task: None,
+    };
+    export(&opts, &pr2, &mut |_, _| {}).unwrap();
+    let info = read_info(&out).unwrap();
+    let camera = camera_feature(&pr2).unwrap();
+    assert_eq!(info.features[&camera].dtype, "image");
+    assert_eq!(info.features[&camera].shape, vec![96, 96, 3]);
+    // The state is the image latent: no `observation.state` of it.
+    assert!(!info.features.contains_key(STATE_FEATURE));
+    let again = tmp.path().join("episodes-2");
+    import(&ImportOptions::new(&out, &again), &pr2, &mut |_, _| {}).unwrap();
+    let back = load_training_set(&again, &pr2).unwrap();
+    assert_eq!(back[0].frames, l.frames);
+    assert_eq!(back[0].episode.command, l.episode.command);
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join(STATS_FILE)).unwrap()).unwrap();
+    // Green is the column (0..95) of every frame: mean 47.5 / 255.
+    let green = stats[&camera]["mean"][1][0][0].as_f64().unwrap();
+    assert!((green - 47.5 / 255.0).abs() < 1e-9, "{green}");
+}
