@@ -7,11 +7,12 @@ use std::process::ExitCode;
 
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 
-use crate::robots::{self, SimKind, DEFAULT_PROFILE};
+use crate::robots::{self, SimKind};
 use crate::teleop::ParamSpec;
 
 mod bench;
 mod episodes;
+pub use episodes::{EpisodesAction, EpisodesArgs};
 mod experiment;
 mod lerobot;
 mod logging;
@@ -20,6 +21,7 @@ mod progress;
 mod record;
 mod sim;
 mod station;
+mod store;
 mod train;
 
 /// kata: teleoperation and teaching station for imitation learning with
@@ -49,6 +51,9 @@ pub enum Command {
     Export(lerobot::ExportArgs),
     /// Read another tool's dataset (LeRobot) into episodes.
     Import(lerobot::ImportArgs),
+    /// A Zenoh router (until Ctrl-C): where stations, stores and robots on
+    /// several machines meet.
+    Router(store::RouterArgs),
     /// Record one episode from a robot over the link.
     Record(RecordArgs),
     /// Run a trained policy on a robot over the link (recorded as an episode).
@@ -667,72 +672,6 @@ pub struct BenchModelArgs {
     pub reps: usize,
 }
 
-/// `kata episodes ...`
-#[derive(Debug, Args)]
-pub struct EpisodesArgs {
-    /// Episode directory [default: the station's data directory,
-    /// `$KATA_DATA_DIR/<robot>/episodes` or `~/.local/share/kata/<robot>/episodes`].
-    #[arg(long, global = true)]
-    pub dir: Option<PathBuf>,
-    /// Robot whose episodes to use (names the default directory).
-    #[arg(long, global = true, default_value = DEFAULT_PROFILE)]
-    pub robot: String,
-    /// What to do.
-    #[command(subcommand)]
-    pub action: EpisodesAction,
-}
-
-/// Episode actions.
-#[derive(Debug, Subcommand)]
-pub enum EpisodesAction {
-    /// A table of the episodes: id, start time, duration, size, status, labels.
-    List {
-        /// Print the index as JSON instead.
-        #[arg(long)]
-        json: bool,
-    },
-    /// One episode: metadata, channels, message counts.
-    Show {
-        /// Episode id.
-        id: String,
-        /// Print JSON instead.
-        #[arg(long)]
-        json: bool,
-    },
-    /// Set or remove labels, the outcome or the notes (index and file).
-    Label {
-        /// Episode id.
-        id: String,
-        /// Labels to set, as key=value.
-        labels: Vec<String>,
-        /// Label keys to remove.
-        #[arg(long = "rm-label", value_name = "KEY")]
-        rm_label: Vec<String>,
-        /// New outcome: success, failure, aborted or unknown.
-        #[arg(long, value_parser = |s: &str| s.parse::<crate::episode::meta::Outcome>())]
-        outcome: Option<crate::episode::meta::Outcome>,
-        /// New notes.
-        #[arg(long)]
-        notes: Option<String>,
-    },
-    /// Delete episodes (asks on the terminal unless --yes).
-    Rm {
-        /// Episode ids.
-        #[arg(required = true)]
-        ids: Vec<String>,
-        /// Do not ask.
-        #[arg(long)]
-        yes: bool,
-    },
-    /// Read every message of the episodes (all when none are named) and check them.
-    Verify {
-        /// Episode ids.
-        ids: Vec<String>,
-    },
-    /// Salvage recordings a crash left as `ID.mcap.part`, and tidy the index.
-    Recover,
-}
-
 /// The command line, with the flags of every registered demonstrator's
 /// parameters on `kata record`.
 fn command() -> clap::Command {
@@ -786,6 +725,10 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Some(Command::Episodes(args)) => episodes::run(&args),
         Some(Command::Export(args)) => lerobot::export(&args),
         Some(Command::Import(args)) => lerobot::import(&args),
+        Some(Command::Router(args)) => {
+            logging::init("router", true);
+            store::router(&args)
+        }
         Some(Command::Record(args)) => {
             logging::init("record", true);
             record::run(&args)

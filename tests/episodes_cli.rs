@@ -1,5 +1,9 @@
 //! `kata episodes` end to end: the built binary over episode directories
-//! written by the library's recorder.
+//! written by the library's recorder (and, for plots, by `kata record` from
+//! the simulated arm).
+
+#[path = "common/sim_node.rs"]
+mod sim_node;
 
 use std::collections::BTreeMap;
 use std::fs;
@@ -267,4 +271,70 @@ fn the_default_directory_is_under_the_data_dir_per_robot() {
     );
     let e = failed(&kata(&["list", "--robot", "../etc"], &env));
     assert!(e.contains("--robot"), "{e}");
+}
+
+#[test]
+fn show_plots_the_signals_of_a_recorded_episode() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("eps");
+    let node = sim_node::SimNode::start("arm-plot", 20.0, &[]);
+    let out = Command::new(KATA)
+        .args(["record", "--robot", "arm-plot", "--connect", &node.endpoint])
+        .args([
+            "--ticks",
+            "15",
+            "--id",
+            "ep",
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .env("KATA_LOG_DIR", tmp.path().join("logs"))
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    drop(node);
+    let d = dir.to_str().unwrap();
+    let png = tmp.path().join("ep-signals.png");
+    let said = ok(&kata(
+        &["--dir", d, "show", "ep", "--plot", png.to_str().unwrap()],
+        &[],
+    ));
+    assert!(
+        said.contains("ep-signals.png") && said.contains("ep-signals.svg"),
+        "{said}"
+    );
+    let img = image::open(&png).unwrap();
+    assert!(
+        img.width() >= 800 && img.height() >= 400,
+        "{}x{}",
+        img.width(),
+        img.height()
+    );
+    // Not one colour: the panels and lines are drawn.
+    let rgb = img.to_rgb8();
+    let first = *rgb.get_pixel(0, 0);
+    assert!(rgb.pixels().filter(|p| **p != first).count() > 10_000);
+    let svg = fs::read_to_string(tmp.path().join("ep-signals.svg")).unwrap();
+    for name in ["theta [rad]", "f0 [N]", "lref2 [m]"] {
+        assert!(svg.contains(name), "{name} missing from the plot");
+    }
+    // A profile that is not there is named, with the way out.
+    let err = failed(&kata(
+        &[
+            "--dir",
+            d,
+            "show",
+            "ep",
+            "--plot",
+            "x.png",
+            "--profile",
+            "no-such-robot",
+        ],
+        &[],
+    ));
+    assert!(
+        err.contains("no-such-robot") && err.contains("--profile"),
+        "{err}"
+    );
 }

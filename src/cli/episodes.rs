@@ -9,11 +9,130 @@ use std::process::ExitCode;
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 
-use super::{EpisodesAction, EpisodesArgs};
+use clap::{Args, Subcommand};
+
 use crate::episode::meta::{self, EpisodeInfo, IndexEntryV1, IndexFileV1, Status};
 use crate::episode::reading::{verify, EpisodeFile};
 use crate::episode::recover::recover_dir;
 use crate::episode::store::{EpisodeStore, MetaEdit};
+use crate::robots::DEFAULT_PROFILE;
+
+/// `kata episodes ...`
+#[derive(Debug, Args)]
+pub struct EpisodesArgs {
+    /// Episode directory [default: the station's data directory,
+    /// `$KATA_DATA_DIR/<robot>/episodes` or `~/.local/share/kata/<robot>/episodes`].
+    #[arg(long, global = true)]
+    pub dir: Option<PathBuf>,
+    /// Robot whose episodes to use (names the default directory).
+    #[arg(long, global = true, default_value = DEFAULT_PROFILE)]
+    pub robot: String,
+    /// What to do.
+    #[command(subcommand)]
+    pub action: EpisodesAction,
+}
+
+/// Episode actions.
+#[derive(Debug, Subcommand)]
+pub enum EpisodesAction {
+    /// A table of the episodes: id, start time, duration, size, status, labels.
+    List {
+        /// Print the index as JSON instead.
+        #[arg(long)]
+        json: bool,
+    },
+    /// One episode: metadata, channels, message counts.
+    Show {
+        /// Episode id.
+        id: String,
+        /// Print JSON instead.
+        #[arg(long)]
+        json: bool,
+        /// Also draw its signals, aligned to the control rate, a panel
+        /// each: writes FILE (PNG) and the same stem as SVG.
+        #[arg(long, value_name = "FILE")]
+        plot: Option<PathBuf>,
+        /// Profile to read the signals with, for `--plot` [default: the
+        /// one the episode was recorded with, when it is built in].
+        #[arg(long)]
+        profile: Option<String>,
+    },
+    /// Set or remove labels, the outcome or the notes (index and file).
+    Label {
+        /// Episode id.
+        id: String,
+        /// Labels to set, as key=value.
+        labels: Vec<String>,
+        /// Label keys to remove.
+        #[arg(long = "rm-label", value_name = "KEY")]
+        rm_label: Vec<String>,
+        /// New outcome: success, failure, aborted or unknown.
+        #[arg(long, value_parser = |s: &str| s.parse::<crate::episode::meta::Outcome>())]
+        outcome: Option<crate::episode::meta::Outcome>,
+        /// New notes.
+        #[arg(long)]
+        notes: Option<String>,
+    },
+    /// Delete episodes (asks on the terminal unless --yes).
+    Rm {
+        /// Episode ids.
+        #[arg(required = true)]
+        ids: Vec<String>,
+        /// Do not ask.
+        #[arg(long)]
+        yes: bool,
+    },
+    /// Read every message of the episodes (all when none are named) and check them.
+    Verify {
+        /// Episode ids.
+        ids: Vec<String>,
+    },
+    /// Salvage recordings a crash left as `ID.mcap.part`, and tidy the index.
+    Recover,
+    /// Serve the directory as an episode store over Zenoh (until Ctrl-C):
+    /// its index, its files, and pulls other stations ask it for.
+    Serve {
+        /// The store's name (what `pull` and `push` give as `--store`).
+        #[arg(long)]
+        name: String,
+        /// Network options.
+        #[command(flatten)]
+        zenoh: super::ZenohArgs,
+    },
+    /// Copy episodes from a store into the directory: verified by SHA-256,
+    /// resumed after a broken connection, never overwriting an episode.
+    Pull {
+        /// The store's name.
+        #[arg(long)]
+        store: String,
+        /// Episode ids [default: every one].
+        ids: Vec<String>,
+        /// Only episodes with this label (key=value, repeatable).
+        #[arg(long = "label")]
+        labels: Vec<String>,
+        /// Network options.
+        #[command(flatten)]
+        zenoh: super::ZenohArgs,
+    },
+    /// Copy episodes of the directory to a store (the store pulls them).
+    Push {
+        /// The store's name.
+        #[arg(long)]
+        store: String,
+        /// Episode ids [default: every one].
+        ids: Vec<String>,
+        /// Only episodes with this label (key=value, repeatable).
+        #[arg(long = "label")]
+        labels: Vec<String>,
+        /// The name this directory is served under while the store pulls
+        /// [default: `push-<host>-<pid>`].
+        #[arg(long = "as")]
+        station: Option<String>,
+        /// Network options.
+        #[command(flatten)]
+        zenoh: super::ZenohArgs,
+    },
+}
 
 /// The episode directory: `--dir`, else [`crate::app::paths::episodes_dir`].
 pub fn episode_dir(dir: Option<&PathBuf>, robot: &str) -> Result<PathBuf> {
@@ -30,7 +149,18 @@ pub fn run(args: &EpisodesArgs) -> Result<ExitCode> {
     let store = EpisodeStore::new(&dir);
     match &args.action {
         EpisodesAction::List { json } => list(&store, *json),
-        EpisodesAction::Show { id, json } => show(&store, id, *json),
+        EpisodesAction::Show {
+            id,
+            json,
+            plot,
+            profile,
+        } => {
+            let code = show(&store, id, *json)?;
+            if let Some(file) = plot {
+                plot_episode(&store, id, profile.as_deref(), file)?;
+            }
+            Ok(code)
+        }
         EpisodesAction::Label {
             id,
             labels,
@@ -64,6 +194,20 @@ pub fn run(args: &EpisodesArgs) -> Result<ExitCode> {
         EpisodesAction::Rm { ids, yes } => rm(&store, ids, *yes),
         EpisodesAction::Verify { ids } => verify_cmd(&store, ids),
         EpisodesAction::Recover => recover(&store),
+        EpisodesAction::Serve { name, zenoh } => super::store::serve(&dir, name, zenoh),
+        EpisodesAction::Pull {
+            store: name,
+            ids,
+            labels,
+            zenoh,
+        } => super::store::pull(&dir, name, ids, labels, zenoh),
+        EpisodesAction::Push {
+            store: name,
+            ids,
+            labels,
+            station,
+            zenoh,
+        } => super::store::push(&dir, name, ids, labels, station.as_deref(), zenoh),
     }
 }
 
@@ -284,6 +428,58 @@ fn show(store: &EpisodeStore, id: &str, json: bool) -> Result<ExitCode> {
             Ok(ExitCode::FAILURE)
         }
     }
+}
+
+/// `kata episodes show ID --plot FILE`: every state and command signal of
+/// the aligned episode, a panel each, against time.
+fn plot_episode(
+    store: &EpisodeStore,
+    id: &str,
+    profile: Option<&str>,
+    file: &std::path::Path,
+) -> Result<()> {
+    use crate::experiment::report::{plot_signals, SeriesLine, SeriesPanel};
+    let info = store.get(id)?;
+    let name = profile.unwrap_or(info.meta.robot_profile.as_str());
+    let profile = crate::robots::profile(name).with_context(|| {
+        format!("loading profile `{name}` to plot {id} (give one with --profile)")
+    })?;
+    let loaded = crate::episode::align::load_episode(&store.file_path(id), &profile)?;
+    let ep = &loaded.episode;
+    let panel = |title: String, values: Vec<f64>, group: usize| SeriesPanel {
+        title,
+        lines: vec![SeriesLine {
+            legend: if group == 0 { "state" } else { "command" }.into(),
+            values,
+            group,
+            bold: true,
+        }],
+    };
+    let mut panels = Vec::new();
+    let (mut si, mut ci) = (0, 0);
+    for s in &profile.signals {
+        let (rows, i, group) = match s.role {
+            crate::profile::SignalRole::State => (&ep.state, &mut si, 0),
+            crate::profile::SignalRole::Command => (&ep.command, &mut ci, 1),
+            crate::profile::SignalRole::Observed => continue,
+        };
+        let values: Vec<f64> = rows.iter().map(|r| r[*i]).collect();
+        *i += 1;
+        panels.push(panel(format!("{} [{}]", s.name, s.unit), values, group));
+    }
+    let stem = file.with_extension("");
+    let columns = if panels.len() > 8 { 4 } else { 2 };
+    let written = plot_signals(
+        &stem,
+        &format!("{id} ({}, {} ticks)", profile.name, ep.len()),
+        &panels,
+        columns,
+        profile.control_period_s(),
+    )?;
+    for p in written {
+        println!("plot      {}", p.display());
+    }
+    Ok(())
 }
 
 fn rm(store: &EpisodeStore, ids: &[String], yes: bool) -> Result<ExitCode> {

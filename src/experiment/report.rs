@@ -253,6 +253,30 @@ pub fn plot_panels(
             columns,
             dt_s,
             y_desc,
+            per_panel_y: false,
+        },
+    )
+}
+
+/// Plots one episode's signals, a panel each with its own y range (the
+/// panel's title names the signal and its unit), sampled every `dt_s`
+/// seconds. Writes `stem.png` and `stem.svg` and returns their paths.
+pub fn plot_signals(
+    stem: &Path,
+    title: &str,
+    panels: &[SeriesPanel],
+    columns: usize,
+    dt_s: f64,
+) -> Result<Vec<PathBuf>, ReportError> {
+    render(
+        stem,
+        &figures::PanelsFigure {
+            title,
+            panels,
+            columns,
+            dt_s,
+            y_desc: "",
+            per_panel_y: true,
         },
     )
 }

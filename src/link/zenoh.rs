@@ -23,6 +23,7 @@ use crate::wire::msg::{self, Bool, JointState, RosMessage};
 use crate::wire::topics::key_expr;
 
 pub mod robot;
+pub mod store;
 pub mod tap;
 
 /// A simulator's scene commands (`std_msgs/msg/String`), relative to the

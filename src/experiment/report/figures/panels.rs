@@ -21,6 +21,9 @@ pub(in crate::experiment::report) struct PanelsFigure<'a> {
     pub dt_s: f64,
     /// Y axis caption.
     pub y_desc: &'a str,
+    /// Each panel its own y range (signals of different units), instead of
+    /// one range from 0 for all.
+    pub per_panel_y: bool,
 }
 
 /// The colour of line group `group`.
@@ -49,6 +52,12 @@ impl Figure for PanelsFigure<'_> {
         )
         .map_or((0.0, 1.0), |r| (0.0, padded(r, 0.05).1));
         for (panel, cell) in self.panels.iter().zip(&cells) {
+            let y = if self.per_panel_y {
+                finite_range(panel.lines.iter().flat_map(|l| l.values.iter().copied()))
+                    .map_or((0.0, 1.0), |r| padded(r, 0.05))
+            } else {
+                y
+            };
             let mut chart = ChartBuilder::on(cell)
                 .caption(&panel.title, font(17))
                 .margin(8)

@@ -1,0 +1,250 @@
+//! The lab-wide episode store with real processes: `kata router` as its own
+//! process, a store (`kata episodes serve`) and stations (`kata episodes
+//! push|pull`) that meet only through it. Pushed and pulled files are byte
+//! for byte the originals, labels select, an episode with other content
+//! under the same id is never overwritten, and a pull resumes a partial
+//! copy left by a broken connection (and throws away a corrupt one).
+
+#[path = "common/sim_node.rs"]
+mod sim_node;
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use kata::episode::meta::{EpisodeKind, EpisodeMeta, Outcome};
+use kata::episode::recording::{RecordOptions, Recorder};
+use kata::episode::store::EpisodeStore;
+
+const KATA: &str = env!("CARGO_BIN_EXE_kata");
+
+/// A background kata process, killed when dropped.
+struct Running(Child);
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Start `kata args...` and wait until its stdout prints a line with `ready`.
+fn start(args: &[&str], logs: &Path, ready: &str) -> Running {
+    let mut child = Command::new(KATA)
+        .args(args)
+        .env("KATA_LOG_DIR", logs)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left) {
+            Ok(line) if line.contains(ready) => return Running(child),
+            Ok(_) => {}
+            Err(_) => panic!("kata {args:?} did not print `{ready}`"),
+        }
+    }
+}
+
+fn kata(args: &[&str], logs: &Path) -> Output {
+    Command::new(KATA)
+        .args(args)
+        .env("KATA_LOG_DIR", logs)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap()
+}
+
+fn ok(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "failed: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// An episode `id` of `n` messages of 1 kB (its text says `tag`), labelled.
+fn record(dir: &Path, id: &str, n: u64, style: &str, tag: &str) {
+    let meta = EpisodeMeta {
+        labels: BTreeMap::from([("f_style".into(), style.into())]),
+        operator: "ada".into(),
+        robot: "tendon-1dof".into(),
+        robot_profile: "tendon-1dof".into(),
+        robot_profile_hash: "h1".into(),
+        device: "keyboard".into(),
+        kind: EpisodeKind::Demonstration,
+    };
+    let mut rec = Recorder::create(dir, id, meta, RecordOptions::default()).unwrap();
+    let ch = rec
+        .add_channel("/chatter", "std_msgs/msg/String", "string data")
+        .unwrap();
+    for i in 0..n {
+        let text = format!("{tag} {i} {}", "x".repeat(1000));
+        let mut cdr = vec![0, 1, 0, 0];
+        cdr.extend_from_slice(&(text.len() as u32 + 1).to_le_bytes());
+        cdr.extend_from_slice(text.as_bytes());
+        cdr.push(0);
+        rec.write(ch, 1_000_000 * (i + 1), 0, &cdr).unwrap();
+    }
+    rec.finish(Outcome::Success, "").unwrap();
+}
+
+fn bytes(dir: &Path, id: &str) -> Vec<u8> {
+    std::fs::read(EpisodeStore::new(dir).file_path(id)).unwrap()
+}
+
+#[test]
+fn stations_push_and_pull_through_a_router_verified_and_resumable() {
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let endpoint = format!("tcp/127.0.0.1:{}", sim_node::free_port());
+    let _router = start(&["router", "--listen", &endpoint], &logs, "listening");
+    let store_dir = tmp.path().join("store");
+    let d = |p: &Path| p.to_str().unwrap().to_string();
+    let _store = start(
+        &[
+            "episodes",
+            "--dir",
+            &d(&store_dir),
+            "serve",
+            "--name",
+            "lab",
+            "--connect",
+            &endpoint,
+        ],
+        &logs,
+        "as store `lab`",
+    );
+
+    // Station A pushes two episodes, one of them bigger than a query's chunk.
+    let a = tmp.path().join("station-a");
+    record(&a, "ep-gentle", 40, "100", "a");
+    record(&a, "ep-strong", 2_600, "200", "a");
+    let said = ok(&kata(
+        &[
+            "episodes",
+            "--dir",
+            &d(&a),
+            "push",
+            "--store",
+            "lab",
+            "--connect",
+            &endpoint,
+        ],
+        &logs,
+    ));
+    assert!(said.starts_with("pushed 2 episodes"), "{said}");
+    for id in ["ep-gentle", "ep-strong"] {
+        assert_eq!(bytes(&store_dir, id), bytes(&a, id), "{id} in the store");
+    }
+    assert_eq!(
+        EpisodeStore::new(&store_dir)
+            .get("ep-strong")
+            .unwrap()
+            .meta
+            .labels["f_style"],
+        "200"
+    );
+    // Pushing again copies nothing.
+    let said = ok(&kata(
+        &[
+            "episodes",
+            "--dir",
+            &d(&a),
+            "push",
+            "--store",
+            "lab",
+            "--connect",
+            &endpoint,
+        ],
+        &logs,
+    ));
+    assert!(
+        said.contains("pushed 0 episodes") && said.contains("2 already there"),
+        "{said}"
+    );
+
+    // Station B pulls by label, then the rest.
+    let b = tmp.path().join("station-b");
+    let pull = |dir: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "episodes",
+            "--dir",
+            dir.to_str().unwrap(),
+            "pull",
+            "--store",
+            "lab",
+        ];
+        args.extend_from_slice(&["--connect", &endpoint]);
+        args.extend_from_slice(extra);
+        kata(&args, &logs)
+    };
+    let said = ok(&pull(&b, &["--label", "f_style=200"]));
+    assert!(said.starts_with("pulled 1 episodes"), "{said}");
+    assert_eq!(bytes(&b, "ep-strong"), bytes(&a, "ep-strong"));
+    let said = ok(&pull(&b, &[]));
+    assert!(
+        said.starts_with("pulled 1 episodes") && said.contains("1 already there"),
+        "{said}"
+    );
+    let listed = EpisodeStore::new(&b).list().unwrap();
+    assert_eq!(listed.len(), 2);
+
+    // Station C has other content under one of the ids: left alone.
+    let c = tmp.path().join("station-c");
+    record(&c, "ep-gentle", 40, "100", "c");
+    let before = bytes(&c, "ep-gentle");
+    let out = pull(&c, &[]);
+    assert!(!out.status.success());
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        said.contains("other content under the same id, left alone: ep-gentle"),
+        "{said}"
+    );
+    assert_eq!(bytes(&c, "ep-gentle"), before);
+
+    // Station D's earlier pull broke off halfway: the next one resumes.
+    let dd = tmp.path().join("station-d");
+    std::fs::create_dir_all(&dd).unwrap();
+    let full = bytes(&a, "ep-strong");
+    let partial = dd.join("ep-strong.mcap.download");
+    std::fs::write(&partial, &full[..full.len() / 2]).unwrap();
+    let said = ok(&pull(&dd, &["ep-strong"]));
+    assert!(
+        said.contains(&format!("resumed after {} bytes", full.len() / 2)),
+        "{said}"
+    );
+    assert_eq!(bytes(&dd, "ep-strong"), full);
+    assert!(!partial.exists());
+    // A corrupt partial copy fails the hash, is removed, and the next pull works.
+    let e = tmp.path().join("station-e");
+    std::fs::create_dir_all(&e).unwrap();
+    let partial = e.join("ep-strong.mcap.download");
+    std::fs::write(&partial, vec![7u8; full.len() / 3]).unwrap();
+    let out = pull(&e, &["ep-strong"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("SHA-256"), "{err}");
+    assert!(!partial.exists());
+    let said = ok(&pull(&e, &["ep-strong"]));
+    assert!(said.starts_with("pulled 1 episodes"), "{said}");
+    assert_eq!(bytes(&e, "ep-strong"), full);
+    // An id the store does not have is named.
+    let out = pull(&e, &["no-such-episode"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("not in `lab`: no-such-episode"));
+}
