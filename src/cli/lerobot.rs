@@ -111,17 +111,8 @@ fn load_profile(profile: Option<&str>, robot: Option<&str>) -> Result<RobotProfi
 /// Progress on stderr, `label done/total episodes, elapsed, ETA`, at most
 /// twice a second and at the end.
 fn progress_line(label: &'static str) -> impl FnMut(usize, usize) {
-    let start = Instant::now();
-    let mut shown: Option<Instant> = None;
-    move |done, total| {
-        if done < total && shown.is_some_and(|t| t.elapsed().as_secs_f64() < 0.5) {
-            return;
-        }
-        shown = Some(Instant::now());
-        let elapsed = start.elapsed().as_secs_f64();
-        let eta = elapsed / done.max(1) as f64 * total.saturating_sub(done) as f64;
-        eprintln!("{label} {done}/{total} episodes, {elapsed:.1} s, ETA {eta:.1} s");
-    }
+    let mut line = super::progress::counted(label, |d, t| format!("{d}/{t} episodes"));
+    move |done, total| line(done as u64, total as u64)
 }
 
 /// `kata export`.

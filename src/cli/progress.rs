@@ -70,3 +70,23 @@ impl ProgressLine {
         }
     }
 }
+
+/// A progress line on stderr for work counted in units (episodes, bytes):
+/// `label DONE/TOTAL, elapsed, ETA`, `show(done, total)` writing the
+/// counts, at most twice a second and always at the end.
+pub fn counted(label: &'static str, show: fn(u64, u64) -> String) -> impl FnMut(u64, u64) {
+    let start = Instant::now();
+    let mut shown: Option<Instant> = None;
+    move |done, total| {
+        if done < total && shown.is_some_and(|t| t.elapsed() < Duration::from_millis(500)) {
+            return;
+        }
+        shown = Some(Instant::now());
+        let elapsed = start.elapsed().as_secs_f64();
+        let eta = elapsed / done.max(1) as f64 * total.saturating_sub(done) as f64;
+        eprintln!(
+            "{label} {}, {elapsed:.1} s, ETA {eta:.1} s",
+            show(done, total)
+        );
+    }
+}

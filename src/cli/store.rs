@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -164,21 +164,11 @@ pub fn pull(
 ) -> Result<ExitCode> {
     let select = selection(ids, labels)?;
     let session = open(zenoh)?;
-    let start = Instant::now();
-    let mut shown = Instant::now();
-    let report = store::pull(&session, store_name, dir, &select, &mut |done, total| {
-        if shown.elapsed().as_secs_f64() >= 0.5 || done == total {
-            shown = Instant::now();
-            let secs = start.elapsed().as_secs_f64();
-            let eta = secs / done.max(1) as f64 * total.saturating_sub(done) as f64;
-            eprintln!(
-                "pulled {:.1}/{:.1} MB, {secs:.1} s, ETA {eta:.1} s",
-                done as f64 / 1e6,
-                total as f64 / 1e6
-            );
-        }
-    })
-    .with_context(|| format!("pulling from store `{store_name}` into {}", dir.display()))?;
+    let mut line = super::progress::counted("pulled", |d, t| {
+        format!("{:.1}/{:.1} MB", d as f64 / 1e6, t as f64 / 1e6)
+    });
+    let report = store::pull(&session, store_name, dir, &select, &mut line)
+        .with_context(|| format!("pulling from store `{store_name}` into {}", dir.display()))?;
     Ok(print_report("pulled", store_name, &report))
 }
 

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use super::align::AlignError;
 use super::recording::RecordError;
 use super::store::StoreError;
-use crate::profile::{RobotProfile, SignalRole};
+use crate::profile::{RobotProfile, Signal, SignalKind, SignalRole};
 
 pub mod export;
 pub mod import;
@@ -282,6 +282,12 @@ pub fn camera_feature(profile: &RobotProfile) -> Option<String> {
         .find(|s| !s.is_empty())
         .unwrap_or("camera");
     Some(format!("{IMAGE_PREFIX}{name}"))
+}
+
+/// Whether a dataset holds `signal`: a camera latent is computed from the
+/// images, not measured, so it is neither exported nor imported.
+fn is_measured(signal: &Signal) -> bool {
+    signal.kind != SignalKind::ImageLatent
 }
 
 /// The names of `profile`'s signals of `role`, in profile order.

@@ -248,12 +248,8 @@ pub fn plot_panels(
     render(
         stem,
         &figures::PanelsFigure {
-            title,
-            panels,
-            columns,
-            dt_s,
             y_desc,
-            per_panel_y: false,
+            ..figures::PanelsFigure::new(title, panels, columns, dt_s)
         },
     )
 }
@@ -271,12 +267,9 @@ pub fn plot_signals(
     render(
         stem,
         &figures::PanelsFigure {
-            title,
-            panels,
-            columns,
-            dt_s,
             y_desc: "",
             per_panel_y: true,
+            ..figures::PanelsFigure::new(title, panels, columns, dt_s)
         },
     )
 }

@@ -20,13 +20,13 @@ use serde_json::{json, Value};
 
 use super::stats::{stats_json, vector_stats, ImageStats, Stats};
 use super::{
-    camera_feature, chunk_file_path, signal_names, FeatureV3, InfoV3, LeRobotError, ACTION_FEATURE,
-    CHUNK_SIZE, CODEBASE_VERSION, DATA_FILE_SIZE_MB, DATA_PATH, EPISODES_FILE, INFO_FILE,
-    KATA_ID_COLUMN, KATA_LABELS_COLUMN, KATA_OUTCOME_COLUMN, KATA_PB_COLUMN, STATE_FEATURE,
-    STATS_FILE, TASKS_FILE, VIDEO_FILE_SIZE_MB,
+    camera_feature, chunk_file_path, is_measured, signal_names, FeatureV3, InfoV3, LeRobotError,
+    ACTION_FEATURE, CHUNK_SIZE, CODEBASE_VERSION, DATA_FILE_SIZE_MB, DATA_PATH, EPISODES_FILE,
+    INFO_FILE, KATA_ID_COLUMN, KATA_LABELS_COLUMN, KATA_OUTCOME_COLUMN, KATA_PB_COLUMN,
+    STATE_FEATURE, STATS_FILE, TASKS_FILE, VIDEO_FILE_SIZE_MB,
 };
 use crate::episode::align::{load_training_set, LoadedEpisode};
-use crate::profile::{RobotProfile, SignalKind, SignalRole};
+use crate::profile::{RobotProfile, SignalRole};
 use crate::wire::image::encode_png;
 
 /// The label whose value is an episode's task text, when it has one.
@@ -113,7 +113,7 @@ pub fn export(
         .iter()
         .filter(|s| s.role == SignalRole::State)
         .enumerate()
-        .filter(|(_, s)| s.kind != SignalKind::ImageLatent)
+        .filter(|(_, s)| is_measured(s))
         .map(|(i, _)| i)
         .collect();
     let state_names: Vec<String> = signal_names(profile, SignalRole::State)

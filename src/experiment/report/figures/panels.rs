@@ -26,6 +26,21 @@ pub(in crate::experiment::report) struct PanelsFigure<'a> {
     pub per_panel_y: bool,
 }
 
+impl<'a> PanelsFigure<'a> {
+    /// `panels` in `columns` columns, sampled every `dt_s` seconds, one y
+    /// range from 0 for all and no y caption.
+    pub fn new(title: &'a str, panels: &'a [SeriesPanel], columns: usize, dt_s: f64) -> Self {
+        PanelsFigure {
+            title,
+            panels,
+            columns,
+            dt_s,
+            y_desc: "",
+            per_panel_y: false,
+        }
+    }
+}
+
 /// The colour of line group `group`.
 fn colour(group: usize) -> RGBColor {
     PALETTE[group % PALETTE.len()]
