@@ -103,7 +103,7 @@ fn cycle(name: &str) {
     st.send("record start");
     let strong = st.kept();
 
-    st.send("train start --epochs 1500");
+    st.send("train start");
     let policy = st.expect(300, "a trained policy", |v| v["event"] == "policy");
     assert_eq!(policy["pks"].as_array().map(Vec::len), Some(2), "{policy}");
 

@@ -25,7 +25,7 @@ pub struct StationSettingsV2 {
     pub params: BTreeMap<String, BTreeMap<String, f64>>,
     /// Step of an alpha key press.
     pub alpha_step: f64,
-    /// Training epochs.
+    /// Training epochs: the upper bound of a run (it keeps its best epoch).
     pub epochs: usize,
     /// Ticks of a scripted episode (0: until stopped).
     pub episode_ticks: usize,
@@ -47,7 +47,11 @@ impl Default for StationSettingsV2 {
             source: String::new(),
             params: BTreeMap::new(),
             alpha_step: 1.0,
-            epochs: 1500,
+            // As `kata train`: at 1500, policies trained in the station on a
+            // gentle and a strong demonstration played the gentle one at
+            // the strong one's tension in 2 of 6 trainings (co-contraction
+            // from small command errors); at 3000, in none.
+            epochs: crate::model::train::DEFAULT_EPOCHS,
             episode_ticks: 60,
             last_task: String::new(),
             last_labels: String::new(),
