@@ -4,12 +4,14 @@
 //! directory with an index: [`recording`] writes it crash-safely, [`recover`]
 //! salvages what a crash left, [`reading`] reads it back, [`store`] manages
 //! the directory and its index, [`meta`] holds the metadata types.
-//! [`lerobot`] writes and reads LeRobot datasets.
+//! [`lerobot`] writes and reads LeRobot datasets; [`foxglove`] lays out
+//! Foxglove's view of them.
 
 use std::collections::BTreeMap;
 
 pub mod align;
 pub mod csv;
+pub mod foxglove;
 pub mod lerobot;
 pub mod meta;
 pub mod reading;

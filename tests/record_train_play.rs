@@ -1,7 +1,8 @@
 //! The whole cycle over the link, as a user runs it in two terminals: a
 //! simulated robot node (`kata sim tendon serve`, sped up), then `kata record`
 //! twice at two force styles, `kata train` on the recorded MCAP episodes, and
-//! `kata play` from each trained `p_k`, every step a real kata process.
+//! `kata play` from each trained `p_k`, every step a real kata process. The
+//! Foxglove layout for the robot's episodes reads the recorded signals.
 
 #[path = "common/cli.rs"]
 mod cli;
@@ -52,6 +53,7 @@ fn record_train_and_play_over_zenoh() {
         );
         assert_eq!(l.report.held_ticks, 0, "{id}: {:?}", l.report);
     }
+    foxglove_paths_pick_the_recorded_signals(&dir.join(format!("{}.mcap", ids[0])), &profile);
 
     let train = kata(
         data,
@@ -114,4 +116,70 @@ fn record_train_and_play_over_zenoh() {
     );
     let err = String::from_utf8_lossy(&again.stderr);
     assert!(err.contains("training on 2 episodes"), "{err}");
+}
+
+/// Every message path of the Foxglove layout for robot `arm-rtp` names a
+/// recorded topic, and its index picks the signal's joint (or command
+/// element) in the recorded messages.
+fn foxglove_paths_pick_the_recorded_signals(
+    episode: &std::path::Path,
+    profile: &kata::profile::RobotProfile,
+) {
+    use kata::profile::Wire;
+    use kata::wire::msg::{decode, Float64MultiArray, JointState};
+    let layout = kata::episode::foxglove::layout(profile, "arm-rtp");
+    let mut by_label = std::collections::BTreeMap::new();
+    for panel in layout["configById"].as_object().unwrap().values() {
+        for p in panel["paths"].as_array().into_iter().flatten() {
+            by_label.insert(
+                p["label"].as_str().unwrap().to_string(),
+                p["value"].as_str().unwrap().to_string(),
+            );
+        }
+    }
+    // The first message on each topic.
+    let file = kata::episode::reading::EpisodeFile::open(episode).unwrap();
+    let mut first = std::collections::BTreeMap::new();
+    for m in file.messages().unwrap() {
+        let m = m.unwrap();
+        first.entry(m.channel.topic.clone()).or_insert(m.data);
+    }
+    let mut checked = 0;
+    for s in &profile.signals {
+        let path = &by_label[&format!("{} [{}]", s.name, s.unit)];
+        let (topic, element) = path.split_once('.').unwrap();
+        let index: usize = element
+            .split_once('[')
+            .and_then(|(_, i)| i.strip_suffix(']'))
+            .and_then(|i| i.parse().ok())
+            .unwrap_or_else(|| panic!("{path}: no index"));
+        let bytes = first
+            .get(topic)
+            .unwrap_or_else(|| panic!("{path}: `{topic}` is not recorded in {episode:?}"));
+        match &s.wire {
+            Wire::JointState { joint, .. } => {
+                let msg: JointState = decode(bytes).unwrap();
+                assert_eq!(msg.name.get(index), Some(joint), "{path} for {}", s.name);
+                let array = element.split('[').next().unwrap();
+                let len = match array {
+                    "position" => msg.position.len(),
+                    "velocity" => msg.velocity.len(),
+                    "effort" => msg.effort.len(),
+                    other => panic!("{path}: array {other}"),
+                };
+                assert!(index < len, "{path}: {len} values");
+            }
+            Wire::ArrayElement { .. } => {
+                let msg: Float64MultiArray = decode(bytes).unwrap();
+                assert!(index < msg.data.len(), "{path}: {} values", msg.data.len());
+            }
+            Wire::Derived => unreachable!("the tendon arm has no derived signal"),
+        }
+        checked += 1;
+    }
+    assert_eq!(
+        checked,
+        by_label.len(),
+        "a path for no signal: {by_label:?}"
+    );
 }

@@ -89,6 +89,17 @@ pub enum EpisodesAction {
     },
     /// Salvage recordings a crash left as `ID.mcap.part`, and tidy the index.
     Recover,
+    /// Write a Foxglove layout for the robot's episodes (`--robot` names
+    /// their topics): plots of every recorded signal, and the camera.
+    Layout {
+        /// Profile (a built-in name or a TOML path) [default: the built-in
+        /// profile `--robot` names].
+        #[arg(long)]
+        profile: Option<String>,
+        /// Where to write it [default: stdout].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Serve the directory as an episode store over Zenoh (until Ctrl-C):
     /// its index, its files, and pulls other stations ask it for.
     Serve {
@@ -125,7 +136,7 @@ pub enum EpisodesAction {
         #[arg(long = "label")]
         labels: Vec<String>,
         /// The name this directory is served under while the store pulls
-        /// [default: `push-<host>-<pid>`].
+        /// [default: `push-<station>-<pid>`, the station as in episode ids].
         #[arg(long = "as")]
         station: Option<String>,
         /// Network options.
@@ -141,6 +152,29 @@ pub fn episode_dir(dir: Option<&PathBuf>, robot: &str) -> Result<PathBuf> {
     }
     meta::validate_id(robot).with_context(|| format!("--robot `{robot}`"))?;
     Ok(crate::app::paths::episodes_dir(robot))
+}
+
+/// `kata episodes layout`: the Foxglove layout of robot `robot`'s episodes,
+/// to `out` or stdout.
+fn write_layout(robot: &str, profile: Option<&str>, out: Option<&PathBuf>) -> Result<ExitCode> {
+    meta::validate_id(robot).with_context(|| format!("--robot `{robot}`"))?;
+    let kit = crate::robots::Robot::resolve(crate::robots::profile_for(profile, Some(robot)))
+        .context("loading the robot profile")?;
+    let text =
+        serde_json::to_string_pretty(&crate::episode::foxglove::layout(&kit.profile, robot))?
+            + "\n";
+    match out {
+        Some(path) => {
+            std::fs::write(path, text)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            eprintln!(
+                "kata: wrote {}: import it in Foxglove (Layouts, Import from file)",
+                path.display()
+            );
+        }
+        None => print!("{text}"),
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `kata episodes`.
@@ -194,6 +228,9 @@ pub fn run(args: &EpisodesArgs) -> Result<ExitCode> {
         EpisodesAction::Rm { ids, yes } => rm(&store, ids, *yes),
         EpisodesAction::Verify { ids } => verify_cmd(&store, ids),
         EpisodesAction::Recover => recover(&store),
+        EpisodesAction::Layout { profile, out } => {
+            write_layout(&args.robot, profile.as_deref(), out.as_ref())
+        }
         EpisodesAction::Serve { name, zenoh } => super::store::serve(&dir, name, zenoh),
         EpisodesAction::Pull {
             store: name,
