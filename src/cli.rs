@@ -90,6 +90,10 @@ pub struct StationArgs {
     /// Embedded simulator: sensor noise seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The lab's episode store (`kata episodes serve --name NAME`) that the
+    /// Episodes tab lists and pulls from, reached through --connect.
+    #[arg(long)]
+    pub store: Option<String>,
     /// Network options (ignored with --embedded).
     #[command(flatten)]
     pub zenoh: ZenohArgs,
@@ -107,6 +111,7 @@ impl StationArgs {
             embedded: true,
             rate_scale: 1.0,
             seed: 0,
+            store: None,
             zenoh: ZenohArgs {
                 connect: Vec::new(),
                 listen: Vec::new(),

@@ -58,6 +58,14 @@ fn event_json(event: &Event, last_progress: &mut Instant) -> Option<Value> {
             })
         }
         Event::Episodes(list) => json!({"event": "episodes", "count": list.len()}),
+        Event::Store(listing) => match &listing.entries {
+            Ok(entries) => json!({
+                "event": "store",
+                "store": listing.store,
+                "episodes": entries.iter().map(|e| e.entry.id.as_str()).collect::<Vec<_>>(),
+            }),
+            Err(why) => json!({"event": "store", "store": listing.store, "error": why}),
+        },
         _ => return None,
     })
 }
@@ -79,6 +87,7 @@ fn waiting(session: &Session, w: WaitFor) -> bool {
         WaitFor::Train => app.trainer.running,
         WaitFor::Play => app.play_in_progress(),
         WaitFor::Robot => app.state_age_s().is_none(),
+        WaitFor::Store => app.store.busy,
     }
 }
 

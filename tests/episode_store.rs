@@ -3,10 +3,13 @@
 //! push|pull`) that meet only through it. Pushed and pulled files are byte
 //! for byte the originals, labels select, an episode with other content
 //! under the same id is never overwritten, and a pull resumes a partial
-//! copy left by a broken connection (and throws away a corrupt one).
+//! copy left by a broken connection (and throws away a corrupt one). The
+//! station's Episodes tab lists the store and pulls what it lacks.
 
 #[path = "common/sim_node.rs"]
 mod sim_node;
+#[path = "common/station.rs"]
+mod station;
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
@@ -247,4 +250,76 @@ fn stations_push_and_pull_through_a_router_verified_and_resumable() {
     let out = pull(&e, &["no-such-episode"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stdout).contains("not in `lab`: no-such-episode"));
+}
+
+#[test]
+fn the_station_lists_the_store_and_pulls_the_episodes_it_lacks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let endpoint = format!("tcp/127.0.0.1:{}", sim_node::free_port());
+    let _router = start(&["router", "--listen", &endpoint], &logs, "listening");
+    let store_dir = tmp.path().join("store");
+    record(&store_dir, "arm-2-20250302-090000-001", 40, "100", "arm-2");
+    record(&store_dir, "arm-2-20250302-090100-002", 60, "200", "arm-2");
+    let _store = start(
+        &[
+            "episodes",
+            "--dir",
+            store_dir.to_str().unwrap(),
+            "serve",
+            "--name",
+            "lab",
+            "--connect",
+            &endpoint,
+        ],
+        &logs,
+        "as store `lab`",
+    );
+    let data = tmp.path().join("station");
+    record(
+        &data.join("episodes"),
+        "lab-pc-20250301-142233-123",
+        20,
+        "50",
+        "here",
+    );
+
+    let mut st = station::Station::start_with(&data, &["--store", "lab", "--connect", &endpoint]);
+    st.expect(20, "ready", |v| v["event"] == "ready");
+    st.send("store list");
+    let listed = st.expect(30, "the store's index", |v| v["event"] == "store");
+    assert_eq!(
+        listed["episodes"],
+        serde_json::json!(["arm-2-20250302-090000-001", "arm-2-20250302-090100-002"]),
+        "{listed}"
+    );
+    st.send("wait store");
+    st.expect(30, "the listing's end", |v| v["event"] == "waited");
+
+    st.send("store pull");
+    let said = st.expect(60, "the pull's notice", |v| {
+        v["event"] == "notice" && v["text"].as_str().is_some_and(|t| t.starts_with("pulled"))
+    });
+    assert!(
+        said["text"]
+            .as_str()
+            .unwrap()
+            .starts_with("pulled 2 episode(s) from store lab"),
+        "{said}"
+    );
+    st.expect(30, "the new local index", |v| {
+        v["event"] == "episodes" && v["count"] == 3
+    });
+    st.send("wait store");
+    st.expect(30, "the pull's end", |v| v["event"] == "waited");
+    for id in ["arm-2-20250302-090000-001", "arm-2-20250302-090100-002"] {
+        assert_eq!(
+            bytes(&data.join("episodes"), id),
+            bytes(&store_dir, id),
+            "{id}"
+        );
+    }
+    let why = st.refused("store pull");
+    assert!(why.contains("here already"), "{why}");
+    st.send("quit");
 }

@@ -18,6 +18,8 @@ pub enum WaitFor {
     Play,
     /// The robot's first state.
     Robot,
+    /// No listing of or pull from the episode store.
+    Store,
 }
 
 /// One parsed line.
@@ -40,7 +42,8 @@ style PARAM +D|-D|=V (a parameter of the source, e.g. style force =100) | source
 train start [--epochs N] [--scratch] | train cancel
 play start [--origin | --episode ID | --p X,Y] [--ticks N] | play stop | pause
 alpha force|speed|tension|lvelocity|jvelocity +0.5|-0.5|=2 | online on|off | terma on|off | reset-p
-estop | reset-estop | status | wait record|train|play|robot | sleep SECONDS | quit";
+store list | store pull [ID...] (none: every store episode not here)
+estop | reset-estop | status | wait record|train|play|robot|store | sleep SECONDS | quit";
 
 fn number(s: &str, what: &str) -> Result<f64, String> {
     s.parse::<f64>()
@@ -204,6 +207,10 @@ pub fn parse(line: &str) -> Result<Command, String> {
         ["online", v @ ("on" | "off")] => act(Action::SetOnline(*v == "on")),
         ["terma", v @ ("on" | "off")] => act(Action::SetTermA(*v == "on")),
         ["reset-p"] => act(Action::ResetP),
+        ["store", "list"] => act(Action::StoreList),
+        ["store", "pull", ids @ ..] => act(Action::StorePull(
+            ids.iter().map(|id| id.to_string()).collect(),
+        )),
         ["estop"] => act(Action::EStop),
         ["reset-estop"] => act(Action::ResetEStop),
         ["status"] => act(Action::Status),
@@ -221,9 +228,10 @@ pub fn parse(line: &str) -> Result<Command, String> {
             "train" => WaitFor::Train,
             "play" => WaitFor::Play,
             "robot" => WaitFor::Robot,
+            "store" => WaitFor::Store,
             other => {
                 return Err(format!(
-                    "wait: `{other}` is not record, train, play or robot"
+                    "wait: `{other}` is not record, train, play, robot or store"
                 ))
             }
         })),
@@ -269,6 +277,19 @@ mod tests {
             })
         );
         assert_eq!(parse("wait train").unwrap(), Command::Wait(WaitFor::Train));
+        assert_eq!(parse("wait store").unwrap(), Command::Wait(WaitFor::Store));
+        assert_eq!(
+            parse("store list").unwrap(),
+            Command::Action(Action::StoreList)
+        );
+        assert_eq!(
+            parse("store pull a b").unwrap(),
+            Command::Action(Action::StorePull(vec!["a".into(), "b".into()]))
+        );
+        assert_eq!(
+            parse("store pull").unwrap(),
+            Command::Action(Action::StorePull(Vec::new()))
+        );
         assert_eq!(parse("  # comment").unwrap(), Command::Nothing);
         assert_eq!(
             parse("online off").unwrap(),

@@ -42,8 +42,19 @@ pub enum Event {
     Preview(Box<Preview>),
     /// Something to tell the user.
     Notice(Notice),
+    /// The episode store's index, after a listing or a pull.
+    Store(StoreListing),
     /// The UI clock: redraw, age the link health.
     Tick,
+}
+
+/// Store `store`'s episodes as listed over Zenoh, or why they could not be.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoreListing {
+    /// The store's name.
+    pub store: String,
+    /// Its episodes, or the error in words.
+    pub entries: Result<Vec<crate::link::zenoh::store::StoreEntryV1>, String>,
 }
 
 /// Severity of a notice.
@@ -210,6 +221,10 @@ pub enum Action {
     VerifyEpisode,
     /// Open the label form for the selected episode.
     RelabelEpisode,
+    /// List the episode store's episodes.
+    StoreList,
+    /// Pull these episodes from the store (none: every one not here).
+    StorePull(Vec<String>),
     /// Start training on the included episodes.
     TrainStart {
         /// Epochs (default: the settings').
@@ -646,6 +661,15 @@ pub enum Effect {
     VerifyEpisode(String),
     /// Load an episode's ticks for a plot.
     LoadPreview(String),
+    /// Ask store `0` for its index.
+    ListStore(String),
+    /// Copy episodes from a store into the episode directory.
+    PullFromStore {
+        /// The store's name.
+        store: String,
+        /// The episodes' ids.
+        ids: Vec<String>,
+    },
     /// Train on the episode directory's training episodes.
     StartTraining {
         /// Epochs (the upper bound).

@@ -10,7 +10,7 @@ use std::sync::mpsc::{Receiver, Sender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
-use super::event::{Event, Notice, PolicyInfo, Preview, RecordingNotice};
+use super::event::{Event, Notice, PolicyInfo, Preview, RecordingNotice, StoreListing};
 use super::policy::LoadedPolicy;
 use super::settings::StationSettingsV2;
 use super::take::{Ending, Take, TakeEnd};
@@ -18,6 +18,7 @@ use crate::episode::align::load_episode;
 use crate::episode::meta::EpisodeMeta;
 use crate::episode::reading::verify;
 use crate::episode::store::{EpisodeStore, MetaEdit};
+use crate::link::zenoh::store as store_sync;
 use crate::profile::RobotProfile;
 use crate::wire::topics::Topic;
 
@@ -59,6 +60,16 @@ pub enum Job {
     SaveSettings(Box<StationSettingsV2>),
     /// Load the current policy's checkpoint.
     LoadPolicy,
+    /// Ask the episode store with this name for its index.
+    ListStore(String),
+    /// Copy episodes from a store into the episode directory, then list
+    /// both again.
+    PullFromStore {
+        /// The store's name.
+        store: String,
+        /// The episodes' ids.
+        ids: Vec<String>,
+    },
 }
 
 /// What the worker works on.
@@ -224,6 +235,12 @@ fn run(ctx: WorkerContext, rx: Receiver<Job>) {
                 }
             }
             Job::LoadPolicy => send(Event::PolicyLoaded(load_policy(&ctx, &notice))),
+            Job::ListStore(name) => send(Event::Store(list_store(&ctx, &name))),
+            Job::PullFromStore { store, ids } => {
+                notice(pull_from_store(&ctx, &store, ids));
+                list();
+                send(Event::Store(list_store(&ctx, &store)));
+            }
         }
     }
     if let Some(t) = take {
@@ -234,6 +251,48 @@ fn run(ctx: WorkerContext, rx: Receiver<Job>) {
             },
             None,
         );
+    }
+}
+
+fn list_store(ctx: &WorkerContext, name: &str) -> StoreListing {
+    StoreListing {
+        store: name.to_string(),
+        entries: store_sync::fetch_index(&ctx.zenoh, name)
+            .map(|index| index.episodes)
+            .map_err(|e| e.to_string()),
+    }
+}
+
+/// Pull `ids` from store `name`; what it did, in words.
+fn pull_from_store(ctx: &WorkerContext, name: &str, ids: Vec<String>) -> Notice {
+    let select = store_sync::Selection {
+        ids,
+        labels: Default::default(),
+    };
+    match store_sync::pull(&ctx.zenoh, name, ctx.store.dir(), &select, &mut |_, _| {}) {
+        Ok(r) => {
+            let mut text = format!(
+                "pulled {} episode(s) from store {name} ({:.1} MB in {:.1} s)",
+                r.copied.len(),
+                r.bytes as f64 / 1e6,
+                r.seconds
+            );
+            if !r.already.is_empty() {
+                text += &format!("; {} already here", r.already.len());
+            }
+            if !r.missing.is_empty() {
+                text += &format!("; not in the store: {}", r.missing.join(", "));
+            }
+            if r.conflicts.is_empty() {
+                Notice::info(text)
+            } else {
+                Notice::warn(format!(
+                    "{text}; left alone, other content here under the same id: {}",
+                    r.conflicts.join(", ")
+                ))
+            }
+        }
+        Err(e) => Notice::error(format!("pulling from store {name}: {e}")),
     }
 }
 

@@ -60,6 +60,8 @@ pub struct SessionConfig {
     pub interactive: bool,
     /// Training seed.
     pub seed: u64,
+    /// The lab's episode store the Episodes tab lists and pulls from.
+    pub store: Option<String>,
 }
 
 /// Why a session could not open.
@@ -105,6 +107,8 @@ pub struct Session {
     trainer: Option<TrainerWorker>,
     policy: Option<Arc<LoadedPolicy>>,
     play_gate: play::PlayGate,
+    /// This station's name in its episode ids ([`meta::station_name`]).
+    station: String,
     _sim: Option<EmbeddedSim>,
 }
 
@@ -191,6 +195,7 @@ impl Session {
             home_ticks: config.kit.home_ticks(),
             timing,
             start_hint: start_hint(&config),
+            store: config.store.clone(),
         };
         let app = App::new(spec, clock, settings, config.interactive);
         let session = Self {
@@ -203,6 +208,7 @@ impl Session {
             trainer: None,
             policy: None,
             play_gate: play::PlayGate::default(),
+            station: meta::station_name(),
             _sim: sim,
             config,
         };
@@ -303,7 +309,7 @@ impl Session {
                 };
                 let profile = &self.config.kit.profile;
                 self.worker.submit(Job::StartRecording {
-                    id: meta::new_episode_id(kind, SystemTime::now()),
+                    id: meta::new_episode_id(kind, &self.station, SystemTime::now()),
                     meta: Box::new(EpisodeMeta::for_robot(
                         profile,
                         &self.config.robot,
@@ -353,6 +359,10 @@ impl Session {
             }),
             Effect::VerifyEpisode(id) => self.worker.submit(Job::Verify(id)),
             Effect::LoadPreview(id) => self.worker.submit(Job::Preview(id)),
+            Effect::ListStore(store) => self.worker.submit(Job::ListStore(store)),
+            Effect::PullFromStore { store, ids } => {
+                self.worker.submit(Job::PullFromStore { store, ids })
+            }
             Effect::StartTraining { epochs, scratch } => {
                 // The app starts a run only after the last one reported its
                 // end; its thread may still be winding down: wait for it.

@@ -26,7 +26,10 @@ mod episodes;
 mod form;
 pub mod keys;
 mod play;
+mod store;
 mod train;
+
+pub use store::StoreView;
 
 pub use form::{FormState, FORM_FIELDS};
 pub use keys::{Binding, KeyAction, Scope, KEYS};
@@ -130,6 +133,8 @@ pub struct StationSpec {
     /// How to get the robot to send its state, in words, for the refusal
     /// of a recording when none came.
     pub start_hint: String,
+    /// The lab's episode store to list and pull from, by name.
+    pub store: Option<String>,
 }
 
 /// The teleoperation source in use, and every source's parameter values.
@@ -185,6 +190,8 @@ pub struct App {
     pub episodes: Vec<EpisodeInfo>,
     /// Selected row of the Episodes tab.
     pub selected: usize,
+    /// The lab's episode store.
+    pub store: StoreView,
     /// The selected episode's ticks (or the demonstration a play run is
     /// compared with).
     pub preview: Option<super::event::Preview>,
@@ -271,6 +278,7 @@ impl App {
             last_kept: None,
             episodes: Vec::new(),
             selected: 0,
+            store: StoreView::new(spec.store),
             preview: None,
             trainer: TrainerView::default(),
             policy: None,
@@ -431,6 +439,7 @@ impl App {
             // The runtime turns a loaded policy into `Event::Policy`.
             Event::PolicyLoaded(_) => Vec::new(),
             Event::Notice(n) => vec![self.notice(n)],
+            Event::Store(listing) => self.on_store(listing),
             Event::Tick => Vec::new(),
         }
     }
@@ -591,6 +600,8 @@ impl App {
             Action::DeleteEpisode => self.delete_episode(),
             Action::VerifyEpisode => self.verify_episode(),
             Action::RelabelEpisode => self.relabel_episode(),
+            Action::StoreList => self.store_list(),
+            Action::StorePull(ids) => self.store_pull(ids),
             Action::TrainStart { epochs, scratch } => self.train_start(epochs, scratch),
             Action::TrainCancel => self.train_cancel(),
             Action::CycleColourLabel => self.cycle_colour_label(),

@@ -126,6 +126,7 @@ pub fn run(
         },
         interactive: false,
         seed: 0,
+        store: None,
     })?;
     let slack = 30.0 + 200.0 * period_s;
     let mut scheduling = None;

@@ -107,7 +107,11 @@ pub fn run(args: &PlayArgs) -> Result<ExitCode> {
     } else {
         std::fs::create_dir_all(&dir)
             .with_context(|| format!("cannot create the episode directory {}", dir.display()))?;
-        let id = meta::new_episode_id(EpisodeKind::PolicyRun, SystemTime::now());
+        let id = meta::new_episode_id(
+            EpisodeKind::PolicyRun,
+            &meta::station_name(),
+            SystemTime::now(),
+        );
         let episode_meta =
             EpisodeMeta::for_robot(&profile, &robot, "policy", EpisodeKind::PolicyRun, labels);
         Some(Take::begin(

@@ -178,7 +178,11 @@ pub fn run(args: &RecordArgs) -> Result<ExitCode> {
 
     let id = match &args.id {
         Some(id) => id.clone(),
-        None => meta::episode_id_at(SystemTime::now()),
+        None => meta::new_episode_id(
+            EpisodeKind::Demonstration,
+            &meta::station_name(),
+            SystemTime::now(),
+        ),
     };
     for (k, v) in source_labels {
         labels.entry(k).or_insert(v);

@@ -28,6 +28,13 @@ pub fn run(args: &StationArgs) -> Result<ExitCode> {
     if !args.headless && !std::io::stdout().is_terminal() {
         bail!("stdout is not a terminal: run `kata station --headless` to drive the station from stdin");
     }
+    if args.embedded && args.store.is_some() {
+        bail!(
+            "--store reaches the store over the network, which an --embedded station does not \
+             join: run the simulator as its own process (`kata sim NAME serve`) and the \
+             station with --connect"
+        );
+    }
     let choice = if args.embedded {
         RobotChoice::Embedded {
             rate_scale: args.rate_scale,
@@ -44,6 +51,7 @@ pub fn run(args: &StationArgs) -> Result<ExitCode> {
         choice,
         interactive: !args.headless,
         seed: args.seed,
+        store: args.store.clone(),
     })
     .context("opening the station")?;
     if args.headless {

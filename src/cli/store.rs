@@ -184,14 +184,11 @@ pub fn push(
     let select = selection(ids, labels)?;
     let station = match station {
         Some(s) => s.to_string(),
-        None => {
-            let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "station".into());
-            let host: String = host
-                .chars()
-                .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
-                .collect();
-            format!("push-{host}-{}", std::process::id())
-        }
+        None => format!(
+            "push-{}-{}",
+            crate::episode::meta::station_name(),
+            std::process::id()
+        ),
     };
     if station == store_name {
         bail!("--as `{station}` is the store's own name");

@@ -227,12 +227,62 @@ impl EpisodeMeta {
     }
 }
 
-/// A new episode's id at time `t`: [`episode_id_at`], with `play-` in front
-/// for a policy run.
-pub fn new_episode_id(kind: EpisodeKind, t: SystemTime) -> String {
+/// A new episode's id at time `t` on station `station` (a [`station_part`]):
+/// `STATION-` [`episode_id_at`], with `play-` after the station's name for a
+/// policy run, e.g. `lab-pc-20250301-142233-123`, `lab-pc-play-...`. The
+/// station's name keeps ids from several stations apart in one store.
+pub fn new_episode_id(kind: EpisodeKind, station: &str, t: SystemTime) -> String {
     match kind {
-        EpisodeKind::Demonstration => episode_id_at(t),
-        EpisodeKind::PolicyRun => format!("play-{}", episode_id_at(t)),
+        EpisodeKind::Demonstration => format!("{station}-{}", episode_id_at(t)),
+        EpisodeKind::PolicyRun => format!("{station}-play-{}", episode_id_at(t)),
+    }
+}
+
+/// The environment variable that names this station in its episode ids
+/// (default: the host's name).
+pub const STATION_ENV: &str = "KATA_STATION";
+
+/// This station's name for its episode ids: `$KATA_STATION` if set, else the
+/// host's short name, made an id part by [`station_part`].
+pub fn station_name() -> String {
+    let given = std::env::var(STATION_ENV)
+        .ok()
+        .filter(|s| !s.trim().is_empty());
+    station_part(&given.or_else(host_name).unwrap_or_default())
+}
+
+/// The host's name as the kernel has it, if it can be read.
+fn host_name() -> Option<String> {
+    ["/proc/sys/kernel/hostname", "/etc/hostname"]
+        .iter()
+        .find_map(|p| std::fs::read_to_string(p).ok())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+}
+
+/// `name` as the station part of an id: its first DNS label, lower case,
+/// every character outside `a-z 0-9 _ -` made `-`, at most 32 characters,
+/// no `-` at either end; `station` when nothing is left.
+pub fn station_part(name: &str) -> String {
+    let short = name.trim().split('.').next().unwrap_or_default();
+    let part: String = short
+        .chars()
+        .map(|c| {
+            let c = c.to_ascii_lowercase();
+            if c.is_ascii_alphanumeric() || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .take(32)
+        .collect();
+    let part = part.trim_matches('-');
+    if part.is_empty() {
+        "station".to_string()
+    } else {
+        part.to_string()
     }
 }
 

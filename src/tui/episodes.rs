@@ -47,9 +47,105 @@ fn draw_frames(
     }
 }
 
+/// An episode kind as the tables show it.
+fn kind_text(kind: EpisodeKind) -> &'static str {
+    match kind {
+        EpisodeKind::Demonstration => "demo",
+        EpisodeKind::PolicyRun => "policy",
+    }
+}
+
+/// Width of the id column: the longest id, local or in the store (ids begin
+/// with the station's name, `lab-pc-play-...`), within 25 to 44.
+fn id_width(app: &App) -> usize {
+    let local = app.episodes.iter().map(|e| e.id.len());
+    let store = app.store.entries.iter().map(|e| e.entry.id.len());
+    local.chain(store).max().unwrap_or(0).clamp(25, 44)
+}
+
+/// Rows of store episodes the store panel lists before it says how many more.
+const STORE_ROWS: usize = 4;
+
+/// The store panel: which of the store's episodes are not here, and the keys.
+fn draw_store(frame: &mut Frame, app: &App, theme: &Theme, area: Rect, name: &str) {
+    let missing = app.store_only();
+    let title = if app.store.busy {
+        format!(" Store {name}: busy ")
+    } else if app.store.listed {
+        format!(
+            " Store {name}: {} episodes, {} not here ",
+            app.store.entries.len(),
+            missing.len()
+        )
+    } else {
+        format!(" Store {name}: not listed yet ")
+    };
+    let mut lines = Vec::new();
+    if let Some(why) = &app.store.error {
+        lines.push(Line::styled(
+            format!("cannot list: {why}"),
+            theme.fg(Color::Red),
+        ));
+    }
+    let width = id_width(app);
+    for e in missing.iter().take(STORE_ROWS) {
+        let time = e
+            .entry
+            .start_time
+            .get(11..19)
+            .unwrap_or(&e.entry.start_time);
+        let kind: &str = match e.entry.kind.parse::<EpisodeKind>() {
+            Ok(k) => kind_text(k),
+            Err(_) => &e.entry.kind,
+        };
+        lines.push(Line::from(format!(
+            "{:<width$} {time} {:<7} {kind:<6} {:<9} {}",
+            e.entry.id,
+            e.entry
+                .duration_s
+                .map_or("-".into(), |d| format!("{d:.1} s")),
+            e.entry.status,
+            labels_text(&e.entry.labels)
+        )));
+    }
+    if missing.len() > STORE_ROWS {
+        lines.push(Line::from(format!(
+            "... and {} more",
+            missing.len() - STORE_ROWS
+        )));
+    }
+    if app.store.listed && missing.is_empty() && app.store.error.is_none() {
+        lines.push(Line::from("Every episode of the store is here."));
+    }
+    let keys = if missing.is_empty() {
+        "s list the store".to_string()
+    } else {
+        format!("s list again   P pull the {} not here", missing.len())
+    };
+    lines.push(Line::styled(keys, theme.fg(Color::Cyan)));
+    frame.render_widget(
+        Paragraph::new(lines).block(Block::bordered().title(title)),
+        area,
+    );
+}
+
 pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     let [table_area, preview] =
         Layout::vertical([Constraint::Percentage(55), Constraint::Percentage(45)]).areas(area);
+    let table_area = match &app.store.name {
+        Some(name) => {
+            let rows = app.store_only().len().min(STORE_ROWS + 1);
+            let errors = usize::from(app.store.error.is_some());
+            let empty = usize::from(app.store.listed && rows == 0);
+            let height = (rows + errors + empty + 3) as u16;
+            let [table_area, store_area] =
+                Layout::vertical([Constraint::Min(4), Constraint::Length(height)])
+                    .areas(table_area);
+            draw_store(frame, app, theme, store_area, name);
+            table_area
+        }
+        None => table_area,
+    };
     if app.episodes.is_empty() {
         frame.render_widget(
             Paragraph::new(vec![
@@ -75,10 +171,7 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
                     e.id.clone(),
                     time.get(11..19).unwrap_or(&time).to_string(),
                     e.duration_s.map_or("-".into(), |d| format!("{d:.1} s")),
-                    match e.meta.kind {
-                        EpisodeKind::Demonstration => "demo".into(),
-                        EpisodeKind::PolicyRun => "policy".into(),
-                    },
+                    kind_text(e.meta.kind).into(),
                     e.status.to_string(),
                     if excluded {
                         "excl".into()
@@ -93,7 +186,8 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
         let table = Table::new(
             rows,
             [
-                Constraint::Length(25),
+                // Ids begin with the station's name (`lab-pc-play-...`).
+                Constraint::Length(id_width(app) as u16),
                 Constraint::Length(8),
                 Constraint::Length(7),
                 Constraint::Length(6),

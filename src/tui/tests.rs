@@ -323,3 +323,32 @@ fn episodes_preview_with_camera_frames() {
     assert!(screen.contains("Camera"), "{screen}");
     insta::assert_snapshot!(screen);
 }
+
+#[test]
+fn episodes_with_the_lab_store_listed() {
+    use crate::app::event::StoreListing;
+    use crate::link::zenoh::store::StoreEntryV1;
+    let (mut app, _) = bare_app();
+    app.tab = Tab::Episodes;
+    app.store = crate::app::state::StoreView::new(Some("lab".into()));
+    app.update(Event::Episodes(vec![
+        episode("lab-pc-20250301-142233-123", "20"),
+        episode("lab-pc-play-20250301-142301-007", "20"),
+    ]));
+    let ids = [
+        "lab-pc-20250301-142233-123",
+        "arm-2-20250302-090000-001",
+        "arm-2-20250302-090100-002",
+    ];
+    app.update(Event::Store(StoreListing {
+        store: "lab".into(),
+        entries: Ok(ids
+            .iter()
+            .map(|id| StoreEntryV1 {
+                entry: episode(id, "200").to_disk(),
+                sha256: "0".repeat(64),
+            })
+            .collect()),
+    }));
+    insta::assert_snapshot!(render(&app, 110, 30));
+}

@@ -252,6 +252,20 @@ pub static KEYS: &[Binding] = &[
         Action::VerifyEpisode,
     ),
     key(
+        EPISODES,
+        KeyCode::Char('s'),
+        "s",
+        "list the store",
+        Action::StoreList,
+    ),
+    key(
+        EPISODES,
+        KeyCode::Char('P'),
+        "P",
+        "pull from the store",
+        Action::StorePull(Vec::new()),
+    ),
+    key(
         TRAIN,
         KeyCode::Char('t'),
         "t",

@@ -19,6 +19,7 @@ pub(crate) fn spec_of(kit: &Robot) -> StationSpec {
         home_ticks: kit.home_ticks(),
         timing: kit.profile.timing(1.0),
         start_hint: "start its simulator".into(),
+        store: None,
     }
 }
 
@@ -160,6 +161,14 @@ fn prepared(binding: &Binding, source: usize) -> App {
         }
         (Scope::Tab(Tab::Capture), KeyCode::Char('R')) => app.last_kept = Some("a".into()),
         (Scope::Tab(Tab::Episodes), KeyCode::Up) => app.selected = 1,
+        (Scope::Tab(Tab::Episodes), KeyCode::Char('s' | 'P')) => {
+            app.store = StoreView::new(Some("lab".into()));
+            app.store.listed = true;
+            app.store.entries = vec![crate::link::zenoh::store::StoreEntryV1 {
+                entry: episode("elsewhere", "50").to_disk(),
+                sha256: "0".repeat(64),
+            }];
+        }
         (Scope::Tab(Tab::Train), KeyCode::Char('c')) => app.trainer.running = true,
         (Scope::Tab(Tab::Play), KeyCode::Char('z')) => app.play.running = true,
         _ => {}
@@ -501,13 +510,13 @@ fn training_needs_episodes_and_reports_progress() {
     app.update(Event::Episodes(vec![episode("a", "20")]));
     let effects = app.update(key(KeyCode::Char('t')));
     assert!(effects.contains(&Effect::StartTraining {
-        epochs: 1500,
+        epochs: crate::model::train::DEFAULT_EPOCHS,
         scratch: false
     }));
     app.update(Event::Trainer(TrainerEvent::Cancelled));
     let effects = app.update(key(KeyCode::Char('T')));
     assert!(effects.contains(&Effect::StartTraining {
-        epochs: 1500,
+        epochs: crate::model::train::DEFAULT_EPOCHS,
         scratch: true
     }));
     app.update(Event::Trainer(TrainerEvent::Progress {

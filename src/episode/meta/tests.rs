@@ -93,3 +93,30 @@ fn ids_from_times_sort_like_the_times() {
     assert!(a < b);
     assert_eq!(validate_id(&a), Ok(()));
 }
+
+#[test]
+fn new_ids_carry_the_station_so_two_stations_never_collide() {
+    let t = ns_to_time(1_740_838_953_123_000_000);
+    let a = new_episode_id(EpisodeKind::Demonstration, "lab-a", t);
+    let b = new_episode_id(EpisodeKind::Demonstration, "lab-b", t);
+    assert_eq!(a, "lab-a-20250301-142233-123");
+    assert_ne!(a, b);
+    let run = new_episode_id(EpisodeKind::PolicyRun, "lab-a", t);
+    assert_eq!(run, "lab-a-play-20250301-142233-123");
+    for id in [a, b, run] {
+        assert_eq!(validate_id(&id), Ok(()));
+    }
+}
+
+#[test]
+fn a_host_name_becomes_a_valid_station_part() {
+    assert_eq!(station_part("Lab-PC.example.org"), "lab-pc");
+    assert_eq!(station_part("  robot arm #2 "), "robot-arm--2");
+    assert_eq!(station_part("-x-"), "x");
+    assert_eq!(station_part(""), "station");
+    assert_eq!(station_part("..."), "station");
+    assert_eq!(station_part("ünï"), "n");
+    assert_eq!(station_part(&"a".repeat(50)).len(), 32);
+    assert_eq!(validate_id(&station_part("Wéird Name!")), Ok(()));
+    assert_eq!(validate_id(&station_name()), Ok(()));
+}
