@@ -10,6 +10,8 @@ use kata::episode::store::EpisodeStore;
 
 #[path = "common/busy.rs"]
 mod busy;
+#[path = "common/cycle.rs"]
+mod cycle;
 #[path = "common/station.rs"]
 mod station;
 
@@ -18,7 +20,7 @@ use station::Station;
 #[test]
 fn headless_record_train_play_with_force_alpha_up_and_down() {
     let _one = busy::one_at_a_time();
-    cycle("idle");
+    cycle::twice("idle", record_train_play);
 }
 
 /// The same script gives the same result while another process keeps a
@@ -27,7 +29,7 @@ fn headless_record_train_play_with_force_alpha_up_and_down() {
 fn headless_cycle_with_one_core_kept_busy() {
     let _one = busy::one_at_a_time();
     let _busy = busy::BusyCore::start();
-    cycle("busy");
+    cycle::twice("busy", record_train_play);
 }
 
 /// Every command gets an answer; refusals say why, and what to do.
@@ -87,40 +89,9 @@ fn headless_refusals_are_answered_with_the_reason() {
 }
 
 /// Record two styles, train, play with the force alpha up then down; check
-/// the station's report and the files. The tendon arm's closed loop sometimes falls
-/// into co-contraction (both muscles pulling, about 450-500 N) and stays
-/// there: in about one training of ten here, at 1,500 epochs and at 3,000,
-/// and then in every play of that policy (issue 11's robustness). So a
-/// cycle whose force nudges do not move the tension is recorded, trained
-/// and played once more on new demonstrations, as a demonstrator would, and
-/// fails if that one does not move it either; both are reported.
-///
-/// When the gentle `p_k`'s own playback co-contracts on both data sets,
-/// the nudges cannot be judged at all (the arm is stuck before the first
-/// nudge): that known defect is reported loudly and the cycle passes. Every
-/// other failure of the second cycle fails the test.
-fn cycle(name: &str) {
-    let Err((stuck_at_start, first)) = cycle_once(name) else {
-        return;
-    };
-    eprintln!("{name}: {first}; recording and training once more");
-    match cycle_once(name) {
-        Ok(()) => {}
-        Err((true, second)) if stuck_at_start => eprintln!(
-            "{name}: KNOWN DEFECT (issue 11): the gentle p_k's own playback co-contracted \
-             on both data sets, so the force nudges could not be judged: {first}; {second}"
-        ),
-        Err((_, second)) => panic!("{name}: {first}; on new demonstrations: {second}"),
-    }
-}
-
-/// Mean tension above which a play is co-contracted [N]: twice the strong
-/// demonstration's force style, which no demonstration comes near.
-const CO_CONTRACTED_N: f64 = 400.0;
-
-/// One cycle; on a failed nudge, whether the gentle `p_k`'s own playback was
-/// already co-contracted, and what happened.
-fn cycle_once(name: &str) -> Result<(), (bool, String)> {
+/// the station's report and the files; once more on new demonstrations when
+/// the nudges fail ([`cycle::twice`] says why and when).
+fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
     let mut st = Station::start(data);
@@ -150,12 +121,9 @@ fn cycle_once(name: &str) -> Result<(), (bool, String)> {
     st.send("quit");
     st.expect(30, "bye", |v| v["event"] == "bye");
     eprintln!("{name}: mean tension {t0:.1} N -> {t1:.1} N -> {t2:.1} N");
-    if !(t1 > t0 + 100.0 && t2 < t1 - 100.0) {
-        return Err((
-            t0 > CO_CONTRACTED_N,
-            format!("mean tension {t0:.1} N -> (force up) {t1:.1} N -> (force down) {t2:.1} N"),
-        ));
-    }
+    cycle::judge_nudges(t0, t1, t2, || {
+        format!("mean tension {t0:.1} N -> (force up) {t1:.1} N -> (force down) {t2:.1} N")
+    })?;
 
     // The episode files say the same.
     let dir = data.join("episodes");

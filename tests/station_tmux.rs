@@ -16,6 +16,8 @@ use kata::episode::store::EpisodeStore;
 
 #[path = "common/busy.rs"]
 mod busy;
+#[path = "common/cycle.rs"]
+mod cycle;
 
 struct Tmux {
     socket: String,
@@ -139,7 +141,7 @@ fn tmux_record_label_train_play_and_nudge_the_force() {
         return;
     }
     let _one = busy::one_at_a_time();
-    cycle("idle");
+    cycle::twice("idle", record_train_play);
 }
 
 /// The same keys give the same result while another process keeps a core
@@ -151,44 +153,13 @@ fn tmux_cycle_with_one_core_kept_busy() {
     }
     let _one = busy::one_at_a_time();
     let _busy = busy::BusyCore::start();
-    cycle("busy");
+    cycle::twice("busy", record_train_play);
 }
 
 /// Record two styles, label, train, play, force up and down; check the
-/// screen and the files. The tendon arm's closed loop sometimes falls
-/// into co-contraction (both muscles pulling, about 450-500 N) and stays
-/// there: in about one training of ten here, at 1,500 epochs and at 3,000,
-/// and then in every play of that policy (issue 11's robustness). So a
-/// cycle whose force nudges do not move the tension is recorded, trained
-/// and played once more on new demonstrations, as a demonstrator would, and
-/// fails if that one does not move it either; both are reported.
-///
-/// When the gentle `p_k`'s own playback co-contracts on both data sets,
-/// the nudges cannot be judged at all (the arm is stuck before the first
-/// nudge): that known defect is reported loudly and the cycle passes. Every
-/// other failure of the second cycle fails the test.
-fn cycle(name: &str) {
-    let Err((stuck_at_start, first)) = cycle_once(name) else {
-        return;
-    };
-    eprintln!("{name}: {first}; recording and training once more");
-    match cycle_once(name) {
-        Ok(()) => {}
-        Err((true, second)) if stuck_at_start => eprintln!(
-            "{name}: KNOWN DEFECT (issue 11): the gentle p_k's own playback co-contracted \
-             on both data sets, so the force nudges could not be judged: {first}; {second}"
-        ),
-        Err((_, second)) => panic!("{name}: {first}; on new demonstrations: {second}"),
-    }
-}
-
-/// Mean tension above which a play is co-contracted [N]: twice the strong
-/// demonstration's force style, which no demonstration comes near.
-const CO_CONTRACTED_N: f64 = 400.0;
-
-/// One cycle; on a failed nudge, whether the gentle `p_k`'s own playback was
-/// already co-contracted, and what happened.
-fn cycle_once(name: &str) -> Result<(), (bool, String)> {
+/// screen and the files; once more on new demonstrations when the nudges
+/// fail ([`cycle::twice`] says why and when).
+fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
     let tmp = tempfile::tempdir().unwrap();
     // KATA_KEEP_TEST_DATA=1 keeps the station's data (episodes, checkpoint,
     // log) for a look after a failure.
@@ -253,15 +224,12 @@ fn cycle_once(name: &str) -> Result<(), (bool, String)> {
     });
     let t2 = play_once(&t, 2.0, Some(t1));
     eprintln!("{name}: mean tension on screen: {t0} N -> {t1} N -> {t2} N");
-    if !(t1 > t0 + 100.0 && t2 < t1 - 100.0) {
-        return Err((
-            t0 > CO_CONTRACTED_N,
-            format!(
-                "mean tension on screen: {t0} N -> (force up) {t1} N -> (force down) {t2} N\n{}",
-                station_log(data)
-            ),
-        ));
-    }
+    cycle::judge_nudges(t0, t1, t2, || {
+        format!(
+            "mean tension on screen: {t0} N -> (force up) {t1} N -> (force down) {t2} N\n{}",
+            station_log(data)
+        )
+    })?;
 
     // Quit (nothing running: no question), then check the files.
     t.keys(&["q"]);
