@@ -61,6 +61,25 @@ fn start(args: &[&str], logs: &Path, ready: &str) -> Running {
     }
 }
 
+/// `kata episodes serve` of `dir` as store `lab`, through the router at `endpoint`.
+fn serve_lab(dir: &Path, endpoint: &str, logs: &Path) -> Running {
+    let dir = dir.to_str().unwrap();
+    start(
+        &[
+            "episodes",
+            "--dir",
+            dir,
+            "serve",
+            "--name",
+            "lab",
+            "--connect",
+            endpoint,
+        ],
+        logs,
+        "as store `lab`",
+    )
+}
+
 fn kata(args: &[&str], logs: &Path) -> Output {
     Command::new(KATA)
         .args(args)
@@ -118,20 +137,7 @@ fn stations_push_and_pull_through_a_router_verified_and_resumable() {
     let _router = start(&["router", "--listen", &endpoint], &logs, "listening");
     let store_dir = tmp.path().join("store");
     let d = |p: &Path| p.to_str().unwrap().to_string();
-    let _store = start(
-        &[
-            "episodes",
-            "--dir",
-            &d(&store_dir),
-            "serve",
-            "--name",
-            "lab",
-            "--connect",
-            &endpoint,
-        ],
-        &logs,
-        "as store `lab`",
-    );
+    let _store = serve_lab(&store_dir, &endpoint, &logs);
 
     // Station A pushes two episodes, one of them bigger than a query's chunk.
     let a = tmp.path().join("station-a");
@@ -261,20 +267,7 @@ fn the_station_lists_the_store_and_pulls_the_episodes_it_lacks() {
     let store_dir = tmp.path().join("store");
     record(&store_dir, "arm-2-20250302-090000-001", 40, "100", "arm-2");
     record(&store_dir, "arm-2-20250302-090100-002", 60, "200", "arm-2");
-    let _store = start(
-        &[
-            "episodes",
-            "--dir",
-            store_dir.to_str().unwrap(),
-            "serve",
-            "--name",
-            "lab",
-            "--connect",
-            &endpoint,
-        ],
-        &logs,
-        "as store `lab`",
-    );
+    let _store = serve_lab(&store_dir, &endpoint, &logs);
     let data = tmp.path().join("station");
     record(
         &data.join("episodes"),
@@ -298,13 +291,16 @@ fn the_station_lists_the_store_and_pulls_the_episodes_it_lacks() {
 
     st.send("store pull");
     let said = st.expect(60, "the pull's notice", |v| {
-        v["event"] == "notice" && v["text"].as_str().is_some_and(|t| t.starts_with("pulled"))
+        v["event"] == "notice"
+            && v["text"]
+                .as_str()
+                .is_some_and(|t| t.starts_with("store lab: pulled"))
     });
     assert!(
         said["text"]
             .as_str()
             .unwrap()
-            .starts_with("pulled 2 episode(s) from store lab"),
+            .starts_with("store lab: pulled 2 episodes"),
         "{said}"
     );
     st.expect(30, "the new local index", |v| {
