@@ -270,28 +270,10 @@ fn pull_from_store(ctx: &WorkerContext, name: &str, ids: Vec<String>) -> Notice 
         labels: Default::default(),
     };
     match store_sync::pull(&ctx.zenoh, name, ctx.store.dir(), &select, &mut |_, _| {}) {
-        Ok(r) => {
-            let mut text = format!(
-                "pulled {} episode(s) from store {name} ({:.1} MB in {:.1} s)",
-                r.copied.len(),
-                r.bytes as f64 / 1e6,
-                r.seconds
-            );
-            if !r.already.is_empty() {
-                text += &format!("; {} already here", r.already.len());
-            }
-            if !r.missing.is_empty() {
-                text += &format!("; not in the store: {}", r.missing.join(", "));
-            }
-            if r.conflicts.is_empty() {
-                Notice::info(text)
-            } else {
-                Notice::warn(format!(
-                    "{text}; left alone, other content here under the same id: {}",
-                    r.conflicts.join(", ")
-                ))
-            }
+        Ok(r) if r.is_clean() => {
+            Notice::info(format!("store {name}: {}", r.describe("pulled", name)))
         }
+        Ok(r) => Notice::warn(format!("store {name}: {}", r.describe("pulled", name))),
         Err(e) => Notice::error(format!("pulling from store {name}: {e}")),
     }
 }

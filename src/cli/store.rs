@@ -121,33 +121,8 @@ pub fn serve(dir: &Path, name: &str, zenoh: &ZenohArgs) -> Result<ExitCode> {
 }
 
 fn print_report(verb: &str, store: &str, r: &PullReport) -> ExitCode {
-    println!(
-        "{verb} {} episodes ({:.2} MB in {:.2} s, {:.1} MB/s{}); {} already there{}{}",
-        r.copied.len(),
-        r.bytes as f64 / 1e6,
-        r.seconds,
-        r.bytes as f64 / 1e6 / r.seconds.max(1e-9),
-        if r.resumed_bytes > 0 {
-            format!(", resumed after {} bytes", r.resumed_bytes)
-        } else {
-            String::new()
-        },
-        r.already.len(),
-        if r.missing.is_empty() {
-            String::new()
-        } else {
-            format!("; not in `{store}`: {}", r.missing.join(", "))
-        },
-        if r.conflicts.is_empty() {
-            String::new()
-        } else {
-            format!(
-                "; other content under the same id, left alone: {}",
-                r.conflicts.join(", ")
-            )
-        },
-    );
-    if r.conflicts.is_empty() && r.missing.is_empty() {
+    println!("{}", r.describe(verb, store));
+    if r.is_clean() {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE

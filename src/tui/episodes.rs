@@ -11,6 +11,7 @@ use super::Theme;
 use crate::app::state::App;
 use crate::episode::align::EXCLUDE_LABEL;
 use crate::episode::meta::EpisodeKind;
+use crate::link::zenoh::store::StoreEntryV1;
 
 fn labels_text(l: &std::collections::BTreeMap<String, String>) -> String {
     l.iter()
@@ -67,8 +68,14 @@ fn id_width(app: &App) -> usize {
 const STORE_ROWS: usize = 4;
 
 /// The store panel: which of the store's episodes are not here, and the keys.
-fn draw_store(frame: &mut Frame, app: &App, theme: &Theme, area: Rect, name: &str) {
-    let missing = app.store_only();
+fn draw_store(
+    frame: &mut Frame,
+    app: &App,
+    theme: &Theme,
+    area: Rect,
+    name: &str,
+    missing: &[&StoreEntryV1],
+) {
     let title = if app.store.busy {
         format!(" Store {name}: busy ")
     } else if app.store.listed {
@@ -134,14 +141,15 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
         Layout::vertical([Constraint::Percentage(55), Constraint::Percentage(45)]).areas(area);
     let table_area = match &app.store.name {
         Some(name) => {
-            let rows = app.store_only().len().min(STORE_ROWS + 1);
+            let missing = app.store_only();
+            let rows = missing.len().min(STORE_ROWS + 1);
             let errors = usize::from(app.store.error.is_some());
             let empty = usize::from(app.store.listed && rows == 0);
             let height = (rows + errors + empty + 3) as u16;
             let [table_area, store_area] =
                 Layout::vertical([Constraint::Min(4), Constraint::Length(height)])
                     .areas(table_area);
-            draw_store(frame, app, theme, store_area, name);
+            draw_store(frame, app, theme, store_area, name, &missing);
             table_area
         }
         None => table_area,

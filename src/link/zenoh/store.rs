@@ -345,6 +345,40 @@ pub struct PullReport {
     pub seconds: f64,
 }
 
+impl PullReport {
+    /// Whether every episode asked for is here with the store's content (no
+    /// conflict, nothing missing).
+    pub fn is_clean(&self) -> bool {
+        self.conflicts.is_empty() && self.missing.is_empty()
+    }
+
+    /// What the copy did, in words, after `verb` (`pulled`, `pushed`), with
+    /// `store` named where the store lacked an episode.
+    pub fn describe(&self, verb: &str, store: &str) -> String {
+        let mut text = format!(
+            "{verb} {} episodes ({:.2} MB in {:.2} s, {:.1} MB/s",
+            self.copied.len(),
+            self.bytes as f64 / 1e6,
+            self.seconds,
+            self.bytes as f64 / 1e6 / self.seconds.max(1e-9),
+        );
+        if self.resumed_bytes > 0 {
+            text += &format!(", resumed after {} bytes", self.resumed_bytes);
+        }
+        text += &format!("); {} already there", self.already.len());
+        if !self.missing.is_empty() {
+            text += &format!("; not in `{store}`: {}", self.missing.join(", "));
+        }
+        if !self.conflicts.is_empty() {
+            text += &format!(
+                "; other content under the same id, left alone: {}",
+                self.conflicts.join(", ")
+            );
+        }
+        text
+    }
+}
+
 /// One query that expects a single answer: its payload.
 fn query_one(
     session: &zenoh::Session,
