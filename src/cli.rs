@@ -23,6 +23,7 @@ mod sim;
 mod station;
 mod store;
 mod train;
+mod trainer;
 
 /// kata: teleoperation and teaching station for imitation learning with
 /// motion-style constraints through parametric bias.
@@ -54,6 +55,9 @@ pub enum Command {
     /// A Zenoh router (until Ctrl-C): where stations, stores and robots on
     /// several machines meet.
     Router(store::RouterArgs),
+    /// A training server (`serve`) that stations train on over Zenoh
+    /// (`kata train --on NAME`, `kata station --trainer NAME`), and its jobs.
+    Trainer(trainer::TrainerArgs),
     /// Record one episode from a robot over the link.
     Record(RecordArgs),
     /// Run a trained policy on a robot over the link (recorded as an episode).
@@ -94,6 +98,10 @@ pub struct StationArgs {
     /// Episodes tab lists and pulls from, reached through --connect.
     #[arg(long)]
     pub store: Option<String>,
+    /// The training server (`kata trainer serve --name NAME`) the Train tab
+    /// trains on instead of this machine, reached through --connect.
+    #[arg(long, value_name = "NAME")]
+    pub trainer: Option<String>,
     /// Network options (ignored with --embedded).
     #[command(flatten)]
     pub zenoh: ZenohArgs,
@@ -112,6 +120,7 @@ impl StationArgs {
             rate_scale: 1.0,
             seed: 0,
             store: None,
+            trainer: None,
             zenoh: ZenohArgs {
                 connect: Vec::new(),
                 listen: Vec::new(),
@@ -515,6 +524,16 @@ pub struct TrainArgs {
     /// removed ones lose theirs, and the run stops at its plateau.
     #[arg(long, conflicts_with = "resume")]
     pub scratch: bool,
+    /// Train on the training server NAME (`kata trainer serve --name
+    /// NAME`, reached through --connect) instead of here: the recorded
+    /// episodes it lacks are sent, progress is shown, and its checkpoint is
+    /// verified by hash before it is written to --out. Run the same command
+    /// again to attach to a job that is still running.
+    #[arg(long, value_name = "NAME", conflicts_with = "resume")]
+    pub on: Option<String>,
+    /// Network options (with --on).
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
 }
 
 /// `kata experiment`
@@ -730,6 +749,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Some(Command::Episodes(args)) => episodes::run(&args),
         Some(Command::Export(args)) => lerobot::export(&args),
         Some(Command::Import(args)) => lerobot::import(&args),
+        Some(Command::Trainer(args)) => trainer::run(&args),
         Some(Command::Router(args)) => {
             logging::init("router", true);
             store::router(&args)

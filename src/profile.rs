@@ -227,6 +227,8 @@ pub struct RobotProfile {
     pub sim: Option<SimTable>,
     /// Hex SHA-256 of the profile's source text.
     pub source_hash: String,
+    /// The profile's TOML source text (what a remote trainer is sent).
+    pub source_toml: String,
     /// Where it came from (a path, or `builtin:NAME`).
     pub origin: PathBuf,
 }
@@ -369,6 +371,7 @@ impl RobotProfile {
         })?;
         let mut profile = raw.validate(origin)?;
         profile.source_hash = sha256_hex(text);
+        profile.source_toml = text.to_string();
         Ok(profile)
     }
 

@@ -6,60 +6,23 @@
 //! copy left by a broken connection (and throws away a corrupt one). The
 //! station's Episodes tab lists the store and pulls what it lacks.
 
+#[path = "common/process.rs"]
+mod process;
 #[path = "common/sim_node.rs"]
 mod sim_node;
 #[path = "common/station.rs"]
 mod station;
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Output, Stdio};
 
 use kata::episode::meta::{EpisodeKind, EpisodeMeta, Outcome};
 use kata::episode::recording::{RecordOptions, Recorder};
 use kata::episode::store::EpisodeStore;
+use process::{start, Running};
 
 const KATA: &str = env!("CARGO_BIN_EXE_kata");
-
-/// A background kata process, killed when dropped.
-struct Running(Child);
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Start `kata args...` and wait until its stdout prints a line with `ready`.
-fn start(args: &[&str], logs: &Path, ready: &str) -> Running {
-    let mut child = Command::new(KATA)
-        .args(args)
-        .env("KATA_LOG_DIR", logs)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
-    let stdout = child.stdout.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    let deadline = Instant::now() + Duration::from_secs(20);
-    loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        match rx.recv_timeout(left) {
-            Ok(line) if line.contains(ready) => return Running(child),
-            Ok(_) => {}
-            Err(_) => panic!("kata {args:?} did not print `{ready}`"),
-        }
-    }
-}
 
 /// `kata episodes serve` of `dir` as store `lab`, through the router at `endpoint`.
 fn serve_lab(dir: &Path, endpoint: &str, logs: &Path) -> Running {

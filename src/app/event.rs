@@ -497,6 +497,12 @@ pub enum TrainerEvent {
         /// kept, added and dropped).
         start: String,
     },
+    /// A remote training job's news in words (queued, attached, its
+    /// checkpoint verified).
+    Note {
+        /// In words.
+        text: String,
+    },
     /// Cancelled; the last checkpoint stays.
     Cancelled,
     /// Failed.

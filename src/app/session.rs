@@ -17,7 +17,7 @@ use super::policy::LoadedPolicy;
 use super::settings::StationSettingsV2;
 use super::state::{App, StationSpec};
 use super::take::Ending;
-use super::trainer::{TrainJob, TrainerWorker};
+use super::trainer::{RemoteTrainer, TrainJob, TrainerWorker};
 use crate::clock::{Clock, MonotonicClock};
 use crate::episode::meta::{self, EpisodeKind, EpisodeMeta, Outcome};
 use crate::episode::recover::recover_dir;
@@ -62,6 +62,9 @@ pub struct SessionConfig {
     pub seed: u64,
     /// The lab's episode store the Episodes tab lists and pulls from.
     pub store: Option<String>,
+    /// The training server the Train tab trains on (`kata trainer serve
+    /// --name NAME`); `None` trains in this process.
+    pub trainer: Option<String>,
 }
 
 /// Why a session could not open.
@@ -109,6 +112,8 @@ pub struct Session {
     play_gate: play::PlayGate,
     /// This station's name in its episode ids ([`meta::station_name`]).
     station: String,
+    /// Where the Train tab trains when it trains remotely.
+    remote: Option<RemoteTrainer>,
     _sim: Option<EmbeddedSim>,
 }
 
@@ -179,6 +184,11 @@ impl Session {
         let settings = StationSettingsV2::load(&settings_path)?;
         let report = recover_dir(&episodes_dir)?;
         let store = EpisodeStore::new(&episodes_dir);
+        let remote = config.trainer.as_ref().map(|server| RemoteTrainer {
+            session: zenoh.clone(),
+            server: server.clone(),
+            robot: config.robot.clone(),
+        });
         let worker = Worker::spawn(WorkerContext {
             store: store.clone(),
             zenoh,
@@ -209,6 +219,7 @@ impl Session {
             policy: None,
             play_gate: play::PlayGate::default(),
             station: meta::station_name(),
+            remote,
             _sim: sim,
             config,
         };
@@ -374,6 +385,7 @@ impl Session {
                     ae_epochs: crate::model::policy_train::DEFAULT_AE_EPOCHS,
                     seed: self.config.seed,
                     warm: !scratch,
+                    remote: self.remote.clone(),
                 };
                 self.trainer = Some(TrainerWorker::spawn(
                     job,

@@ -14,10 +14,12 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::event::{Event, TrainerEvent};
-use crate::episode::align::load_training_set;
+use crate::episode::align::{is_training_episode, load_training_set};
+use crate::episode::store::EpisodeStore;
+use crate::link::zenoh::trainer::{request_for, JobState, TrainSettingsV1, TrainerClient};
 use crate::model::checkpoint::Checkpoint;
 use crate::model::policy_train::{
-    train_policy, PhaseProgress, PolicyTrainJob, DEFAULT_AE_CHECKPOINT_EVERY,
+    train_policy, PhaseProgress, PolicyTrainJob, TrainPhase, DEFAULT_AE_CHECKPOINT_EVERY,
 };
 use crate::model::train::{TrainConfig, TrainOutcome, Trainer};
 use crate::profile::RobotProfile;
@@ -43,6 +45,25 @@ pub struct TrainJob {
     /// Continue from the checkpoint there is (warm start) rather than
     /// train from scratch.
     pub warm: bool,
+    /// Train on this training server instead of in this process.
+    pub remote: Option<RemoteTrainer>,
+}
+
+/// A training server the station trains on.
+#[derive(Clone)]
+pub struct RemoteTrainer {
+    /// The station's Zenoh session.
+    pub session: zenoh::Session,
+    /// The server's name (`kata trainer serve --name NAME`).
+    pub server: String,
+    /// The robot (the episodes' namespace).
+    pub robot: String,
+}
+
+impl std::fmt::Debug for RemoteTrainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "RemoteTrainer({} for {})", self.server, self.robot)
+    }
 }
 
 impl TrainJob {
@@ -69,7 +90,10 @@ impl TrainerWorker {
             .name("kata-trainer".into())
             .spawn(move || {
                 crate::priority::lower_current_thread();
-                let result = train(&job, &profile, &flag, &events);
+                let result = match &job.remote {
+                    Some(remote) => train_remote(&job, remote, &profile, &flag, &events),
+                    None => train(&job, &profile, &flag, &events),
+                };
                 let event = match result {
                     Ok(Some(e)) => e,
                     Ok(None) => TrainerEvent::Cancelled,
@@ -101,11 +125,128 @@ impl Drop for TrainerWorker {
     }
 }
 
-fn pks_of(t: &Trainer) -> Vec<Vec<f64>> {
-    let dim = t.config.pb_dim.max(1);
-    t.pb.chunks(dim)
-        .map(|c| c.iter().map(|&v| v as f64).collect())
-        .collect()
+fn send(events: &Sender<Event>, e: TrainerEvent) {
+    let _ = events.send(Event::Trainer(e));
+}
+
+/// Train `job` on training server `remote`: submit (or attach to the same
+/// job), relay its progress, fetch and verify its checkpoint into
+/// `job.checkpoint`. Cancelling cancels the job on the server.
+fn train_remote(
+    job: &TrainJob,
+    remote: &RemoteTrainer,
+    profile: &RobotProfile,
+    cancel: &AtomicBool,
+    events: &Sender<Event>,
+) -> Result<Option<TrainerEvent>, String> {
+    let server = &remote.server;
+    let warm = Some(job.checkpoint.as_path())
+        .filter(|p| job.warm && crate::model::checkpoint::sidecar_path(p).exists());
+    let settings = TrainSettingsV1 {
+        epochs: job.epochs,
+        seed: job.seed,
+        pb_dim: profile.pb_dim,
+        ae_epochs: job.ae_epochs,
+    };
+    let station = crate::episode::meta::station_name();
+    let request = request_for(
+        profile,
+        &remote.robot,
+        &station,
+        &job.episodes,
+        settings,
+        warm,
+    )
+    .map_err(|e| e.to_string())?;
+    let labels = EpisodeStore::new(&job.episodes)
+        .list()
+        .map_err(|e| e.to_string())?
+        .into_iter()
+        .filter(is_training_episode)
+        .map(|i| i.meta.labels)
+        .collect();
+    let client = TrainerClient::new(&remote.session, server);
+    let reply = client
+        .submit(&request, &job.episodes)
+        .map_err(|e| e.to_string())?;
+    let id = reply.status.id.clone();
+    send(
+        events,
+        TrainerEvent::Started {
+            episodes: request.episodes.iter().map(|e| e.id.clone()).collect(),
+            labels,
+            epochs: job.epochs,
+        },
+    );
+    send(
+        events,
+        TrainerEvent::Note {
+            text: if reply.created {
+                format!(
+                    "job {id} on `{server}`: {} episodes, {} sent",
+                    reply.status.episodes, reply.status.fetched
+                )
+            } else {
+                format!(
+                    "attached to job {id} on `{server}` ({})",
+                    reply.status.state.name()
+                )
+            },
+        },
+    );
+    let mut queued_at = None;
+    let end = client
+        .follow(&id, cancel, &mut |s| {
+            if s.state == JobState::Queued && queued_at != Some(s.queue_position) {
+                queued_at = Some(s.queue_position);
+                send(
+                    events,
+                    TrainerEvent::Note {
+                        text: format!(
+                            "job {id} on `{server}`: queued, position {}",
+                            s.queue_position
+                        ),
+                    },
+                );
+            }
+            let phase = match s.phase.as_deref() {
+                Some("autoencoder") => TrainPhase::Autoencoder,
+                Some(_) => TrainPhase::Rnnpb,
+                None => return,
+            };
+            if s.state == JobState::Training && s.epoch > 0 {
+                send(
+                    events,
+                    TrainerEvent::Progress {
+                        phase,
+                        epoch: s.epoch,
+                        epochs: s.epochs,
+                        loss: s.loss.unwrap_or(f64::NAN),
+                        eta_s: s.eta_s.unwrap_or(0.0),
+                        pks: s.pks.clone(),
+                    },
+                );
+            }
+        })
+        .map_err(|e| e.to_string())?;
+    match end.state {
+        JobState::Finished => {}
+        JobState::Cancelled => return Ok(None),
+        _ => return Err(format!("job {id} on `{server}`: {}", end.message)),
+    }
+    client
+        .fetch_checkpoint(&end, &job.checkpoint)
+        .map_err(|e| e.to_string())?;
+    let result = end.result.as_ref();
+    Ok(Some(TrainerEvent::Finished {
+        checkpoint: job.checkpoint.clone(),
+        final_loss: result.and_then(|r| r.best_loss).unwrap_or(f64::NAN),
+        wall_s: result.map_or(0.0, |r| r.wall_s),
+        start: format!(
+            "on `{server}`, job {id}, checkpoint verified by SHA-256: {}",
+            result.map_or("", |r| r.start.as_str())
+        ),
+    }))
 }
 
 fn train(
@@ -174,7 +315,7 @@ fn train(
                     epochs: p.epochs,
                     loss: p.loss,
                     eta_s: p.eta_s,
-                    pks: pp.trainer.map(pks_of).unwrap_or_default(),
+                    pks: pp.trainer.map(Trainer::pks).unwrap_or_default(),
                 }));
             }
         },

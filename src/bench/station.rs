@@ -127,6 +127,7 @@ pub fn run(
         interactive: false,
         seed: 0,
         store: None,
+        trainer: None,
     })?;
     let slack = 30.0 + 200.0 * period_s;
     let mut scheduling = None;

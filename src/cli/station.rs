@@ -28,12 +28,17 @@ pub fn run(args: &StationArgs) -> Result<ExitCode> {
     if !args.headless && !std::io::stdout().is_terminal() {
         bail!("stdout is not a terminal: run `kata station --headless` to drive the station from stdin");
     }
-    if args.embedded && args.store.is_some() {
-        bail!(
-            "--store reaches the store over the network, which an --embedded station does not \
-             join: run the simulator as its own process (`kata sim NAME serve`) and the \
-             station with --connect"
-        );
+    for (flag, given) in [
+        ("--store", args.store.is_some()),
+        ("--trainer", args.trainer.is_some()),
+    ] {
+        if args.embedded && given {
+            bail!(
+                "{flag} is reached over the network, which an --embedded station does not \
+                 join: run the simulator as its own process (`kata sim NAME serve`) and the \
+                 station with --connect"
+            );
+        }
     }
     let choice = if args.embedded {
         RobotChoice::Embedded {
@@ -52,6 +57,7 @@ pub fn run(args: &StationArgs) -> Result<ExitCode> {
         interactive: !args.headless,
         seed: args.seed,
         store: args.store.clone(),
+        trainer: args.trainer.clone(),
     })
     .context("opening the station")?;
     if args.headless {

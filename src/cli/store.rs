@@ -30,7 +30,7 @@ pub struct RouterArgs {
 }
 
 /// A flag Ctrl-C sets.
-fn ctrl_c() -> Result<Arc<AtomicBool>> {
+pub(super) fn ctrl_c() -> Result<Arc<AtomicBool>> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
@@ -38,7 +38,7 @@ fn ctrl_c() -> Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
-fn wait_for(stop: &AtomicBool) {
+pub(super) fn wait_for(stop: &AtomicBool) {
     while !stop.load(Ordering::SeqCst) {
         std::thread::sleep(Duration::from_millis(100));
     }

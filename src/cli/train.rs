@@ -40,6 +40,9 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("cannot create directory {}", parent.display()))?;
     }
+    if let Some(server) = &args.on {
+        return super::trainer::train_remote(args, server, &profile, &robot, &dir, &out);
+    }
     let (mut episodes, frames) = read_episodes(&dir, &profile)?;
     if episodes.is_empty() {
         bail!(

@@ -390,16 +390,46 @@ pub fn load_training_set(
     let store = EpisodeStore::new(dir);
     let mut out = Vec::new();
     for info in store.list()? {
-        if !is_training_episode(&info) {
-            continue;
+        if is_training_episode(&info) {
+            out.push(load_indexed(&store, info, profile)?);
         }
-        let mut loaded = load_episode(&store.file_path(&info.id), profile)?;
-        // The index holds the current labels (relabelled after recording).
-        loaded.episode.labels = info.meta.labels.clone();
-        loaded.info = info;
-        out.push(loaded);
     }
     Ok(out)
+}
+
+/// The episodes `ids` of the episode directory `dir`, in that order, with
+/// their labels as the index holds them now (a training server's cache
+/// holds several robots' episodes; a job names the ones it trains on).
+pub fn load_listed(
+    dir: &Path,
+    profile: &RobotProfile,
+    ids: &[String],
+) -> Result<Vec<LoadedEpisode>, AlignError> {
+    let store = EpisodeStore::new(dir);
+    let index = store.list()?;
+    ids.iter()
+        .map(|id| {
+            let info = index
+                .iter()
+                .find(|i| &i.id == id)
+                .cloned()
+                .ok_or_else(|| store.unknown(id))?;
+            load_indexed(&store, info, profile)
+        })
+        .collect()
+}
+
+/// The episode of index entry `info`, with the labels the index holds (an
+/// episode is relabelled after recording).
+fn load_indexed(
+    store: &EpisodeStore,
+    info: EpisodeInfo,
+    profile: &RobotProfile,
+) -> Result<LoadedEpisode, AlignError> {
+    let mut loaded = load_episode(&store.file_path(&info.id), profile)?;
+    loaded.episode.labels = info.meta.labels.clone();
+    loaded.info = info;
+    Ok(loaded)
 }
 
 #[cfg(test)]

@@ -25,6 +25,7 @@ use crate::wire::topics::key_expr;
 pub mod robot;
 pub mod store;
 pub mod tap;
+pub mod trainer;
 
 /// A simulator's scene commands (`std_msgs/msg/String`), relative to the
 /// robot name; its probes are on `sim/NAME` (`std_msgs/msg/Float64`).

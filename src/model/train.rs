@@ -222,6 +222,15 @@ impl Shard {
 }
 
 impl Trainer {
+    /// Every episode's current `p_k`, one `N_p`-vector per episode.
+    pub fn pks(&self) -> Vec<Vec<f64>> {
+        let dim = self.config.pb_dim.max(1);
+        self.pb
+            .chunks(dim)
+            .map(|c| c.iter().map(|&v| v as f64).collect())
+            .collect()
+    }
+
     /// A fresh run on `episodes` (each of `n_state` + `n_command` channels):
     /// seeded PyTorch-style weights, every `p_k = 0`.
     pub fn new(episodes: &[Episode], n_state: usize, config: TrainConfig) -> Self {

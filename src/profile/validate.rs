@@ -247,6 +247,7 @@ impl RawProfile {
             link,
             sim,
             source_hash: String::new(),
+            source_toml: String::new(),
             origin: origin.to_path_buf(),
         })
     }

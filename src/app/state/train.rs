@@ -114,6 +114,7 @@ impl App {
                 self.trainer.last_result = Some(text.clone());
                 vec![self.notice(Notice::info(text))]
             }
+            TrainerEvent::Note { text } => vec![self.notice(Notice::info(text))],
             TrainerEvent::Cancelled => {
                 self.trainer.running = false;
                 self.trainer.last_result = Some("cancelled; the last checkpoint stays".into());

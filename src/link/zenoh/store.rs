@@ -298,8 +298,13 @@ fn read_range(store: &EpisodeStore, id: &str, offset: u64, len: u64) -> Result<V
     if info.status == Status::Recording {
         return Err(format!("{id} is still recording"));
     }
-    let path = store.file_path(id);
-    let mut file = File::open(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    read_file_range(&store.file_path(id), offset, len)
+}
+
+/// Bytes `offset..offset + len` of the file at `path` (fewer at its end),
+/// for a ranged-file queryable; the error names the file.
+pub(crate) fn read_file_range(path: &Path, offset: u64, len: u64) -> Result<Vec<u8>, String> {
+    let mut file = File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
     file.seek(SeekFrom::Start(offset))
         .map_err(|e| format!("{}: {e}", path.display()))?;
     let mut out = Vec::with_capacity(len as usize);
@@ -379,34 +384,64 @@ impl PullReport {
     }
 }
 
-/// One query that expects a single answer: its payload.
+/// Why a query that expects one answer got none.
+#[derive(Debug)]
+pub(crate) enum AskError {
+    /// The query could not be sent.
+    Setup(String),
+    /// Nothing answered in time.
+    NoAnswer,
+    /// The answer was an error; its text.
+    Remote(String),
+}
+
+/// One query to `selector` (with `payload`, if any) that expects a single
+/// answer: its payload.
+pub(crate) fn ask(
+    session: &zenoh::Session,
+    selector: &str,
+    payload: Option<Vec<u8>>,
+    timeout: Duration,
+) -> Result<Vec<u8>, AskError> {
+    let mut get = session.get(selector).timeout(timeout);
+    if let Some(bytes) = payload {
+        get = get.payload(bytes);
+    }
+    let replies = get
+        .wait()
+        .map_err(|e| AskError::Setup(format!("cannot query `{selector}`: {e}")))?;
+    match replies.recv() {
+        Ok(reply) => match reply.into_result() {
+            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+            Err(err) => Err(AskError::Remote(
+                String::from_utf8_lossy(&err.payload().to_bytes()).into_owned(),
+            )),
+        },
+        Err(_) => Err(AskError::NoAnswer),
+    }
+}
+
+/// One query to store `store` that expects a single answer: its payload.
 fn query_one(
     session: &zenoh::Session,
     store: &str,
     selector: &str,
     timeout: Duration,
 ) -> Result<Vec<u8>, StoreSyncError> {
-    let replies = session
-        .get(selector)
-        .timeout(timeout)
-        .wait()
-        .map_err(|e| LinkError::Setup(format!("cannot query `{selector}`: {e}")))?;
-    match replies.recv() {
-        Ok(reply) => match reply.into_result() {
-            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
-            Err(err) => Err(StoreSyncError::Remote {
-                store: store.to_string(),
-                message: String::from_utf8_lossy(&err.payload().to_bytes()).into_owned(),
-            }),
+    ask(session, selector, None, timeout).map_err(|e| match e {
+        AskError::Setup(m) => LinkError::Setup(m).into(),
+        AskError::NoAnswer => StoreSyncError::NoAnswer(store.to_string(), timeout),
+        AskError::Remote(message) => StoreSyncError::Remote {
+            store: store.to_string(),
+            message,
         },
-        Err(_) => Err(StoreSyncError::NoAnswer(store.to_string(), timeout)),
-    }
+    })
 }
 
 /// How long a first query keeps asking while nothing answers: a session
 /// connects to its router in the background, and a store just declared
 /// takes a moment to be known through it.
-const FIRST_ANSWER_PATIENCE: Duration = Duration::from_secs(5);
+pub(crate) const FIRST_ANSWER_PATIENCE: Duration = Duration::from_secs(5);
 
 /// The index of store `store` (asking again for a few seconds while no
 /// store of that name answers).
