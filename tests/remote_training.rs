@@ -258,3 +258,117 @@ fn stations_train_on_a_training_server_as_they_would_here() {
     let current = station_data.join("checkpoints").join("current.safetensors");
     assert_eq!(Checkpoint::load(&current).unwrap().meta.pb.len(), 2);
 }
+
+/// `kata trainer ARGS --on lab-gpu` with Zenoh config `config` (none: no
+/// credentials) to `endpoint`.
+fn secured(data: &Path, config: Option<&Path>, endpoint: &str, args: &[&str]) -> Output {
+    let mut cmd = kata_as("lab-a", data, args);
+    cmd.args(["--connect", endpoint]);
+    if let Some(c) = config {
+        cmd.arg("--zenoh-config").arg(c);
+    }
+    cmd.output().unwrap()
+}
+
+#[test]
+fn the_example_secure_config_lets_operators_train_and_observers_only_watch() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let logs = tmp.path().join("logs");
+    let endpoint = format!("tcp/127.0.0.1:{}", sim_node::free_port());
+    let server_dir = tmp.path().join("server");
+    let _server = start(
+        &[
+            "trainer",
+            "serve",
+            "--name",
+            "lab-gpu",
+            "--dir",
+            server_dir.to_str().unwrap(),
+            "--zenoh-config",
+            "configs/zenoh/trainer-secure.json5",
+            "--listen",
+            &endpoint,
+        ],
+        &logs,
+        "ready",
+    );
+    let node = SimNode::start("arm", 20.0, &["--seed", "6"]);
+    cli::kata(
+        &data,
+        &["record", "--robot", "arm", "--connect", &node.endpoint],
+    );
+    drop(node);
+    let operator = Path::new("configs/zenoh/station-operator.json5");
+    let observer = tmp.path().join("observer.json5");
+    let text_of = std::fs::read_to_string(operator)
+        .unwrap()
+        .replace("operator-example-password", "observer-example-password")
+        .replace("user: \"operator\"", "user: \"observer\"");
+    std::fs::write(&observer, text_of).unwrap();
+
+    let out = tmp.path().join("secure.safetensors");
+    let trained = secured(
+        &data,
+        Some(operator),
+        &endpoint,
+        &[
+            "train",
+            "--robot",
+            "arm",
+            "--epochs",
+            "50",
+            "--out",
+            out.to_str().unwrap(),
+            "--on",
+            "lab-gpu",
+        ],
+    );
+    assert!(trained.status.success(), "{}", text(&trained));
+    assert_eq!(Checkpoint::load(&out).unwrap().meta.epochs_done, 50);
+
+    let watch = secured(
+        &data,
+        Some(&observer),
+        &endpoint,
+        &["trainer", "jobs", "--on", "lab-gpu"],
+    );
+    assert!(watch.status.success(), "{}", text(&watch));
+    assert!(text(&watch).contains("finished"), "{}", text(&watch));
+    let job = text(&watch).split_whitespace().next().unwrap().to_string();
+
+    // An observer's cancel never reaches the server; the operator's does.
+    let denied = secured(
+        &data,
+        Some(&observer),
+        &endpoint,
+        &["trainer", "cancel", "--on", "lab-gpu", &job],
+    );
+    assert!(!denied.status.success());
+    assert!(
+        text(&denied).contains("no training server"),
+        "{}",
+        text(&denied)
+    );
+    let allowed = secured(
+        &data,
+        Some(operator),
+        &endpoint,
+        &["trainer", "cancel", "--on", "lab-gpu", &job],
+    );
+    assert!(allowed.status.success(), "{}", text(&allowed));
+    assert!(text(&allowed).contains("finished"), "{}", text(&allowed));
+
+    let stranger = secured(
+        &data,
+        None,
+        &endpoint,
+        &["trainer", "jobs", "--on", "lab-gpu"],
+    );
+    assert!(!stranger.status.success());
+    assert!(
+        text(&stranger).contains("no training server"),
+        "{}",
+        text(&stranger)
+    );
+}
