@@ -106,7 +106,7 @@ fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
     st.send("record start");
     let strong = st.kept();
 
-    st.send("train start");
+    st.send(&format!("train start --epochs {}", cycle::TEST_EPOCHS));
     let policy = st.expect(300, "a trained policy", |v| v["event"] == "policy");
     assert_eq!(policy["pks"].as_array().map(Vec::len), Some(2), "{policy}");
 

@@ -171,6 +171,16 @@ fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
         tmp.path().to_path_buf()
     };
     let data = tmp_path.as_path();
+    // Half the default training bound, as the headless test trains: the
+    // cycle is the point, and the station's training takes the other half
+    // of CI's time in this test.
+    let settings = kata::app::settings::StationSettingsV2 {
+        epochs: cycle::TEST_EPOCHS,
+        ..Default::default()
+    };
+    settings
+        .save(&kata::app::settings::StationSettingsV2::path(data))
+        .unwrap();
     let t = Tmux {
         socket: format!("kata-test-{}-{name}", std::process::id()),
     };

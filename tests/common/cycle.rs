@@ -15,6 +15,11 @@
 //! fails the test.
 #![allow(dead_code)]
 
+/// The station tests' training bound: half the station's default (the
+/// plateau rule and best epoch keep it a converged run on two episodes), for
+/// CI's time; co-contraction came as often at 1,500 epochs as at 3,000.
+pub const TEST_EPOCHS: usize = 1500;
+
 /// Mean tension above which a play is co-contracted [N]: twice the strong
 /// demonstration's force style, which no demonstration comes near.
 pub const CO_CONTRACTED_N: f64 = 400.0;
