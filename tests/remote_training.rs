@@ -89,20 +89,23 @@ fn stations_train_on_a_training_server_as_they_would_here() {
     let router = format!("tcp/127.0.0.1:{}", sim_node::free_port());
     let _router = start(&["router", "--listen", &router], &logs, "listening");
     let server_dir = tmp.path().join("server");
-    let _server = start(
-        &[
-            "trainer",
-            "serve",
-            "--name",
-            "t1",
-            "--dir",
-            server_dir.to_str().unwrap(),
-            "--connect",
-            &router,
-        ],
-        &logs,
-        "ready",
-    );
+    let serve = || {
+        start(
+            &[
+                "trainer",
+                "serve",
+                "--name",
+                "t1",
+                "--dir",
+                server_dir.to_str().unwrap(),
+                "--connect",
+                &router,
+            ],
+            &logs,
+            "ready",
+        )
+    };
+    let server = serve();
 
     // Two demonstrations, recorded from a simulated arm.
     let node = SimNode::start("arm", 20.0, &["--seed", "5"]);
@@ -257,6 +260,26 @@ fn stations_train_on_a_training_server_as_they_would_here() {
     st.send("quit");
     let current = station_data.join("checkpoints").join("current.safetensors");
     assert_eq!(Checkpoint::load(&current).unwrap().meta.pb.len(), 2);
+
+    // The server is killed and started again: it knows every job it had,
+    // and a finished job's checkpoint is still there to fetch.
+    let before = jobs(&data, &router);
+    drop(server);
+    let _server = serve();
+    let after = jobs(&data, &router);
+    let states = |js: &[Value]| -> Vec<(Value, Value)> {
+        js.iter()
+            .map(|j| (j["id"].clone(), j["state"].clone()))
+            .collect()
+    };
+    assert_eq!(states(&before), states(&after));
+    let again = tmp.path().join("remote-again.safetensors");
+    let out = cli::kata(
+        &data,
+        &train_args(again.to_str().unwrap(), "200", "1", Some(&router)),
+    );
+    assert!(text(&out).contains("attached to job 1-"), "{}", text(&out));
+    assert_eq!(Checkpoint::load(&again).unwrap().params, r.params);
 }
 
 /// `kata trainer ARGS --on lab-gpu` with Zenoh config `config` (none: no

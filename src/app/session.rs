@@ -206,6 +206,7 @@ impl Session {
             timing,
             start_hint: start_hint(&config),
             store: config.store.clone(),
+            trainer: config.trainer.clone(),
         };
         let app = App::new(spec, clock, settings, config.interactive);
         let session = Self {

@@ -135,6 +135,8 @@ pub struct StationSpec {
     pub start_hint: String,
     /// The lab's episode store to list and pull from, by name.
     pub store: Option<String>,
+    /// The training server the Train tab trains on, by name (`None`: here).
+    pub trainer: Option<String>,
 }
 
 /// The teleoperation source in use, and every source's parameter values.
@@ -197,6 +199,8 @@ pub struct App {
     pub preview: Option<super::event::Preview>,
     /// Trainer.
     pub trainer: TrainerView,
+    /// The training server the Train tab trains on (`None`: this machine).
+    pub trains_on: Option<String>,
     /// The current policy.
     pub policy: Option<PolicyInfo>,
     /// Play.
@@ -281,6 +285,7 @@ impl App {
             store: StoreView::new(spec.store),
             preview: None,
             trainer: TrainerView::default(),
+            trains_on: spec.trainer,
             policy: None,
             safety: SafetyCounts::default(),
             estopped: false,

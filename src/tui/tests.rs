@@ -104,8 +104,8 @@ fn episodes_with_preview() {
     insta::assert_snapshot!(render(&app, 100, 30));
 }
 
-#[test]
-fn training_with_a_loss_curve() {
+/// The Train tab 600 epochs into a 1,500-epoch run on two demonstrations.
+fn training_app() -> App {
     let (mut app, _) = test_app();
     app.tab = Tab::Train;
     app.update(Event::Episodes(vec![
@@ -131,6 +131,21 @@ fn training_with_a_loss_curve() {
             pks: vec![vec![0.2 * s, 0.1 * s], vec![-0.2 * s, -0.15 * s]],
         }));
     }
+    app
+}
+
+#[test]
+fn training_with_a_loss_curve() {
+    insta::assert_snapshot!(render(&training_app(), 100, 30));
+}
+
+#[test]
+fn training_on_a_training_server() {
+    let mut app = training_app();
+    app.trains_on = Some("lab-gpu".into());
+    app.update(Event::Trainer(TrainerEvent::Note {
+        text: "job 2-5d1c09aa on `lab-gpu`: 2 episodes, 2 sent".into(),
+    }));
     insta::assert_snapshot!(render(&app, 100, 30));
 }
 

@@ -64,9 +64,13 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
             .clone()
             .unwrap_or_else(|| "not training".into())
     };
+    let title = match &app.trains_on {
+        Some(server) => format!(" Training on `{server}` "),
+        None => " Training ".to_string(),
+    };
     frame.render_widget(
         Gauge::default()
-            .block(Block::bordered().title(" Training "))
+            .block(Block::bordered().title(title))
             .gauge_style(theme.fg(Color::Magenta))
             .ratio(ratio)
             .label(label),

@@ -20,6 +20,7 @@ pub(crate) fn spec_of(kit: &Robot) -> StationSpec {
         timing: kit.profile.timing(1.0),
         start_hint: "start its simulator".into(),
         store: None,
+        trainer: None,
     }
 }
 

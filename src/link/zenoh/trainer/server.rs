@@ -140,10 +140,11 @@ impl TrainerServer {
             .declare_token(format!("{TRAINER_PREFIX}/{name}"))
             .wait()
             .map_err(|e| LinkError::Setup(format!("cannot declare the liveliness token: {e}")))?;
+        let jobs = load_jobs(name, dir);
         let shared = Arc::new(Shared {
             name: name.to_string(),
             dir: dir.to_path_buf(),
-            jobs: Mutex::new(Vec::new()),
+            jobs: Mutex::new(jobs),
             wake: Condvar::new(),
             stop: AtomicBool::new(false),
         });
@@ -186,6 +187,61 @@ impl Drop for TrainerServer {
             let _ = t.join();
         }
     }
+}
+
+/// The number a job id begins with (`12-ab34cd56`: 12).
+fn job_number(id: &str) -> Option<usize> {
+    id.split('-').next()?.parse().ok()
+}
+
+/// The jobs an earlier run of the server left under `dir/jobs`, oldest
+/// first: finished, failed and cancelled ones as they ended, the queued and
+/// training ones queued again (from scratch), so that a restart loses
+/// nothing a station asked for. A job whose files cannot be read is left
+/// alone, with a warning.
+fn load_jobs(name: &str, dir: &Path) -> Vec<Job> {
+    let mut jobs = Vec::new();
+    let Ok(entries) = fs::read_dir(dir.join("jobs")) else {
+        return jobs;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let read = |file: &str| -> Result<Vec<u8>, String> {
+            fs::read(path.join(file)).map_err(|e| format!("{}: {e}", path.join(file).display()))
+        };
+        let loaded = read("request.json").and_then(|r| {
+            let request: JobRequestV1 = serde_json::from_slice(&r)
+                .map_err(|e| format!("{}/request.json: {e}", path.display()))?;
+            let status: JobStatusV1 = serde_json::from_slice(&read("status.json")?)
+                .map_err(|e| format!("{}/status.json: {e}", path.display()))?;
+            Ok((request, status))
+        });
+        let (request, mut status) = match loaded {
+            Ok(job) => job,
+            Err(e) => {
+                tracing::warn!("trainer {name}: a job left as it is: {e}");
+                continue;
+            }
+        };
+        status.server = name.to_string();
+        if !status.state.is_over() {
+            status.state = JobState::Queued;
+            status.phase = None;
+            status.epoch = 0;
+            status.loss = None;
+            status.eta_s = None;
+            status.message = "queued again after the server restarted".into();
+        }
+        jobs.push(Job {
+            key: request.key(),
+            request,
+            status,
+            cancel: Arc::new(AtomicBool::new(false)),
+        });
+    }
+    jobs.sort_by_key(|j| job_number(&j.status.id));
+    renumber(&mut jobs);
+    jobs
 }
 
 /// Answer one query.
@@ -301,8 +357,12 @@ fn submit(
         }
     }
     let id = {
-        let n = shared.lock().len() + 1;
-        format!("{n}-{}", &key[..8])
+        let n = shared
+            .lock()
+            .iter()
+            .filter_map(|j| job_number(&j.status.id))
+            .max();
+        format!("{}-{}", n.unwrap_or(0) + 1, &key[..8])
     };
     let profile = RobotProfile::from_toml_str(
         &request.profile_toml,
