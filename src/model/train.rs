@@ -16,7 +16,7 @@ mod converge;
 mod warm;
 
 pub use converge::{best_epoch, Convergence, Plateau, Schedule};
-pub use warm::{ColdStart, PbStart, RunStart, WarmStart, FAR_Z, PB_FIT_STEPS};
+pub use warm::{renormalize, ColdStart, PbStart, Refit, RunStart, WarmStart, FAR_Z, PB_FIT_STEPS};
 
 /// Default number of training epochs (one epoch = one Adam step on the whole batch).
 pub const DEFAULT_EPOCHS: usize = 3000;

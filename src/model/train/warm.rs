@@ -8,9 +8,10 @@
 //!   loss), then is fitted alone for [`PB_FIT_STEPS`] Adam steps with the
 //!   weights frozen, so the joint run starts near its optimum.
 //! - The normaliser is kept, unless a new episode lies more than [`FAR_Z`]
-//!   standard deviations outside it: then the weights no longer fit the
-//!   data's scale, the normaliser is refitted and the run starts over
-//!   ([`ColdStart::FarOff`] says where).
+//!   standard deviations outside it: then it is refitted to the whole data
+//!   set, and the first and last layers are rewritten ([`renormalize`]) so
+//!   that the network computes exactly what it did, in the new z-scores; the
+//!   run goes on warm ([`WarmStart::refit`] says where the data lay).
 //! - The joint run keeps the checkpoint's Adam moments for the weights and
 //!   has converged once its loss is back at the checkpoint's best (the level
 //!   the model had reached on the earlier data), or at the shorter
@@ -19,13 +20,14 @@
 use super::{Adam, Plateau, Shard, TrainConfig, Trainer};
 use crate::episode::Episode;
 use crate::model::checkpoint::Checkpoint;
-use crate::model::dataset::Batch;
-use crate::model::engine::Engine;
+use crate::model::dataset::{fit_normalizer, Batch};
+use crate::model::engine::{Engine, Params};
+use crate::model::norm::Normalizer;
 use crate::model::rnnpb::RnnpbConfig;
 
 /// How far a new episode's value may lie from the checkpoint's channel mean,
 /// in the checkpoint's standard deviations, before the normaliser is
-/// refitted (and training starts over).
+/// refitted (and the weights rewritten to match).
 pub const FAR_Z: f64 = 6.0;
 
 /// Adam steps that fit a new episode's `p_k` alone before the joint run.
@@ -76,6 +78,20 @@ pub struct WarmStart {
     pub added: Vec<(String, PbStart)>,
     /// The checkpoint's episodes no longer in the data set (`p_k` dropped).
     pub dropped: Vec<String>,
+    /// Why the normaliser was refitted, when it was.
+    pub refit: Option<Refit>,
+}
+
+/// New data far outside the checkpoint's normaliser: the first value found
+/// more than [`FAR_Z`] standard deviations from a channel's mean.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refit {
+    /// The episode.
+    pub episode: String,
+    /// The channel (state then command, profile order).
+    pub channel: usize,
+    /// How far, in the checkpoint's standard deviations.
+    pub z: f64,
 }
 
 impl std::fmt::Display for WarmStart {
@@ -92,6 +108,14 @@ impl std::fmt::Display for WarmStart {
                 PbStart::Neighbour(n) => write!(f, "; {id} from {n}'s p")?,
                 PbStart::Origin => write!(f, "; {id} from p = 0")?,
             }
+        }
+        if let Some(r) = &self.refit {
+            write!(
+                f,
+                "; normaliser refitted ({} has channel {} at {:.1} standard deviations), \
+                 the weights rewritten to compute the same",
+                r.episode, r.channel, r.z
+            )?;
         }
         Ok(())
     }
@@ -115,19 +139,6 @@ pub enum ColdStart {
         saved: String,
         /// What the data and settings need.
         now: String,
-    },
-    /// New data lies far outside the checkpoint's normaliser.
-    #[error(
-        "episode `{episode}` has channel {channel} at {z:.1} standard deviations from the \
-         checkpoint's mean (more than {FAR_Z}), so the normaliser is refitted"
-    )]
-    FarOff {
-        /// The episode.
-        episode: String,
-        /// The channel (state then command, profile order).
-        channel: usize,
-        /// How far, in the checkpoint's standard deviations.
-        z: f64,
     },
     /// None of the checkpoint's episodes is in the data set.
     #[error("none of the checkpoint's episodes is in the data set")]
@@ -269,21 +280,18 @@ impl Trainer {
         if kept.is_empty() {
             return Err(ColdStart::NothingKept);
         }
-        for e in episodes.iter().filter(|e| old_p(&e.id).is_none()) {
-            for t in 0..e.len() {
-                for (c, x) in e.x(t).iter().enumerate() {
-                    let z = (x - norm.mean[c]) / norm.std[c];
-                    if z.abs() > FAR_Z {
-                        return Err(ColdStart::FarOff {
-                            episode: e.id.clone(),
-                            channel: c,
-                            z,
-                        });
-                    }
-                }
+        let refit = far_off(episodes.iter().filter(|e| old_p(&e.id).is_none()), norm);
+        let (params, norm) = match &refit {
+            None => (ckpt.params.clone(), norm.clone()),
+            Some(_) => {
+                let new = fit_normalizer(episodes);
+                let mut params = ckpt.params.clone();
+                renormalize(&mut params, norm, &new);
+                (params, new)
             }
-        }
-        let engine = Engine::new(ckpt.params.clone());
+        };
+        let norm = &norm;
+        let engine = Engine::new(params.clone());
         let mut candidates: Vec<(PbStart, Vec<f32>)> = kept
             .iter()
             .filter_map(|id| Some((PbStart::Neighbour(id.clone()), old_p(id)?.clone())))
@@ -310,21 +318,48 @@ impl Trainer {
             plateau: config.plateau.map(|_| Plateau::warm()),
             ..config
         };
-        let mut t = Self::with_state(
-            episodes,
-            ckpt.params.clone(),
-            pb,
-            norm.clone(),
-            config.clone(),
-        );
-        t.target_loss = ckpt.meta.best_loss().map(|(loss, _)| loss);
-        if let Some(a) = ckpt.adam.as_ref().filter(|a| a.m.len() == t.adam.m.len()) {
+        // The level the model had reached on the earlier data, in this
+        // run's z-scores: the kept episodes' loss when the normaliser changed.
+        let target_loss = match &refit {
+            None => ckpt.meta.best_loss().map(|(loss, _)| loss),
+            Some(_) => {
+                let kept_episodes: Vec<Episode> = episodes
+                    .iter()
+                    .filter(|e| old_p(&e.id).is_some())
+                    .cloned()
+                    .collect();
+                let kept_pb: Vec<f32> = kept_episodes
+                    .iter()
+                    .filter_map(|e| old_p(&e.id))
+                    .flatten()
+                    .copied()
+                    .collect();
+                let mut probe = Self::with_state(
+                    &kept_episodes,
+                    params.clone(),
+                    kept_pb,
+                    norm.clone(),
+                    config.clone(),
+                );
+                Some(probe.loss()).filter(|l| l.is_finite())
+            }
+        };
+        let mut t = Self::with_state(episodes, params, pb, norm.clone(), config.clone());
+        t.target_loss = target_loss;
+        // Adam's moments belong to the weights as they were written; a
+        // rewritten first and last layer starts them over.
+        if let Some(a) = ckpt
+            .adam
+            .as_ref()
+            .filter(|a| a.m.len() == t.adam.m.len() && refit.is_none())
+        {
             (t.adam.step, t.adam.m, t.adam.v) = (a.step, a.m.clone(), a.v.clone());
         }
         t.start = RunStart::Warm(WarmStart {
             kept,
             added,
             dropped,
+            refit,
         });
         Ok(t)
     }
@@ -343,6 +378,81 @@ impl Trainer {
             t.start = RunStart::Cold(why);
             t
         })
+    }
+}
+
+/// The first value of `new` episodes more than [`FAR_Z`] standard
+/// deviations from `norm`'s channel mean, if any.
+fn far_off<'a>(new: impl Iterator<Item = &'a Episode>, norm: &Normalizer) -> Option<Refit> {
+    for e in new {
+        for t in 0..e.len() {
+            for (c, x) in e.x(t).iter().enumerate() {
+                let z = (x - norm.mean[c]) / norm.std[c];
+                if z.abs() > FAR_Z {
+                    return Some(Refit {
+                        episode: e.id.clone(),
+                        channel: c,
+                        z,
+                    });
+                }
+            }
+        }
+    }
+    None
+}
+
+/// Rewrite `params`, trained on z-scores of `old`, to compute the same
+/// physical predictions on z-scores of `new`. The input `z_old = a z_new +
+/// c` (per channel, `a = std_new / std_old`, `c = (mean_new - mean_old) /
+/// std_old`) folds into the first layer's `x` columns and bias; the output
+/// `z_new = (std_old z_old + mean_old - mean_new) / std_new` folds into the
+/// last (linear) layer's rows and bias. The `p` columns are untouched.
+pub fn renormalize(params: &mut Params, old: &Normalizer, new: &Normalizer) {
+    let cfg = params.config.clone();
+    let n_x = cfg.n_x();
+    let n_in = cfg.n_in();
+    let (w_in, b_in) = if cfg.pre.is_empty() {
+        (
+            "lstm.0.weight_ih_l0".to_string(),
+            "lstm.0.bias_ih_l0".to_string(),
+        )
+    } else {
+        ("pre.0.weight".to_string(), "pre.0.bias".to_string())
+    };
+    let a: Vec<f64> = (0..n_x).map(|i| new.std[i] / old.std[i]).collect();
+    let c: Vec<f64> = (0..n_x)
+        .map(|i| (new.mean[i] - old.mean[i]) / old.std[i])
+        .collect();
+    let mut shift = Vec::new();
+    if let Some(w) = params.tensor_mut(&w_in) {
+        for row in w.chunks_mut(n_in) {
+            let mut s = 0.0;
+            for i in 0..n_x {
+                s += row[i] as f64 * c[i];
+                row[i] = (row[i] as f64 * a[i]) as f32;
+            }
+            shift.push(s);
+        }
+    }
+    if let Some(b) = params.tensor_mut(&b_in) {
+        for (v, s) in b.iter_mut().zip(&shift) {
+            *v = (*v as f64 + s) as f32;
+        }
+    }
+    let last = cfg.post.len();
+    let scale: Vec<f64> = (0..n_x).map(|i| old.std[i] / new.std[i]).collect();
+    if let Some(w) = params.tensor_mut(&format!("post.{last}.weight")) {
+        let width = w.len() / n_x.max(1);
+        for (i, row) in w.chunks_mut(width.max(1)).enumerate() {
+            for v in row {
+                *v = (*v as f64 * scale[i]) as f32;
+            }
+        }
+    }
+    if let Some(b) = params.tensor_mut(&format!("post.{last}.bias")) {
+        for (i, v) in b.iter_mut().enumerate() {
+            *v = ((*v as f64 * old.std[i] + old.mean[i] - new.mean[i]) / new.std[i]) as f32;
+        }
     }
 }
 

@@ -131,17 +131,51 @@ fn removed_episodes_lose_their_p_and_the_rest_go_on() {
 }
 
 #[test]
-fn a_run_starts_over_when_the_checkpoint_does_not_fit() {
-    let ckpt = trained(&old_set(), 5);
+fn far_off_data_refits_the_normaliser_and_the_network_predicts_the_same() {
+    let ckpt = trained(&old_set(), 100);
     let mut far = old_set();
     far.push(episode("far", 100.0));
-    match Trainer::warm(&ckpt, "hash", &far, 1, config(5)) {
-        Err(ColdStart::FarOff { episode, z, .. }) => {
-            assert_eq!(episode, "far");
-            assert!(z.abs() > FAR_Z);
+    let t = Trainer::warm(&ckpt, "hash", &far, 1, config(5)).unwrap();
+    let RunStart::Warm(w) = &t.start else {
+        panic!("{:?}", t.start)
+    };
+    let refit = w.refit.as_ref().expect("a refit");
+    assert_eq!(refit.episode, "far");
+    assert!(refit.z.abs() > FAR_Z);
+    assert_eq!(w.kept, ["a", "b", "c"]);
+    assert_ne!(t.normalizer, ckpt.meta.normalizer);
+    assert!(t.normalizer.std[0] > 10.0 * ckpt.meta.normalizer.std[0]);
+    // In physical units the rewritten network imagines what the checkpoint
+    // did, from any start and p.
+    let (before, after) = (
+        Engine::new(ckpt.params.clone()),
+        Engine::new(t.engine.params.clone()),
+    );
+    for (x0, p) in [
+        ([0.5, 1.0], p_of(&ckpt, "b")),
+        ([-2.0, 0.3], vec![0.4, -0.2]),
+    ] {
+        let p: Vec<f64> = p.iter().map(|&v| v as f64).collect();
+        let want = crate::model::rollout::rollout(&before, &ckpt.meta.normalizer, &x0, &p, 20);
+        let got = crate::model::rollout::rollout(&after, &t.normalizer, &x0, &p, 20);
+        for (w, g) in want.iter().flatten().zip(got.iter().flatten()) {
+            assert!((w - g).abs() <= 1e-3 * (1.0 + w.abs()), "{w} vs {g}");
         }
-        other => panic!("{:?}", other.map(|t| t.start)),
     }
+    // The target is the old data's loss in the new units.
+    let target = t.target_loss.expect("a target");
+    assert!(target.is_finite() && target > 0.0);
+    // The text says so.
+    assert!(
+        t.start.to_string().contains("normaliser refitted"),
+        "{}",
+        t.start
+    );
+}
+
+#[test]
+fn a_run_starts_over_when_the_checkpoint_does_not_fit() {
+    let ckpt = trained(&old_set(), 5);
     let wider = TrainConfig {
         pb_dim: 3,
         ..config(5)
