@@ -257,7 +257,20 @@ fn stations_train_on_a_training_server_as_they_would_here() {
     let start_text = done["detail"]["start"].as_str().unwrap();
     assert!(start_text.contains("checkpoint verified"), "{done}");
     st.expect(30, "the new policy", |v| v["event"] == "policy");
+    // Cancel in the Train tab cancels the job on the server.
+    st.send("train start --epochs 20000 --scratch");
+    st.expect(60, "the long run's progress", |v| v["event"] == "training");
+    st.send("train cancel");
+    st.expect(60, "the cancelled run", |v| {
+        v["event"] == "trainer" && v["detail"]["notice"] == "cancelled"
+    });
     st.send("quit");
+    assert!(
+        jobs(&data, &router)
+            .iter()
+            .any(|j| j["epochs"] == 20000 && j["state"] == "cancelled"),
+        "the station's cancelled job"
+    );
     let current = station_data.join("checkpoints").join("current.safetensors");
     assert_eq!(Checkpoint::load(&current).unwrap().meta.pb.len(), 2);
 

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;
 use std::sync::Arc;
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use super::event::{Event, TrainerEvent};
 use crate::episode::align::{is_training_episode, load_training_set};
@@ -19,7 +19,7 @@ use crate::episode::store::EpisodeStore;
 use crate::link::zenoh::trainer::{request_for, JobState, TrainSettingsV1, TrainerClient};
 use crate::model::checkpoint::Checkpoint;
 use crate::model::policy_train::{
-    train_policy, PhaseProgress, PolicyTrainJob, TrainPhase, DEFAULT_AE_CHECKPOINT_EVERY,
+    every, train_policy, PhaseProgress, PolicyTrainJob, TrainPhase, DEFAULT_AE_CHECKPOINT_EVERY,
 };
 use crate::model::train::{TrainConfig, TrainOutcome, Trainer};
 use crate::profile::RobotProfile;
@@ -299,26 +299,25 @@ fn train(
         resume: None,
         warm: warm.as_ref(),
     };
-    let mut last_sent = Instant::now() - PROGRESS_EVERY;
     let outcome = train_policy(
         &policy_job,
         &mut episodes,
         &frames,
         cancel,
-        |pp: &PhaseProgress<'_>| {
+        every(PROGRESS_EVERY, |pp: &PhaseProgress<'_>| {
             let p = pp.progress;
-            if last_sent.elapsed() >= PROGRESS_EVERY || p.epoch == p.epochs {
-                last_sent = Instant::now();
-                let _ = events.send(Event::Trainer(TrainerEvent::Progress {
+            send(
+                events,
+                TrainerEvent::Progress {
                     phase: pp.phase,
                     epoch: p.epoch,
                     epochs: p.epochs,
                     loss: p.loss,
                     eta_s: p.eta_s,
                     pks: pp.trainer.map(Trainer::pks).unwrap_or_default(),
-                }));
-            }
-        },
+                },
+            );
+        }),
     )
     .map_err(|e| e.to_string())?;
     Ok(match outcome {

@@ -13,7 +13,7 @@
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
@@ -137,6 +137,24 @@ pub enum PolicyTrainError {
         /// Its image-latent state signals.
         signals: usize,
     },
+}
+
+/// `report`, called at most once per `period` and always at a phase's
+/// last epoch: the progress callback of a run whose watchers (the station's
+/// events, a training server's status) want a few updates a second.
+pub fn every(
+    period: Duration,
+    mut report: impl FnMut(&PhaseProgress<'_>),
+) -> impl FnMut(&PhaseProgress<'_>) {
+    let mut last = Instant::now().checked_sub(period);
+    move |pp| {
+        let p = pp.progress;
+        if p.epoch != p.epochs && last.is_some_and(|t| t.elapsed() < period) {
+            return;
+        }
+        last = Some(Instant::now());
+        report(pp);
+    }
 }
 
 /// Train a policy on `episodes` as `job` says; `frames[k]` is episode `k`'s

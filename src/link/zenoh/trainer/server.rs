@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use base64::Engine;
 use zenoh::Wait;
@@ -29,7 +29,7 @@ use crate::link::zenoh::store::{self, read_file_range, Selection, CHUNK_BYTES};
 use crate::link::LinkError;
 use crate::model::checkpoint::{sidecar_path, Checkpoint};
 use crate::model::policy_train::{
-    train_policy, PhaseProgress, PolicyTrainJob, DEFAULT_AE_CHECKPOINT_EVERY,
+    every, train_policy, PhaseProgress, PolicyTrainJob, DEFAULT_AE_CHECKPOINT_EVERY,
 };
 use crate::model::train::{TrainConfig, TrainOutcome};
 use crate::profile::RobotProfile;
@@ -372,6 +372,8 @@ fn submit(
     if request.settings.epochs == 0 {
         return Err("settings.epochs: must be at least 1".into());
     }
+    validate_id(&request.episodes_store)
+        .map_err(|err| format!("episodes_store: `{}`: {err}", request.episodes_store))?;
     for e in &request.episodes {
         validate_id(&e.id).map_err(|err| format!("episodes: `{}`: {err}", e.id))?;
     }
@@ -563,18 +565,13 @@ fn run(
         resume: None,
         warm: warm.as_ref(),
     };
-    let mut last_update = Instant::now() - PROGRESS_EVERY;
     let outcome = train_policy(
         &job,
         &mut episodes,
         &frames,
         cancel,
-        |pp: &PhaseProgress<'_>| {
+        every(PROGRESS_EVERY, |pp: &PhaseProgress<'_>| {
             let p = pp.progress;
-            if last_update.elapsed() < PROGRESS_EVERY && p.epoch != p.epochs {
-                return;
-            }
-            last_update = Instant::now();
             let pks = pp
                 .trainer
                 .map(crate::model::train::Trainer::pks)
@@ -590,7 +587,7 @@ fn run(
                     s.pks = pks;
                 }
             });
-        },
+        }),
     )
     .map_err(|e| e.to_string())?;
     let (checkpoint, wall_s, start) = match outcome {
