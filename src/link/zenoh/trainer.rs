@@ -270,7 +270,7 @@ pub enum RemoteTrainError {
         source: std::io::Error,
     },
     /// No server of that name answered.
-    #[error("no training server `{0}` answered within {1:?} (is `kata trainer serve --name {0}` running and reachable?)")]
+    #[error("no training server `{0}` answered in {1:.1?} (is `kata trainer serve --name {0}` running and reachable?)")]
     NoAnswer(String, Duration),
     /// The server answered with an error.
     #[error("training server `{server}`: {message}")]
@@ -391,7 +391,10 @@ impl<'a> TrainerClient<'a> {
                     std::thread::sleep(Duration::from_millis(100));
                 }
                 Err(AskError::NoAnswer) => {
-                    return Err(RemoteTrainError::NoAnswer(self.server.clone(), timeout))
+                    return Err(RemoteTrainError::NoAnswer(
+                        self.server.clone(),
+                        start.elapsed(),
+                    ))
                 }
                 Err(AskError::Setup(m)) => return Err(LinkError::Setup(m).into()),
                 Err(AskError::Remote(message)) => {
