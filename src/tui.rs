@@ -82,11 +82,15 @@ pub fn draw(frame: &mut Frame, app: &App, theme: &Theme) {
         frame.render_widget(Paragraph::new("kata: window too small"), area);
         return;
     }
+    let hints = key_hints(app, theme);
+    // The hints take up to four lines when one is too narrow for them, so that every key of the tab, and help, quit and e-stop, stay
+    // on screen.
+    let hint_rows = wrapped_rows(&hints, area.width as usize).clamp(1, 4) as u16;
     let [tabs, body, status, keys] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Min(3),
         Constraint::Length(1),
-        Constraint::Length(1),
+        Constraint::Length(hint_rows),
     ])
     .areas(area);
     draw_tabs(frame, app, theme, tabs);
@@ -97,7 +101,7 @@ pub fn draw(frame: &mut Frame, app: &App, theme: &Theme) {
         Tab::Play => play::draw(frame, app, theme, body),
     }
     draw_status(frame, app, theme, status);
-    draw_key_hints(frame, app, theme, keys);
+    frame.render_widget(Paragraph::new(hints).wrap(Wrap { trim: true }), keys);
     match &app.popup {
         Some(Popup::Help) => draw_help(frame, app, theme, area),
         Some(Popup::ConfirmQuit) => draw_confirm(
@@ -209,8 +213,8 @@ fn draw_status(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     frame.render_widget(Paragraph::new(Line::from(spans)), area);
 }
 
-/// One line of the current tab's keys, then help, quit and e-stop.
-fn draw_key_hints(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
+/// The current tab's keys, then help, quit and e-stop, as one line of text.
+fn key_hints(app: &App, theme: &Theme) -> Line<'static> {
     let mut spans = Vec::new();
     let bindings = app.bindings();
     let tab_keys = bindings
@@ -228,7 +232,31 @@ fn draw_key_hints(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
         ));
         spans.push(Span::raw(format!(" {}  ", short(&b.what))));
     }
-    frame.render_widget(Paragraph::new(Line::from(spans)), area);
+    Line::from(spans)
+}
+
+/// How many rows `line` takes when wrapped at word boundaries to `width`,
+/// the spaces between words counted as they are (a wrapped row drops the
+/// spaces it starts with).
+fn wrapped_rows(line: &Line<'_>, width: usize) -> usize {
+    let text: String = line.spans.iter().map(|s| s.content.as_ref()).collect();
+    let (mut rows, mut used, mut gap) = (1, 0, 0);
+    for word in text.split(' ') {
+        if word.is_empty() {
+            gap += 1;
+            continue;
+        }
+        let w = word.chars().count();
+        let need = if used == 0 { w } else { used + gap + 1 + w };
+        if need <= width || used == 0 {
+            used = need;
+        } else {
+            rows += 1;
+            used = w;
+        }
+        gap = 0;
+    }
+    rows
 }
 
 /// The first few words of a key's description, for the hint line.
