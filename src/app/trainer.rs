@@ -16,7 +16,7 @@ use std::time::Duration;
 use super::event::{Event, TrainerEvent};
 use crate::episode::align::{is_training_episode, load_training_set};
 use crate::episode::store::EpisodeStore;
-use crate::link::zenoh::trainer::{request_for, JobState, TrainSettingsV1, TrainerClient};
+use crate::link::zenoh::trainer::{request_for, JobNews, JobState, TrainSettingsV1, TrainerClient};
 use crate::model::checkpoint::Checkpoint;
 use crate::model::policy_train::{
     every, train_policy, PhaseProgress, PolicyTrainJob, TrainPhase, DEFAULT_AE_CHECKPOINT_EVERY,
@@ -140,8 +140,6 @@ fn train_remote(
     events: &Sender<Event>,
 ) -> Result<Option<TrainerEvent>, String> {
     let server = &remote.server;
-    let warm = Some(job.checkpoint.as_path())
-        .filter(|p| job.warm && crate::model::checkpoint::sidecar_path(p).exists());
     let settings = TrainSettingsV1 {
         epochs: job.epochs,
         seed: job.seed,
@@ -149,6 +147,7 @@ fn train_remote(
         ae_epochs: job.ae_epochs,
     };
     let station = crate::episode::meta::station_name();
+    let warm = job.warm.then_some(job.checkpoint.as_path());
     let request = request_for(
         profile,
         &remote.robot,
@@ -158,7 +157,7 @@ fn train_remote(
         warm,
     )
     .map_err(|e| e.to_string())?;
-    let labels = EpisodeStore::new(&job.episodes)
+    let mut labels: Vec<_> = EpisodeStore::new(&job.episodes)
         .list()
         .map_err(|e| e.to_string())?
         .into_iter()
@@ -166,77 +165,81 @@ fn train_remote(
         .map(|i| i.meta.labels)
         .collect();
     let client = TrainerClient::new(&remote.session, server);
-    let reply = client
-        .submit(&request, &job.episodes)
-        .map_err(|e| e.to_string())?;
-    let id = reply.status.id.clone();
-    send(
-        events,
-        TrainerEvent::Started {
-            episodes: request.episodes.iter().map(|e| e.id.clone()).collect(),
-            labels,
-            epochs: job.epochs,
-        },
-    );
-    send(
-        events,
-        TrainerEvent::Note {
-            text: if reply.created {
-                format!(
-                    "job {id} on `{server}`: {} episodes, {} sent",
-                    reply.status.episodes, reply.status.fetched
-                )
-            } else {
-                format!(
-                    "attached to job {id} on `{server}` ({})",
-                    reply.status.state.name()
-                )
-            },
-        },
-    );
     let mut queued_at = None;
-    let end = client
-        .follow(&id, cancel, &mut |s| {
-            if s.state == JobState::Queued && queued_at != Some(s.queue_position) {
-                queued_at = Some(s.queue_position);
-                send(
-                    events,
-                    TrainerEvent::Note {
-                        text: format!(
-                            "job {id} on `{server}`: queued, position {}",
-                            s.queue_position
-                        ),
-                    },
-                );
-            }
-            let phase = match s.phase.as_deref() {
-                Some("autoencoder") => TrainPhase::Autoencoder,
-                Some(_) => TrainPhase::Rnnpb,
-                None => return,
-            };
-            if s.state == JobState::Training && s.epoch > 0 {
-                send(
-                    events,
-                    TrainerEvent::Progress {
-                        phase,
-                        epoch: s.epoch,
-                        epochs: s.epochs,
-                        loss: s.loss.unwrap_or(f64::NAN),
-                        eta_s: s.eta_s.unwrap_or(0.0),
-                        pks: s.pks.clone(),
-                    },
-                );
-            }
-        })
+    let run = client
+        .train(
+            &request,
+            &job.episodes,
+            &job.checkpoint,
+            cancel,
+            &mut |news| {
+                let s = match news {
+                    JobNews::Submitted(reply) => {
+                        let id = &reply.status.id;
+                        send(
+                            events,
+                            TrainerEvent::Started {
+                                episodes: request.episodes.iter().map(|e| e.id.clone()).collect(),
+                                labels: std::mem::take(&mut labels),
+                                epochs: job.epochs,
+                            },
+                        );
+                        let text = if reply.created {
+                            format!(
+                                "job {id} on `{server}`: {} episodes, {} sent",
+                                reply.status.episodes, reply.status.fetched
+                            )
+                        } else {
+                            format!(
+                                "attached to job {id} on `{server}` ({})",
+                                reply.status.state.name()
+                            )
+                        };
+                        send(events, TrainerEvent::Note { text });
+                        return;
+                    }
+                    JobNews::Status(s) => s,
+                };
+                if s.state == JobState::Queued && queued_at != Some(s.queue_position) {
+                    queued_at = Some(s.queue_position);
+                    send(
+                        events,
+                        TrainerEvent::Note {
+                            text: format!(
+                                "job {} on `{server}`: queued, position {}",
+                                s.id, s.queue_position
+                            ),
+                        },
+                    );
+                }
+                let phase = match s.phase.as_deref() {
+                    Some("autoencoder") => TrainPhase::Autoencoder,
+                    Some(_) => TrainPhase::Rnnpb,
+                    None => return,
+                };
+                if s.state == JobState::Training && s.epoch > 0 {
+                    send(
+                        events,
+                        TrainerEvent::Progress {
+                            phase,
+                            epoch: s.epoch,
+                            epochs: s.epochs,
+                            loss: s.loss.unwrap_or(f64::NAN),
+                            eta_s: s.eta_s.unwrap_or(0.0),
+                            pks: s.pks.clone(),
+                        },
+                    );
+                }
+            },
+        )
         .map_err(|e| e.to_string())?;
+    let end = run.status;
+    let id = &end.id;
     match end.state {
         JobState::Finished => {}
         JobState::Cancelled => return Ok(None),
         _ => return Err(format!("job {id} on `{server}`: {}", end.message)),
     }
-    client
-        .fetch_checkpoint(&end, &job.checkpoint)
-        .map_err(|e| e.to_string())?;
     let result = end.result.as_ref();
     Ok(Some(TrainerEvent::Finished {
         checkpoint: job.checkpoint.clone(),

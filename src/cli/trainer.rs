@@ -11,7 +11,7 @@ use clap::{Args, Subcommand};
 use super::progress::ProgressLine;
 use super::ZenohArgs;
 use crate::link::zenoh::trainer::{
-    request_for, JobState, JobStatusV1, TrainSettingsV1, TrainerClient, TrainerServer,
+    request_for, JobNews, JobState, JobStatusV1, TrainSettingsV1, TrainerClient, TrainerServer,
 };
 use crate::link::zenoh::Role;
 use crate::model::train::TrainProgress;
@@ -172,11 +172,6 @@ pub fn train_remote(
     dir: &Path,
     out: &Path,
 ) -> Result<ExitCode> {
-    let warm = if args.scratch {
-        None
-    } else {
-        Some(out).filter(|p| crate::model::checkpoint::sidecar_path(p).exists())
-    };
     let station = crate::episode::meta::station_name();
     let settings = TrainSettingsV1 {
         epochs: args.epochs,
@@ -184,72 +179,76 @@ pub fn train_remote(
         pb_dim: args.pb_dim.unwrap_or(profile.pb_dim),
         ae_epochs: args.ae_epochs,
     };
+    let warm = (!args.scratch).then_some(out);
     let request = request_for(profile, robot, &station, dir, settings, warm)
         .with_context(|| format!("preparing the job from {}", dir.display()))?;
     let session = open(&args.zenoh)?;
     let client = TrainerClient::new(&session, server);
-    let reply = client
-        .submit(&request, dir)
-        .with_context(|| format!("submitting to training server `{server}`"))?;
-    let job = reply.status.id.clone();
-    if reply.created {
-        eprintln!(
-            "job {job} on `{server}`: {} episodes ({} sent, the rest it had){}",
-            reply.status.episodes,
-            reply.status.fetched,
-            if warm.is_some() {
-                format!(", continuing from {}", out.display())
-            } else {
-                String::new()
-            }
-        );
-    } else {
-        eprintln!(
-            "attached to job {job} on `{server}` (the same episodes and settings): {}",
-            describe(&reply.status)
-        );
-    }
     let never = AtomicBool::new(false);
     let mut bar = ProgressLine::new(server.to_string());
     let mut last_state = None;
     let mut phase = None;
-    let end = client.follow(&job, &never, &mut |s| {
-        if last_state != Some(s.state) {
-            last_state = Some(s.state);
-            if s.state == JobState::Queued {
-                eprintln!("job {job}: queued, position {}", s.queue_position);
-            }
-        }
-        if s.state == JobState::Training && s.epoch > 0 {
-            if phase.as_ref() != s.phase.as_ref() {
-                if phase.is_some() {
-                    bar.finish();
+    let run = client
+        .train(&request, dir, out, &never, &mut |news| match news {
+            JobNews::Submitted(reply) if reply.created => eprintln!(
+                "job {} on `{server}`: {} episodes ({} sent, the rest it had){}",
+                reply.status.id,
+                reply.status.episodes,
+                reply.status.fetched,
+                if request.warm.is_some() {
+                    format!(", continuing from {}", out.display())
+                } else {
+                    String::new()
                 }
-                phase = s.phase.clone();
-                bar = ProgressLine::new(format!("{server} {}", s.phase.as_deref().unwrap_or("")));
+            ),
+            JobNews::Submitted(reply) => eprintln!(
+                "attached to job {} on `{server}` (the same episodes and settings): {}",
+                reply.status.id,
+                describe(&reply.status)
+            ),
+            JobNews::Status(s) => {
+                if last_state != Some(s.state) {
+                    last_state = Some(s.state);
+                    if s.state == JobState::Queued {
+                        eprintln!("job {}: queued, position {}", s.id, s.queue_position);
+                    }
+                }
+                if s.state == JobState::Training && s.epoch > 0 {
+                    if phase.as_ref() != s.phase.as_ref() {
+                        if phase.is_some() {
+                            bar.finish();
+                        }
+                        phase = s.phase.clone();
+                        bar = ProgressLine::new(format!(
+                            "{server} {}",
+                            s.phase.as_deref().unwrap_or("")
+                        ));
+                    }
+                    bar.update(&TrainProgress {
+                        epoch: s.epoch,
+                        epochs: s.epochs,
+                        loss: s.loss.unwrap_or(f64::NAN),
+                        elapsed_s: s.elapsed_s,
+                        eta_s: s.eta_s.unwrap_or(0.0),
+                        best_loss: f64::NAN,
+                        lr: 0.0,
+                    });
+                }
             }
-            bar.update(&TrainProgress {
-                epoch: s.epoch,
-                epochs: s.epochs,
-                loss: s.loss.unwrap_or(f64::NAN),
-                elapsed_s: s.elapsed_s,
-                eta_s: s.eta_s.unwrap_or(0.0),
-                best_loss: f64::NAN,
-                lr: 0.0,
-            });
-        }
-    })?;
+        })
+        .with_context(|| format!("training on `{server}` into {}", out.display()))?;
     if phase.is_some() {
         bar.finish();
     }
-    match end.state {
-        JobState::Finished => {}
-        JobState::Cancelled => bail!("job {job} on `{server}` was cancelled: {}", end.message),
+    let end = &run.status;
+    let job = &end.id;
+    let ckpt = match (end.state, &run.checkpoint) {
+        (JobState::Finished, Some(ckpt)) => ckpt,
+        (JobState::Cancelled, _) => {
+            bail!("job {job} on `{server}` was cancelled: {}", end.message)
+        }
         _ => bail!("job {job} on `{server}` failed: {}", end.message),
-    }
-    let ckpt = client
-        .fetch_checkpoint(&end, out)
-        .with_context(|| format!("fetching job {job}'s checkpoint into {}", out.display()))?;
+    };
     let r = end.result.as_ref();
     eprintln!(
         "done on `{server}`: {} epochs in {:.1} s ({}), kept epoch {} with loss {:.3e}; checkpoint verified (weights sha256 {}), written to {} (+ .json)",

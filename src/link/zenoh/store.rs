@@ -421,6 +421,37 @@ pub(crate) fn ask(
     }
 }
 
+/// [`ask`], asking again for [`FIRST_ANSWER_PATIENCE`] while nothing
+/// answers: what a first query to a store or a training server does.
+pub(crate) fn ask_patiently(
+    session: &zenoh::Session,
+    selector: &str,
+    payload: Option<Vec<u8>>,
+    timeout: Duration,
+) -> Result<Vec<u8>, AskError> {
+    let start = Instant::now();
+    loop {
+        match ask(session, selector, payload.clone(), timeout) {
+            Err(AskError::NoAnswer) if start.elapsed() < FIRST_ANSWER_PATIENCE => {
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            other => return other,
+        }
+    }
+}
+
+/// A failed query to store `store` as a [`StoreSyncError`].
+fn store_error(store: &str, timeout: Duration) -> impl FnOnce(AskError) -> StoreSyncError + '_ {
+    move |e| match e {
+        AskError::Setup(m) => LinkError::Setup(m).into(),
+        AskError::NoAnswer => StoreSyncError::NoAnswer(store.to_string(), timeout),
+        AskError::Remote(message) => StoreSyncError::Remote {
+            store: store.to_string(),
+            message,
+        },
+    }
+}
+
 /// One query to store `store` that expects a single answer: its payload.
 fn query_one(
     session: &zenoh::Session,
@@ -428,34 +459,20 @@ fn query_one(
     selector: &str,
     timeout: Duration,
 ) -> Result<Vec<u8>, StoreSyncError> {
-    ask(session, selector, None, timeout).map_err(|e| match e {
-        AskError::Setup(m) => LinkError::Setup(m).into(),
-        AskError::NoAnswer => StoreSyncError::NoAnswer(store.to_string(), timeout),
-        AskError::Remote(message) => StoreSyncError::Remote {
-            store: store.to_string(),
-            message,
-        },
-    })
+    ask(session, selector, None, timeout).map_err(store_error(store, timeout))
 }
 
 /// How long a first query keeps asking while nothing answers: a session
 /// connects to its router in the background, and a store just declared
 /// takes a moment to be known through it.
-pub(crate) const FIRST_ANSWER_PATIENCE: Duration = Duration::from_secs(5);
+const FIRST_ANSWER_PATIENCE: Duration = Duration::from_secs(5);
 
 /// The index of store `store` (asking again for a few seconds while no
 /// store of that name answers).
 pub fn fetch_index(session: &zenoh::Session, store: &str) -> Result<StoreIndexV1, StoreSyncError> {
     let selector = format!("{STORE_PREFIX}/{store}/index");
-    let start = Instant::now();
-    let bytes = loop {
-        match query_one(session, store, &selector, QUERY_TIMEOUT) {
-            Err(StoreSyncError::NoAnswer(..)) if start.elapsed() < FIRST_ANSWER_PATIENCE => {
-                std::thread::sleep(Duration::from_millis(100));
-            }
-            other => break other?,
-        }
-    };
+    let bytes = ask_patiently(session, &selector, None, QUERY_TIMEOUT)
+        .map_err(store_error(store, QUERY_TIMEOUT))?;
     let index: StoreIndexV1 =
         serde_json::from_slice(&bytes).map_err(|e| StoreSyncError::Remote {
             store: store.to_string(),

@@ -35,7 +35,7 @@ use sha2::{Digest, Sha256};
 
 pub use server::TrainerServer;
 
-use super::store::{self, ask, AskError, StoreServer, StoreSyncError, CHUNK_BYTES};
+use super::store::{self, ask_patiently, AskError, StoreServer, StoreSyncError, CHUNK_BYTES};
 use crate::episode::align::is_training_episode;
 use crate::episode::store::{EpisodeStore, StoreError};
 use crate::link::LinkError;
@@ -306,7 +306,7 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RemoteTrainError + '_ {
 
 /// The job that trains on the training episodes of `dir` (in the order
 /// local training takes them) with `settings`, continuing from the
-/// checkpoint at `warm` if given. `profile_toml` is the profile's source.
+/// checkpoint at `warm` when one is there (its sidecar exists).
 pub fn request_for(
     profile: &RobotProfile,
     robot: &str,
@@ -329,7 +329,7 @@ pub fn request_for(
     if episodes.is_empty() {
         return Err(RemoteTrainError::NoEpisodes(dir.to_path_buf()));
     }
-    let warm = match warm {
+    let warm = match warm.filter(|p| sidecar_path(p).exists()) {
         Some(path) => {
             let weights = fs::read(path).map_err(io(path))?;
             let side = sidecar_path(path);
@@ -354,6 +354,26 @@ pub fn request_for(
     })
 }
 
+/// What a remote run reports as it goes ([`TrainerClient::train`]).
+#[derive(Debug, Clone, Copy)]
+pub enum JobNews<'a> {
+    /// The server took the job, or attached the submission to the same one.
+    Submitted(&'a SubmitReplyV1),
+    /// The job's status, a few times a second.
+    Status(&'a JobStatusV1),
+}
+
+/// How a remote run ended: the job's last status and, when it finished,
+/// its verified checkpoint (written where [`TrainerClient::train`] was
+/// told).
+#[derive(Debug)]
+pub struct RemoteRun {
+    /// The last status (finished, failed or cancelled).
+    pub status: JobStatusV1,
+    /// The checkpoint, when the job finished.
+    pub checkpoint: Option<Checkpoint>,
+}
+
 /// A station's handle on training server `server`.
 pub struct TrainerClient<'a> {
     session: &'a zenoh::Session,
@@ -374,8 +394,8 @@ impl<'a> TrainerClient<'a> {
         &self.server
     }
 
-    /// Ask `path` under the server's keys; asks again for a few seconds
-    /// while nothing answers (a session just opened is still connecting).
+    /// Ask `path` under the server's keys ([`ask_patiently`]: a session
+    /// just opened is still connecting).
     fn ask_raw(
         &self,
         path: &str,
@@ -384,27 +404,14 @@ impl<'a> TrainerClient<'a> {
     ) -> Result<Vec<u8>, RemoteTrainError> {
         let selector = format!("{TRAINER_PREFIX}/{}/{path}", self.server);
         let start = Instant::now();
-        loop {
-            match ask(self.session, &selector, payload.clone(), timeout) {
-                Ok(bytes) => return Ok(bytes),
-                Err(AskError::NoAnswer) if start.elapsed() < store::FIRST_ANSWER_PATIENCE => {
-                    std::thread::sleep(Duration::from_millis(100));
-                }
-                Err(AskError::NoAnswer) => {
-                    return Err(RemoteTrainError::NoAnswer(
-                        self.server.clone(),
-                        start.elapsed(),
-                    ))
-                }
-                Err(AskError::Setup(m)) => return Err(LinkError::Setup(m).into()),
-                Err(AskError::Remote(message)) => {
-                    return Err(RemoteTrainError::Remote {
-                        server: self.server.clone(),
-                        message,
-                    })
-                }
-            }
-        }
+        ask_patiently(self.session, &selector, payload, timeout).map_err(|e| match e {
+            AskError::NoAnswer => RemoteTrainError::NoAnswer(self.server.clone(), start.elapsed()),
+            AskError::Setup(m) => LinkError::Setup(m).into(),
+            AskError::Remote(message) => RemoteTrainError::Remote {
+                server: self.server.clone(),
+                message,
+            },
+        })
     }
 
     fn ask_json<T: DeserializeOwned>(
@@ -476,6 +483,28 @@ impl<'a> TrainerClient<'a> {
             }
             std::thread::sleep(POLL_EVERY);
         }
+    }
+
+    /// The whole remote run: submit `request` (serving `dir`), follow the
+    /// job to its end (cancelling it once `cancel` is set), and, when it
+    /// finished, fetch and verify its checkpoint into `out`. `on` hears of
+    /// the submission and of every status.
+    pub fn train(
+        &self,
+        request: &JobRequestV1,
+        dir: &Path,
+        out: &Path,
+        cancel: &AtomicBool,
+        on: &mut dyn FnMut(JobNews<'_>),
+    ) -> Result<RemoteRun, RemoteTrainError> {
+        let reply = self.submit(request, dir)?;
+        on(JobNews::Submitted(&reply));
+        let status = self.follow(&reply.status.id, cancel, &mut |s| on(JobNews::Status(s)))?;
+        let checkpoint = match status.state {
+            JobState::Finished => Some(self.fetch_checkpoint(&status, out)?),
+            _ => None,
+        };
+        Ok(RemoteRun { status, checkpoint })
     }
 
     /// Fetch finished job `status`'s checkpoint, check both files against

@@ -364,11 +364,7 @@ fn submit(
             .max();
         format!("{}-{}", n.unwrap_or(0) + 1, &key[..8])
     };
-    let profile = RobotProfile::from_toml_str(
-        &request.profile_toml,
-        Path::new(&format!("job {id}: {}", request.profile_origin)),
-    )
-    .map_err(|e| e.to_string())?;
+    let profile = job_profile(&id, &request)?;
     if request.settings.epochs == 0 {
         return Err("settings.epochs: must be at least 1".into());
     }
@@ -440,6 +436,16 @@ fn submit(
         status,
         created: true,
     })
+}
+
+/// Job `id`'s robot profile, from the TOML text the request carries; the
+/// error names the job and where the profile came from.
+fn job_profile(id: &str, request: &JobRequestV1) -> Result<RobotProfile, String> {
+    RobotProfile::from_toml_str(
+        &request.profile_toml,
+        Path::new(&format!("job {id}: {}", request.profile_origin)),
+    )
+    .map_err(|e| e.to_string())
 }
 
 /// Pull the request's episodes the cache lacks from the station's store and
@@ -531,11 +537,7 @@ fn run(
     cancel: &AtomicBool,
 ) -> Result<Option<JobResultV1>, String> {
     let dir = shared.job_dir(id);
-    let profile = RobotProfile::from_toml_str(
-        &request.profile_toml,
-        Path::new(&format!("job {id}: {}", request.profile_origin)),
-    )
-    .map_err(|e| e.to_string())?;
+    let profile = job_profile(id, request)?;
     let ids: Vec<String> = request.episodes.iter().map(|e| e.id.clone()).collect();
     let loaded = load_listed(&shared.episodes_dir(), &profile, &ids).map_err(|e| e.to_string())?;
     let (mut episodes, frames): (Vec<_>, Vec<_>) =
