@@ -186,48 +186,66 @@ impl StoreServer {
     ) -> Result<StoreServer, StoreSyncError> {
         crate::episode::meta::validate_id(name)
             .map_err(|e| LinkError::Setup(format!("store name `{name}`: {e}")))?;
-        let key = format!("{STORE_PREFIX}/{name}/**");
-        let setup = |what: &str| {
-            let key = key.clone();
-            let what = what.to_string();
-            move |e: zenoh::Error| LinkError::Setup(format!("cannot {what} `{key}`: {e}"))
-        };
-        let queryable = session
-            .declare_queryable(&key)
-            .wait()
-            .map_err(setup("declare the queryable"))?;
-        let token = session
-            .liveliness()
-            .declare_token(format!("{STORE_PREFIX}/{name}"))
-            .wait()
-            .map_err(setup("declare the liveliness token"))?;
         let stop = Arc::new(AtomicBool::new(false));
-        let (stop2, name, dir, session) = (
-            stop.clone(),
-            name.to_string(),
-            dir.to_path_buf(),
-            session.clone(),
-        );
-        let thread = std::thread::Builder::new()
-            .name(format!("store-{name}"))
-            .spawn(move || {
-                let _token = token;
-                let store = EpisodeStore::new(&dir);
-                let mut hashes = HashCache::default();
-                while !stop2.load(Ordering::Relaxed) {
-                    match queryable.recv_timeout(Duration::from_millis(100)) {
-                        Ok(Some(query)) => answer(&session, &name, &store, &mut hashes, &query),
-                        Ok(None) => {}
-                        Err(_) => break,
-                    }
-                }
-            })
-            .map_err(|e| LinkError::Setup(format!("cannot start the store thread: {e}")))?;
+        let flag = stop.clone();
+        let (answering, owner) = (session.clone(), name.to_string());
+        let store = EpisodeStore::new(dir);
+        let mut hashes = HashCache::default();
+        let thread = serve_queries(
+            session,
+            STORE_PREFIX,
+            name,
+            move || flag.load(Ordering::Relaxed),
+            move |query| answer(&answering, &owner, &store, &mut hashes, query),
+        )?;
         Ok(StoreServer {
             stop,
             thread: Some(thread),
         })
     }
+}
+
+/// Serve the queries to `PREFIX/NAME/**` on a thread of its own, with the
+/// liveliness token `PREFIX/NAME` declared while it runs, until `stopped`
+/// says so: the loop of the episode store and of the training server.
+pub(crate) fn serve_queries(
+    session: &zenoh::Session,
+    prefix: &str,
+    name: &str,
+    stopped: impl Fn() -> bool + Send + 'static,
+    mut answer: impl FnMut(&zenoh::query::Query) + Send + 'static,
+) -> Result<JoinHandle<()>, LinkError> {
+    let key = format!("{prefix}/{name}/**");
+    let queryable = session
+        .declare_queryable(&key)
+        .wait()
+        .map_err(|e| LinkError::Setup(format!("cannot declare the queryable `{key}`: {e}")))?;
+    let token_key = format!("{prefix}/{name}");
+    let token = session
+        .liveliness()
+        .declare_token(&token_key)
+        .wait()
+        .map_err(|e| {
+            LinkError::Setup(format!(
+                "cannot declare the liveliness token `{token_key}`: {e}"
+            ))
+        })?;
+    std::thread::Builder::new()
+        .name(format!(
+            "{}-{name}",
+            prefix.rsplit('/').next().unwrap_or(prefix)
+        ))
+        .spawn(move || {
+            let _token = token;
+            while !stopped() {
+                match queryable.recv_timeout(Duration::from_millis(100)) {
+                    Ok(Some(query)) => answer(&query),
+                    Ok(None) => {}
+                    Err(_) => break,
+                }
+            }
+        })
+        .map_err(|e| LinkError::Setup(format!("cannot start the thread for `{key}`: {e}")))
 }
 
 impl Drop for StoreServer {

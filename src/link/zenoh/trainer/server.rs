@@ -25,7 +25,7 @@ use super::{
 };
 use crate::episode::align::load_listed;
 use crate::episode::meta::validate_id;
-use crate::link::zenoh::store::{self, read_file_range, Selection, CHUNK_BYTES};
+use crate::link::zenoh::store::{self, read_file_range, serve_queries, Selection, CHUNK_BYTES};
 use crate::link::LinkError;
 use crate::model::checkpoint::{sidecar_path, Checkpoint};
 use crate::model::policy_train::{
@@ -130,16 +130,6 @@ impl TrainerServer {
         validate_id(name).map_err(|e| LinkError::Setup(format!("trainer name `{name}`: {e}")))?;
         fs::create_dir_all(dir.join("jobs"))
             .map_err(|e| LinkError::Setup(format!("cannot create {}: {e}", dir.display())))?;
-        let key = format!("{TRAINER_PREFIX}/{name}/**");
-        let queryable = session
-            .declare_queryable(&key)
-            .wait()
-            .map_err(|e| LinkError::Setup(format!("cannot declare the queryable `{key}`: {e}")))?;
-        let token = session
-            .liveliness()
-            .declare_token(format!("{TRAINER_PREFIX}/{name}"))
-            .wait()
-            .map_err(|e| LinkError::Setup(format!("cannot declare the liveliness token: {e}")))?;
         let jobs = load_jobs(name, dir);
         let shared = Arc::new(Shared {
             name: name.to_string(),
@@ -148,27 +138,23 @@ impl TrainerServer {
             wake: Condvar::new(),
             stop: AtomicBool::new(false),
         });
-        let spawn = |what: &str, f: Box<dyn FnOnce() + Send>| {
-            std::thread::Builder::new()
-                .name(format!("trainer-{what}"))
-                .spawn(f)
-                .map_err(|e| LinkError::Setup(format!("cannot start the {what} thread: {e}")))
-        };
-        let (s1, s2, session) = (shared.clone(), shared.clone(), session.clone());
-        let answers = spawn(
-            "queries",
-            Box::new(move || {
-                let _token = token;
-                while !s1.stop.load(Ordering::Relaxed) {
-                    match queryable.recv_timeout(Duration::from_millis(100)) {
-                        Ok(Some(query)) => answer(&session, &s1, &query),
-                        Ok(None) => {}
-                        Err(_) => break,
-                    }
-                }
-            }),
+        let (s1, s2, s3, answering) = (
+            shared.clone(),
+            shared.clone(),
+            shared.clone(),
+            session.clone(),
+        );
+        let answers = serve_queries(
+            session,
+            TRAINER_PREFIX,
+            name,
+            move || s1.stop.load(Ordering::Relaxed),
+            move |query| answer(&answering, &s2, query),
         )?;
-        let worker = spawn("worker", Box::new(move || work(&s2)))?;
+        let worker = std::thread::Builder::new()
+            .name(format!("trainer-{name}-worker"))
+            .spawn(move || work(&s3))
+            .map_err(|e| LinkError::Setup(format!("cannot start the worker thread: {e}")))?;
         Ok(TrainerServer {
             shared,
             threads: vec![answers, worker],
