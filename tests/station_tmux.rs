@@ -80,10 +80,13 @@ fn has_tmux() -> bool {
     ok
 }
 
-/// `last run mean 123 N` on the Play tab.
-fn last_mean(screen: &str) -> Option<f64> {
+/// `last run mean 123 N (run 4)` on the Play tab: the mean and the run.
+fn last_mean(screen: &str) -> Option<(f64, u64)> {
     let i = screen.find("last run mean ")?;
-    screen[i + 14..].split_whitespace().next()?.parse().ok()
+    let mut words = screen[i + 14..].split_whitespace();
+    let mean = words.next()?.parse().ok()?;
+    let run = words.nth(2)?.trim_end_matches(')').parse().ok()?;
+    Some((mean, run))
 }
 
 /// What the station logged about its runs, for a failure message.
@@ -102,15 +105,18 @@ fn station_log(data: &Path) -> String {
         .join("\n")
 }
 
-fn play_once(t: &Tmux, seconds: f64, previous: Option<f64>) -> f64 {
+/// Play for `seconds` and stop: the run's mean tension [N]. The run is the
+/// one after `previous` runs, told apart by its number (two co-contracted
+/// runs can have the same mean to the newton).
+fn play_once(t: &Tmux, seconds: f64, previous: u64) -> f64 {
     t.keys(&["p"]);
     t.wait_for(30, "a running policy", |s| s.contains("PLAYING"));
     std::thread::sleep(Duration::from_secs_f64(seconds));
     t.keys(&["p"]);
     let s = t.wait_for(30, "the run's mean tension", |s| {
-        s.contains("stopped") && last_mean(s).is_some() && last_mean(s) != previous
+        s.contains("stopped") && last_mean(s).is_some_and(|(_, run)| run > previous)
     });
-    last_mean(&s).unwrap()
+    last_mean(&s).map_or(f64::NAN, |(mean, _)| mean)
 }
 
 fn run_station(t: &Tmux, data: &Path) {
@@ -222,17 +228,17 @@ fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
     t.wait_for(10, "the gentle p_k chosen", |s| {
         s.contains("start p: p_k of")
     });
-    let t0 = play_once(&t, 2.0, None);
+    let t0 = play_once(&t, 2.0, 0);
     t.keys(&["F", "F", "F"]);
     t.wait_for(10, "force alpha -3", |s| {
         s.contains("-3.00 (maximise: stronger)")
     });
-    let t1 = play_once(&t, 2.0, Some(t0));
+    let t1 = play_once(&t, 2.0, 1);
     t.keys(&["f", "f", "f", "f", "f", "f"]);
     t.wait_for(10, "force alpha +3", |s| {
         s.contains("+3.00 (minimise: gentler)")
     });
-    let t2 = play_once(&t, 2.0, Some(t1));
+    let t2 = play_once(&t, 2.0, 2);
     eprintln!("{name}: mean tension on screen: {t0} N -> {t1} N -> {t2} N");
     cycle::judge_nudges(t0, t1, t2, || {
         format!(

@@ -108,7 +108,7 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
                 "   tension now {}   last run mean {}",
                 recent_mean.map_or("-".into(), |t| format!("{t:.0} N")),
                 pl.last_mean_tension_n
-                    .map_or("-".into(), |t| format!("{t:.0} N"))
+                    .map_or("-".into(), |t| format!("{t:.0} N (run {})", pl.runs_ended))
             )),
         ]),
         Line::from(format!(
