@@ -6,8 +6,13 @@
 //! - episodes recorded by `kata record` from the simulated arm, with a
 //!   checkpoint trained on them, are exported by `kata export lerobot` and
 //!   read back by LeRobot's loading path with the values, tasks, ids,
-//!   labels and `p_k` kata holds.
+//!   labels and `p_k` kata holds;
+//! - PR2 episodes with the camera exported with `--video` decode with PyAV
+//!   the way LeRobot's `decode_video_frames_pyav` reads them, frame by
+//!   frame at each episode's timestamps, to the frames kata recorded.
 
+#[path = "common/pr2_demos.rs"]
+mod pr2_demos;
 #[path = "common/python.rs"]
 mod python;
 #[path = "common/sim_node.rs"]
@@ -236,5 +241,93 @@ fn recorded_episodes_export_for_lerobots_readers_with_their_p_k() {
             got,
             p.p.iter().map(|v| *v as f32 as f64).collect::<Vec<_>>()
         );
+    }
+}
+
+#[test]
+fn camera_episodes_export_as_mp4_video_that_pyav_decodes_to_the_recorded_frames() {
+    let Some(py) = python::interpreter("interop_lerobot") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let episodes = tmp.path().join("episodes");
+    let profile = kata::robots::profile("pr2").unwrap();
+    pr2_demos::record(&episodes, &profile, 3, 12);
+    let dataset = tmp.path().join("dataset");
+    let said = kata(
+        &[
+            "export",
+            "lerobot",
+            "--episodes",
+            episodes.to_str().unwrap(),
+            "--profile",
+            "pr2",
+            "--video",
+            "--out",
+            dataset.to_str().unwrap(),
+        ],
+        &logs,
+    );
+    assert!(said.contains("1 video file(s)"), "{said}");
+    let raw = tmp.path().join("decoded.rgb");
+    let out = Command::new(&py)
+        .arg(python::script("lerobot_dataset.py"))
+        .args(["video", dataset.to_str().unwrap(), raw.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "lerobot_dataset.py video failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let said: Value = serde_json::from_slice(&out.stdout).unwrap();
+    // What the stream says of itself is what info.json says of it.
+    let info = &said["info"];
+    for stream in said["streams"].as_array().unwrap() {
+        for key in [
+            "video.height",
+            "video.width",
+            "video.codec",
+            "video.pix_fmt",
+            "video.fps",
+        ] {
+            assert_eq!(stream[key], info[key], "{key}");
+        }
+    }
+    let ours = load_training_set(&episodes, &profile).unwrap();
+    let lengths: Vec<u64> = ours.iter().map(|l| l.frames.len() as u64).collect();
+    assert_eq!(said["lengths"], serde_json::json!(lengths));
+    let decoded = std::fs::read(&raw).unwrap();
+    let recorded: Vec<u8> = ours
+        .iter()
+        .flat_map(|l| l.frames.iter().flat_map(|f| f.rgb.iter().copied()))
+        .collect();
+    assert_eq!(decoded.len(), recorded.len());
+    // Luma is lossless: the luma of the decoded pixels is the recorded
+    // one but for rounding in the two colour conversions.
+    let luma = |p: &[u8]| 0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64;
+    let luma_error = decoded
+        .chunks(3)
+        .zip(recorded.chunks(3))
+        .map(|(a, b)| (luma(a) - luma(b)).abs())
+        .sum::<f64>()
+        / (decoded.len() / 3) as f64;
+    // Colour loses what 4:2:0 loses: the simulator's per-pixel image noise
+    // in red and blue, averaged over 2x2 blocks.
+    let diffs: Vec<u32> = decoded
+        .iter()
+        .zip(&recorded)
+        .map(|(a, b)| a.abs_diff(*b) as u32)
+        .collect();
+    let mean = diffs.iter().sum::<u32>() as f64 / diffs.len() as f64;
+    eprintln!("decoded video: mean absolute difference {mean:.3} levels, luma {luma_error:.3}");
+    assert!(luma_error < 1.2, "luma differs by {luma_error:.2} levels");
+    assert!(mean < 2.5, "mean absolute difference {mean:.2} levels");
+    // Frame by frame too, so that no frame comes from another time.
+    let frame_bytes = recorded.len() / lengths.iter().sum::<u64>() as usize;
+    for (k, d) in diffs.chunks(frame_bytes).enumerate() {
+        let m = d.iter().sum::<u32>() as f64 / d.len() as f64;
+        assert!(m < 3.5, "frame {k}: mean absolute difference {m:.2} levels");
     }
 }

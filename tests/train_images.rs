@@ -6,20 +6,12 @@
 //! policy whose vision encodes and reconstructs frames; then `kata train`
 //! on the same episodes.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
 use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
-
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
 use kata::app::policy::{LoadedPolicy, PolicyError};
 use kata::episode::align::load_training_set;
-use kata::episode::meta::{EpisodeKind, EpisodeMeta, Outcome};
-use kata::episode::recording::{RecordOptions, Recorder};
-use kata::link::safety::SafetyFilter;
 use kata::model::ae_engine::AeParams;
 use kata::model::autoencoder::AutoencoderConfig;
 use kata::model::checkpoint::Checkpoint;
@@ -27,120 +19,13 @@ use kata::model::policy_train::{train_policy, PolicyTrainJob, TrainPhase};
 use kata::model::train::{TrainConfig, TrainOutcome};
 use kata::model::vision::Vision;
 use kata::profile::RobotProfile;
-use kata::sim::pr2::kinematics::{Pr2Arms, Side};
-use kata::sim::pr2::scene::SceneCommand;
-use kata::sim::pr2::{Pr2Params, Pr2Sim, REST_LEFT};
-use kata::teleop::mirror::MirrorMap;
-use kata::teleop::pr2_demo::{BoxOpeningDemo, DemoStyle};
-use kata::wire::codec::CommandCodec;
 use kata::wire::image::Frame;
-use kata::wire::msg::{self, Header, JointState, Time};
-use kata::wire::topics::robot_topics;
+
+#[path = "common/pr2_demos.rs"]
+mod pr2_demos;
 
 const EPISODES: usize = 4;
 const TICKS: usize = 16;
-const MS: u64 = 1_000_000;
-
-/// Record `EPISODES` mirrored demonstrations of `TICKS` ticks in lockstep,
-/// as `experiment::pr2::record_demos` does, writing what the robot would
-/// publish: at tick `t` (`200 t` ms) the camera frame, then both arms'
-/// joint states, then the follower command computed from them.
-fn record(dir: &Path, profile: &RobotProfile) {
-    let arms = Arc::new(Pr2Arms::new().unwrap());
-    let mirror = MirrorMap::from_profile(profile).unwrap();
-    let commands = CommandCodec::new(profile);
-    let names: Vec<String> = profile.observed.iter().map(|s| s.name.clone()).collect();
-    let period = profile.control_period_s();
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    for k in 0..EPISODES {
-        let yaw = -20.0 + 40.0 * k as f64 / (EPISODES - 1) as f64;
-        let style = DemoStyle::draw(&mut rng);
-        let mut sim = Pr2Sim::new(Pr2Params::default(), arms.clone(), Some(k as u64));
-        sim.scene_command(&SceneCommand::Yaw(yaw));
-        let mut filter = SafetyFilter::new(profile).unwrap();
-        filter.set_reference(&REST_LEFT).unwrap();
-        let mut demo = BoxOpeningDemo::new(
-            arms.clone(),
-            sim.scene(),
-            sim.joints(Side::Left),
-            style.clone(),
-        );
-        let meta = EpisodeMeta {
-            labels: style.labels(yaw).into_iter().collect::<BTreeMap<_, _>>(),
-            operator: "test".into(),
-            robot: "pr2".into(),
-            robot_profile: profile.name.clone(),
-            robot_profile_hash: profile.source_hash.clone(),
-            device: "scripted".into(),
-            kind: EpisodeKind::Demonstration,
-        };
-        let mut rec =
-            Recorder::create(dir, &format!("demo-{k}"), meta, RecordOptions::default()).unwrap();
-        let mut channel = BTreeMap::new();
-        for t in robot_topics(profile, "pr2") {
-            let id = rec
-                .add_channel(&t.ros_topic, t.type_name, t.schema)
-                .unwrap();
-            channel.insert(t.key, id);
-        }
-        let mut held = REST_LEFT.to_vec();
-        for t in 0..TICKS {
-            let log = t as u64 * 200 * MS;
-            let header = Header {
-                stamp: Time::from_secs_f64(sim.time_s()),
-                frame_id: String::new(),
-            };
-            let image = sim.render().to_image_msg(header.clone());
-            rec.write(
-                channel["pr2/head_camera/image_raw"],
-                log,
-                log,
-                &msg::encode(&image).unwrap(),
-            )
-            .unwrap();
-            let leader = demo.step(period);
-            sim.place_leader(&leader);
-            let measured = sim.measure();
-            let observed: Vec<f64> = measured
-                .left
-                .iter()
-                .chain(&measured.right)
-                .copied()
-                .collect();
-            let js = JointState {
-                header,
-                name: names.clone(),
-                position: observed.clone(),
-                velocity: Vec::new(),
-                effort: Vec::new(),
-            };
-            rec.write(
-                channel["pr2/joint_states"],
-                log + MS,
-                log + MS,
-                &msg::encode(&js).unwrap(),
-            )
-            .unwrap();
-            let wanted = mirror.follower_command(&[], &observed, &held);
-            if let Ok(passed) = filter.filter(&wanted, Some(0.0)) {
-                held = passed.command;
-            }
-            for (topic, a) in commands.encode(&held) {
-                rec.write(
-                    channel[&format!("pr2/{topic}")],
-                    log + 2 * MS,
-                    log + 2 * MS,
-                    &msg::encode(&a).unwrap(),
-                )
-                .unwrap();
-            }
-            let q: [f64; 7] = std::array::from_fn(|i| held[i]);
-            sim.command_left(&q);
-            sim.advance(period);
-        }
-        rec.finish(Outcome::Success, "").unwrap();
-    }
-}
 
 /// Mean absolute pixel error of `vision`'s reconstructions of `frames` [0, 1].
 fn pixel_error(vision: &mut Vision, frames: &[&Frame]) -> f64 {
@@ -165,7 +50,7 @@ fn pr2_episodes_train_one_checkpoint_with_the_autoencoder_and_the_rnnpb() {
     let episodes_dir = tmp.path().join("episodes");
     let profile_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/pr2.toml");
     let profile = RobotProfile::load(&profile_path).unwrap();
-    record(&episodes_dir, &profile);
+    pr2_demos::record(&episodes_dir, &profile, EPISODES, TICKS);
 
     let loaded = load_training_set(&episodes_dir, &profile).unwrap();
     assert_eq!(loaded.len(), EPISODES);

@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 
 use crate::app::paths;
-use crate::episode::lerobot::{self, ExportOptions, ImportOptions};
+use crate::episode::lerobot::{self, ExportOptions, FrameExport, ImportOptions};
 use crate::profile::RobotProfile;
 
 /// `kata export ...`
@@ -24,7 +24,7 @@ pub struct ExportArgs {
 #[derive(Debug, Subcommand)]
 pub enum ExportFormat {
     /// A LeRobot dataset v3.0 (Parquet frames, JSON and Parquet metadata,
-    /// the camera's frames embedded as PNG).
+    /// the camera's frames embedded as PNG or as MP4 video).
     Lerobot(ExportLerobotArgs),
 }
 
@@ -47,8 +47,13 @@ pub struct ExportLerobotArgs {
     #[arg(long)]
     pub profile: Option<String>,
     /// Leave the camera's frames out (they are embedded as PNG by default).
-    #[arg(long = "no-images")]
+    #[arg(long = "no-images", conflicts_with = "video")]
     pub no_images: bool,
+    /// Write the camera's frames as MP4 video under `videos/` (H.264, every
+    /// frame a key frame, lossless but for 4:2:0 chroma) instead of
+    /// embedding them as PNG.
+    #[arg(long)]
+    pub video: bool,
     /// A checkpoint trained on these episodes: each episode's `p_k` goes
     /// into the `kata/p` column of `meta/episodes`.
     #[arg(long)]
@@ -127,7 +132,13 @@ pub fn export(args: &ExportArgs) -> Result<ExitCode> {
             .unwrap_or_else(|| paths::episodes_dir(&robot)),
         out: a.out.clone(),
         robot_type: Some(robot),
-        images: !a.no_images,
+        frames: if a.no_images {
+            FrameExport::None
+        } else if a.video {
+            FrameExport::Video
+        } else {
+            FrameExport::Images
+        },
         checkpoint: a.checkpoint.clone(),
         task: a.task.clone(),
     };
@@ -136,7 +147,7 @@ pub fn export(args: &ExportArgs) -> Result<ExitCode> {
         .with_context(|| format!("exporting to {}", opts.out.display()))?;
     let secs = start.elapsed().as_secs_f64();
     println!(
-        "exported {} episodes ({} frames, {} tasks{}) to {} in {secs:.2} s: {} data file(s), {:.1} MB, {:.0} frames/s",
+        "exported {} episodes ({} frames, {} tasks{}) to {} in {secs:.2} s: {} data file(s){}, {:.1} MB, {:.0} frames/s",
         report.episodes,
         report.frames,
         report.tasks,
@@ -147,6 +158,11 @@ pub fn export(args: &ExportArgs) -> Result<ExitCode> {
         },
         opts.out.display(),
         report.data_files,
+        if report.video_files > 0 {
+            format!(", {} video file(s)", report.video_files)
+        } else {
+            String::new()
+        },
         report.bytes as f64 / 1e6,
         report.frames as f64 / secs.max(1e-9),
     );

@@ -4,7 +4,8 @@
 //! `meta/info.json`, `meta/stats.json`, `meta/tasks.parquet`,
 //! `meta/episodes/chunk-000/file-000.parquet` and the frames in
 //! `data/chunk-XXX/file-YYY.parquet` (one row group per episode), with the
-//! camera's frames embedded as PNG images. [`import`] reads such a dataset
+//! camera's frames embedded as PNG images or as H.264 MP4 video under
+//! `videos/` ([`video`]). [`import`] reads such a dataset
 //! (kata's or another tool's) back into kata episodes: MCAP files that hold
 //! the messages a robot with the given profile would have sent, so training
 //! reads them like any recording.
@@ -27,8 +28,9 @@ use crate::profile::{RobotProfile, Signal, SignalKind, SignalRole};
 pub mod export;
 pub mod import;
 mod stats;
+pub mod video;
 
-pub use export::{export, ExportOptions, ExportReport};
+pub use export::{export, ExportOptions, ExportReport, FrameExport};
 pub use import::{import, ImportOptions, ImportReport};
 
 /// The format version kata writes and reads (`codebase_version`).
@@ -54,8 +56,11 @@ pub const CHUNK_SIZE: u64 = 1000;
 /// A data file is closed once it passes this size [MB]
 /// (LeRobot's `DEFAULT_DATA_FILE_SIZE_IN_MB`).
 pub const DATA_FILE_SIZE_MB: u64 = 100;
-/// LeRobot's `DEFAULT_VIDEO_FILE_SIZE_IN_MB` (kata writes no video).
+/// A video file is closed once it passes this size [MB]
+/// (LeRobot's `DEFAULT_VIDEO_FILE_SIZE_IN_MB`).
 pub const VIDEO_FILE_SIZE_MB: u64 = 200;
+/// Where the camera's video goes (LeRobot's `DEFAULT_VIDEO_PATH`).
+pub const VIDEO_PATH: &str = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
 /// Extra episode columns kata adds: its episode id.
 pub const KATA_ID_COLUMN: &str = "kata/id";
 /// Extra episode column: the labels as a JSON object.
@@ -140,6 +145,9 @@ pub struct FeatureV3 {
     /// Names of the entries: a list, or LeRobot's older `{"motors": [...]}`.
     #[serde(default)]
     pub names: serde_json::Value,
+    /// A video feature's `video.*` details (codec, pixel format, size, fps).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub info: Option<serde_json::Value>,
 }
 
 impl FeatureV3 {
@@ -149,6 +157,7 @@ impl FeatureV3 {
             dtype: "float32".into(),
             shape: vec![names.len()],
             names: serde_json::json!(names),
+            info: None,
         }
     }
 
@@ -158,6 +167,7 @@ impl FeatureV3 {
             dtype: dtype.into(),
             shape: vec![1],
             names: serde_json::Value::Null,
+            info: None,
         }
     }
 

@@ -5,6 +5,13 @@
 LeRobot derives from `meta/info.json`, pandas for `meta/tasks.parquet`),
 check it, and print one JSON object of what it holds.
 
+`video DIR OUT`: decode every episode's camera frames from the dataset's
+MP4 files the way LeRobot's `decode_video_frames_pyav` does (PyAV: seek to
+the episode's `videos/<key>/from_timestamp` plus the frame's timestamp,
+decode forward, take the frame within LeRobot's default tolerance of
+1e-4 s), write them to OUT as raw RGB bytes in dataset order, and print
+what the stream says of itself (LeRobot's `get_video_info`) as JSON.
+
 `write DIR`: write a small dataset the way LeRobot's own writer does
 (`datasets.Dataset.from_dict(...).to_parquet`, pandas `to_parquet` for the
 tasks), with the tendon arm's features, and print the values written.
@@ -15,6 +22,7 @@ import json
 import os
 import sys
 
+import av
 import datasets
 import numpy as np
 import pandas as pd
@@ -114,6 +122,55 @@ def read(root):
     )
 
 
+def video(root, out):
+    with open(os.path.join(root, "meta/info.json")) as f:
+        info = json.load(f)
+    keys = [k for k, ft in info["features"].items() if ft["dtype"] == "video"]
+    assert len(keys) == 1, keys
+    key = keys[0]
+    episodes = pd.read_parquet(sorted(glob.glob(os.path.join(root, "meta/episodes/*/*.parquet")))[0])
+    data = pd.concat(pd.read_parquet(p) for p in sorted(glob.glob(os.path.join(root, "data/*/*.parquet"))))
+    assert key not in data.columns, "video frames are not in the data files"
+    fps = info["fps"]
+    tolerance_s = 1e-4
+    streams = {}
+    lengths = []
+    with open(out, "wb") as sink:
+        for _, ep in episodes.iterrows():
+            path = os.path.join(root, info["video_path"].format(
+                video_key=key,
+                chunk_index=int(ep[f"videos/{key}/chunk_index"]),
+                file_index=int(ep[f"videos/{key}/file_index"])))
+            start = float(ep[f"videos/{key}/from_timestamp"])
+            rows = data[data["episode_index"] == ep["episode_index"]]
+            wanted = [start + float(ts) for ts in rows["timestamp"]]
+            assert abs(float(ep[f"videos/{key}/to_timestamp"]) - (start + len(rows) / fps)) < 1e-6
+            with av.open(path) as container:
+                stream = container.streams.video[0]
+                streams[path] = {
+                    "video.height": stream.height,
+                    "video.width": stream.width,
+                    "video.codec": stream.codec.canonical_name,
+                    "video.pix_fmt": stream.pix_fmt,
+                    "video.fps": int(stream.base_rate),
+                }
+                container.seek(round(wanted[0] / stream.time_base) - 1, backward=True,
+                               any_frame=False, stream=stream)
+                loaded = []
+                for frame in container.decode(stream):
+                    ts = float(frame.pts * stream.time_base)
+                    loaded.append((ts, frame.to_ndarray(format="rgb24")))
+                    if ts >= wanted[-1]:
+                        break
+            for t in wanted:
+                ts, rgb = min(loaded, key=lambda item: abs(item[0] - t))
+                assert abs(ts - t) <= tolerance_s, (path, t, ts)
+                sink.write(np.ascontiguousarray(rgb).tobytes())
+            lengths.append(len(wanted))
+    print(json.dumps({"key": key, "info": info["features"][key].get("info"),
+                      "streams": list(streams.values()), "lengths": lengths}))
+
+
 def value(e, k, j):
     """Entry j of frame k of episode e (exact in float32)."""
     return 0.25 * (e + 1) + 0.125 * k + j
@@ -183,4 +240,4 @@ def write(root):
 
 
 if __name__ == "__main__":
-    {"read": read, "write": write}[sys.argv[1]](sys.argv[2])
+    {"read": read, "write": write, "video": video}[sys.argv[1]](*sys.argv[2:])

@@ -9,8 +9,8 @@ use arrow_array::builder::{
     Float32Builder, Float64Builder, Int64Builder, ListBuilder, StringBuilder,
 };
 use arrow_array::{
-    ArrayRef, BinaryArray, FixedSizeListArray, Float32Array, Int64Array, RecordBatch, StringArray,
-    StructArray,
+    ArrayRef, BinaryArray, FixedSizeListArray, Float32Array, Float64Array, Int64Array, RecordBatch,
+    StringArray, StructArray,
 };
 use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
@@ -19,11 +19,12 @@ use parquet::file::properties::WriterProperties;
 use serde_json::{json, Value};
 
 use super::stats::{stats_json, vector_stats, ImageStats, Stats};
+use super::video::{EpisodeVideo, VideoFiles, VIDEO_CODEC, VIDEO_PIX_FMT};
 use super::{
     camera_feature, chunk_file_path, is_measured, signal_names, FeatureV3, InfoV3, LeRobotError,
     ACTION_FEATURE, CHUNK_SIZE, CODEBASE_VERSION, DATA_FILE_SIZE_MB, DATA_PATH, EPISODES_FILE,
     INFO_FILE, KATA_ID_COLUMN, KATA_LABELS_COLUMN, KATA_OUTCOME_COLUMN, KATA_PB_COLUMN,
-    STATE_FEATURE, STATS_FILE, TASKS_FILE, VIDEO_FILE_SIZE_MB,
+    STATE_FEATURE, STATS_FILE, TASKS_FILE, VIDEO_FILE_SIZE_MB, VIDEO_PATH,
 };
 use crate::episode::align::{load_training_set, LoadedEpisode};
 use crate::profile::{RobotProfile, SignalRole};
@@ -41,14 +42,26 @@ pub struct ExportOptions {
     pub out: PathBuf,
     /// `robot_type` in `info.json` [default: the profile's name].
     pub robot_type: Option<String>,
-    /// Embed the camera's frames as PNG images (profiles with a camera).
-    pub images: bool,
+    /// How the camera's frames go into the dataset (profiles with a camera).
+    pub frames: FrameExport,
     /// A checkpoint trained on these episodes: its `p_k` go into the
     /// `kata/p` episode column.
     pub checkpoint: Option<PathBuf>,
     /// The task of episodes without a `task` label [default: the
     /// profile's description, else its name].
     pub task: Option<String>,
+}
+
+/// How an export writes the camera's frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FrameExport {
+    /// Embedded in the data files as PNG images (feature dtype `image`).
+    #[default]
+    Images,
+    /// As MP4 video under `videos/` (feature dtype `video`).
+    Video,
+    /// Left out.
+    None,
 }
 
 /// What an export wrote.
@@ -60,6 +73,8 @@ pub struct ExportReport {
     pub frames: usize,
     /// Data files written.
     pub data_files: usize,
+    /// Video files written.
+    pub video_files: usize,
     /// Distinct tasks.
     pub tasks: usize,
     /// Episodes that got a `p_k` from the checkpoint.
@@ -81,6 +96,7 @@ struct EpisodeRow {
     labels: String,
     outcome: String,
     pb: Option<Vec<f64>>,
+    video: Option<EpisodeVideo>,
 }
 
 /// Export the training episodes of `opts.episodes`, read as `profile`, to
@@ -105,7 +121,19 @@ pub fn export(
         Some(path) => checkpoint_pbs(path)?,
         None => BTreeMap::new(),
     };
-    let camera = camera_feature(profile).filter(|_| opts.images);
+    let camera = camera_feature(profile).filter(|_| opts.frames != FrameExport::None);
+    let mut videos = match (&camera, &profile.camera) {
+        (Some(cam), Some(spec)) if opts.frames == FrameExport::Video => Some(VideoFiles::new(
+            out,
+            VIDEO_PATH,
+            cam,
+            (spec.width_px, spec.height_px),
+            fps,
+            (CHUNK_SIZE, VIDEO_FILE_SIZE_MB * 1024 * 1024),
+        )),
+        _ => None,
+    };
+    let embedded = camera.as_deref().filter(|_| videos.is_none());
     // A camera latent is computed from the images, not a measurement: it
     // stays out of `observation.state` (absent when the state is all latent).
     let state_signals: Vec<usize> = profile
@@ -131,7 +159,7 @@ pub fn export(
         }
     });
     let mut tasks: Vec<String> = Vec::new();
-    let schema = data_schema(state_names.len(), action_names.len(), camera.as_deref());
+    let schema = data_schema(state_names.len(), action_names.len(), embedded);
     let mut data = DataWriter::new(out, schema);
     let mut rows = Vec::with_capacity(episodes.len());
     let mut all = FrameColumns::default();
@@ -153,9 +181,17 @@ pub fn export(
         };
         let from = report.frames as i64;
         let columns = FrameColumns::of(ep, &state_signals, k as i64, from, task_index as i64, fps);
-        let images = match &camera {
-            Some(_) => Some(episode_images(ep, &opts.episodes, &mut image_stats)?),
+        let frames = match &camera {
+            Some(_) => Some(episode_frames(ep, &opts.episodes, &mut image_stats)?),
             None => None,
+        };
+        let video = match (&mut videos, frames) {
+            (Some(v), Some(_)) => Some(v.write(&ep.frames)?),
+            _ => None,
+        };
+        let images = match (embedded, frames) {
+            (Some(_), Some(_)) => Some(episode_pngs(ep, &opts.episodes)?),
+            _ => None,
         };
         let (chunk, file) = data.write(&columns, images)?;
         let pb = pbs.get(&ep.info.id).cloned();
@@ -172,15 +208,19 @@ pub fn export(
             labels: serde_json::to_string(&ep.episode.labels).unwrap_or_else(|_| "{}".into()),
             outcome: ep.info.outcome.as_str().to_string(),
             pb,
+            video,
         });
         report.frames += ep.episode.len();
         all.extend(columns);
         progress(k + 1, episodes.len());
     }
     report.data_files = data.finish()?;
+    if let Some(v) = videos {
+        report.video_files = v.finish()?;
+    }
     report.episodes = rows.len();
     report.tasks = tasks.len();
-    write_episodes(out, &rows, !pbs.is_empty())?;
+    write_episodes(out, &rows, !pbs.is_empty(), camera.as_deref())?;
     write_tasks(out, &tasks)?;
     let mut stats = serde_json::Map::new();
     for (name, s) in all.stats() {
@@ -190,7 +230,7 @@ pub fn export(
         stats.insert(cam.clone(), s);
     }
     write_json(&out.join(STATS_FILE), &Value::Object(stats))?;
-    let info = info(
+    let mut info = info(
         profile,
         opts,
         fps,
@@ -199,6 +239,9 @@ pub fn export(
         &action_names,
         camera.as_deref(),
     );
+    if report.video_files > 0 {
+        info.video_path = Some(VIDEO_PATH.into());
+    }
     write_json(
         &out.join(INFO_FILE),
         &serde_json::to_value(&info).unwrap_or(Value::Null),
@@ -340,12 +383,12 @@ impl FrameColumns {
     }
 }
 
-/// Each tick's frame of `ep` as PNG bytes, added to `stats` on the way.
-fn episode_images(
+/// Check that `ep` has a frame for each tick and add them to `stats`.
+fn episode_frames(
     ep: &LoadedEpisode,
     dir: &Path,
     stats: &mut ImageStats,
-) -> Result<Vec<Vec<u8>>, LeRobotError> {
+) -> Result<(), LeRobotError> {
     if ep.frames.len() != ep.episode.len() {
         return Err(LeRobotError::field(
             &dir.join(&ep.info.id),
@@ -357,10 +400,17 @@ fn episode_images(
             ),
         ));
     }
+    for f in &ep.frames {
+        stats.add(&f.rgb);
+    }
+    Ok(())
+}
+
+/// Each tick's frame of `ep` as PNG bytes.
+fn episode_pngs(ep: &LoadedEpisode, dir: &Path) -> Result<Vec<Vec<u8>>, LeRobotError> {
     ep.frames
         .iter()
         .map(|f| {
-            stats.add(&f.rgb);
             encode_png(f)
                 .map_err(|e| LeRobotError::field(&dir.join(&ep.info.id), "camera", e.to_string()))
         })
@@ -532,7 +582,12 @@ fn frame_batch(
 }
 
 /// `meta/episodes/chunk-000/file-000.parquet`: one row per episode.
-fn write_episodes(out: &Path, rows: &[EpisodeRow], with_pb: bool) -> Result<(), LeRobotError> {
+fn write_episodes(
+    out: &Path,
+    rows: &[EpisodeRow],
+    with_pb: bool,
+    camera: Option<&str>,
+) -> Result<(), LeRobotError> {
     let path = out.join(EPISODES_FILE);
     let int_column = |f: &dyn Fn(&EpisodeRow) -> i64| -> ArrayRef {
         Arc::new(Int64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
@@ -557,6 +612,27 @@ fn write_episodes(out: &Path, rows: &[EpisodeRow], with_pb: bool) -> Result<(), 
     push("dataset_to_index", int_column(&|r| r.from + r.length));
     push("meta/episodes/chunk_index", int_column(&|_| 0));
     push("meta/episodes/file_index", int_column(&|_| 0));
+    if let Some(cam) = camera.filter(|_| rows.iter().all(|r| r.video.is_some())) {
+        let video = |r: &EpisodeRow| r.video.unwrap_or_default();
+        push(
+            &format!("videos/{cam}/chunk_index"),
+            int_column(&|r| video(r).chunk as i64),
+        );
+        push(
+            &format!("videos/{cam}/file_index"),
+            int_column(&|r| video(r).file as i64),
+        );
+        for (end, at) in [("from", true), ("to", false)] {
+            let times: Vec<f64> = rows
+                .iter()
+                .map(|r| if at { video(r).from_s } else { video(r).to_s })
+                .collect();
+            push(
+                &format!("videos/{cam}/{end}_timestamp"),
+                Arc::new(Float64Array::from(times)),
+            );
+        }
+    }
     if let Some(first) = rows.first() {
         for (feature, stats) in &first.stats {
             for stat in stats.keys() {
@@ -685,12 +761,25 @@ fn info(
         FeatureV3::vector(action_names.to_vec()),
     );
     if let (Some(cam), Some(spec)) = (camera, &profile.camera) {
+        let video = opts.frames == FrameExport::Video;
         features.insert(
             cam.to_string(),
             FeatureV3 {
-                dtype: "image".into(),
+                dtype: if video { "video" } else { "image" }.into(),
                 shape: vec![spec.height_px as usize, spec.width_px as usize, 3],
                 names: json!(["height", "width", "channel"]),
+                info: video.then(|| {
+                    json!({
+                        "video.height": spec.height_px,
+                        "video.width": spec.width_px,
+                        "video.codec": VIDEO_CODEC,
+                        "video.pix_fmt": VIDEO_PIX_FMT,
+                        "video.is_depth_map": false,
+                        "video.fps": fps,
+                        "video.channels": 3,
+                        "has_audio": false,
+                    })
+                }),
             },
         );
     }

@@ -165,7 +165,7 @@ fn import_gives_back_every_tick_and_export_import_keeps_ids_and_labels() {
         episodes: first.clone(),
         out: exported.clone(),
         robot_type: None,
-        images: true,
+        frames: FrameExport::Images,
         checkpoint: None,
         task: Some("reach".into()),
     };
@@ -359,7 +359,7 @@ fn camera_frames_import_and_export_as_embedded_images() {
         episodes: episodes.clone(),
         out: out.clone(),
         robot_type: None,
-        images: true,
+        frames: FrameExport::Images,
         checkpoint: None,
         task: None,
     };
@@ -380,4 +380,47 @@ fn camera_frames_import_and_export_as_embedded_images() {
     // Green is the column (0..95) of every frame: mean 47.5 / 255.
     let green = stats[&camera]["mean"][1][0][0].as_f64().unwrap();
     assert!((green - 47.5 / 255.0).abs() < 1e-9, "{green}");
+
+    // As video: the feature says so, the frames leave the data files, and
+    // the episode's row says where in which MP4 its frames are.
+    let out = tmp.path().join("as-video");
+    let opts = ExportOptions {
+        episodes: episodes.clone(),
+        out: out.clone(),
+        robot_type: None,
+        frames: FrameExport::Video,
+        checkpoint: None,
+        task: None,
+    };
+    let rep = export(&opts, &pr2, &mut |_, _| {}).unwrap();
+    assert_eq!((rep.data_files, rep.video_files), (1, 1));
+    let info = read_info(&out).unwrap();
+    let feature = &info.features[&camera];
+    assert_eq!(feature.dtype, "video");
+    let details = feature.info.as_ref().unwrap();
+    assert_eq!(details["video.codec"], "h264");
+    assert_eq!(details["video.fps"], rate as u64);
+    assert_eq!(info.video_path.as_deref(), Some(VIDEO_PATH));
+    let mp4 = out.join(format!("videos/{camera}/chunk-000/file-000.mp4"));
+    assert!(std::fs::metadata(&mp4).unwrap().len() > (n * 96 * 96) as u64);
+    let data = std::fs::File::open(out.join("data/chunk-000/file-000.parquet")).unwrap();
+    let reader =
+        parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(data).unwrap();
+    assert!(reader.schema().field_with_name(&camera).is_err());
+    let meta = std::fs::File::open(out.join(EPISODES_FILE)).unwrap();
+    let batch = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(meta)
+        .unwrap()
+        .build()
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap();
+    let to = batch
+        .column_by_name(&format!("videos/{camera}/to_timestamp"))
+        .unwrap()
+        .as_any()
+        .downcast_ref::<arrow_array::Float64Array>()
+        .unwrap()
+        .value(0);
+    assert!((to - n as f64 / rate).abs() < 1e-9, "{to}");
 }
