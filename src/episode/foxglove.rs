@@ -18,6 +18,11 @@ use crate::wire::topics::Topic;
 const PLOT_PANEL: &str = "Plot";
 /// Foxglove's image panel type.
 const IMAGE_PANEL: &str = "Image";
+/// The config key of a panel's own title in Foxglove.
+const FOXGLOVE_TITLE: &str = "foxglovePanelTitle";
+/// The same in Lichtblick, Foxglove Studio's open-source continuation,
+/// which reads the same layouts.
+const LICHTBLICK_TITLE: &str = "lichtblickPanelTitle";
 
 /// The message path of `signal` in an episode of robot `robot`, with
 /// `state_index(topic, joint)` giving a joint's place in its topic's
@@ -117,11 +122,14 @@ pub fn layout(profile: &RobotProfile, robot: &str) -> Value {
             id.clone(),
             json!({
                 "title": title,
+                FOXGLOVE_TITLE: title,
+                LICHTBLICK_TITLE: title,
                 "paths": paths,
                 "showXAxisLabels": true,
                 "showYAxisLabels": true,
                 "showLegend": true,
-                "legendDisplay": "floating",
+                "legendDisplay": "left",
+                "sidebarDimension": 220,
                 "isSynced": true,
                 "xAxisVal": "timestamp",
             }),
@@ -136,6 +144,8 @@ pub fn layout(profile: &RobotProfile, robot: &str) -> Value {
             config.insert(
                 id.clone(),
                 json!({
+                    FOXGLOVE_TITLE: "camera",
+                    LICHTBLICK_TITLE: "camera",
                     "imageMode": { "imageTopic": topic },
                     "cameraState": {},
                 }),
