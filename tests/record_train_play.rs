@@ -51,7 +51,11 @@ fn record_train_and_play_over_zenoh() {
             "{id}: {} ticks",
             l.episode.len()
         );
-        assert_eq!(l.report.held_ticks, 0, "{id}: {:?}", l.report);
+        // Every state is paired with its command. One state may be missing
+        // from the file (the link's publishers drop rather than queue under
+        // congestion: one was missing once, in a full local CI run on a
+        // loaded machine at 20x real time); alignment then holds one tick.
+        assert!(l.report.held_ticks <= 1, "{id}: {:?}", l.report);
     }
     foxglove_paths_pick_the_recorded_signals(&dir.join(format!("{}.mcap", ids[0])), &profile);
 

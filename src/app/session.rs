@@ -140,11 +140,14 @@ impl Session {
     /// episodes, load the policy.
     pub fn open(config: SessionConfig) -> Result<Self, SessionError> {
         let profile = config.kit.profile.clone();
-        let (sim, options, rate_scale) = match &config.choice {
-            RobotChoice::Embedded {
-                rate_scale,
-                noise_seed,
-            } => {
+        let rate_scale = match &config.choice {
+            RobotChoice::Embedded { rate_scale, .. } => *rate_scale,
+            RobotChoice::Network(_) => 1.0,
+        };
+        let timing = profile.timing(rate_scale);
+        let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
+        let (link, sim) = match &config.choice {
+            RobotChoice::Embedded { noise_seed, .. } => {
                 let kit = config.kit.sim.as_ref().ok_or_else(|| {
                     SessionError::Other(format!(
                         "profile `{}` has no simulator: pass --connect or --zenoh-config to reach the robot",
@@ -153,19 +156,32 @@ impl Session {
                 })?;
                 let mut settings =
                     NodeSettings::from_profile(&profile, &config.robot, kit.home_command());
-                settings.rate_scale = *rate_scale;
+                settings.rate_scale = rate_scale;
                 // It stands in for a robot's own real-time controller.
                 settings.realtime_priority = Some(crate::priority::SIM_PRIORITY);
-                let (sim, opts) =
-                    EmbeddedSim::start(kit.robot(*noise_seed), &profile, &config.robot, settings)?;
-                (Some(sim), opts, *rate_scale)
+                // The link first: it watches for the robot's token.
+                let session = ZenohOptions::open_local()?;
+                let link = ZenohLink::with_session(
+                    session.clone(),
+                    &profile,
+                    &config.robot,
+                    clock.clone(),
+                )?;
+                let sim = EmbeddedSim::start(
+                    kit.robot(*noise_seed),
+                    &profile,
+                    &config.robot,
+                    settings,
+                    session,
+                )?;
+                (link, Some(sim))
             }
-            RobotChoice::Network(opts) => (None, opts.clone(), 1.0),
+            RobotChoice::Network(options) => (
+                ZenohLink::open(&profile, &config.robot, options, clock.clone())?,
+                None,
+            ),
         };
-        let timing = profile.timing(rate_scale);
-        let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
-        let link = ZenohLink::open(&profile, &config.robot, &options, clock.clone())?
-            .with_state_timeout_s(timing.state_timeout_s);
+        let link = link.with_state_timeout_s(timing.state_timeout_s);
         let zenoh = link.session().clone();
         let (tx, rx) = std::sync::mpsc::channel();
         let sources = config.kit.sources();

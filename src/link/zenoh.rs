@@ -107,11 +107,11 @@ impl ZenohOptions {
         Ok(config)
     }
 
-    /// Options for a robot and a station in one process that only talk to
-    /// each other (the station's embedded simulator): the robot listens on a
-    /// Unix socket of its own, a fresh path in the temporary directory, and
-    /// the station connects to it. No TCP port is taken, so nothing races
-    /// for one. Returns `(robot, station)`.
+    /// Options for two sessions in one process that only talk to each
+    /// other (a training server and its client in tests): the first listens
+    /// on a Unix socket of its own, a fresh path in the temporary directory,
+    /// and the second connects to it. No TCP port is taken, so nothing races
+    /// for one. Returns `(listening, connecting)`.
     pub fn private_pair() -> (ZenohOptions, ZenohOptions) {
         static NEXT: AtomicU64 = AtomicU64::new(0);
         let name = format!(
@@ -149,6 +149,24 @@ impl ZenohOptions {
             .and_then(|l| l.local_addr())
             .map(|a| format!("tcp/127.0.0.1:{}", a.port()))
             .map_err(|e| LinkError::Setup(format!("no free loopback port: {e}")))
+    }
+
+    /// A session that reaches no one else: no endpoints, no scouting. The
+    /// station and its embedded simulator share one, so a state the
+    /// simulator publishes reaches the station's subscriber in the
+    /// simulator's own thread (Zenoh calls a session's local subscribers
+    /// from `put`), with no transport between them. Keys, messages and
+    /// codecs are those of a robot on the network.
+    pub fn open_local() -> Result<zenoh::Session, LinkError> {
+        let mut c = zenoh::Config::default();
+        insert(&mut c, "mode", "\"peer\"")?;
+        insert(&mut c, "scouting/multicast/enabled", "false")?;
+        insert(&mut c, "connect/endpoints", "[]")?;
+        insert(&mut c, "listen/endpoints", "[]")?;
+        insert(&mut c, "timestamping/enabled", "true")?;
+        zenoh::open(c)
+            .wait()
+            .map_err(|e| LinkError::Setup(format!("cannot open a Zenoh session: {e}")))
     }
 
     /// Open a Zenoh session for `role`.

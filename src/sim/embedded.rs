@@ -1,7 +1,9 @@
 //! A simulated robot on a thread of the station's own process, as a node on
-//! a private Zenoh session ([`ZenohOptions::private_pair`]), so that the
-//! station, its recorder and its safety filter take the same path as with a
-//! real robot.
+//! the station's own Zenoh session
+//! ([`crate::link::zenoh::ZenohOptions::open_local`]), so that
+//! the station, its recorder and its safety filter take the same path as
+//! with a real robot: the same keys, messages and codecs, with Zenoh's
+//! in-process delivery instead of a transport.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -10,7 +12,6 @@ use std::thread::JoinHandle;
 use super::node::{run_node, NodeSettings};
 use super::SimRobot;
 use crate::link::zenoh::robot::ZenohRobotPort;
-use crate::link::zenoh::ZenohOptions;
 use crate::link::LinkError;
 use crate::profile::RobotProfile;
 
@@ -22,15 +23,17 @@ pub struct EmbeddedSim {
 
 impl EmbeddedSim {
     /// Start `robot` as robot `name` laid out as `profile`, run by
-    /// `settings`. Returns it with the options the station connects with.
+    /// `settings`, on `session` (shared with the station, whose link
+    /// should be on it first: a session's own liveliness token reaches only
+    /// the liveliness subscribers declared before it).
     pub fn start(
         mut robot: Box<dyn SimRobot>,
         profile: &RobotProfile,
         name: &str,
         settings: NodeSettings,
-    ) -> Result<(EmbeddedSim, ZenohOptions), LinkError> {
-        let (robot_opts, station_opts) = ZenohOptions::private_pair();
-        let mut port = ZenohRobotPort::open(profile, name, &robot_opts)?;
+        session: zenoh::Session,
+    ) -> Result<EmbeddedSim, LinkError> {
+        let mut port = ZenohRobotPort::with_session(session, profile, name)?;
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
         let handle = std::thread::Builder::new()
@@ -41,13 +44,10 @@ impl EmbeddedSim {
                 }
             })
             .map_err(|e| LinkError::Setup(format!("cannot start the simulator thread: {e}")))?;
-        Ok((
-            EmbeddedSim {
-                stop,
-                handle: Some(handle),
-            },
-            station_opts,
-        ))
+        Ok(EmbeddedSim {
+            stop,
+            handle: Some(handle),
+        })
     }
 }
 

@@ -76,7 +76,16 @@ impl ZenohRobotPort {
         robot: &str,
         options: &ZenohOptions,
     ) -> Result<Self, LinkError> {
-        let session = options.open(Role::Robot)?;
+        Self::with_session(options.open(Role::Robot)?, profile, robot)
+    }
+
+    /// As [`Self::open`], on an existing session (the station's own, for
+    /// its embedded simulator: [`ZenohOptions::open_local`]).
+    pub fn with_session(
+        session: zenoh::Session,
+        profile: &RobotProfile,
+        robot: &str,
+    ) -> Result<Self, LinkError> {
         let state = StateCodec::new(profile);
         let state_pubs = state
             .topics()
