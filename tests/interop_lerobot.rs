@@ -42,11 +42,13 @@ fn kata(args: &[&str], logs: &Path) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-/// Run the dataset script (`read` or `write`) on `dir`; its JSON.
-fn dataset_script(py: &Path, mode: &str, dir: &Path, cache: &Path) -> Value {
+/// Run the dataset script (`read`, `write` or `video`) on `dir` with `more`
+/// arguments after it; its JSON.
+fn dataset_script(py: &Path, mode: &str, dir: &Path, more: &[&str], cache: &Path) -> Value {
     let out = Command::new(py)
         .arg(python::script("lerobot_dataset.py"))
         .args([mode, dir.to_str().unwrap()])
+        .args(more)
         .env("HF_DATASETS_CACHE", cache)
         .env("HF_HUB_OFFLINE", "1")
         .output()
@@ -84,7 +86,7 @@ fn a_dataset_written_as_lerobot_writes_it_imports_with_every_value() {
     };
     let tmp = tempfile::tempdir().unwrap();
     let src = tmp.path().join("hf-dataset");
-    let written = dataset_script(&py, "write", &src, &tmp.path().join("cache"));
+    let written = dataset_script(&py, "write", &src, &[], &tmp.path().join("cache"));
     let episodes = tmp.path().join("episodes");
     let logs = tmp.path().join("logs");
     let said = kata(
@@ -202,7 +204,7 @@ fn recorded_episodes_export_for_lerobots_readers_with_their_p_k() {
     assert!(said.contains("exported 2 episodes"), "{said}");
     assert!(said.contains("2 with p_k"), "{said}");
 
-    let read = dataset_script(&py, "read", &dataset, &tmp.path().join("cache"));
+    let read = dataset_script(&py, "read", &dataset, &[], &tmp.path().join("cache"));
     assert_eq!(read["fps"], 5);
     assert_eq!(read["robot_type"], "arm-lerobot");
     assert_eq!(
@@ -271,17 +273,13 @@ fn camera_episodes_export_as_mp4_video_that_pyav_decodes_to_the_recorded_frames(
     );
     assert!(said.contains("1 video file(s)"), "{said}");
     let raw = tmp.path().join("decoded.rgb");
-    let out = Command::new(&py)
-        .arg(python::script("lerobot_dataset.py"))
-        .args(["video", dataset.to_str().unwrap(), raw.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "lerobot_dataset.py video failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
+    let said = dataset_script(
+        &py,
+        "video",
+        &dataset,
+        &[raw.to_str().unwrap()],
+        &tmp.path().join("cache"),
     );
-    let said: Value = serde_json::from_slice(&out.stdout).unwrap();
     // What the stream says of itself is what info.json says of it.
     let info = &said["info"];
     for stream in said["streams"].as_array().unwrap() {
