@@ -1,6 +1,7 @@
 //! A Foxglove layout for a robot's episodes: one plot per kind of signal
-//! (joint angles, tensions, lengths, commands, observed joints) and the
-//! camera, with message paths into the topics an episode records.
+//! (joint angles, tensions, lengths, commands, observed joints, the leader
+//! arm's joints where the profile mirrors one) and the camera, with message
+//! paths into the topics an episode records.
 //!
 //! A path names an array element by index (`/arm/joint_states.position[0]`):
 //! Foxglove cannot pick a `JointState` entry by its name. The index is where
@@ -51,10 +52,12 @@ fn signal_path(
     }
 }
 
-/// The plot group a signal belongs to, as its panel's title.
-fn group_title(signal: &Signal) -> String {
+/// The plot group a signal belongs to, as its panel's title; `leader`:
+/// the signal drives a follower through the profile's mirror map.
+fn group_title(signal: &Signal, leader: bool) -> String {
     let what = match (signal.role, signal.kind) {
         (SignalRole::Command, _) => "commands",
+        (SignalRole::Observed, SignalKind::JointAngle) if leader => "leader joint angles",
         (SignalRole::Observed, SignalKind::JointAngle) => "observed joint angles",
         (SignalRole::Observed, _) => "observed",
         (_, SignalKind::JointAngle) => "joint angles",
@@ -102,7 +105,8 @@ pub fn layout(profile: &RobotProfile, robot: &str) -> Value {
         let Some(path) = signal_path(robot, signal, &state_index) else {
             continue;
         };
-        let title = group_title(signal);
+        let leader = profile.mirror.iter().any(|m| m.leader == signal.name);
+        let title = group_title(signal, leader);
         let line = json!({
             "value": path,
             "enabled": true,
@@ -237,6 +241,14 @@ mod tests {
         for (_, p) in &all {
             assert!(seen.insert(p.clone()), "{p} twice");
         }
+        // The leader arm (the mirror map's leaders) has a plot of its own,
+        // beside the follower's measured joints.
+        let titled = |t: &str| all.iter().filter(|(title, _)| title == t).count();
+        assert_eq!(
+            titled("leader joint angles [rad]"),
+            kit.profile.mirror.len()
+        );
+        assert_eq!(titled("observed joint angles [rad]"), 7);
     }
 
     #[test]
