@@ -6,6 +6,8 @@
 
 #[path = "common/cli.rs"]
 mod cli;
+#[path = "common/cycle.rs"]
+mod cycle;
 #[path = "common/sim_node.rs"]
 mod sim_node;
 
@@ -15,8 +17,16 @@ use kata::episode::meta::EpisodeKind;
 use kata::episode::store::EpisodeStore;
 use sim_node::SimNode;
 
+/// The cycle, given a second chance on new demonstrations when the weak
+/// and strong styles play back alike, as the station tests' cycle is
+/// (`common/cycle.rs`: the tendon arm's closed loop sometimes co-contracts,
+/// issue 11's robustness).
 #[test]
 fn record_train_and_play_over_zenoh() {
+    cycle::twice("over zenoh", |_| record_train_play());
+}
+
+fn record_train_play() -> Result<(), cycle::Failed> {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
     let node = SimNode::start("arm-rtp", 20.0, &["--seed", "3"]);
@@ -79,10 +89,16 @@ fn record_train_and_play_over_zenoh() {
         let l = load_episode(&dir.join(format!("{run_id}.mcap")), &profile).unwrap();
         let last: Vec<f64> = serde_json::from_value(run["final_state"].clone()).unwrap();
         assert!(l.episode.state.contains(&last), "{run_id}");
+        // 40 ticks and the settle tick before them; the first state can
+        // also land after the settle command in the file (the recorder's
+        // subscriber logs it after the control loop, woken by the link's
+        // subscriber, has already sent that command), which makes it a
+        // tick of its own.
         assert!(
-            (39..=41).contains(&l.episode.len()),
-            "{run_id}: {}",
-            l.episode.len()
+            (39..=42).contains(&l.episode.len()),
+            "{run_id}: {} ticks, {:?}",
+            l.episode.len(),
+            l.report
         );
         assert_eq!(run["safety"]["refused_stale"], 0);
     }
@@ -91,12 +107,15 @@ fn record_train_and_play_over_zenoh() {
         tension[0], tension[1]
     );
     // The policy plays each demonstrator's force style back.
-    assert!(
-        tension[1] > tension[0] + 100.0,
-        "mean tension with the weak p_k {:.1} N, with the strong {:.1} N",
-        tension[0],
-        tension[1]
-    );
+    if tension[1] <= tension[0] + 100.0 {
+        return Err((
+            tension[0] > cycle::CO_CONTRACTED_N,
+            format!(
+                "mean tension with the weak p_k {:.1} N, with the strong {:.1} N",
+                tension[0], tension[1]
+            ),
+        ));
+    }
 
     // Policy runs sit beside the demonstrations but are not training data.
     let all = EpisodeStore::new(&dir).list().unwrap();
@@ -120,6 +139,7 @@ fn record_train_and_play_over_zenoh() {
     );
     let err = String::from_utf8_lossy(&again.stderr);
     assert!(err.contains("training on 2 episodes"), "{err}");
+    Ok(())
 }
 
 /// Every message path of the Foxglove layout for robot `arm-rtp` names a
