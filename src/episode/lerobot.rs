@@ -27,6 +27,7 @@ use crate::profile::{RobotProfile, Signal, SignalKind, SignalRole};
 
 pub mod export;
 pub mod import;
+mod rolling;
 mod stats;
 pub mod video;
 

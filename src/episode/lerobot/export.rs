@@ -1,34 +1,32 @@
 //! kata episodes to a LeRobot dataset v3.0.
 
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use arrow_array::builder::{
     Float32Builder, Float64Builder, Int64Builder, ListBuilder, StringBuilder,
 };
-use arrow_array::{
-    ArrayRef, BinaryArray, FixedSizeListArray, Float32Array, Float64Array, Int64Array, RecordBatch,
-    StringArray, StructArray,
-};
-use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
+use arrow_array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
-use parquet::basic::Compression;
-use parquet::file::properties::WriterProperties;
 use serde_json::{json, Value};
 
-use super::stats::{stats_json, vector_stats, ImageStats, Stats};
+use super::stats::{stats_json, ImageStats, Stats};
 use super::video::{EpisodeVideo, VideoFiles, VIDEO_CODEC, VIDEO_PIX_FMT};
 use super::{
-    camera_feature, chunk_file_path, is_measured, signal_names, FeatureV3, InfoV3, LeRobotError,
-    ACTION_FEATURE, CHUNK_SIZE, CODEBASE_VERSION, DATA_FILE_SIZE_MB, DATA_PATH, EPISODES_FILE,
-    INFO_FILE, KATA_ID_COLUMN, KATA_LABELS_COLUMN, KATA_OUTCOME_COLUMN, KATA_PB_COLUMN,
-    STATE_FEATURE, STATS_FILE, TASKS_FILE, VIDEO_FILE_SIZE_MB, VIDEO_PATH,
+    camera_feature, is_measured, signal_names, FeatureV3, InfoV3, LeRobotError, ACTION_FEATURE,
+    CHUNK_SIZE, CODEBASE_VERSION, DATA_FILE_SIZE_MB, DATA_PATH, EPISODES_FILE, INFO_FILE,
+    KATA_ID_COLUMN, KATA_LABELS_COLUMN, KATA_OUTCOME_COLUMN, KATA_PB_COLUMN, STATE_FEATURE,
+    STATS_FILE, TASKS_FILE, VIDEO_FILE_SIZE_MB, VIDEO_PATH,
 };
 use crate::episode::align::{load_training_set, LoadedEpisode};
 use crate::profile::{RobotProfile, SignalRole};
 use crate::wire::image::encode_png;
+
+mod data;
+
+use data::{create_file, data_schema, writer_properties, DataWriter, FrameColumns};
 
 /// The label whose value is an episode's task text, when it has one.
 pub const TASK_LABEL: &str = "task";
@@ -181,17 +179,16 @@ pub fn export(
         };
         let from = report.frames as i64;
         let columns = FrameColumns::of(ep, &state_signals, k as i64, from, task_index as i64, fps);
-        let frames = match &camera {
-            Some(_) => Some(episode_frames(ep, &opts.episodes, &mut image_stats)?),
+        if camera.is_some() {
+            episode_frames(ep, &opts.episodes, &mut image_stats)?;
+        }
+        let video = match &mut videos {
+            Some(v) => Some(v.write(&ep.frames)?),
             None => None,
         };
-        let video = match (&mut videos, frames) {
-            (Some(v), Some(_)) => Some(v.write(&ep.frames)?),
-            _ => None,
-        };
-        let images = match (embedded, frames) {
-            (Some(_), Some(_)) => Some(episode_pngs(ep, &opts.episodes)?),
-            _ => None,
+        let images = match embedded {
+            Some(_) => Some(episode_pngs(ep, &opts.episodes)?),
+            None => None,
         };
         let (chunk, file) = data.write(&columns, images)?;
         let pb = pbs.get(&ep.info.id).cloned();
@@ -230,7 +227,7 @@ pub fn export(
         stats.insert(cam.clone(), s);
     }
     write_json(&out.join(STATS_FILE), &Value::Object(stats))?;
-    let mut info = info(
+    let info = info(
         profile,
         opts,
         fps,
@@ -239,9 +236,6 @@ pub fn export(
         &action_names,
         camera.as_deref(),
     );
-    if report.video_files > 0 {
-        info.video_path = Some(VIDEO_PATH.into());
-    }
     write_json(
         &out.join(INFO_FILE),
         &serde_json::to_value(&info).unwrap_or(Value::Null),
@@ -298,91 +292,6 @@ fn checkpoint_pbs(path: &Path) -> Result<BTreeMap<String, Vec<f64>>, LeRobotErro
         .collect())
 }
 
-/// The frames' per-tick columns of one episode (and of all, extended).
-#[derive(Default)]
-struct FrameColumns {
-    state: Vec<Vec<f64>>,
-    action: Vec<Vec<f64>>,
-    timestamp: Vec<f32>,
-    frame_index: Vec<i64>,
-    episode_index: Vec<i64>,
-    index: Vec<i64>,
-    task_index: Vec<i64>,
-}
-
-impl FrameColumns {
-    /// Episode `ep`'s columns, with the state entries `state_signals`.
-    fn of(
-        ep: &LoadedEpisode,
-        state_signals: &[usize],
-        episode: i64,
-        from: i64,
-        task: i64,
-        fps: u32,
-    ) -> Self {
-        let n = ep.episode.len() as i64;
-        FrameColumns {
-            state: ep
-                .episode
-                .state
-                .iter()
-                .map(|s| state_signals.iter().map(|&i| s[i]).collect())
-                .collect(),
-            action: ep.episode.command.clone(),
-            timestamp: (0..n).map(|i| (i as f64 / fps as f64) as f32).collect(),
-            frame_index: (0..n).collect(),
-            episode_index: vec![episode; n as usize],
-            index: (from..from + n).collect(),
-            task_index: vec![task; n as usize],
-        }
-    }
-
-    fn extend(&mut self, other: FrameColumns) {
-        self.state.extend(other.state);
-        self.action.extend(other.action);
-        self.timestamp.extend(other.timestamp);
-        self.frame_index.extend(other.frame_index);
-        self.episode_index.extend(other.episode_index);
-        self.index.extend(other.index);
-        self.task_index.extend(other.task_index);
-    }
-
-    /// Statistics of every numeric feature, by feature name. Values are
-    /// taken as stored (state and action rounded to float32).
-    fn stats(&self) -> BTreeMap<String, Stats> {
-        let as_f32 = |rows: &[Vec<f64>]| -> Vec<Vec<f64>> {
-            rows.iter()
-                .map(|r| r.iter().map(|v| *v as f32 as f64).collect())
-                .collect()
-        };
-        let scalar = |v: &[f64]| -> Stats {
-            let rows: Vec<[f64; 1]> = v.iter().map(|x| [*x]).collect();
-            vector_stats(&rows.iter().map(|r| r.as_slice()).collect::<Vec<_>>())
-        };
-        let ints = |v: &[i64]| scalar(&v.iter().map(|x| *x as f64).collect::<Vec<_>>());
-        let mut out = BTreeMap::new();
-        for (name, rows) in [(STATE_FEATURE, &self.state), (ACTION_FEATURE, &self.action)] {
-            if rows.first().is_some_and(|r| r.is_empty()) {
-                continue;
-            }
-            let rows = as_f32(rows);
-            out.insert(
-                name.to_string(),
-                vector_stats(&rows.iter().map(|r| r.as_slice()).collect::<Vec<_>>()),
-            );
-        }
-        out.insert(
-            "timestamp".into(),
-            scalar(&self.timestamp.iter().map(|t| *t as f64).collect::<Vec<_>>()),
-        );
-        out.insert("frame_index".into(), ints(&self.frame_index));
-        out.insert("episode_index".into(), ints(&self.episode_index));
-        out.insert("index".into(), ints(&self.index));
-        out.insert("task_index".into(), ints(&self.task_index));
-        out
-    }
-}
-
 /// Check that `ep` has a frame for each tick and add them to `stats`.
 fn episode_frames(
     ep: &LoadedEpisode,
@@ -417,170 +326,6 @@ fn episode_pngs(ep: &LoadedEpisode, dir: &Path) -> Result<Vec<Vec<u8>>, LeRobotE
         .collect()
 }
 
-fn list_field(item: DataType) -> Arc<Field> {
-    Arc::new(Field::new_list_field(item, true))
-}
-
-/// HuggingFace `datasets.Image()` storage: `struct<bytes: binary, path: string>`.
-fn image_fields() -> Fields {
-    Fields::from(vec![
-        Field::new("bytes", DataType::Binary, true),
-        Field::new("path", DataType::Utf8, true),
-    ])
-}
-
-/// The data files' schema.
-fn data_schema(n_state: usize, n_action: usize, camera: Option<&str>) -> SchemaRef {
-    let vector = |name: &str, n: usize| {
-        Field::new(
-            name,
-            DataType::FixedSizeList(list_field(DataType::Float32), n as i32),
-            false,
-        )
-    };
-    let mut fields = Vec::new();
-    if n_state > 0 {
-        fields.push(vector(STATE_FEATURE, n_state));
-    }
-    fields.push(vector(ACTION_FEATURE, n_action));
-    if let Some(cam) = camera {
-        fields.push(Field::new(cam, DataType::Struct(image_fields()), true));
-    }
-    fields.push(Field::new("timestamp", DataType::Float32, false));
-    for name in ["frame_index", "episode_index", "index", "task_index"] {
-        fields.push(Field::new(name, DataType::Int64, false));
-    }
-    Arc::new(Schema::new(fields))
-}
-
-fn writer_properties() -> WriterProperties {
-    WriterProperties::builder()
-        .set_compression(Compression::SNAPPY)
-        .build()
-}
-
-/// The data files: one row group per episode, a new file once one passes
-/// [`DATA_FILE_SIZE_MB`], a new chunk directory every [`CHUNK_SIZE`] files.
-struct DataWriter<'a> {
-    root: &'a Path,
-    schema: SchemaRef,
-    chunk: u64,
-    file: u64,
-    open: Option<(PathBuf, ArrowWriter<File>)>,
-    files: usize,
-}
-
-impl<'a> DataWriter<'a> {
-    fn new(root: &'a Path, schema: SchemaRef) -> Self {
-        DataWriter {
-            root,
-            schema,
-            chunk: 0,
-            file: 0,
-            open: None,
-            files: 0,
-        }
-    }
-
-    /// Write one episode; returns the chunk and file it went to.
-    fn write(
-        &mut self,
-        c: &FrameColumns,
-        images: Option<Vec<Vec<u8>>>,
-    ) -> Result<(u64, u64), LeRobotError> {
-        if self.open.is_none() {
-            let path = self
-                .root
-                .join(chunk_file_path(DATA_PATH, self.chunk, self.file));
-            let file = create_file(&path)?;
-            let writer = ArrowWriter::try_new(file, self.schema.clone(), Some(writer_properties()))
-                .map_err(LeRobotError::parquet(&path))?;
-            self.open = Some((path, writer));
-            self.files += 1;
-        }
-        let at = (self.chunk, self.file);
-        let Some((path, writer)) = self.open.as_mut() else {
-            return Ok(at);
-        };
-        let batch = frame_batch(&self.schema, c, images).map_err(LeRobotError::arrow(path))?;
-        writer.write(&batch).map_err(LeRobotError::parquet(path))?;
-        writer.flush().map_err(LeRobotError::parquet(path))?;
-        if writer.bytes_written() as u64 >= DATA_FILE_SIZE_MB * 1024 * 1024 {
-            self.close()?;
-            self.file += 1;
-            if self.file == CHUNK_SIZE {
-                self.chunk += 1;
-                self.file = 0;
-            }
-        }
-        Ok(at)
-    }
-
-    fn close(&mut self) -> Result<(), LeRobotError> {
-        if let Some((path, writer)) = self.open.take() {
-            writer.close().map_err(LeRobotError::parquet(&path))?;
-        }
-        Ok(())
-    }
-
-    /// Close the last file; returns how many files were written.
-    fn finish(mut self) -> Result<usize, LeRobotError> {
-        self.close()?;
-        Ok(self.files)
-    }
-}
-
-fn create_file(path: &Path) -> Result<File, LeRobotError> {
-    if let Some(parent) = path.parent() {
-        std::fs::create_dir_all(parent).map_err(LeRobotError::io(parent))?;
-    }
-    File::create(path).map_err(LeRobotError::io(path))
-}
-
-/// A fixed-size list of float32 from `rows` of width `n`.
-fn f32_rows(rows: &[Vec<f64>], n: usize) -> Result<FixedSizeListArray, arrow_schema::ArrowError> {
-    let values: Float32Array = rows
-        .iter()
-        .flat_map(|r| r.iter().map(|v| *v as f32))
-        .collect();
-    FixedSizeListArray::try_new(
-        list_field(DataType::Float32),
-        n as i32,
-        Arc::new(values),
-        None,
-    )
-}
-
-fn frame_batch(
-    schema: &SchemaRef,
-    c: &FrameColumns,
-    images: Option<Vec<Vec<u8>>>,
-) -> Result<RecordBatch, arrow_schema::ArrowError> {
-    let width = |name: &str| match schema.field_with_name(name).map(|f| f.data_type()) {
-        Ok(DataType::FixedSizeList(_, n)) => *n as usize,
-        _ => 0,
-    };
-    let mut columns: Vec<ArrayRef> = Vec::new();
-    if schema.field_with_name(STATE_FEATURE).is_ok() {
-        columns.push(Arc::new(f32_rows(&c.state, width(STATE_FEATURE))?));
-    }
-    columns.push(Arc::new(f32_rows(&c.action, width(ACTION_FEATURE))?));
-    if let Some(images) = images {
-        let paths: Vec<Option<String>> = vec![None; images.len()];
-        let bytes = BinaryArray::from_iter_values(images.iter());
-        columns.push(Arc::new(StructArray::try_new(
-            image_fields(),
-            vec![Arc::new(bytes), Arc::new(StringArray::from(paths))],
-            None,
-        )?));
-    }
-    columns.push(Arc::new(Float32Array::from(c.timestamp.clone())));
-    for v in [&c.frame_index, &c.episode_index, &c.index, &c.task_index] {
-        columns.push(Arc::new(Int64Array::from(v.clone())));
-    }
-    RecordBatch::try_new(schema.clone(), columns)
-}
-
 /// `meta/episodes/chunk-000/file-000.parquet`: one row per episode.
 fn write_episodes(
     out: &Path,
@@ -612,26 +357,20 @@ fn write_episodes(
     push("dataset_to_index", int_column(&|r| r.from + r.length));
     push("meta/episodes/chunk_index", int_column(&|_| 0));
     push("meta/episodes/file_index", int_column(&|_| 0));
-    if let Some(cam) = camera.filter(|_| rows.iter().all(|r| r.video.is_some())) {
-        let video = |r: &EpisodeRow| r.video.unwrap_or_default();
-        push(
-            &format!("videos/{cam}/chunk_index"),
-            int_column(&|r| video(r).chunk as i64),
-        );
-        push(
-            &format!("videos/{cam}/file_index"),
-            int_column(&|r| video(r).file as i64),
-        );
-        for (end, at) in [("from", true), ("to", false)] {
-            let times: Vec<f64> = rows
-                .iter()
-                .map(|r| if at { video(r).from_s } else { video(r).to_s })
-                .collect();
-            push(
-                &format!("videos/{cam}/{end}_timestamp"),
-                Arc::new(Float64Array::from(times)),
-            );
-        }
+    let videos: Option<Vec<EpisodeVideo>> = rows.iter().map(|r| r.video).collect();
+    if let (Some(cam), Some(videos)) = (camera, videos) {
+        let ints = |f: fn(&EpisodeVideo) -> u64| -> ArrayRef {
+            Arc::new(Int64Array::from_iter_values(
+                videos.iter().map(|v| f(v) as i64),
+            ))
+        };
+        let times = |f: fn(&EpisodeVideo) -> f64| -> ArrayRef {
+            Arc::new(Float64Array::from_iter_values(videos.iter().map(f)))
+        };
+        push(&format!("videos/{cam}/chunk_index"), ints(|v| v.chunk));
+        push(&format!("videos/{cam}/file_index"), ints(|v| v.file));
+        push(&format!("videos/{cam}/from_timestamp"), times(|v| v.from_s));
+        push(&format!("videos/{cam}/to_timestamp"), times(|v| v.to_s));
     }
     if let Some(first) = rows.first() {
         for (feature, stats) in &first.stats {
@@ -760,8 +499,8 @@ fn info(
         ACTION_FEATURE.to_string(),
         FeatureV3::vector(action_names.to_vec()),
     );
+    let video = camera.is_some() && opts.frames == FrameExport::Video;
     if let (Some(cam), Some(spec)) = (camera, &profile.camera) {
-        let video = opts.frames == FrameExport::Video;
         features.insert(
             cam.to_string(),
             FeatureV3 {
@@ -803,7 +542,7 @@ fn info(
         fps: fps as f64,
         splits: [("train".to_string(), format!("0:{}", report.episodes))].into(),
         data_path: DATA_PATH.into(),
-        video_path: None,
+        video_path: video.then(|| VIDEO_PATH.into()),
         features,
     }
 }

@@ -17,6 +17,7 @@ use less_avc::ycbcr_image::{DataPlane, Planes, YCbCrImage};
 use less_avc::{BitDepth, LessEncoder};
 use mp4::{AvcConfig, MediaConfig, Mp4Config, Mp4Sample, Mp4Writer, TrackConfig, TrackType};
 
+use super::rolling::{EpisodeFile, RollingFiles};
 use super::LeRobotError;
 use crate::wire::image::Frame;
 
@@ -190,12 +191,6 @@ impl Mp4Video {
         self.frames as f64 / self.fps as f64
     }
 
-    /// Bytes of the frames written so far (the file's size but for its
-    /// header and the index written at the end).
-    pub fn bytes(&self) -> u64 {
-        self.bytes_written
-    }
-
     /// Append one frame (the size the file was created for).
     pub fn push(&mut self, frame: &Frame) -> Result<(), LeRobotError> {
         if (frame.width, frame.height) != self.size
@@ -278,26 +273,32 @@ pub struct EpisodeVideo {
     pub to_s: f64,
 }
 
-/// The video files of one camera feature: episodes appended to the open
-/// file, a new file once one passes `file_limit_bytes`, a new chunk
-/// directory every `chunk_size` files.
+impl EpisodeFile for Mp4Video {
+    fn bytes(&self) -> u64 {
+        self.bytes_written
+    }
+
+    fn close(self) -> Result<(), LeRobotError> {
+        self.finish()
+    }
+}
+
+/// The video files of one camera feature, rolled as LeRobot does
+/// ([`RollingFiles`]).
 pub struct VideoFiles {
     root: PathBuf,
     template: String,
     feature: String,
     size: (u32, u32),
     fps: u32,
-    chunk_size: u64,
-    file_limit_bytes: u64,
-    chunk: u64,
-    file: u64,
-    open: Option<Mp4Video>,
-    files: usize,
+    files: RollingFiles<Mp4Video>,
 }
 
 impl VideoFiles {
     /// The files of `feature` under `root`, named by the LeRobot path
-    /// `template` (`videos/{video_key}/chunk-{chunk_index:03d}/...`).
+    /// `template` (`videos/{video_key}/chunk-{chunk_index:03d}/...`); a new
+    /// file once one passes `file_limit_bytes`, a new chunk directory every
+    /// `chunk_size` files.
     pub fn new(
         root: &Path,
         template: &str,
@@ -312,61 +313,38 @@ impl VideoFiles {
             feature: feature.to_string(),
             size: (width, height),
             fps,
-            chunk_size,
-            file_limit_bytes,
-            chunk: 0,
-            file: 0,
-            open: None,
-            files: 0,
+            files: RollingFiles::new(chunk_size, file_limit_bytes),
         }
     }
 
     /// Append one episode's frames; where they went.
     pub fn write(&mut self, frames: &[Frame]) -> Result<EpisodeVideo, LeRobotError> {
-        if self.open.is_none() {
-            let path = self.root.join(
-                super::chunk_file_path(&self.template, self.chunk, self.file)
-                    .replace("{video_key}", &self.feature),
+        let (root, template, feature) = (&self.root, &self.template, &self.feature);
+        let ((width, height), fps) = (self.size, self.fps);
+        let (slot, video) = self.files.current(|slot| {
+            let path = root.join(
+                super::chunk_file_path(template, slot.chunk, slot.file)
+                    .replace("{video_key}", feature),
             );
-            self.open = Some(Mp4Video::create(&path, self.size.0, self.size.1, self.fps)?);
-            self.files += 1;
-        }
-        let (chunk, file) = (self.chunk, self.file);
-        let Some(video) = self.open.as_mut() else {
-            return Err(LeRobotError::field(&self.root, "video", "no open file"));
-        };
+            Mp4Video::create(&path, width, height, fps)
+        })?;
         let from_s = video.duration_s();
         for f in frames {
             video.push(f)?;
         }
         let at = EpisodeVideo {
-            chunk,
-            file,
+            chunk: slot.chunk,
+            file: slot.file,
             from_s,
             to_s: video.duration_s(),
         };
-        if video.bytes() >= self.file_limit_bytes {
-            self.close()?;
-            self.file += 1;
-            if self.file == self.chunk_size {
-                self.chunk += 1;
-                self.file = 0;
-            }
-        }
+        self.files.episode_done()?;
         Ok(at)
     }
 
-    fn close(&mut self) -> Result<(), LeRobotError> {
-        match self.open.take() {
-            Some(video) => video.finish(),
-            None => Ok(()),
-        }
-    }
-
     /// Close the last file; how many files were written.
-    pub fn finish(mut self) -> Result<usize, LeRobotError> {
-        self.close()?;
-        Ok(self.files)
+    pub fn finish(self) -> Result<usize, LeRobotError> {
+        self.files.finish()
     }
 }
 
