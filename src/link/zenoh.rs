@@ -158,12 +158,9 @@ impl ZenohOptions {
     /// from `put`), with no transport between them. Keys, messages and
     /// codecs are those of a robot on the network.
     pub fn open_local() -> Result<zenoh::Session, LinkError> {
-        let mut c = zenoh::Config::default();
-        insert(&mut c, "mode", "\"peer\"")?;
-        insert(&mut c, "scouting/multicast/enabled", "false")?;
+        let mut c = ZenohOptions::default().to_config(Role::Station)?;
         insert(&mut c, "connect/endpoints", "[]")?;
         insert(&mut c, "listen/endpoints", "[]")?;
-        insert(&mut c, "timestamping/enabled", "true")?;
         zenoh::open(c)
             .wait()
             .map_err(|e| LinkError::Setup(format!("cannot open a Zenoh session: {e}")))
