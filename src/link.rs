@@ -120,6 +120,11 @@ pub trait RobotPort {
     /// Wait until `deadline` for a command newer than `after_seq`:
     /// `(seq, command)`, or `None` if none came (or an e-stop is waiting).
     fn wait_command(&mut self, after_seq: u64, deadline: Instant) -> Option<(u64, Vec<f64>)>;
+    /// A command newer than `after_seq` that is already waiting, without
+    /// waiting for one.
+    fn poll_command(&mut self, after_seq: u64) -> Option<(u64, Vec<f64>)> {
+        self.wait_command(after_seq, Instant::now())
+    }
     /// The e-stop message received since the last call (`true`: stop, `false`: reset).
     fn take_estop(&mut self) -> Option<bool>;
     /// Publish the node's status as JSON.

@@ -158,10 +158,11 @@ pub fn serve(sim: &SimArgs, args: &ServeArgs) -> Result<ExitCode> {
     );
     let status = run_node(simulated.as_mut(), &mut port, &settings, &stop)?;
     eprintln!(
-        "kata: stopped after {} ticks ({:.1} s robot time): {} commands applied, {} clamped, {} ignored, watchdog tripped {} times",
+        "kata: stopped after {} ticks ({:.1} s robot time): {} commands applied ({} after their deadline), {} clamped, {} ignored, watchdog tripped {} times",
         status.ticks,
         status.time_s,
         status.commands_applied,
+        status.commands_late,
         status.commands_clamped,
         status.commands_ignored,
         status.watchdog_trips

@@ -85,12 +85,49 @@ pub struct NodeStatus {
     pub held_command: Vec<f64>,
     /// Ticks that started late by more than a period (the machine was too slow).
     pub overruns: u64,
+    /// Commands that came after their tick's deadline (held from the next
+    /// tick on, which still waits for its own answer).
+    #[serde(default)]
+    pub commands_late: u64,
     /// Scene commands taken (`sim/command`).
     #[serde(default)]
     pub scene_commands: u64,
     /// What the last scene command did, or why it was refused.
     #[serde(default)]
     pub last_scene_reply: Option<String>,
+}
+
+/// Take `command` into `status`: ignored during an e-stop or when malformed,
+/// else clamped to the robot's limits and held. Returns `None` for an
+/// ignored command, else whether the status changed in a way worth
+/// publishing at once (commands are back after the watchdog tripped).
+fn take_command(status: &mut NodeStatus, settings: &NodeSettings, command: &[f64]) -> Option<bool> {
+    if status.estopped
+        || command.len() != settings.home_command.len()
+        || command.iter().any(|v| !v.is_finite())
+    {
+        status.commands_ignored += 1;
+        return None;
+    }
+    let mut clamped = false;
+    let safe: Vec<f64> = command
+        .iter()
+        .zip(settings.command_min.iter().zip(&settings.command_max))
+        .map(|(&v, (&lo, &hi))| {
+            let c = v.clamp(lo, hi);
+            clamped |= c != v;
+            c
+        })
+        .collect();
+    status.commands_clamped += u64::from(clamped);
+    status.commands_applied += 1;
+    status.held_command = safe;
+    if status.watchdog_tripped {
+        tracing::info!("watchdog: commands are back");
+        status.watchdog_tripped = false;
+        return Some(true);
+    }
+    Some(false)
 }
 
 /// Run `robot` as a node on `port` until `stop` is set or `max_ticks` ran.
@@ -119,6 +156,7 @@ pub fn run_node(
         estopped: false,
         held_command: settings.home_command.clone(),
         overruns: 0,
+        commands_late: 0,
         scene_commands: 0,
         last_scene_reply: None,
     };
@@ -142,6 +180,20 @@ pub fn run_node(
             status.scene_commands += 1;
             status.last_scene_reply = Some(reply);
             changed = true;
+        }
+        // A command that came after the last tick's deadline answered an
+        // earlier state: hold it from now on, but still wait for this
+        // state's answer below. Taking it as this tick's answer instead would
+        // leave every later command one period behind its state for good (a
+        // late command and its successors, each found waiting at the next
+        // tick), and the recorded (s_t, u_t) pairs no longer what the robot did.
+        if let Some((seq, command)) = port.poll_command(last_seq) {
+            last_seq = seq;
+            status.commands_late += 1;
+            if let Some(back) = take_command(&mut status, settings, &command) {
+                changed |= back;
+                last_fresh_s = robot.time_s();
+            }
         }
         // The frame goes first, so that a station assembling this tick's
         // state already has it.
@@ -168,31 +220,9 @@ pub fn run_node(
         }
         if let Some((seq, command)) = arrived {
             last_seq = seq;
-            if status.estopped
-                || command.len() != settings.home_command.len()
-                || command.iter().any(|v| !v.is_finite())
-            {
-                status.commands_ignored += 1;
-            } else {
-                let mut clamped = false;
-                let safe: Vec<f64> = command
-                    .iter()
-                    .zip(settings.command_min.iter().zip(&settings.command_max))
-                    .map(|(&v, (&lo, &hi))| {
-                        let c = v.clamp(lo, hi);
-                        clamped |= c != v;
-                        c
-                    })
-                    .collect();
-                status.commands_clamped += u64::from(clamped);
-                status.commands_applied += 1;
-                status.held_command = safe;
+            if let Some(back) = take_command(&mut status, settings, &command) {
+                changed |= back;
                 last_fresh_s = robot.time_s();
-                if status.watchdog_tripped {
-                    tracing::info!("watchdog: commands are back");
-                    status.watchdog_tripped = false;
-                    changed = true;
-                }
             }
         }
         let silent_s = robot.time_s() - last_fresh_s;

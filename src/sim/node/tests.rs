@@ -4,10 +4,15 @@ use super::*;
 use crate::sim::tendon::{body_image, TendonArm, TendonParams};
 
 /// A port that answers each state with the next scripted command (or
-/// nothing), and records what the node published.
+/// nothing), and records what the node published. Like the Zenoh port's
+/// inbox, a command already waiting is returned at once; a reply whose
+/// index is in `late` arrives only after its tick's deadline.
 #[derive(Default)]
 struct ScriptedPort {
     replies: VecDeque<Option<Vec<f64>>>,
+    late: Vec<usize>,
+    answered: usize,
+    inbox: Option<(u64, Vec<f64>)>,
     estops: VecDeque<Option<bool>>,
     seq: u64,
     states: Vec<(Vec<f64>, f64)>,
@@ -24,10 +29,22 @@ impl RobotPort for ScriptedPort {
         self.states.push((state.to_vec(), stamp_s));
         Ok(())
     }
-    fn wait_command(&mut self, _after: u64, _deadline: Instant) -> Option<(u64, Vec<f64>)> {
+    fn wait_command(&mut self, after: u64, _deadline: Instant) -> Option<(u64, Vec<f64>)> {
+        if let Some(waiting) = self.poll_command(after) {
+            return Some(waiting);
+        }
+        let index = self.answered;
+        self.answered += 1;
         let reply = self.replies.pop_front().flatten()?;
         self.seq += 1;
+        if self.late.contains(&index) {
+            self.inbox = Some((self.seq, reply));
+            return None;
+        }
         Some((self.seq, reply))
+    }
+    fn poll_command(&mut self, after: u64) -> Option<(u64, Vec<f64>)> {
+        self.inbox.take_if(|(seq, _)| *seq > after)
     }
     fn take_estop(&mut self) -> Option<bool> {
         self.estops.pop_front().flatten()
@@ -92,6 +109,28 @@ fn watchdog_trips_without_commands_and_holds_the_last_safe_command() {
         .unwrap();
     assert!(port.statuses[first].ticks < 10);
     assert!(!port.statuses[..first].iter().any(|s| s.watchdog_tripped));
+}
+
+/// A command that misses its deadline is held from the next tick, which
+/// still waits for its own answer: the commands after it are applied in the
+/// period after their state, not one period late for good.
+#[test]
+fn a_late_command_does_not_delay_the_commands_after_it() {
+    let (mut arm, settings) = setup(4);
+    let command = |v: f64| vec![v, v, v];
+    let mut port = ScriptedPort {
+        replies: (1..=4)
+            .map(|i| Some(command(0.30 + 0.001 * i as f64)))
+            .collect(),
+        late: vec![1],
+        ..Default::default()
+    };
+    let status = run_node(&mut arm, &mut port, &settings, &AtomicBool::new(false)).unwrap();
+    assert_eq!(status.commands_late, 1);
+    assert_eq!(status.commands_applied, 4);
+    // The fourth tick ran on the fourth answer.
+    assert_eq!(status.held_command, command(0.304));
+    assert_eq!(arm.l_ref_m().to_vec(), command(0.304));
 }
 
 #[test]
