@@ -144,9 +144,20 @@ pub struct LoadedEpisode {
     pub report: AlignReport,
 }
 
-/// One state as read: robot stamp [s], log time [ns], `s`, and the index
-/// of the latest camera frame received by then.
+/// One state as read: robot stamp [s], publish time [ns] (see
+/// [`publish_or_log_ns`]), `s`, and the index of the latest camera frame
+/// received by then.
 type ReadState = (f64, u64, Vec<f64>, Option<usize>);
+
+/// When `m` was sent [ns since the Unix epoch]: its publish time, or its log
+/// time where the file has none (0).
+fn publish_or_log_ns(m: &RecordedMessage) -> u64 {
+    if m.publish_time_ns != 0 {
+        m.publish_time_ns
+    } else {
+        m.log_time_ns
+    }
+}
 
 /// Read episode file `path` and align it to `profile`'s control rate.
 pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode, AlignError> {
@@ -165,13 +176,16 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
     let mut camera = profile.camera.as_ref().map(CameraTrack::new);
     let commands = CommandCodec::new(profile);
     let mut states: Vec<ReadState> = Vec::new();
-    // (log time [ns], u)
+    // (publish time [ns], u)
     let mut sent: Vec<(u64, Vec<f64>)> = Vec::new();
     let mut command = vec![f64::NAN; commands.n_command()];
+    // The latest publish time among the messages of the state being
+    // assembled: the state is complete only once all of them were sent.
+    let mut state_ns = 0u64;
     for (index, m) in file.messages()?.enumerate() {
         let m = m?;
         let index = index as u64;
-        let log_ns = m.log_time_ns;
+        let sent_ns = publish_or_log_ns(&m);
         let topic = relative_topic(&m.channel.topic, &info.meta.robot);
         let wire = |source| AlignError::Wire {
             path: path.to_path_buf(),
@@ -186,6 +200,7 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
             source: Box::new(source),
         };
         let state = if let Some(i) = assembler.codec().topic_index(topic) {
+            state_ns = state_ns.max(sent_ns);
             let js = msg::decode::<JointState>(&m.data).map_err(wire)?;
             assembler
                 .on_message(i, &js)
@@ -195,7 +210,7 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
             let a = msg::decode::<Float64MultiArray>(&m.data).map_err(wire)?;
             commands.decode_into(i, &a, &mut command).map_err(codec)?;
             if command.iter().all(|v| v.is_finite()) {
-                sent.push((log_ns, command.clone()));
+                sent.push((sent_ns, command.clone()));
             }
             None
         } else {
@@ -209,9 +224,12 @@ pub fn load_episode(path: &Path, profile: &RobotProfile) -> Result<LoadedEpisode
                 Some(c) => c.latest(path)?,
                 None => None,
             };
-            states.push((stamp_s, log_ns, values, frame));
+            states.push((stamp_s, std::mem::take(&mut state_ns), values, frame));
         }
     }
+    // One publisher's clock only moves forward; commands of several are
+    // put in publication order.
+    sent.sort_by_key(|(ns, _)| *ns);
     let mut skipped_no_frame = 0;
     if let Some(c) = &camera {
         if c.frames.is_empty() && c.pending.is_none() {
@@ -359,8 +377,8 @@ fn align(
             report.held_ticks += 1;
         }
         last_used = Some(si);
-        let (_, log_ns, s, _) = &window[si];
-        while ci + 1 < sent.len() && sent[ci + 1].0 < *log_ns {
+        let (_, sent_ns, s, _) = &window[si];
+        while ci + 1 < sent.len() && sent[ci + 1].0 < *sent_ns {
             ci += 1;
         }
         episode.state.push(s.clone());

@@ -11,14 +11,23 @@ const MS: u64 = 1_000_000;
 /// at `k * 200 + 50` ms, from state `first_cmd` on. States in `missing`
 /// are not sent.
 fn record(dir: &Path, n: u64, first_cmd: u64, missing: &[u64]) -> PathBuf {
-    record_with(dir, n, first_cmd, u64::MAX, missing)
+    record_with(dir, n, first_cmd, u64::MAX, missing, 0)
 }
 
 fn record_until(dir: &Path, n: u64, first_cmd: u64, last_cmd: u64) -> PathBuf {
-    record_with(dir, n, first_cmd, last_cmd, &[])
+    record_with(dir, n, first_cmd, last_cmd, &[], 0)
 }
 
-fn record_with(dir: &Path, n: u64, first_cmd: u64, last_cmd: u64, missing: &[u64]) -> PathBuf {
+/// As [`record`], with every state topic but the first logged
+/// `state_log_lag_ns` after it was published (its publish time unchanged).
+fn record_with(
+    dir: &Path,
+    n: u64,
+    first_cmd: u64,
+    last_cmd: u64,
+    missing: &[u64],
+    state_log_lag_ns: u64,
+) -> PathBuf {
     let profile = tendon();
     let mut m = meta();
     m.robot = "arm".into();
@@ -48,7 +57,9 @@ fn record_with(dir: &Path, n: u64, first_cmd: u64, last_cmd: u64, missing: &[u64
         if !missing.contains(&k) {
             let s = [k as f64, 1.0, 2.0, 3.0];
             for (i, (_, js)) in codec.encode(&s, &[], k as f64 * 0.2).iter().enumerate() {
-                rec.write(state_ch[i], log + i as u64, log, &msg::encode(js).unwrap())
+                let lag = if i == 0 { 0 } else { state_log_lag_ns };
+                let (log_ns, publish_ns) = (log + i as u64 + lag, log + i as u64);
+                rec.write(state_ch[i], log_ns, publish_ns, &msg::encode(js).unwrap())
                     .unwrap();
             }
         }
@@ -85,6 +96,23 @@ fn each_state_gets_the_command_sent_before_it() {
     assert_eq!(loaded.report.held_ticks, 0);
     assert_eq!(loaded.report.skipped_trailing, 0);
     assert_eq!(ep.labels.get("task").map(String::as_str), Some("reach"));
+}
+
+/// The recorder's subscriber can log a state's last topic after the station
+/// already answered it (two subscribers to one sample, run in either
+/// order): the command still belongs to the next tick, by publish time.
+#[test]
+fn a_state_logged_after_its_answer_still_gets_the_command_before_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = record_with(tmp.path(), 10, 2, u64::MAX, &[], 60 * MS);
+    let loaded = load_episode(&path, &tendon()).unwrap();
+    let ep = &loaded.episode;
+    assert_eq!(loaded.report.skipped_leading, 3);
+    for (t, (s, u)) in ep.state.iter().zip(&ep.command).enumerate() {
+        let k = t + 3;
+        assert_eq!(s[0], k as f64);
+        assert_eq!(u, &vec![(k - 1) as f64 / 100.0; 3], "tick {t}");
+    }
 }
 
 #[test]
