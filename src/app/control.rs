@@ -43,6 +43,9 @@ pub struct PlayRequest {
     pub home_ticks: usize,
     /// Ticks to run.
     pub ticks: Option<usize>,
+    /// Once homed, wait for [`ControlCmd::Begin`] (the run's recording has
+    /// started) before the first tick of the run.
+    pub await_begin: bool,
     /// Rows of the run to keep for the next offline PB update (the first
     /// ones); `None`: up to [`MAX_KEPT_ROWS`].
     pub keep_rows: Option<usize>,
@@ -86,6 +89,14 @@ enum Mode {
     Homing {
         command: Vec<f64>,
         left: usize,
+        /// Wait in [`Mode::Armed`] for [`ControlCmd::Begin`] once homed.
+        await_begin: bool,
+        then: Box<Mode>,
+    },
+    /// Homed, waiting for the recorder to start: nothing is sent (the robot
+    /// holds the home command), so the take's first recorded command is
+    /// its own `u_0`.
+    Armed {
         then: Box<Mode>,
     },
     Teleop {
@@ -104,7 +115,7 @@ impl Mode {
     fn kind(&self) -> ModeKind {
         match self {
             Mode::Idle => ModeKind::Idle,
-            Mode::Homing { .. } => ModeKind::Homing,
+            Mode::Homing { .. } | Mode::Armed { .. } => ModeKind::Homing,
             Mode::Teleop { .. } => ModeKind::Teleop,
             Mode::Play { .. } => ModeKind::Play,
         }
@@ -113,7 +124,7 @@ impl Mode {
     fn play_state(&mut self) -> Option<&mut PlayState> {
         match self {
             Mode::Play { state, .. } => Some(state.as_mut()),
-            Mode::Homing { then, .. } => then.play_state(),
+            Mode::Homing { then, .. } | Mode::Armed { then } => then.play_state(),
             _ => None,
         }
     }
@@ -121,7 +132,7 @@ impl Mode {
     fn teleop_source(&mut self) -> Option<&mut dyn CommandSource> {
         match self {
             Mode::Teleop { source, .. } => Some(source.as_mut()),
-            Mode::Homing { then, .. } => then.teleop_source(),
+            Mode::Homing { then, .. } | Mode::Armed { then } => then.teleop_source(),
             _ => None,
         }
     }
@@ -351,10 +362,11 @@ impl Loop {
         let mut mode = std::mem::replace(&mut self.mode, Mode::Idle);
         let mut next_mode = None;
         match &mut mode {
-            Mode::Idle => {}
+            Mode::Idle | Mode::Armed { .. } => {}
             Mode::Homing {
                 command,
                 left,
+                await_begin,
                 then,
             } => {
                 report.held = self.send(command, age_s);
@@ -362,7 +374,13 @@ impl Loop {
                 if *left == 0 {
                     let then = std::mem::replace(then.as_mut(), Mode::Idle);
                     self.emit(Event::Control(ControlNotice::Homed { mode: then.kind() }));
-                    next_mode = Some(then);
+                    next_mode = Some(if *await_begin {
+                        Mode::Armed {
+                            then: Box::new(then),
+                        }
+                    } else {
+                        then
+                    });
                 }
             }
             Mode::Teleop {
@@ -458,6 +476,7 @@ impl Loop {
         self.switch(Mode::Homing {
             command: req.start_command,
             left: req.home_ticks.max(1),
+            await_begin: req.await_begin,
             then: Box::new(play),
         });
     }
@@ -470,6 +489,7 @@ impl Loop {
                 params,
                 home_ticks,
                 ticks,
+                await_begin,
             } => {
                 let kind = self.sources.get(source).ok_or_else(|| {
                     format!(
@@ -485,12 +505,20 @@ impl Loop {
                 self.switch(Mode::Homing {
                     command,
                     left: home_ticks.max(1),
+                    await_begin,
                     then: Box::new(Mode::Teleop {
                         source: src,
                         ticks,
                         done: 0,
                     }),
                 });
+            }
+            ControlCmd::Begin => {
+                let mode = std::mem::replace(&mut self.mode, Mode::Idle);
+                self.mode = match mode {
+                    Mode::Armed { then } => *then,
+                    other => other,
+                };
             }
             ControlCmd::Pause(p) => self.paused = p,
             ControlCmd::SetStyle(style) => self.with_online(|o| o.optimizer.set_style(style)),

@@ -599,7 +599,12 @@ pub enum ControlCmd {
         home_ticks: usize,
         /// Stop after this many ticks.
         ticks: Option<usize>,
+        /// Once homed, wait for [`ControlCmd::Begin`] (the take's recording
+        /// has started), sending nothing, before the source's first tick.
+        await_begin: bool,
     },
+    /// The recording has started: begin the homed take.
+    Begin,
     /// Pause (hold) or resume.
     Pause(bool),
     /// New style terms for the running policy.

@@ -47,10 +47,8 @@ impl Default for StationSettingsV2 {
             source: String::new(),
             params: BTreeMap::new(),
             alpha_step: 1.0,
-            // As `kata train`: at 1500, policies trained in the station on a
-            // gentle and a strong demonstration played the gentle one at
-            // the strong one's tension in 2 of 6 trainings (co-contraction
-            // from small command errors); at 3000, in none.
+            // As `kata train` (the plateau rule ends a run earlier once it
+            // has converged).
             epochs: crate::model::train::DEFAULT_EPOCHS,
             episode_ticks: 60,
             last_task: String::new(),

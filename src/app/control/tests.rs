@@ -17,6 +17,19 @@ struct FreeRunning {
     robot: Box<dyn SimRobot>,
     period_s: f64,
     seq: u64,
+    /// Commands sent so far.
+    sent: Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl FreeRunning {
+    fn new(robot: Box<dyn SimRobot>, period_s: f64) -> Self {
+        Self {
+            robot,
+            period_s,
+            seq: 0,
+            sent: Default::default(),
+        }
+    }
 }
 
 impl RobotLink for FreeRunning {
@@ -41,6 +54,7 @@ impl RobotLink for FreeRunning {
         }))
     }
     fn send_command(&mut self, command: &[f64]) -> Result<(), LinkError> {
+        self.sent.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         self.robot.apply(command);
         Ok(())
     }
@@ -107,11 +121,7 @@ fn the_last_run_is_the_rows_the_network_took() {
     let kit = Robot::resolve(crate::robots::DEFAULT_PROFILE).unwrap();
     let profile = kit.profile.clone();
     let sim = kit.sim.clone().unwrap();
-    let link = FreeRunning {
-        robot: sim.robot(None),
-        period_s: profile.control_period_s(),
-        seq: 0,
-    };
+    let link = FreeRunning::new(sim.robot(None), profile.control_period_s());
     let (tx, events) = mpsc::channel();
     let control = ControlThread::spawn(
         Box::new(link),
@@ -134,6 +144,7 @@ fn the_last_run_is_the_rows_the_network_took() {
         style: Vec::new(),
         home_ticks: 3,
         ticks: Some(8),
+        await_begin: false,
         keep_rows: None,
     })));
     let mut seen = wait_for(&events, |e| {
@@ -167,5 +178,65 @@ fn the_last_run_is_the_rows_the_network_took() {
         assert_eq!(s, ticks[t + 1].state.as_slice(), "tick {}", t + 1);
         assert_eq!(Some(u.to_vec()), ticks[t].command, "tick {}", t + 1);
     }
+    control.stop();
+}
+
+/// A take that waits for its recorder homes, then sends nothing (the robot
+/// holds the home command) until `Begin`, and only then runs its ticks.
+#[test]
+fn a_take_waits_homed_for_begin_sending_nothing() {
+    let kit = Robot::resolve(crate::robots::DEFAULT_PROFILE).unwrap();
+    let profile = kit.profile.clone();
+    let link = FreeRunning::new(
+        kit.sim.clone().unwrap().robot(None),
+        profile.control_period_s(),
+    );
+    let sent = link.sent.clone();
+    let (tx, events) = mpsc::channel();
+    let control = ControlThread::spawn(
+        Box::new(link),
+        profile.clone(),
+        kit.sources(),
+        profile.timing(1.0),
+        tx,
+    )
+    .unwrap();
+    control.send(ControlMsg::Cmd(ControlCmd::Teleop {
+        source: 0,
+        params: Vec::new(),
+        home_ticks: 2,
+        ticks: Some(3),
+        await_begin: true,
+    }));
+    wait_for(&events, |e| {
+        matches!(e, Event::Control(ControlNotice::Homed { .. }))
+    });
+    let homed = sent.load(std::sync::atomic::Ordering::SeqCst);
+    assert_eq!(homed, 2, "one home command per homing tick");
+    // Twenty ticks later, still homed and silent.
+    let armed = wait_for(&events, {
+        let mut ticks = 0;
+        move |e| {
+            ticks += usize::from(matches!(e, Event::Robot(_)));
+            ticks == 20
+        }
+    });
+    assert!(armed.iter().all(|e| match e {
+        Event::Robot(t) => t.mode == ModeKind::Homing,
+        _ => !matches!(e, Event::Control(ControlNotice::Done { .. })),
+    }));
+    assert_eq!(sent.load(std::sync::atomic::Ordering::SeqCst), homed);
+    control.send(ControlMsg::Cmd(ControlCmd::Begin));
+    wait_for(&events, |e| {
+        matches!(
+            e,
+            Event::Control(ControlNotice::Done {
+                mode: ModeKind::Teleop,
+                ticks: 3
+            })
+        )
+    });
+    // u_0 and the source's three ticks.
+    assert_eq!(sent.load(std::sync::atomic::Ordering::SeqCst), homed + 4);
     control.stop();
 }

@@ -169,6 +169,8 @@ impl Prep {
             style: ask.style,
             home_ticks: self.home_ticks,
             ticks: ask.ticks,
+            // The run is recorded: wait for the recorder, homed.
+            await_begin: true,
             keep_rows: ask.horizon,
         }));
         let mut sent = Ok(());

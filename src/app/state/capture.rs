@@ -73,6 +73,7 @@ impl App {
                 params: self.source_values().to_vec(),
                 home_ticks: self.home_ticks,
                 ticks,
+                await_begin: true,
             }),
         ]
     }
@@ -267,7 +268,12 @@ impl App {
                 if let Some(r) = self.recording.as_mut() {
                     r.id = Some(id.clone());
                 }
-                vec![self.notice(Notice::info(format!("recording {id}")))]
+                // The control loop waits, homed, for the recorder: its
+                // first recorded command is the take's own u_0.
+                vec![
+                    self.notice(Notice::info(format!("recording {id}"))),
+                    Effect::Control(ControlCmd::Begin),
+                ]
             }
             RecordingNotice::Synced { messages } => {
                 if let Some(r) = self.recording.as_mut() {
@@ -294,8 +300,17 @@ impl App {
                 vec![self.notice(Notice::info(format!("discarded {id}")))]
             }
             RecordingNotice::Failed { reason } => {
-                self.recording = None;
-                vec![self.notice(Notice::error(format!("recording failed: {reason}")))]
+                let unstarted = self.recording.take().is_some_and(|r| r.id.is_none());
+                let mut out =
+                    vec![self.notice(Notice::error(format!("recording failed: {reason}")))];
+                if unstarted {
+                    // The control loop is homed and waiting for this
+                    // recording: an unrecorded take is not what was asked.
+                    self.mode = ModeKind::Idle;
+                    self.play.running = false;
+                    out.push(Effect::Control(ControlCmd::Idle));
+                }
+                out
             }
         }
     }

@@ -296,6 +296,7 @@ fn a_recording_homes_first_then_starts_then_keeps_with_the_label_form() {
             source: 0,
             ticks: Some(60),
             home_ticks: 10,
+            await_begin: true,
             ..
         })
     )));
@@ -313,9 +314,14 @@ fn a_recording_homes_first_then_starts_then_keeps_with_the_label_form() {
     assert_eq!(labels.get("f_style").map(String::as_str), Some("100"));
     assert_eq!(labels.get("beta").map(String::as_str), Some("0.1"));
     assert!(!policy_run);
-    app.update(Event::Recording(RecordingNotice::Started {
+    // The control loop waits, homed, until the recorder has started.
+    let effects = app.update(Event::Recording(RecordingNotice::Started {
         id: "ep1".into(),
     }));
+    assert!(
+        effects.contains(&Effect::Control(ControlCmd::Begin)),
+        "{effects:?}"
+    );
     clock.advance(3.0);
     app.update(Event::Tick);
     // Enter stops and keeps, and opens the form pre-filled with the last values.
@@ -706,4 +712,24 @@ fn a_play_start_p_the_policy_does_not_know_is_refused_at_once() {
             ..
         })
     ));
+}
+
+/// A recorder that cannot start releases the homed control loop: an
+/// unrecorded take is not what was asked for.
+#[test]
+fn a_recording_that_cannot_start_stops_the_take() {
+    let (mut app, _clock) = test_app();
+    app.update(key(KeyCode::Char('r')));
+    app.update(Event::Control(ControlNotice::Homed {
+        mode: ModeKind::Teleop,
+    }));
+    let effects = app.update(Event::Recording(RecordingNotice::Failed {
+        reason: "disk full".into(),
+    }));
+    assert!(
+        effects.contains(&Effect::Control(ControlCmd::Idle)),
+        "{effects:?}"
+    );
+    assert!(app.recording.is_none());
+    assert_eq!(app.mode, ModeKind::Idle);
 }
