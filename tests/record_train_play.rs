@@ -6,8 +6,6 @@
 
 #[path = "common/cli.rs"]
 mod cli;
-#[path = "common/cycle.rs"]
-mod cycle;
 #[path = "common/sim_node.rs"]
 mod sim_node;
 
@@ -17,16 +15,8 @@ use kata::episode::meta::EpisodeKind;
 use kata::episode::store::EpisodeStore;
 use sim_node::SimNode;
 
-/// The cycle, given a second chance on new demonstrations when the weak
-/// and strong styles play back alike, as the station tests' cycle is
-/// (`common/cycle.rs`: the tendon arm's closed loop sometimes co-contracts,
-/// issue 11's robustness).
 #[test]
 fn record_train_and_play_over_zenoh() {
-    cycle::twice("over zenoh", |_| record_train_play());
-}
-
-fn record_train_play() -> Result<(), cycle::Failed> {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
     let node = SimNode::start("arm-rtp", 20.0, &["--seed", "3"]);
@@ -107,15 +97,12 @@ fn record_train_play() -> Result<(), cycle::Failed> {
         tension[0], tension[1]
     );
     // The policy plays each demonstrator's force style back.
-    if tension[1] <= tension[0] + 100.0 {
-        return Err((
-            tension[0] > cycle::CO_CONTRACTED_N,
-            format!(
-                "mean tension with the weak p_k {:.1} N, with the strong {:.1} N",
-                tension[0], tension[1]
-            ),
-        ));
-    }
+    assert!(
+        tension[1] > tension[0] + 100.0,
+        "mean tension with the weak p_k {:.1} N, with the strong {:.1} N",
+        tension[0],
+        tension[1]
+    );
 
     // Policy runs sit beside the demonstrations but are not training data.
     let all = EpisodeStore::new(&dir).list().unwrap();
@@ -139,7 +126,6 @@ fn record_train_play() -> Result<(), cycle::Failed> {
     );
     let err = String::from_utf8_lossy(&again.stderr);
     assert!(err.contains("training on 2 episodes"), "{err}");
-    Ok(())
 }
 
 /// Every message path of the Foxglove layout for robot `arm-rtp` names a

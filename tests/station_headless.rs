@@ -20,7 +20,7 @@ use station::Station;
 #[test]
 fn headless_record_train_play_with_force_alpha_up_and_down() {
     let _one = busy::one_at_a_time();
-    cycle::twice("idle", record_train_play);
+    record_train_play("idle");
 }
 
 /// The same script gives the same result while another process keeps a
@@ -29,7 +29,7 @@ fn headless_record_train_play_with_force_alpha_up_and_down() {
 fn headless_cycle_with_one_core_kept_busy() {
     let _one = busy::one_at_a_time();
     let _busy = busy::BusyCore::start();
-    cycle::twice("busy", record_train_play);
+    record_train_play("busy");
 }
 
 /// Every command gets an answer; refusals say why, and what to do.
@@ -89,9 +89,8 @@ fn headless_refusals_are_answered_with_the_reason() {
 }
 
 /// Record two styles, train, play with the force alpha up then down; check
-/// the station's report and the files; once more on new demonstrations when
-/// the nudges fail ([`cycle::twice`] says why and when).
-fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
+/// the station's report and the files.
+fn record_train_play(name: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
     let mut st = Station::start(data);
@@ -122,8 +121,8 @@ fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
     st.expect(30, "bye", |v| v["event"] == "bye");
     eprintln!("{name}: mean tension {t0:.1} N -> {t1:.1} N -> {t2:.1} N");
     cycle::judge_nudges(t0, t1, t2, || {
-        format!("mean tension {t0:.1} N -> (force up) {t1:.1} N -> (force down) {t2:.1} N")
-    })?;
+        format!("{name}: mean tension {t0:.1} N -> (force up) {t1:.1} N -> (force down) {t2:.1} N")
+    });
 
     // The episode files say the same.
     let dir = data.join("episodes");
@@ -161,5 +160,4 @@ fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
         runs[1] > runs[0] + 100.0 && runs[2] < runs[1] - 100.0,
         "{name}: recorded mean tension {runs:?}"
     );
-    Ok(())
 }

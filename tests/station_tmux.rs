@@ -106,8 +106,8 @@ fn station_log(data: &Path) -> String {
 }
 
 /// Play for `seconds` and stop: the run's mean tension [N]. The run is the
-/// one after `previous` runs, told apart by its number (two co-contracted
-/// runs can have the same mean to the newton).
+/// one after `previous` runs, told apart by its number (two runs can have
+/// the same mean to the newton).
 fn play_once(t: &Tmux, seconds: f64, previous: u64) -> f64 {
     t.keys(&["p"]);
     t.wait_for(30, "a running policy", |s| s.contains("PLAYING"));
@@ -147,7 +147,7 @@ fn tmux_record_label_train_play_and_nudge_the_force() {
         return;
     }
     let _one = busy::one_at_a_time();
-    cycle::twice("idle", record_train_play);
+    record_train_play("idle");
 }
 
 /// The same keys give the same result while another process keeps a core
@@ -159,13 +159,12 @@ fn tmux_cycle_with_one_core_kept_busy() {
     }
     let _one = busy::one_at_a_time();
     let _busy = busy::BusyCore::start();
-    cycle::twice("busy", record_train_play);
+    record_train_play("busy");
 }
 
 /// Record two styles, label, train, play, force up and down; check the
-/// screen and the files; once more on new demonstrations when the nudges
-/// fail ([`cycle::twice`] says why and when).
-fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
+/// screen and the files.
+fn record_train_play(name: &str) {
     let tmp = tempfile::tempdir().unwrap();
     // KATA_KEEP_TEST_DATA=1 keeps the station's data (episodes, checkpoint,
     // log) for a look after a failure.
@@ -242,10 +241,10 @@ fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
     eprintln!("{name}: mean tension on screen: {t0} N -> {t1} N -> {t2} N");
     cycle::judge_nudges(t0, t1, t2, || {
         format!(
-            "mean tension on screen: {t0} N -> (force up) {t1} N -> (force down) {t2} N\n{}",
+            "{name}: mean tension on screen: {t0} N -> (force up) {t1} N -> (force down) {t2} N\n{}",
             station_log(data)
         )
-    })?;
+    });
 
     // Quit (nothing running: no question), then check the files.
     t.keys(&["q"]);
@@ -276,5 +275,4 @@ fn record_train_play(name: &str) -> Result<(), cycle::Failed> {
         .filter(|e| e.meta.kind == EpisodeKind::PolicyRun)
         .count();
     assert_eq!(runs, 3);
-    Ok(())
 }
