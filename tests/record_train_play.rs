@@ -79,13 +79,11 @@ fn record_train_and_play_over_zenoh() {
         let l = load_episode(&dir.join(format!("{run_id}.mcap")), &profile).unwrap();
         let last: Vec<f64> = serde_json::from_value(run["final_state"].clone()).unwrap();
         assert!(l.episode.state.contains(&last), "{run_id}");
-        // 40 ticks and the settle tick before them; the first state can
-        // also land after the settle command in the file (the recorder's
-        // subscriber logs it after the control loop, woken by the link's
-        // subscriber, has already sent that command), which makes it a
-        // tick of its own.
+        // 40 ticks and the settle tick before them (alignment by publish
+        // time: a state the recorder logged after the loop had answered it
+        // no longer makes a tick of its own).
         assert!(
-            (39..=42).contains(&l.episode.len()),
+            (39..=41).contains(&l.episode.len()),
             "{run_id}: {} ticks, {:?}",
             l.episode.len(),
             l.report
