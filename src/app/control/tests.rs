@@ -66,6 +66,31 @@ impl RobotLink for FreeRunning {
     }
 }
 
+/// The control thread on `kit`'s simulated robot, free-running: the thread,
+/// its events and the count of commands it sent.
+fn spawn_free_running(
+    kit: &Robot,
+) -> (
+    ControlThread,
+    mpsc::Receiver<Event>,
+    Arc<std::sync::atomic::AtomicUsize>,
+) {
+    let profile = &kit.profile;
+    let sim = kit.sim.as_ref().unwrap();
+    let link = FreeRunning::new(sim.robot(None), profile.control_period_s());
+    let sent = link.sent.clone();
+    let (tx, events) = mpsc::channel();
+    let control = ControlThread::spawn(
+        Box::new(link),
+        profile.clone(),
+        kit.sources(),
+        profile.timing(1.0),
+        tx,
+    )
+    .unwrap();
+    (control, events, sent)
+}
+
 /// A small untrained policy for the tendon arm, with two `p_k`.
 fn policy(profile: &RobotProfile) -> LoadedPolicy {
     let (n_s, n_u) = (profile.n_state(), profile.n_command());
@@ -121,16 +146,7 @@ fn the_last_run_is_the_rows_the_network_took() {
     let kit = Robot::resolve(crate::robots::DEFAULT_PROFILE).unwrap();
     let profile = kit.profile.clone();
     let sim = kit.sim.clone().unwrap();
-    let link = FreeRunning::new(sim.robot(None), profile.control_period_s());
-    let (tx, events) = mpsc::channel();
-    let control = ControlThread::spawn(
-        Box::new(link),
-        profile.clone(),
-        kit.sources(),
-        profile.timing(1.0),
-        tx,
-    )
-    .unwrap();
+    let (control, events, _) = spawn_free_running(&kit);
     let (reply, answer) = mpsc::channel();
     control.send(ControlMsg::LastRun(reply));
     assert_eq!(answer.recv_timeout(Duration::from_secs(5)).unwrap(), None);
@@ -186,21 +202,7 @@ fn the_last_run_is_the_rows_the_network_took() {
 #[test]
 fn a_take_waits_homed_for_begin_sending_nothing() {
     let kit = Robot::resolve(crate::robots::DEFAULT_PROFILE).unwrap();
-    let profile = kit.profile.clone();
-    let link = FreeRunning::new(
-        kit.sim.clone().unwrap().robot(None),
-        profile.control_period_s(),
-    );
-    let sent = link.sent.clone();
-    let (tx, events) = mpsc::channel();
-    let control = ControlThread::spawn(
-        Box::new(link),
-        profile.clone(),
-        kit.sources(),
-        profile.timing(1.0),
-        tx,
-    )
-    .unwrap();
+    let (control, events, sent) = spawn_free_running(&kit);
     control.send(ControlMsg::Cmd(ControlCmd::Teleop {
         source: 0,
         params: Vec::new(),
