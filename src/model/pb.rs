@@ -160,6 +160,13 @@ pub struct PbSettings {
     /// start instead ([`ReachGuard`]). `None`: no such check.
     #[serde(default)]
     pub reach: Option<ReachGuard>,
+    /// Offline only: end at the iterate with the lowest loss (the start, each
+    /// step's `p`, the last) rather than at the last. Momentum SGD with the
+    /// paper's rate can keep a velocity of up to `lr * max_grad_norm / (1 -
+    /// momentum)` per iteration, as wide as the whole PB space of a trained
+    /// model, so where the last iterate lands is close to chance.
+    #[serde(default)]
+    pub keep_best_iterate: bool,
 }
 
 impl PbSettings {
@@ -179,6 +186,7 @@ impl PbSettings {
             start_candidates: Vec::new(),
             min_gain: None,
             reach: None,
+            keep_best_iterate: false,
         }
     }
 }
@@ -207,6 +215,7 @@ impl PbSettings {
             scale_style: true,
             max_grad_norm: Some(10.0),
             region,
+            keep_best_iterate: true,
             ..Self::paper(term_a, style)
         }
     }
@@ -615,8 +624,9 @@ impl PbOptimizer {
 pub struct OfflineUpdate {
     /// Every iteration, in order.
     pub iterations: Vec<PbIteration>,
-    /// Where `p` ends: the last iteration's, or its start when
-    /// [`PbSettings::min_gain`] kept it there.
+    /// Where `p` ends: the last iteration's (the lowest-loss iterate's with
+    /// [`PbSettings::keep_best_iterate`]), or its start when
+    /// [`PbSettings::min_gain`] or the reach guard kept it there.
     pub p: Vec<f64>,
     /// `p` stayed at its start: the gain was below `min_gain`.
     pub kept_start: bool,
@@ -650,18 +660,33 @@ pub fn update_offline(
             it
         })
         .collect();
+    let last_loss = opt.loss(engine, &mut objective);
+    // Each iteration's terms are at the `p` before its step: the start, then
+    // every step's `p` but the last, whose loss is `last_loss`.
+    let (end, end_loss) = if settings.keep_best_iterate {
+        let before = iterations
+            .iter()
+            .scan(start.clone(), |p_before, it| {
+                let item = (p_before.clone(), it.terms.total);
+                *p_before = it.p.clone();
+                Some(item)
+            })
+            .filter(|(_, total)| total.is_finite());
+        before
+            .chain(std::iter::once((opt.p.clone(), last_loss)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((opt.p.clone(), last_loss))
+    } else {
+        (opt.p.clone(), last_loss)
+    };
     let kept_start = match (settings.min_gain, iterations.first()) {
         (Some(min_gain), Some(first)) => {
-            let (j0, j1) = (first.terms.total, opt.loss(engine, &mut objective));
-            j0 - j1 < min_gain * j0.abs()
+            let j0 = first.terms.total;
+            j0 - end_loss < min_gain * j0.abs()
         }
         _ => false,
     };
-    let mut p = if kept_start {
-        start.clone()
-    } else {
-        opt.p.clone()
-    };
+    let mut p = if kept_start { start.clone() } else { end };
     let mut reach_fallback = false;
     if let (Some(guard), Some(x0), false) = (&settings.reach, window.first(), kept_start) {
         let steps = window.len().saturating_sub(1).max(1);

@@ -152,6 +152,49 @@ fn positive_alpha_lowers_and_negative_alpha_raises_each_cost() {
 }
 
 #[test]
+fn keep_best_iterate_ends_at_the_lowest_loss_of_a_bouncing_update() {
+    let (engine, norm, channels, window) = setup(2);
+    // A rate far too high for this loss, so momentum carries `p` back and
+    // forth past the minimum and the last iterate is not the best.
+    let mut settings = PbSettings::paper(
+        true,
+        vec![StyleTerm {
+            cost: StyleCost::Tension,
+            alpha: 1.0,
+        }],
+    );
+    settings.lr = 2.0;
+    settings.iterations = 12;
+    let run = |s: &PbSettings| {
+        update_offline(&engine, &norm, &channels, &window, vec![0.0, 0.0], s, |_| {})
+    };
+    let loss_at = |p: &[f64]| {
+        let mut objective = PbObjective::new(&engine, &norm, channels.clone(), &window);
+        objective.evaluate(&engine, p, &settings, &[1.0, 1.0]).0.total
+    };
+    let last = run(&settings);
+    let mut best_settings = settings.clone();
+    best_settings.keep_best_iterate = true;
+    let best = run(&best_settings);
+    // The same iterations either way; only where the update ends differs.
+    assert_eq!(best.iterations, last.iterations);
+    assert_eq!(last.p, last.iterations.last().unwrap().p);
+    let lowest_before_a_step = best
+        .iterations
+        .iter()
+        .map(|it| it.terms.total)
+        .fold(f64::INFINITY, f64::min);
+    let best_loss = loss_at(&best.p);
+    assert!(best_loss <= lowest_before_a_step + 1e-12);
+    assert!(best_loss <= loss_at(&last.p));
+    assert!(
+        best_loss < loss_at(&last.p),
+        "the test's update should bounce: last {} best {best_loss}",
+        loss_at(&last.p)
+    );
+}
+
+#[test]
 fn region_keeps_p_inside_and_scaling_normalises_terms() {
     let (engine, norm, channels, window) = setup(3);
     let region = PbRegion::around(&[vec![0.1, 0.0], vec![-0.1, 0.0]], 1.0).unwrap();
