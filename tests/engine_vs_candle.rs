@@ -172,6 +172,8 @@ fn training_gradients_match_candle_autograd() {
     let normalizer = fit_normalizer(&eps);
     let config = TrainConfig {
         pb_dim: N_PB,
+        // The reference below feeds the clean inputs.
+        input_noise_z: 0.0,
         ..TrainConfig::default()
     };
     let mut trainer =

@@ -1,5 +1,6 @@
 //! Training: all episodes in one padded, masked batch, teacher forcing, mean
-//! squared error over valid (transition, channel) entries, Adam on the
+//! squared error over valid (transition, channel) entries (inputs with a
+//! little Gaussian noise, [`DEFAULT_INPUT_NOISE_Z`]), Adam on the
 //! weights and on every episode's `p_k`.
 
 use std::path::Path;
@@ -20,6 +21,63 @@ pub use warm::{renormalize, ColdStart, PbStart, Refit, RunStart, WarmStart, FAR_
 
 /// Default number of training epochs (one epoch = one Adam step on the whole batch).
 pub const DEFAULT_EPOCHS: usize = 3000;
+
+/// Default input noise of training [z-units]. With clean inputs (the
+/// paper's teacher forcing) a network can read a demonstration's style from
+/// its states after the first few ticks and leave `p_k` weakly tied to it:
+/// at experiment 1's seed 6 the `p_k` of four r = 0.03 demonstrations
+/// tangled (R^2 of `f_style` 0.43), and their replays from the common start
+/// went to the wrong tension (64 N mean error). Noise on the inputs makes
+/// `p_k` the reliable carrier of the style and trains the network on states
+/// a little off the demonstrations, as its own closed loop visits. 0.1 was
+/// the first value tried (on experiment 1's seeds 6-7 and experiment 2's
+/// seeds 4, 7 and 9), not tuned.
+pub const DEFAULT_INPUT_NOISE_Z: f32 = 0.1;
+
+/// One epoch's input noise: its standard deviation and what seeds its draws.
+#[derive(Debug, Clone, Copy)]
+struct InputNoise {
+    sigma_z: f32,
+    seed: u64,
+    epoch: u64,
+}
+
+impl InputNoise {
+    /// The draws for episode `k` this epoch: the same whatever the shards,
+    /// so a run is reproducible on any number of cores.
+    fn for_episode(self, k: usize) -> NoiseDraw {
+        use rand::SeedableRng;
+        let mix = splitmix64(splitmix64(splitmix64(self.seed) ^ self.epoch) ^ k as u64);
+        NoiseDraw {
+            sigma_z: self.sigma_z,
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(mix),
+        }
+    }
+}
+
+/// Gaussian draws of one episode in one epoch.
+struct NoiseDraw {
+    sigma_z: f32,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl NoiseDraw {
+    fn add_to(&mut self, x: &mut [f32]) {
+        use rand_distr::Distribution;
+        for v in x {
+            let n: f32 = rand_distr::StandardNormal.sample(&mut self.rng);
+            *v += self.sigma_z * n;
+        }
+    }
+}
+
+/// SplitMix64's finaliser: a well-mixed 64-bit hash of `x`.
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
 
 /// Adam (PyTorch's, no weight decay) over one flat buffer.
 #[derive(Debug, Clone, PartialEq)]
@@ -92,6 +150,10 @@ pub struct TrainConfig {
     /// constant rate for exactly `epochs`. Either way the run ends at its
     /// best epoch's weights.
     pub plateau: Option<Plateau>,
+    /// Standard deviation, in z-units, of the Gaussian noise added to every
+    /// input `x_t` (state and command) in training; the targets stay clean.
+    /// 0: the paper's plain teacher forcing. See [`DEFAULT_INPUT_NOISE_Z`].
+    pub input_noise_z: f32,
 }
 
 impl Default for TrainConfig {
@@ -103,6 +165,7 @@ impl Default for TrainConfig {
             pb_dim: 2,
             threads: None,
             plateau: Some(Plateau::default()),
+            input_noise_z: DEFAULT_INPUT_NOISE_Z,
         }
     }
 }
@@ -178,15 +241,20 @@ impl Shard {
         pb: &[f32],
         d: usize,
         count: f32,
+        noise: Option<InputNoise>,
     ) -> (f64, Vec<f32>) {
         let (bsz, steps, n_x) = (self.batch.batch, self.batch.steps, self.batch.n_x);
         let n_in = n_x + d;
-        for t in 0..steps {
-            for b in 0..bsz {
+        for b in 0..bsz {
+            let k = self.first + b;
+            let mut draw = noise.map(|n| n.for_episode(k));
+            for t in 0..steps {
                 let row = t * bsz + b;
                 let dst = &mut self.ws.x0[row * n_in..(row + 1) * n_in];
                 dst[..n_x].copy_from_slice(&self.batch.z[row * n_x..(row + 1) * n_x]);
-                let k = self.first + b;
+                if let Some(draw) = draw.as_mut() {
+                    draw.add_to(&mut dst[..n_x]);
+                }
                 dst[n_x..].copy_from_slice(&pb[k * d..(k + 1) * d]);
             }
         }
@@ -308,18 +376,23 @@ impl Trainer {
     /// current state, one thread per shard.
     fn loss_and_grads(&mut self) -> (f64, Vec<f32>) {
         let count = self.n_valid.max(1) as f32;
+        let noise = (self.config.input_noise_z > 0.0).then(|| InputNoise {
+            sigma_z: self.config.input_noise_z,
+            seed: self.config.seed,
+            epoch: self.epoch() as u64,
+        });
         let (engine, pb, d) = (&self.engine, &self.pb, self.config.pb_dim);
         let results: Vec<(f64, Vec<f32>)> = if self.shards.len() == 1 {
             self.shards
                 .iter_mut()
-                .map(|sh| sh.loss_and_grads(engine, pb, d, count))
+                .map(|sh| sh.loss_and_grads(engine, pb, d, count, noise))
                 .collect()
         } else {
             std::thread::scope(|scope| {
                 let handles: Vec<_> = self
                     .shards
                     .iter_mut()
-                    .map(|sh| scope.spawn(move || sh.loss_and_grads(engine, pb, d, count)))
+                    .map(|sh| scope.spawn(move || sh.loss_and_grads(engine, pb, d, count, noise)))
                     .collect();
                 handles
                     .into_iter()

@@ -222,6 +222,8 @@ fn training_gradients_match_finite_differences() {
         pb_dim: 2,
         threads: None,
         plateau: None,
+        // The reference loss below feeds the clean inputs.
+        input_noise_z: 0.0,
     };
     let mut trainer = Trainer::new(&episodes, 2, config);
     // Swap in the tiny network so finite differences are cheap and exact.
@@ -301,6 +303,7 @@ fn training_lowers_the_loss() {
             pb_dim: 2,
             threads: None,
             plateau: None,
+            input_noise_z: crate::model::train::DEFAULT_INPUT_NOISE_Z,
         },
     );
     let first = trainer.loss();
@@ -332,6 +335,8 @@ fn a_converged_run_stops_early_and_ends_at_its_best_epoch() {
                 min_rel_gain: 0.01,
                 max_cuts: 2,
             }),
+            // Clean inputs, so the best epoch's loss can be measured again.
+            input_noise_z: 0.0,
         },
     );
     let cancel = std::sync::atomic::AtomicBool::new(false);
@@ -356,6 +361,39 @@ fn a_converged_run_stops_early_and_ends_at_its_best_epoch() {
 }
 
 #[test]
+fn input_noise_is_drawn_anew_each_epoch_and_the_same_within_one() {
+    let episodes = random_episodes(&[6, 4, 5], 3);
+    let trainer = |input_noise_z| {
+        Trainer::new(
+            &episodes,
+            2,
+            TrainConfig {
+                epochs: 3,
+                // No step moves the weights, so only the draws change.
+                lr: 0.0,
+                seed: 4,
+                pb_dim: 2,
+                threads: Some(1),
+                plateau: None,
+                input_noise_z,
+            },
+        )
+    };
+    let clean = trainer(0.0).loss();
+    let mut noisy = trainer(0.1);
+    let epoch0 = noisy.loss();
+    assert_eq!(noisy.loss(), epoch0, "one epoch, one draw");
+    assert_ne!(epoch0, clean, "the inputs are noisy");
+    assert_eq!(noisy.step(), epoch0, "the step trains on the same draw");
+    let epoch1 = noisy.loss();
+    assert_ne!(epoch1, epoch0, "the next epoch draws anew");
+    // The same seed draws the same noise in another run.
+    let mut again = trainer(0.1);
+    again.step();
+    assert_eq!(again.loss(), epoch1);
+}
+
+#[test]
 fn sharded_training_gradients_equal_single_thread_ones() {
     let episodes = random_episodes(&[6, 4, 5, 6, 3], 8);
     let grads = |threads| {
@@ -366,6 +404,8 @@ fn sharded_training_gradients_equal_single_thread_ones() {
             pb_dim: 2,
             threads: Some(threads),
             plateau: None,
+            // Each episode's noise is its own, whatever the shards.
+            input_noise_z: 0.1,
         };
         let mut trainer = Trainer::new(&episodes, 2, config);
         trainer.gradients()

@@ -24,6 +24,10 @@ fn config(epochs: usize) -> TrainConfig {
         seed: 1,
         pb_dim: 2,
         threads: Some(1),
+        // Clean inputs: on these 180 entries one epoch's noise moves the
+        // loss enough to cross a warm run's target by chance, and the
+        // tests compare loss levels exactly.
+        input_noise_z: 0.0,
         ..TrainConfig::default()
     }
 }
