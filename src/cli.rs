@@ -508,6 +508,16 @@ pub struct TrainArgs {
     /// Seed of the weight initialisation.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Standard deviation of the Gaussian noise on every training input, in
+    /// z-units (0: the paper's clean teacher forcing). A training server
+    /// (--on) trains with its default.
+    #[arg(
+        long = "input-noise",
+        value_name = "Z",
+        default_value_t = crate::model::train::DEFAULT_INPUT_NOISE_Z,
+        conflicts_with = "on"
+    )]
+    pub input_noise: f32,
     /// Write a checkpoint every N epochs.
     #[arg(long = "checkpoint-every", default_value_t = 500)]
     pub checkpoint_every: usize,

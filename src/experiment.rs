@@ -476,6 +476,7 @@ pub fn train(
                 && c.meta.seed == opts.seed
                 && c.meta.epochs_target == opts.epochs
                 && c.meta.profile_hash == profile.source_hash
+                && c.meta.input_noise_z == TrainConfig::default().input_noise_z
             {
                 return Ok(from_ckpt(&c));
             }

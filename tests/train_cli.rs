@@ -204,3 +204,43 @@ fn training_again_continues_the_checkpoint_as_episodes_come_and_go() {
     let scratch = Checkpoint::load(&ckpt).unwrap();
     assert_eq!(scratch.meta.epochs_done, 40);
 }
+
+#[test]
+fn the_input_noise_is_a_setting_recorded_in_the_checkpoint_and_kept_on_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    demos(dir.path());
+    let eps = dir.path().to_str().unwrap();
+    let train = |name: &str, epochs: &str, extra: &[&str]| {
+        let ckpt = dir.path().join(name);
+        let out = ckpt.to_str().unwrap().to_string();
+        let mut args = vec!["train", "--episodes", eps, "--epochs", epochs, "--out", &out];
+        args.extend_from_slice(extra);
+        kata(&args);
+        Checkpoint::load(&ckpt).unwrap()
+    };
+    let noisy = train("noisy.safetensors", "6", &[]);
+    assert_eq!(
+        noisy.meta.input_noise_z,
+        kata::model::train::DEFAULT_INPUT_NOISE_Z
+    );
+    let clean = train("clean.safetensors", "6", &["--input-noise", "0"]);
+    assert_eq!(clean.meta.input_noise_z, 0.0);
+    // The same seed and data: only the noise differs, and it shows.
+    assert_eq!(noisy.meta.loss_history.len(), clean.meta.loss_history.len());
+    assert_ne!(noisy.meta.loss_history, clean.meta.loss_history);
+    // A resumed run trains on as it started.
+    let resumed = train("clean.safetensors", "9", &["--resume"]);
+    assert_eq!(resumed.meta.epochs_done, 9);
+    assert_eq!(resumed.meta.input_noise_z, 0.0);
+
+    let bad = Command::new(KATA)
+        .args(["train", "--episodes", eps, "--input-noise=-1"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("--input-noise -1"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+}

@@ -22,6 +22,12 @@ use crate::wire::image::Frame;
 
 /// `kata train`.
 pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
+    if !(args.input_noise.is_finite() && args.input_noise >= 0.0) {
+        bail!(
+            "--input-noise {}: the noise's standard deviation must be a finite number >= 0",
+            args.input_noise
+        );
+    }
     let profile = crate::robots::profile(crate::robots::profile_for(
         args.profile.as_deref(),
         args.robot.as_deref(),
@@ -85,6 +91,7 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
     let config = TrainConfig {
         epochs: args.epochs,
         seed: args.seed,
+        input_noise_z: args.input_noise,
         pb_dim: args.pb_dim.unwrap_or(profile.pb_dim),
         ..TrainConfig::default()
     };

@@ -78,6 +78,11 @@ pub struct CheckpointMeta {
     pub epochs_target: usize,
     /// Training wall time so far, seconds.
     pub wall_s: f64,
+    /// The input noise it was trained with [z-units]
+    /// ([`crate::model::train::TrainConfig::input_noise_z`]); 0 in sidecars
+    /// written before it was recorded, which trained on clean inputs.
+    #[serde(default)]
+    pub input_noise_z: f32,
 }
 
 impl CheckpointMeta {

@@ -332,6 +332,7 @@ fn placeholder(job: &PolicyTrainJob<'_>, episodes: &[Episode], vision: VisionPar
             epochs_done: 0,
             epochs_target: job.rnnpb.epochs,
             wall_s: 0.0,
+            input_noise_z: job.rnnpb.input_noise_z,
         },
         params: Params::init_pytorch(&config, job.rnnpb.seed),
         adam: None,

@@ -624,6 +624,7 @@ impl Trainer {
                 epochs_done: self.epoch(),
                 epochs_target: self.config.epochs,
                 wall_s,
+                input_noise_z: self.config.input_noise_z,
             },
             params: self.engine.params.clone(),
             adam: Some(AdamMoments {
@@ -656,6 +657,7 @@ impl Trainer {
             epochs,
             seed: ckpt.meta.seed,
             pb_dim: ckpt.meta.config.n_pb,
+            input_noise_z: ckpt.meta.input_noise_z,
             ..TrainConfig::default()
         };
         let pb = ckpt

@@ -46,6 +46,7 @@ fn sample(adam: bool) -> Checkpoint {
             epochs_done: 3,
             epochs_target: 3000,
             wall_s: 1.75,
+            input_noise_z: 0.1,
         },
         params,
         adam,
@@ -331,7 +332,8 @@ fn a_checkpoint_without_vision_keeps_the_old_sidecar_and_loads() {
     sample(true).save(&path).unwrap();
     let side: serde_json::Value =
         serde_json::from_slice(&fs::read(sidecar_path(&path)).unwrap()).unwrap();
-    // Exactly the fields of format 1 as written before the autoencoder.
+    // Exactly the fields of format 1 as written before the autoencoder, and
+    // the input noise (added since; older readers ignore it).
     let mut keys: Vec<&str> = side
         .as_object()
         .unwrap()
@@ -346,6 +348,7 @@ fn a_checkpoint_without_vision_keeps_the_old_sidecar_and_loads() {
             "epochs_done",
             "epochs_target",
             "format_version",
+            "input_noise_z",
             "loss_history",
             "normalizer",
             "optimizer",
