@@ -192,10 +192,13 @@ impl PbSettings {
 }
 
 /// The magnitude of a style term's alpha under [`PbSettings::robust`]. With
-/// style terms scaled by their starting value, an alpha weighs the relative
-/// change of its cost against term A's raw mismatch: 6 for tension, 3 for the
-/// velocities. Chosen over seeds 0-2 of both of the paper's simulated
-/// experiments (`examples/pb_sweep.rs`); the same values serve both.
+/// every term scaled by its starting value, an alpha weighs the relative
+/// change of its cost against the relative change of term A's mismatch: 6
+/// for tension, 3 for the velocities. Chosen over seeds 0-2 of both of the
+/// paper's simulated experiments (`examples/pb_sweep.rs`), when term A was
+/// still raw; the same values serve both. Term A is scaled too since models
+/// trained with input noise put its raw value on another scale, and the
+/// experiment 1 checks fell from 8 to 3 of 10 seeds with it raw.
 pub fn robust_alpha(cost: StyleCost) -> f64 {
     match cost {
         StyleCost::Tension => 6.0,
@@ -205,13 +208,16 @@ pub fn robust_alpha(cost: StyleCost) -> f64 {
 
 impl PbSettings {
     /// kata's robust settings: the paper's momentum SGD (lr 0.01, mu 0.9, 30
-    /// iterations), each style term divided by its value at the start (so an
-    /// alpha means the same on every robot), the gradient norm clipped to 10,
+    /// iterations), every term, term A's mismatch and each style cost,
+    /// divided by its value at the start (so an alpha weighs relative changes
+    /// and means the same on every robot and every trained model), the
+    /// gradient norm clipped to 10, the lowest-loss iterate kept,
     /// and `p` kept in `region` (normally [`PbRegion::hull`] of the trained
     /// `p_k` with no margin), where the network interpolates between
     /// demonstrated styles instead of extrapolating.
     pub fn robust(term_a: bool, style: Vec<StyleTerm>, region: Option<PbRegion>) -> Self {
         Self {
+            scale_match: true,
             scale_style: true,
             max_grad_norm: Some(10.0),
             region,
