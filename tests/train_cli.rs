@@ -213,7 +213,15 @@ fn the_input_noise_is_a_setting_recorded_in_the_checkpoint_and_kept_on_resume() 
     let train = |name: &str, epochs: &str, extra: &[&str]| {
         let ckpt = dir.path().join(name);
         let out = ckpt.to_str().unwrap().to_string();
-        let mut args = vec!["train", "--episodes", eps, "--epochs", epochs, "--out", &out];
+        let mut args = vec![
+            "train",
+            "--episodes",
+            eps,
+            "--epochs",
+            epochs,
+            "--out",
+            &out,
+        ];
         args.extend_from_slice(extra);
         kata(&args);
         Checkpoint::load(&ckpt).unwrap()

@@ -166,11 +166,22 @@ fn keep_best_iterate_ends_at_the_lowest_loss_of_a_bouncing_update() {
     settings.lr = 2.0;
     settings.iterations = 12;
     let run = |s: &PbSettings| {
-        update_offline(&engine, &norm, &channels, &window, vec![0.0, 0.0], s, |_| {})
+        update_offline(
+            &engine,
+            &norm,
+            &channels,
+            &window,
+            vec![0.0, 0.0],
+            s,
+            |_| {},
+        )
     };
     let loss_at = |p: &[f64]| {
         let mut objective = PbObjective::new(&engine, &norm, channels.clone(), &window);
-        objective.evaluate(&engine, p, &settings, &[1.0, 1.0]).0.total
+        objective
+            .evaluate(&engine, p, &settings, &[1.0, 1.0])
+            .0
+            .total
     };
     let last = run(&settings);
     let mut best_settings = settings.clone();
