@@ -666,33 +666,38 @@ pub fn update_offline(
             it
         })
         .collect();
-    let last_loss = opt.loss(engine, &mut objective);
-    // Each iteration's terms are at the `p` before its step: the start, then
-    // every step's `p` but the last, whose loss is `last_loss`.
-    let (end, end_loss) = if settings.keep_best_iterate {
-        let before = iterations
-            .iter()
-            .scan(start.clone(), |p_before, it| {
-                let item = (p_before.clone(), it.terms.total);
-                *p_before = it.p.clone();
-                Some(item)
-            })
-            .filter(|(_, total)| total.is_finite());
-        before
-            .chain(std::iter::once((opt.p.clone(), last_loss)))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap_or((opt.p.clone(), last_loss))
+    // The loss of where the iterations end, measured only where it decides.
+    let end = if settings.keep_best_iterate || settings.min_gain.is_some() {
+        let last_loss = opt.loss(engine, &mut objective);
+        // Each iteration's terms are at the `p` before its step: the start,
+        // then every step's `p` but the last, whose loss is `last_loss`.
+        let visited = std::iter::once(&start).chain(iterations.iter().map(|it| &it.p));
+        let losses = iterations.iter().map(|it| it.terms.total);
+        let (p, loss) = if settings.keep_best_iterate {
+            visited
+                .zip(losses.chain(std::iter::once(last_loss)))
+                .filter(|(_, loss)| loss.is_finite())
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap_or((&opt.p, last_loss))
+        } else {
+            (&opt.p, last_loss)
+        };
+        Some((p.clone(), loss))
     } else {
-        (opt.p.clone(), last_loss)
+        None
     };
-    let kept_start = match (settings.min_gain, iterations.first()) {
-        (Some(min_gain), Some(first)) => {
+    let kept_start = match (settings.min_gain, iterations.first(), &end) {
+        (Some(min_gain), Some(first), Some((_, end_loss))) => {
             let j0 = first.terms.total;
             j0 - end_loss < min_gain * j0.abs()
         }
         _ => false,
     };
-    let mut p = if kept_start { start.clone() } else { end };
+    let mut p = match end {
+        _ if kept_start => start.clone(),
+        Some((p, _)) => p,
+        None => opt.p.clone(),
+    };
     let mut reach_fallback = false;
     if let (Some(guard), Some(x0), false) = (&settings.reach, window.first(), kept_start) {
         let steps = window.len().saturating_sub(1).max(1);
