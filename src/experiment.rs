@@ -463,6 +463,12 @@ pub fn train(
     let params = tendon_params(profile)?;
     let demos = demonstrations(&params, opts);
     let from_ckpt = |c: &Checkpoint| TrainedModel::from_checkpoint(&demos, c);
+    let config = TrainConfig {
+        epochs: opts.epochs,
+        seed: opts.seed,
+        pb_dim: profile.pb_dim,
+        ..TrainConfig::default()
+    };
     if let Some(path) = cache {
         if let Ok(c) = Checkpoint::load(path) {
             let ids_match = c
@@ -473,21 +479,15 @@ pub fn train(
                 .eq(demos.iter().map(|d| &d.id));
             let same_data = ids_match && c.meta.normalizer == fit_normalizer(&demos);
             if same_data
-                && c.meta.seed == opts.seed
-                && c.meta.epochs_target == opts.epochs
+                && c.meta.seed == config.seed
+                && c.meta.epochs_target == config.epochs
                 && c.meta.profile_hash == profile.source_hash
-                && c.meta.input_noise_z == TrainConfig::default().input_noise_z
+                && c.meta.input_noise_z == config.input_noise_z
             {
                 return Ok(from_ckpt(&c));
             }
         }
     }
-    let config = TrainConfig {
-        epochs: opts.epochs,
-        seed: opts.seed,
-        pb_dim: profile.pb_dim,
-        ..TrainConfig::default()
-    };
     let start = Instant::now();
     let mut trainer = Trainer::new(&demos, profile.n_state(), config);
     let finished = trainer.run(cancel, |_, p| {
