@@ -24,14 +24,12 @@ pub const DEFAULT_EPOCHS: usize = 3000;
 
 /// Default input noise of training [z-units]. With clean inputs (the
 /// paper's teacher forcing) a network can read a demonstration's style from
-/// its states after the first few ticks and leave `p_k` weakly tied to it:
-/// at experiment 1's seed 6 the `p_k` of four r = 0.03 demonstrations
-/// tangled (R^2 of `f_style` 0.43), and their replays from the common start
-/// went to the wrong tension (64 N mean error). Noise on the inputs makes
-/// `p_k` the reliable carrier of the style and trains the network on states
-/// a little off the demonstrations, as its own closed loop visits. 0.1 was
-/// the first value tried (on experiment 1's seeds 6-7 and experiment 2's
-/// seeds 4, 7 and 9), not tuned.
+/// its states after the first few ticks and leave `p_k` weakly tied to it,
+/// so replaying a `p_k` from the common start can go to another style.
+/// Noise on the inputs makes `p_k` the reliable carrier of the style and
+/// trains the network on states a little off the demonstrations, as its own
+/// closed loop visits. 0.1 was the first value tried, not tuned; README's
+/// "Seed sweep" has what it changed on the paper's experiments.
 pub const DEFAULT_INPUT_NOISE_Z: f32 = 0.1;
 
 /// One epoch's input noise: its standard deviation and what seeds its draws.

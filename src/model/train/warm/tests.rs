@@ -24,9 +24,9 @@ fn config(epochs: usize) -> TrainConfig {
         seed: 1,
         pb_dim: 2,
         threads: Some(1),
-        // Clean inputs: on these 180 entries one epoch's noise moves the
-        // loss enough to cross a warm run's target by chance, and the
-        // tests compare loss levels exactly.
+        // Clean inputs: the tests compare loss levels exactly, and with the
+        // default noise the warm run below met its target (the
+        // checkpoint's best, noisy, loss) within its first 10 epochs.
         input_noise_z: 0.0,
         ..TrainConfig::default()
     }
