@@ -635,7 +635,7 @@ pub struct BenchPr2Args {
 /// `kata bench station`
 #[derive(Debug, Args)]
 pub struct BenchStationArgs {
-    /// Seconds measured while training runs.
+    /// Seconds measured (while training runs, unless `--no-train`).
     #[arg(long, default_value_t = 30.0)]
     pub seconds: f64,
     /// Simulated seconds per wall second (1: the profile's real rate).
@@ -644,6 +644,9 @@ pub struct BenchStationArgs {
     /// Epochs of the training run (it is cancelled at the end).
     #[arg(long, default_value_t = 100_000)]
     pub epochs: usize,
+    /// Measure without training (the station recording, cores otherwise idle).
+    #[arg(long = "no-train")]
+    pub no_train: bool,
 }
 
 /// `kata bench record`

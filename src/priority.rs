@@ -10,6 +10,10 @@
 //! ask for it; the kernel's real-time throttling (95% by default) is the
 //! last guard.
 
+mod wake;
+
+pub use wake::{CpuWake, WakeStanding, CPU_LATENCY_ENV, HOLD_AWAKE_PERIOD_S};
+
 /// `SCHED_FIFO` priority of the control thread (1-99; above the simulator's,
 /// which feeds it).
 pub const CONTROL_PRIORITY: i32 = 20;
@@ -58,7 +62,13 @@ impl Promotion {
 /// Whether [`REALTIME_ENV`] allows real-time threads (anything but `0`,
 /// `off`, `no` or `false`; unset allows).
 pub fn realtime_allowed() -> bool {
-    match std::env::var(REALTIME_ENV) {
+    switch_allows(REALTIME_ENV)
+}
+
+/// Whether the on/off switch in environment variable `name` is on: anything
+/// but `0`, `off`, `no` or `false`; unset is on.
+pub fn switch_allows(name: &str) -> bool {
+    match std::env::var(name) {
         Ok(v) => !matches!(
             v.trim().to_ascii_lowercase().as_str(),
             "0" | "off" | "no" | "false"

@@ -20,7 +20,7 @@ use crate::link::safety::SafetyFilter;
 use crate::link::{RobotLink, StateSample};
 use crate::model::pb::{OnlinePb, StyleTerm};
 use crate::model::vision::Vision;
-use crate::priority::{RealtimeThread, CONTROL_PRIORITY};
+use crate::priority::{CpuWake, RealtimeThread, CONTROL_PRIORITY};
 use crate::profile::{RobotProfile, Timing};
 use crate::teleop::{CommandSource, Reading, Sources};
 
@@ -239,6 +239,11 @@ impl Loop {
         let mut realtime = RealtimeThread::promote(CONTROL_PRIORITY);
         self.emit(Event::Control(ControlNotice::Priority {
             promotion: realtime.promotion().clone(),
+        }));
+        // Held until the loop returns.
+        let awake = CpuWake::for_period(self.timing.period_s);
+        self.emit(Event::Control(ControlNotice::CpuWake {
+            standing: awake.standing().clone(),
         }));
         let period = Duration::from_secs_f64(self.timing.period_s.max(0.0));
         let mut last_seq: Option<u64> = None;

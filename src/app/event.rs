@@ -419,6 +419,12 @@ pub enum ControlNotice {
         /// The scheduling it has now.
         promotion: crate::priority::Promotion,
     },
+    /// Whether idle CPUs are kept from halting while the control loop runs
+    /// (at its start).
+    CpuWake {
+        /// What came of asking.
+        standing: crate::priority::WakeStanding,
+    },
 }
 
 /// Recorder notices.

@@ -18,6 +18,7 @@ use crate::clock::Clock;
 use crate::episode::align::is_training_episode;
 use crate::episode::meta::{EpisodeInfo, Outcome};
 use crate::link::safety::SafetyCounts;
+use crate::priority::WakeStanding;
 use crate::profile::{RobotProfile, Timing};
 use crate::teleop::SourceInfo;
 
@@ -541,6 +542,13 @@ impl App {
                     Notice::info(line)
                 } else {
                     Notice::warn(line)
+                })]
+            }
+            ControlNotice::CpuWake { standing } => {
+                let line = standing.describe();
+                vec![self.notice(match standing {
+                    WakeStanding::Refused { .. } => Notice::warn(line),
+                    _ => Notice::info(line),
                 })]
             }
             ControlNotice::PlayRefused { reason } => {

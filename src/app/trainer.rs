@@ -92,7 +92,10 @@ impl TrainerWorker {
                 crate::priority::lower_current_thread();
                 let result = match &job.remote {
                     Some(remote) => train_remote(&job, remote, &profile, &flag, &events),
-                    None => train(&job, &profile, &flag, &events),
+                    None => {
+                        let _fills = crate::priority::CpuWake::training();
+                        train(&job, &profile, &flag, &events)
+                    }
                 };
                 let event = match result {
                     Ok(Some(e)) => e,

@@ -1,8 +1,8 @@
 //! Control-loop jitter of the station while it trains: the embedded
 //! simulated arm, the scripted demonstrator driving it through the control
 //! thread (recording, as a demonstrator would), and a training run on both
-//! cores at the same time. Jitter is how far each tick comes from one
-//! period after the previous one.
+//! cores at the same time (or, to compare, no training). Jitter is how far
+//! each tick comes from one period after the previous one.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -14,7 +14,7 @@ use crate::app::event::{
     Action, Change, ControlNotice, Event, ModeKind, RecordingNotice, TrainerEvent,
 };
 use crate::app::session::{RobotChoice, Session, SessionConfig, SessionError};
-use crate::priority::Promotion;
+use crate::priority::{Promotion, WakeStanding};
 use crate::robots::Robot;
 
 /// What to run.
@@ -26,6 +26,8 @@ pub struct StationBenchConfig {
     pub seconds: f64,
     /// Epochs of the training run (long enough to outlast the measurement).
     pub epochs: usize,
+    /// Train during the measurement (false: measure the idle station).
+    pub train: bool,
 }
 
 /// Result of `kata bench station`.
@@ -49,6 +51,8 @@ pub struct StationBench {
     /// How the control thread was scheduled at the end (`None`: it never
     /// said).
     pub control_scheduling: Option<Promotion>,
+    /// Whether idle CPUs were kept from halting (`None`: never said).
+    pub cpu_wake: Option<WakeStanding>,
 }
 
 /// Why the benchmark failed.
@@ -65,10 +69,23 @@ pub enum StationBenchError {
     NoSource(String),
 }
 
-/// Keep what a control thread's scheduling notice says.
-fn note_scheduling(ev: &Event, scheduling: &mut Option<Promotion>) {
-    if let Event::Control(ControlNotice::Priority { promotion }) = ev {
-        *scheduling = Some(promotion.clone());
+/// What the control thread said of its scheduling.
+#[derive(Debug, Default)]
+struct Scheduling {
+    promotion: Option<Promotion>,
+    cpu_wake: Option<WakeStanding>,
+}
+
+/// Keep what a control thread's scheduling notices say.
+fn note_scheduling(ev: &Event, scheduling: &mut Scheduling) {
+    match ev {
+        Event::Control(ControlNotice::Priority { promotion }) => {
+            scheduling.promotion = Some(promotion.clone());
+        }
+        Event::Control(ControlNotice::CpuWake { standing }) => {
+            scheduling.cpu_wake = Some(standing.clone());
+        }
+        _ => {}
     }
 }
 
@@ -76,7 +93,7 @@ fn note_scheduling(ev: &Event, scheduling: &mut Option<Promotion>) {
 /// notices go to `scheduling`.
 fn pump_until(
     session: &mut Session,
-    scheduling: &mut Option<Promotion>,
+    scheduling: &mut Scheduling,
     secs: f64,
     what: &str,
     mut done: impl FnMut(&Event, &Session) -> bool,
@@ -130,7 +147,7 @@ pub fn run(
         trainer: None,
     })?;
     let slack = 30.0 + 200.0 * period_s;
-    let mut scheduling = None;
+    let mut scheduling = Scheduling::default();
     pump_until(
         &mut session,
         &mut scheduling,
@@ -163,24 +180,26 @@ pub fn run(
         "homed robot",
         |e, _| matches!(e, Event::Control(ControlNotice::Homed { .. })),
     )?;
-    // From scratch: every run of the benchmark trains the same way.
-    session.handle(Event::Action(Action::TrainStart {
-        epochs: Some(cfg.epochs),
-        scratch: true,
-    }));
-    pump_until(
-        &mut session,
-        &mut scheduling,
-        60.0,
-        "training start",
-        |e, _| matches!(e, Event::Trainer(TrainerEvent::Started { .. })),
-    )?;
+    if cfg.train {
+        // From scratch: every run of the benchmark trains the same way.
+        session.handle(Event::Action(Action::TrainStart {
+            epochs: Some(cfg.epochs),
+            scratch: true,
+        }));
+        pump_until(
+            &mut session,
+            &mut scheduling,
+            60.0,
+            "training start",
+            |e, _| matches!(e, Event::Trainer(TrainerEvent::Started { .. })),
+        )?;
+    }
     let mut epochs_before = 0;
     let mut first_epoch = session.app.trainer.epoch;
     let mut jitter = Vec::new();
     let until = Instant::now() + Duration::from_secs_f64(cfg.seconds);
     let mut first = true;
-    let mut runs = 1;
+    let mut runs = usize::from(cfg.train);
     while Instant::now() < until {
         if let Some(ev) = session.next_event(Duration::from_millis(20)) {
             note_scheduling(&ev, &mut scheduling);
@@ -222,6 +241,7 @@ pub fn run(
         epochs_during,
         trained_throughout,
         training_runs: runs,
-        control_scheduling: scheduling,
+        control_scheduling: scheduling.promotion,
+        cpu_wake: scheduling.cpu_wake,
     })
 }

@@ -150,6 +150,7 @@ pub fn station(args: &super::BenchStationArgs) -> Result<ExitCode> {
             rate_scale: args.rate_scale,
             seconds: args.seconds,
             epochs: args.epochs.max(1),
+            train: !args.no_train,
         },
     );
     let _ = std::fs::remove_dir_all(&dir);
