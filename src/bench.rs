@@ -15,7 +15,7 @@ use serde::Serialize;
 use crate::control::Policy;
 use crate::episode::Episode;
 use crate::model::pb::{update_offline, Channels, OnlinePb, PbSettings, StyleCost, StyleTerm};
-use crate::model::train::{TrainConfig, Trainer};
+use crate::model::train::{Precision, TrainConfig, Trainer};
 
 /// Median and minimum of a set of timings.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -40,8 +40,11 @@ pub struct Percentiles {
 /// Result of `kata bench model`.
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelBench {
-    /// One training epoch on the whole batch [ms].
+    /// One training epoch on the whole batch, f32 products (the default) [ms].
     pub train_epoch_ms: MedianMin,
+    /// The same with the large products in bf16 ([`Precision::Bf16`]) [ms];
+    /// `None` where the CPU lacks AVX-512 BF16.
+    pub train_epoch_bf16_ms: Option<MedianMin>,
     /// One closed-loop inference step [us].
     pub infer_step_us: Percentiles,
     /// One offline PB update (30 iterations, term B, 60-step window) [ms].
@@ -99,18 +102,27 @@ fn ms(start: Instant) -> f64 {
 /// state channels; `channels` locate the style costs. `reps` repetitions each.
 pub fn model(episodes: &[Episode], n_state: usize, channels: &Channels, reps: usize) -> ModelBench {
     let reps = reps.max(3);
-    let mut trainer = Trainer::new(episodes, n_state, TrainConfig::default());
-    // Warm up (page in buffers, let the thread pool start).
-    for _ in 0..3 {
-        trainer.step();
-    }
-    let train: Vec<f64> = (0..reps)
-        .map(|_| {
-            let t = Instant::now();
+    let time_epochs = |precision| {
+        let config = TrainConfig {
+            precision,
+            ..TrainConfig::default()
+        };
+        let mut trainer = Trainer::new(episodes, n_state, config);
+        // Warm up (page in buffers, let the thread pool start).
+        for _ in 0..3 {
             trainer.step();
-            ms(t)
-        })
-        .collect();
+        }
+        let times: Vec<f64> = (0..reps)
+            .map(|_| {
+                let t = Instant::now();
+                trainer.step();
+                ms(t)
+            })
+            .collect();
+        (trainer, times)
+    };
+    let train_bf16 = Precision::bf16_available().then(|| time_epochs(Precision::Bf16).1);
+    let (trainer, train) = time_epochs(Precision::F32);
     let engine = &trainer.engine;
     let norm = &trainer.normalizer;
     let demo = &episodes[0];
@@ -174,6 +186,7 @@ pub fn model(episodes: &[Episode], n_state: usize, channels: &Channels, reps: us
     }
     ModelBench {
         train_epoch_ms: median_min(train),
+        train_epoch_bf16_ms: train_bf16.map(median_min),
         infer_step_us: percentiles(infer),
         pb_update_offline_ms: median_min(offline_b),
         pb_update_offline_ab_ms: median_min(offline_ab),

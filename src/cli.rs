@@ -518,6 +518,10 @@ pub struct TrainArgs {
         conflicts_with = "on"
     )]
     pub input_noise: f32,
+    /// Arithmetic of the training products: f32 (the reference), or bf16
+    /// (bf16 operands, f32 accumulation; f32 where the CPU lacks AVX-512 BF16).
+    #[arg(long, default_value_t = crate::model::train::Precision::F32)]
+    pub precision: crate::model::train::Precision,
     /// Write a checkpoint every N epochs.
     #[arg(long = "checkpoint-every", default_value_t = 500)]
     pub checkpoint_every: usize,
@@ -580,6 +584,10 @@ pub struct ExperimentArgs {
     /// pr2-box: trials before and after each online update.
     #[arg(long, default_value_t = 3)]
     pub trials: usize,
+    /// Arithmetic of the training products: f32 (the reference), or bf16
+    /// (bf16 operands, f32 accumulation; f32 where the CPU lacks AVX-512 BF16).
+    #[arg(long, default_value_t = crate::model::train::Precision::F32)]
+    pub precision: crate::model::train::Precision,
 }
 
 /// The experiments `kata experiment` runs.

@@ -240,6 +240,8 @@ pub struct ExperimentOptions {
     pub steps: usize,
     /// PB methods to run; the first is the headline.
     pub methods: Vec<PbMethod>,
+    /// Arithmetic of the training products.
+    pub precision: crate::model::train::Precision,
 }
 
 impl ExperimentOptions {
@@ -251,6 +253,7 @@ impl ExperimentOptions {
             seed,
             steps: 60,
             methods: vec![PbMethod::robust(), PbMethod::literal()],
+            precision: crate::model::train::Precision::F32,
         }
     }
 }
@@ -467,6 +470,7 @@ pub fn train(
         epochs: opts.epochs,
         seed: opts.seed,
         pb_dim: profile.pb_dim,
+        precision: opts.precision,
         ..TrainConfig::default()
     };
     if let Some(path) = cache {
@@ -483,6 +487,7 @@ pub fn train(
                 && c.meta.epochs_target == config.epochs
                 && c.meta.profile_hash == profile.source_hash
                 && c.meta.input_noise_z == config.input_noise_z
+                && c.meta.precision == config.precision
             {
                 return Ok(from_ckpt(&c));
             }

@@ -30,7 +30,10 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
         let seeds = parse_seeds(text).map_err(|e| anyhow::anyhow!("--seeds: {e}"))?;
         return run_sweep(kind, &profile, args, &seeds);
     }
-    let opts = ExperimentOptions::new(kind, args.epochs, args.seed);
+    let opts = ExperimentOptions {
+        precision: args.precision,
+        ..ExperimentOptions::new(kind, args.epochs, args.seed)
+    };
     eprintln!(
         "kata experiment {}: seed {}, {} epochs, writing to {}",
         kind.name(),
@@ -93,6 +96,7 @@ fn run_sweep(
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let mut opts = ExperimentOptions::new(kind, args.epochs, seed);
         opts.methods.truncate(1);
+        opts.precision = args.precision;
         let mut bar = ProgressLine::new(format!("seed {seed} ({}/{})", i + 1, seeds.len()));
         let outcome = run(
             profile,

@@ -92,6 +92,7 @@ pub fn run(args: &super::TrainArgs) -> Result<ExitCode> {
         epochs: args.epochs,
         seed: args.seed,
         input_noise_z: args.input_noise,
+        precision: args.precision,
         pb_dim: args.pb_dim.unwrap_or(profile.pb_dim),
         ..TrainConfig::default()
     };

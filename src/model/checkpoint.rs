@@ -83,6 +83,11 @@ pub struct CheckpointMeta {
     /// written before it was recorded, which trained on clean inputs.
     #[serde(default)]
     pub input_noise_z: f32,
+    /// The arithmetic of its training products
+    /// ([`crate::model::train::TrainConfig::precision`]); f32 in sidecars
+    /// written before it was recorded.
+    #[serde(default)]
+    pub precision: crate::model::engine::Precision,
 }
 
 impl CheckpointMeta {

@@ -6,21 +6,25 @@
 //!
 //! The rooms: `params.rs` (the flat parameters and the layer layout),
 //! `kernels.rs` (matrix products and activations: every `unsafe` of the
-//! engine), `workspace.rs` (the buffers), `lstm.rs` (an LSTM tick), and
-//! here the [`Engine`] that runs the layers.
+//! engine; `kernels/bf16.rs` the bf16 products), `mixed.rs` (choosing bf16
+//! or f32 per product, [`Precision`]), `workspace.rs` (the buffers),
+//! `lstm.rs` (an LSTM tick), and here the [`Engine`] that runs the layers.
 
 mod kernels;
 mod lstm;
+mod mixed;
 mod params;
 mod workspace;
 
 pub(crate) use kernels::matmul;
 pub use kernels::{sigmoid_fast, sigmoid_slice, tanh_fast, tanh_slice, Threads};
+pub use mixed::{MixedWeights, Precision};
 pub use params::{Params, TensorSlot};
 pub use workspace::Workspace;
 
-use kernels::{add_bias, col_sum_into, dy_w, dyt_x, tanh_in_place, x_wt};
+use kernels::{add_bias, col_sum_into, tanh_in_place};
 use lstm::{lstm_cell_backward, lstm_cell_forward};
+use mixed::{dy_w, dyt_x, x_wt, LayerMixed};
 use params::Layer;
 
 /// The hand-written network: forward and backward over a [`Workspace`].
@@ -50,9 +54,21 @@ impl Engine {
     /// (all of `ws.x0` that those ticks cover). Layer by layer, every tick at once
     /// where the layer allows it.
     pub fn forward_seq(&self, ws: &mut Workspace, steps: usize) {
+        self.forward_seq_mixed(ws, steps, None);
+    }
+
+    /// [`Engine::forward_seq`] with the large products in bf16 where
+    /// `mixed` holds the current weights packed ([`MixedWeights::pack`]);
+    /// `None`: f32 throughout.
+    pub fn forward_seq_mixed(
+        &self,
+        ws: &mut Workspace,
+        steps: usize,
+        mixed: Option<&MixedWeights>,
+    ) {
         let rows = ws.batch * steps;
         for k in 0..ws.layers.len() {
-            self.layer_forward_rows(ws, k, 0..rows, self.threads);
+            self.layer_forward_rows(ws, k, 0..rows, self.threads, mixed);
             if matches!(ws.layers[k], Layer::Lstm { .. }) {
                 for t in 0..steps {
                     self.lstm_tick_forward(ws, k, t);
@@ -67,7 +83,7 @@ impl Engine {
     pub fn forward_step(&self, ws: &mut Workspace, t: usize) {
         let rows = t * ws.batch..(t + 1) * ws.batch;
         for k in 0..ws.layers.len() {
-            self.layer_forward_rows(ws, k, rows.clone(), Threads::Single);
+            self.layer_forward_rows(ws, k, rows.clone(), Threads::Single, None);
             if matches!(ws.layers[k], Layer::Lstm { .. }) {
                 self.lstm_tick_forward(ws, k, t);
             }
@@ -79,7 +95,20 @@ impl Engine {
     /// `steps` ticks must be set; see [`Workspace::clear_output_grad`]).
     /// Leaves the input gradient in `ws.dx0` and, when `grads` is given, adds
     /// the weight gradient to it (same layout as [`Params::data`]).
-    pub fn backward_seq(&self, ws: &mut Workspace, steps: usize, mut grads: Option<&mut [f32]>) {
+    pub fn backward_seq(&self, ws: &mut Workspace, steps: usize, grads: Option<&mut [f32]>) {
+        self.backward_seq_mixed(ws, steps, grads, None);
+    }
+
+    /// [`Engine::backward_seq`] with the large products in bf16 where
+    /// `mixed` holds the current weights packed (as in
+    /// [`Engine::forward_seq_mixed`]).
+    pub fn backward_seq_mixed(
+        &self,
+        ws: &mut Workspace,
+        steps: usize,
+        mut grads: Option<&mut [f32]>,
+        mixed: Option<&MixedWeights>,
+    ) {
         let rows = ws.batch * steps;
         for k in (0..ws.layers.len()).rev() {
             if matches!(ws.layers[k], Layer::Lstm { .. }) {
@@ -91,7 +120,15 @@ impl Engine {
             // Every row of the layer below is written here first (its
             // recurrent part, for an LSTM below, is added afterwards), so
             // the input gradient is assigned, not accumulated.
-            self.layer_backward_rows(ws, k, 0..rows, self.threads, grads.as_deref_mut(), false);
+            self.layer_backward_rows(
+                ws,
+                k,
+                0..rows,
+                self.threads,
+                grads.as_deref_mut(),
+                false,
+                mixed,
+            );
         }
     }
 
@@ -107,7 +144,7 @@ impl Engine {
                 self.lstm_tick_backward(ws, k, t);
             }
             // An LSTM below already holds its recurrent part for these rows.
-            self.layer_backward_rows(ws, k, rows.clone(), Threads::Single, None, true);
+            self.layer_backward_rows(ws, k, rows.clone(), Threads::Single, None, true, None);
         }
     }
 
@@ -119,8 +156,11 @@ impl Engine {
         k: usize,
         rows: std::ops::Range<usize>,
         threads: Threads,
+        mixed: Option<&MixedWeights>,
     ) {
         let p = &self.params.data;
+        let lm = LayerMixed::of(mixed, k, threads);
+        let sc = &mut ws.scratch;
         let in_w = if k == 0 {
             ws.n_in
         } else {
@@ -140,6 +180,8 @@ impl Engine {
             } => {
                 let y = &mut rest[0][rows.start * n_out..rows.end * n_out];
                 x_wt(
+                    &lm,
+                    sc,
                     threads,
                     m,
                     n_in,
@@ -165,6 +207,8 @@ impl Engine {
                 let g4 = 4 * hidden;
                 let g = &mut ws.gates[k][rows.start * g4..rows.end * g4];
                 x_wt(
+                    &lm,
+                    sc,
                     threads,
                     m,
                     n_in,
@@ -214,6 +258,7 @@ impl Engine {
     /// through its tanh, for an LSTM from its gate gradients; the input
     /// gradient into the layer below (added when `accumulate`), and the
     /// weight gradient into `grads` when given.
+    #[allow(clippy::too_many_arguments)]
     fn layer_backward_rows(
         &self,
         ws: &mut Workspace,
@@ -222,8 +267,11 @@ impl Engine {
         threads: Threads,
         grads: Option<&mut [f32]>,
         accumulate: bool,
+        mixed: Option<&MixedWeights>,
     ) {
         let p = &self.params.data;
+        let lm = LayerMixed::of(mixed, k, threads);
+        let sc = &mut ws.scratch;
         let bsz = ws.batch;
         let in_w = if k == 0 {
             ws.n_in
@@ -256,10 +304,22 @@ impl Engine {
                     }
                 }
                 if let Some(g) = grads {
-                    dyt_x(threads, m, n_in, n_out, dy, x, &mut g[w..w + n_in * n_out]);
+                    dyt_x(
+                        &lm,
+                        sc,
+                        threads,
+                        m,
+                        n_in,
+                        n_out,
+                        dy,
+                        x,
+                        &mut g[w..w + n_in * n_out],
+                    );
                     col_sum_into(dy, n_out, &mut g[b..b + n_out]);
                 }
                 dy_w(
+                    &lm,
+                    sc,
                     threads,
                     m,
                     n_in,
@@ -281,11 +341,23 @@ impl Engine {
                 let g4 = 4 * hidden;
                 let dg = &ws.gates[k][rows.start * g4..rows.end * g4];
                 if let Some(g) = grads {
-                    dyt_x(threads, m, n_in, g4, dg, x, &mut g[w_ih..w_ih + g4 * n_in]);
+                    dyt_x(
+                        &lm,
+                        sc,
+                        threads,
+                        m,
+                        n_in,
+                        g4,
+                        dg,
+                        x,
+                        &mut g[w_ih..w_ih + g4 * n_in],
+                    );
                     // dW_hh pairs the gate gradient of tick t with h of tick t - 1.
                     if m > bsz {
                         let h = &ws.out[k][rows.start * hidden..(rows.end - bsz) * hidden];
                         dyt_x(
+                            &lm,
+                            sc,
                             threads,
                             m - bsz,
                             hidden,
@@ -299,6 +371,8 @@ impl Engine {
                     col_sum_into(dg, g4, &mut g[b_hh..b_hh + g4]);
                 }
                 dy_w(
+                    &lm,
+                    sc,
                     threads,
                     m,
                     n_in,

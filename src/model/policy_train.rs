@@ -333,6 +333,7 @@ fn placeholder(job: &PolicyTrainJob<'_>, episodes: &[Episode], vision: VisionPar
             epochs_target: job.rnnpb.epochs,
             wall_s: 0.0,
             input_noise_z: job.rnnpb.input_noise_z,
+            precision: job.rnnpb.precision,
         },
         params: Params::init_pytorch(&config, job.rnnpb.seed),
         adam: None,

@@ -8,7 +8,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use super::dataset::{fit_normalizer, Batch};
-use super::engine::{Engine, Params, Threads, Workspace};
+pub use super::engine::Precision;
+use super::engine::{Engine, MixedWeights, Params, Threads, Workspace};
 use super::norm::Normalizer;
 use super::rnnpb::RnnpbConfig;
 use crate::episode::Episode;
@@ -152,6 +153,10 @@ pub struct TrainConfig {
     /// input `x_t` (state and command) in training; the targets stay clean.
     /// 0: the paper's plain teacher forcing. See [`DEFAULT_INPUT_NOISE_Z`].
     pub input_noise_z: f32,
+    /// Arithmetic of the large products: [`Precision::F32`] (the default
+    /// and the reference) or [`Precision::Bf16`] (bf16 operands, f32
+    /// accumulation, where the CPU has AVX-512 BF16; f32 where it lacks it).
+    pub precision: Precision,
 }
 
 impl Default for TrainConfig {
@@ -164,6 +169,7 @@ impl Default for TrainConfig {
             threads: None,
             plateau: Some(Plateau::default()),
             input_noise_z: DEFAULT_INPUT_NOISE_Z,
+            precision: Precision::F32,
         }
     }
 }
@@ -217,6 +223,8 @@ pub struct Trainer {
     shards: Vec<Shard>,
     n_valid: usize,
     grads: Vec<f32>,
+    /// The weights packed for the bf16 products, repacked every step.
+    mixed: MixedWeights,
 }
 
 /// A contiguous group of episodes with its own workspace and weight
@@ -240,6 +248,7 @@ impl Shard {
         d: usize,
         count: f32,
         noise: Option<InputNoise>,
+        mixed: Option<&MixedWeights>,
     ) -> (f64, Vec<f32>) {
         let (bsz, steps, n_x) = (self.batch.batch, self.batch.steps, self.batch.n_x);
         let n_in = n_x + d;
@@ -256,7 +265,7 @@ impl Shard {
                 dst[n_x..].copy_from_slice(&pb[k * d..(k + 1) * d]);
             }
         }
-        engine.forward_seq(&mut self.ws, steps);
+        engine.forward_seq_mixed(&mut self.ws, steps, mixed);
         self.ws.clear_output_grad();
         let mut sse = 0.0f64;
         let y = self.ws.output().to_vec();
@@ -273,7 +282,7 @@ impl Shard {
             }
         }
         self.grads.fill(0.0);
-        engine.backward_seq(&mut self.ws, steps, Some(&mut self.grads));
+        engine.backward_seq_mixed(&mut self.ws, steps, Some(&mut self.grads), mixed);
         let mut g_pb = vec![0.0f32; bsz * d];
         for t in 0..steps {
             for b in 0..bsz {
@@ -321,8 +330,9 @@ impl Trainer {
             .threads
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
         let n_shards = cores.clamp(1, episodes.len().max(1));
-        if n_shards > 1 {
-            // Parallel over shards; each shard's products stay on its thread.
+        if n_shards > 1 || config.precision == Precision::Bf16 {
+            // Parallel over shards; each shard's products stay on its thread
+            // (the bf16 products run on one thread, even with one shard).
             engine.threads = Threads::Single;
         }
         let n = engine.params.data.len();
@@ -356,6 +366,7 @@ impl Trainer {
             target_loss: None,
             shards,
             n_valid,
+            mixed: MixedWeights::default(),
         }
     }
 
@@ -379,18 +390,25 @@ impl Trainer {
             seed: self.config.seed,
             epoch: self.epoch() as u64,
         });
+        let bf16 = self.config.precision == Precision::Bf16 && Precision::bf16_available();
+        if bf16 {
+            self.mixed.pack(&self.engine.params);
+        }
+        let mixed = bf16.then_some(&self.mixed);
         let (engine, pb, d) = (&self.engine, &self.pb, self.config.pb_dim);
         let results: Vec<(f64, Vec<f32>)> = if self.shards.len() == 1 {
             self.shards
                 .iter_mut()
-                .map(|sh| sh.loss_and_grads(engine, pb, d, count, noise))
+                .map(|sh| sh.loss_and_grads(engine, pb, d, count, noise, mixed))
                 .collect()
         } else {
             std::thread::scope(|scope| {
                 let handles: Vec<_> = self
                     .shards
                     .iter_mut()
-                    .map(|sh| scope.spawn(move || sh.loss_and_grads(engine, pb, d, count, noise)))
+                    .map(|sh| {
+                        scope.spawn(move || sh.loss_and_grads(engine, pb, d, count, noise, mixed))
+                    })
                     .collect();
                 handles
                     .into_iter()
@@ -623,6 +641,7 @@ impl Trainer {
                 epochs_target: self.config.epochs,
                 wall_s,
                 input_noise_z: self.config.input_noise_z,
+                precision: self.config.precision,
             },
             params: self.engine.params.clone(),
             adam: Some(AdamMoments {
@@ -656,6 +675,7 @@ impl Trainer {
             seed: ckpt.meta.seed,
             pb_dim: ckpt.meta.config.n_pb,
             input_noise_z: ckpt.meta.input_noise_z,
+            precision: ckpt.meta.precision,
             ..TrainConfig::default()
         };
         let pb = ckpt

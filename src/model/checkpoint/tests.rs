@@ -47,6 +47,7 @@ fn sample(adam: bool) -> Checkpoint {
             epochs_target: 3000,
             wall_s: 1.75,
             input_noise_z: 0.1,
+            precision: crate::model::engine::Precision::Bf16,
         },
         params,
         adam,
@@ -333,7 +334,7 @@ fn a_checkpoint_without_vision_keeps_the_old_sidecar_and_loads() {
     let side: serde_json::Value =
         serde_json::from_slice(&fs::read(sidecar_path(&path)).unwrap()).unwrap();
     // Exactly the fields of format 1 as written before the autoencoder, and
-    // the input noise (added since; older readers ignore it).
+    // the input noise and the precision (added since; older readers ignore them).
     let mut keys: Vec<&str> = side
         .as_object()
         .unwrap()
@@ -353,6 +354,7 @@ fn a_checkpoint_without_vision_keeps_the_old_sidecar_and_loads() {
             "normalizer",
             "optimizer",
             "pb",
+            "precision",
             "profile_hash",
             "profile_name",
             "seed",

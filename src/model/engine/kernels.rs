@@ -1,8 +1,13 @@
 //! The engine's numeric kernels, and all of its `unsafe`: matrix products
 //! through `gemm` (its raw-pointer API, bounds checked once per call), the
 //! small-batch products and the element-wise activations compiled for
-//! AVX-512, AVX2 + FMA and the baseline and chosen at run time, and the fast
-//! `tanh` they use. Each `unsafe` block says why it is sound.
+//! AVX-512, AVX2 + FMA and the baseline and chosen at run time, the bf16
+//! products of `kernels/bf16.rs`, and the fast `tanh` they use. Each
+//! `unsafe` block says why it is sound.
+
+mod bf16;
+
+pub(super) use bf16::{available as bf16_available, matmul_bf16, PackedA, PackedB};
 
 /// Fast `tanh` for f32: Eigen's rational approximation (odd degree-13
 /// numerator, even degree-6 denominator), clamped so it saturates exactly at

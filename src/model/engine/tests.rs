@@ -224,6 +224,7 @@ fn training_gradients_match_finite_differences() {
         plateau: None,
         // The reference loss below feeds the clean inputs.
         input_noise_z: 0.0,
+        precision: crate::model::engine::Precision::F32,
     };
     let mut trainer = Trainer::new(&episodes, 2, config);
     // Swap in the tiny network so finite differences are cheap and exact.
@@ -304,6 +305,7 @@ fn training_lowers_the_loss() {
             threads: None,
             plateau: None,
             input_noise_z: crate::model::train::DEFAULT_INPUT_NOISE_Z,
+            precision: crate::model::engine::Precision::F32,
         },
     );
     let first = trainer.loss();
@@ -337,6 +339,7 @@ fn a_converged_run_stops_early_and_ends_at_its_best_epoch() {
             }),
             // Clean inputs, so the best epoch's loss can be measured again.
             input_noise_z: 0.0,
+            precision: crate::model::engine::Precision::F32,
         },
     );
     let cancel = std::sync::atomic::AtomicBool::new(false);
@@ -376,6 +379,7 @@ fn input_noise_is_drawn_anew_each_epoch_and_the_same_within_one() {
                 threads: Some(1),
                 plateau: None,
                 input_noise_z,
+                precision: crate::model::engine::Precision::F32,
             },
         )
     };
@@ -406,6 +410,7 @@ fn sharded_training_gradients_equal_single_thread_ones() {
             plateau: None,
             // Each episode's noise is its own, whatever the shards.
             input_noise_z: 0.1,
+            precision: crate::model::engine::Precision::F32,
         };
         let mut trainer = Trainer::new(&episodes, 2, config);
         trainer.gradients()
@@ -434,4 +439,55 @@ fn sharded_training_gradients_equal_single_thread_ones() {
             );
         }
     }
+}
+
+/// The training gradient with the large products in bf16 against f32, at the
+/// same weights. Each bf16 product is off by at most 2^-7 of its terms'
+/// magnitude (see `kernels/bf16/tests.rs`), and the rounding errors of its
+/// terms are independent, so typically far less; a forward and backward
+/// chain of about 20 products adds up to at most 20 x 2^-7 = 16% in the
+/// worst case, a few percent in practice: the tolerance is 5% of the f32
+/// gradient's norm for the weights and the `p_k`, 1% of the loss.
+#[test]
+fn bf16_training_gradient_is_close_to_f32() {
+    use crate::model::engine::Precision;
+    if !Precision::bf16_available() {
+        eprintln!("skipped: no AVX-512 BF16 on this CPU, so the bf16 setting runs f32");
+        return;
+    }
+    let episodes = random_episodes(&[60, 55, 60, 48], 3);
+    let run = |precision| {
+        let config = TrainConfig {
+            epochs: 1,
+            seed: 4,
+            threads: Some(2),
+            plateau: None,
+            input_noise_z: 0.0,
+            precision,
+            ..TrainConfig::default()
+        };
+        let mut trainer = Trainer::new(&episodes, 2, config);
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        for p in &mut trainer.pb {
+            *p = rng.random_range(-0.5..0.5);
+        }
+        trainer.gradients()
+    };
+    let (l32, gw32, gp32) = run(Precision::F32);
+    let (l16, gw16, gp16) = run(Precision::Bf16);
+    let rel = |a: &[f32], b: &[f32]| {
+        let d: f64 = a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum();
+        let n: f64 = a.iter().map(|x| (*x as f64).powi(2)).sum();
+        (d / n).sqrt()
+    };
+    let (ew, ep, el) = (
+        rel(&gw32, &gw16),
+        rel(&gp32, &gp16),
+        (l16 - l32).abs() / l32,
+    );
+    eprintln!("bf16 vs f32: weight gradient {ew:.2e}, p_k gradient {ep:.2e}, loss {el:.2e}");
+    assert!(ew > 0.0, "the bf16 setting ran f32 products");
+    assert!(ew < 0.05, "weight gradient off by {ew:.3e} of its norm");
+    assert!(ep < 0.05, "p_k gradient off by {ep:.3e} of its norm");
+    assert!(el < 0.01, "loss off by {el:.3e}");
 }

@@ -1,6 +1,7 @@
 //! Preallocated buffers for one batch shape, so that a training epoch or a
 //! control tick allocates nothing.
 
+use super::mixed::Scratch;
 use super::params::{layers_of, Layer, Params};
 
 /// Preallocated buffers for one batch shape: `batch` sequences of up to
@@ -22,6 +23,8 @@ pub struct Workspace {
     pub dx0: Vec<f32>,
     pub(super) n_in: usize,
     pub(super) n_x: usize,
+    /// The bf16 products' packed activations.
+    pub(super) scratch: Scratch,
 }
 
 impl Workspace {
@@ -63,6 +66,7 @@ impl Workspace {
             dx0: vec![0.0; rows * n_in],
             n_in,
             n_x: params.config.n_x(),
+            scratch: Scratch::default(),
         }
     }
 

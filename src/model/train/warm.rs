@@ -194,7 +194,7 @@ impl OneEpisode {
 
     fn loss_and_grad(&mut self, engine: &Engine, p: &[f32]) -> (f64, Vec<f32>) {
         self.shard
-            .loss_and_grads(engine, p, p.len(), self.count, None)
+            .loss_and_grads(engine, p, p.len(), self.count, None, None)
     }
 }
 

@@ -1,0 +1,200 @@
+//! The mixed-precision option of the engine's large products: bf16 operands
+//! with f32 accumulation ([`kernels::bf16`](super::kernels)), weights packed
+//! once per training step, activations and gradients per product. f32
+//! master weights, gradients buffers and Adam stay as they are.
+
+use super::kernels::{self, PackedA, PackedB, Threads};
+use super::params::{layers_of, Layer, Params};
+
+/// Arithmetic of the training products.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// f32 throughout (the reference).
+    #[default]
+    F32,
+    /// The large products (every tick at once) with bf16 operands and f32
+    /// accumulation, where the CPU has AVX-512 BF16; f32 elsewhere.
+    Bf16,
+}
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+    /// `f32` or `bf16`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "f32" => Ok(Self::F32),
+            "bf16" => Ok(Self::Bf16),
+            _ => Err(format!("unknown precision {s:?} (f32 or bf16)")),
+        }
+    }
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::F32 => "f32",
+            Self::Bf16 => "bf16",
+        })
+    }
+}
+
+impl Precision {
+    /// Whether this CPU runs [`Precision::Bf16`]'s products (else they are f32).
+    pub fn bf16_available() -> bool {
+        kernels::bf16_available()
+    }
+}
+
+/// Products with fewer output columns or rows than this stay f32: the
+/// packing costs more than the bf16 product saves (measured: a 7- or
+/// 9-column product ran at 0.5-0.9x `gemm`'s f32).
+const MIN_SIDE: usize = 32;
+
+/// Every layer's weight matrix packed for the bf16 products: for the forward
+/// `x W^T` and for the input gradient `dy W`. Valid for the weights it was
+/// packed from; repack after every update.
+#[derive(Debug, Clone, Default)]
+pub struct MixedWeights {
+    fwd: Vec<Option<PackedB>>,
+    bwd: Vec<Option<PackedB>>,
+}
+
+impl MixedWeights {
+    /// Pack `params`'s weights (reusing the buffers); empty where the CPU
+    /// lacks AVX-512 BF16, so every product stays f32.
+    pub fn pack(&mut self, params: &Params) {
+        let layers = layers_of(params);
+        self.fwd.resize(layers.len(), None);
+        self.bwd.resize(layers.len(), None);
+        let ok = kernels::bf16_available();
+        for (k, layer) in layers.iter().enumerate() {
+            let (n_in, n_out, w) = match *layer {
+                Layer::Dense { n_in, n_out, w, .. } => (n_in, n_out, w),
+                Layer::Lstm {
+                    n_in, hidden, w_ih, ..
+                } => (n_in, 4 * hidden, w_ih),
+            };
+            let wm = &params.data[w..w + n_in * n_out];
+            // Forward B[i, o] = W[o, i]; input gradient B[o, i] = W[o, i].
+            repack(&mut self.fwd[k], ok && n_out >= MIN_SIDE, |b| {
+                b.pack(n_in, n_out, wm, 1, n_in)
+            });
+            repack(&mut self.bwd[k], ok && n_in >= MIN_SIDE, |b| {
+                b.pack(n_out, n_in, wm, n_in, 1)
+            });
+        }
+    }
+}
+
+fn repack(slot: &mut Option<PackedB>, want: bool, pack: impl FnOnce(&mut PackedB)) {
+    if want {
+        pack(slot.get_or_insert_with(PackedB::default));
+    } else {
+        *slot = None;
+    }
+}
+
+/// Per-workspace buffers of the bf16 products' activation operands.
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    a: PackedA,
+    b: PackedB,
+}
+
+/// The weights packed for layer `k`'s products, when `mixed` is on and the
+/// product is large enough.
+pub(super) struct LayerMixed<'a> {
+    fwd: Option<&'a PackedB>,
+    bwd: Option<&'a PackedB>,
+    on: bool,
+}
+
+impl<'a> LayerMixed<'a> {
+    /// Layer `k`'s packs from `mixed` (off: every product f32). Only
+    /// single-threaded products use them (the bf16 kernel runs on one core).
+    pub(super) fn of(mixed: Option<&'a MixedWeights>, k: usize, threads: Threads) -> Self {
+        let on = threads == Threads::Single;
+        match mixed {
+            Some(w) if on => Self {
+                fwd: w.fwd.get(k).and_then(Option::as_ref),
+                bwd: w.bwd.get(k).and_then(Option::as_ref),
+                on,
+            },
+            _ => Self {
+                fwd: None,
+                bwd: None,
+                on: false,
+            },
+        }
+    }
+}
+
+/// `y[m, out] (+)= x[m, in] W^T`, bf16 where layer `lm` allows it.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn x_wt(
+    lm: &LayerMixed,
+    sc: &mut Scratch,
+    threads: Threads,
+    m: usize,
+    n_in: usize,
+    n_out: usize,
+    x: &[f32],
+    w: &[f32],
+    y: &mut [f32],
+    acc: bool,
+) {
+    match lm.fwd {
+        Some(b) if m >= MIN_SIDE && b.shape() == (n_in, n_out) => {
+            sc.a.pack(m, n_in, x, n_in, 1);
+            kernels::matmul_bf16(&sc.a, b, y, n_out, acc);
+        }
+        _ => kernels::x_wt(threads, m, n_in, n_out, x, w, y, acc),
+    }
+}
+
+/// `dx[m, in] (+)= dy[m, out] W`, bf16 where layer `lm` allows it.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn dy_w(
+    lm: &LayerMixed,
+    sc: &mut Scratch,
+    threads: Threads,
+    m: usize,
+    n_in: usize,
+    n_out: usize,
+    dy: &[f32],
+    w: &[f32],
+    dx: &mut [f32],
+    acc: bool,
+) {
+    match lm.bwd {
+        Some(b) if m >= MIN_SIDE && b.shape() == (n_out, n_in) => {
+            sc.a.pack(m, n_out, dy, n_out, 1);
+            kernels::matmul_bf16(&sc.a, b, dx, n_in, acc);
+        }
+        _ => kernels::dy_w(threads, m, n_in, n_out, dy, w, dx, acc),
+    }
+}
+
+/// `dW[out, in] += dy[m, out]^T x[m, in]`, bf16 when layer `lm` is on and
+/// the product is large enough (both operands packed here).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn dyt_x(
+    lm: &LayerMixed,
+    sc: &mut Scratch,
+    threads: Threads,
+    m: usize,
+    n_in: usize,
+    n_out: usize,
+    dy: &[f32],
+    x: &[f32],
+    dw: &mut [f32],
+) {
+    if lm.on && kernels::bf16_available() && n_in >= MIN_SIDE && n_out > 16 && m > 0 {
+        sc.a.pack(n_out, m, dy, 1, n_out);
+        sc.b.pack(m, n_in, x, n_in, 1);
+        kernels::matmul_bf16(&sc.a, &sc.b, dw, n_in, true);
+    } else {
+        kernels::dyt_x(threads, m, n_in, n_out, dy, x, dw);
+    }
+}
