@@ -70,8 +70,9 @@ impl Engine {
         for k in 0..ws.layers.len() {
             self.layer_forward_rows(ws, k, 0..rows, self.threads, mixed);
             if matches!(ws.layers[k], Layer::Lstm { .. }) {
+                let w_hh_t = mixed.and_then(|w| w.w_hh_t(k));
                 for t in 0..steps {
-                    self.lstm_tick_forward(ws, k, t);
+                    self.lstm_tick_forward(ws, k, t, w_hh_t);
                 }
             }
         }
@@ -85,7 +86,7 @@ impl Engine {
         for k in 0..ws.layers.len() {
             self.layer_forward_rows(ws, k, rows.clone(), Threads::Single, None);
             if matches!(ws.layers[k], Layer::Lstm { .. }) {
-                self.lstm_tick_forward(ws, k, t);
+                self.lstm_tick_forward(ws, k, t, None);
             }
         }
     }
@@ -224,11 +225,13 @@ impl Engine {
         }
     }
 
-    /// The recurrent part of LSTM layer `k` at tick `t`.
-    fn lstm_tick_forward(&self, ws: &mut Workspace, k: usize, t: usize) {
+    /// The recurrent part of LSTM layer `k` at tick `t` (with `W_hh^T` as
+    /// `[hidden][4 hidden]` when given, for the register-blocked product).
+    fn lstm_tick_forward(&self, ws: &mut Workspace, k: usize, t: usize, w_hh_t: Option<&[f32]>) {
         lstm_cell_forward(
             &ws.layers[k],
             &self.params.data,
+            w_hh_t,
             ws.batch,
             t,
             &mut ws.gates[k],

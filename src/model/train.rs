@@ -391,10 +391,8 @@ impl Trainer {
             epoch: self.epoch() as u64,
         });
         let bf16 = self.config.precision == Precision::Bf16 && Precision::bf16_available();
-        if bf16 {
-            self.mixed.pack(&self.engine.params);
-        }
-        let mixed = bf16.then_some(&self.mixed);
+        self.mixed.pack(&self.engine.params, bf16);
+        let mixed = Some(&self.mixed);
         let (engine, pb, d) = (&self.engine, &self.pb, self.config.pb_dim);
         let results: Vec<(f64, Vec<f32>)> = if self.shards.len() == 1 {
             self.shards

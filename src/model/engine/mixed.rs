@@ -58,17 +58,35 @@ const MIN_SIDE: usize = 32;
 pub struct MixedWeights {
     fwd: Vec<Option<PackedB>>,
     bwd: Vec<Option<PackedB>>,
+    /// Every LSTM layer's `W_hh^T`, `[hidden][4 hidden]` f32 (either precision).
+    hh_t: Vec<Vec<f32>>,
+    /// Whether the products run in bf16 (packed for it, and the CPU has it).
+    bf16: bool,
 }
 
 impl MixedWeights {
-    /// Pack `params`'s weights (reusing the buffers); empty where the CPU
-    /// lacks AVX-512 BF16, so every product stays f32.
-    pub fn pack(&mut self, params: &Params) {
+    /// Pack `params`'s weights (reusing the buffers): every LSTM's `W_hh^T`
+    /// in f32, and with `bf16` the bf16 copies (none where the CPU lacks
+    /// AVX-512 BF16, so every product stays f32).
+    pub fn pack(&mut self, params: &Params, bf16: bool) {
         let layers = layers_of(params);
         self.fwd.resize(layers.len(), None);
         self.bwd.resize(layers.len(), None);
-        let ok = kernels::bf16_available();
+        self.hh_t.resize(layers.len(), Vec::new());
+        let ok = bf16 && kernels::bf16_available();
+        self.bf16 = ok;
         for (k, layer) in layers.iter().enumerate() {
+            self.hh_t[k].clear();
+            if let Layer::Lstm { hidden, w_hh, .. } = *layer {
+                let g4 = 4 * hidden;
+                let w = &params.data[w_hh..w_hh + g4 * hidden];
+                self.hh_t[k].resize(g4 * hidden, 0.0);
+                for (o, row) in w.chunks_exact(hidden).enumerate() {
+                    for (i, &v) in row.iter().enumerate() {
+                        self.hh_t[k][i * g4 + o] = v;
+                    }
+                }
+            }
             let (n_in, n_out, w) = match *layer {
                 Layer::Dense { n_in, n_out, w, .. } => (n_in, n_out, w),
                 Layer::Lstm {
@@ -84,6 +102,16 @@ impl MixedWeights {
                 b.pack(n_out, n_in, wm, n_in, 1)
             });
         }
+    }
+}
+
+impl MixedWeights {
+    /// LSTM layer `k`'s `W_hh^T` (`[hidden][4 hidden]`), if packed.
+    pub(super) fn w_hh_t(&self, k: usize) -> Option<&[f32]> {
+        self.hh_t
+            .get(k)
+            .filter(|v| !v.is_empty())
+            .map(Vec::as_slice)
     }
 }
 
@@ -114,12 +142,11 @@ impl<'a> LayerMixed<'a> {
     /// Layer `k`'s packs from `mixed` (off: every product f32). Only
     /// single-threaded products use them (the bf16 kernel runs on one core).
     pub(super) fn of(mixed: Option<&'a MixedWeights>, k: usize, threads: Threads) -> Self {
-        let on = threads == Threads::Single;
         match mixed {
-            Some(w) if on => Self {
+            Some(w) if w.bf16 && threads == Threads::Single => Self {
                 fwd: w.fwd.get(k).and_then(Option::as_ref),
                 bwd: w.bwd.get(k).and_then(Option::as_ref),
-                on,
+                on: true,
             },
             _ => Self {
                 fwd: None,
