@@ -1,7 +1,7 @@
 //! The mixed-precision option of the engine's large products: bf16 operands
-//! with f32 accumulation ([`kernels::bf16`](super::kernels)), weights packed
-//! once per training step, activations and gradients per product. f32
-//! master weights, gradients buffers and Adam stay as they are.
+//! with f32 accumulation (`kernels/bf16.rs`), weights packed once per
+//! training step, activations and gradients per product. f32 master
+//! weights, gradient buffers and Adam stay as they are.
 
 use super::kernels::{self, PackedA, PackedB, Threads};
 use super::params::{layers_of, Layer, Params};
@@ -51,7 +51,9 @@ impl Precision {
 /// 9-column product ran at 0.5-0.9x `gemm`'s f32).
 const MIN_SIDE: usize = 32;
 
-/// Every layer's weight matrix packed for the bf16 products: for the forward
+/// The weights packed once per training step: every LSTM's `W_hh^T` in f32
+/// (for the register-blocked recurrent product, either precision) and, for
+/// [`Precision::Bf16`], every layer's weight matrix in bf16 for the forward
 /// `x W^T` and for the input gradient `dy W`. Valid for the weights it was
 /// packed from; repack after every update.
 #[derive(Debug, Clone, Default)]
