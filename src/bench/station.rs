@@ -53,6 +53,32 @@ pub struct StationBench {
     pub control_scheduling: Option<Promotion>,
     /// Whether idle CPUs were kept from halting (`None`: never said).
     pub cpu_wake: Option<WakeStanding>,
+    /// Share of the CPUs' time that the hypervisor gave to other guests
+    /// during the measurement (`steal` in `/proc/stat`) [%]; `None` where
+    /// it cannot be read. A few percent of it makes ticks late that no
+    /// setting in this guest can make on time.
+    pub cpu_steal_pct: Option<f64>,
+}
+
+/// The CPUs' (steal, total) time so far, in clock ticks, from `/proc/stat`.
+fn cpu_steal_and_total() -> Option<(u64, u64)> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = stat.lines().next()?.strip_prefix("cpu ")?;
+    // user nice system idle iowait irq softirq steal guest guest_nice
+    let fields: Vec<u64> = line
+        .split_whitespace()
+        .take(8)
+        .map(str::parse)
+        .collect::<Result<_, _>>()
+        .ok()?;
+    Some((*fields.get(7)?, fields.iter().sum()))
+}
+
+/// Steal between two readings [%].
+fn steal_pct(before: Option<(u64, u64)>, after: Option<(u64, u64)>) -> Option<f64> {
+    let ((s0, t0), (s1, t1)) = (before?, after?);
+    let total = t1.checked_sub(t0).filter(|&t| t > 0)?;
+    Some(s1.saturating_sub(s0) as f64 / total as f64 * 100.0)
 }
 
 /// Why the benchmark failed.
@@ -197,6 +223,7 @@ pub fn run(
     let mut epochs_before = 0;
     let mut first_epoch = session.app.trainer.epoch;
     let mut jitter = Vec::new();
+    let cpu_before = cpu_steal_and_total();
     let until = Instant::now() + Duration::from_secs_f64(cfg.seconds);
     let mut first = true;
     let mut runs = usize::from(cfg.train);
@@ -226,6 +253,7 @@ pub fn run(
             session.handle(ev);
         }
     }
+    let cpu_steal_pct = steal_pct(cpu_before, cpu_steal_and_total());
     let trained_throughout = session.app.trainer.running;
     let epochs_during = epochs_before + session.app.trainer.epoch.saturating_sub(first_epoch);
     session.handle(Event::Action(Action::TrainCancel));
@@ -243,5 +271,21 @@ pub fn run(
         training_runs: runs,
         control_scheduling: scheduling.promotion,
         cpu_wake: scheduling.cpu_wake,
+        cpu_steal_pct,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steal_is_the_share_of_all_cpu_time_between_two_readings() {
+        assert_eq!(steal_pct(Some((10, 1000)), Some((30, 1400))), Some(5.0));
+        assert_eq!(steal_pct(Some((10, 1000)), Some((10, 1000))), None);
+        assert_eq!(steal_pct(None, Some((10, 1000))), None);
+        if let Some((steal, total)) = cpu_steal_and_total() {
+            assert!(steal <= total);
+        }
+    }
 }
