@@ -520,7 +520,12 @@ pub struct TrainArgs {
     pub input_noise: f32,
     /// Arithmetic of the training products: f32 (the reference), or bf16
     /// (bf16 operands, f32 accumulation; f32 where the CPU lacks AVX-512 BF16).
-    #[arg(long, default_value_t = crate::model::train::Precision::F32)]
+    /// A training server (`--on`) trains with its own default, f32.
+    #[arg(
+        long,
+        default_value_t = crate::model::train::Precision::F32,
+        conflicts_with = "on"
+    )]
     pub precision: crate::model::train::Precision,
     /// Write a checkpoint every N epochs.
     #[arg(long = "checkpoint-every", default_value_t = 500)]
