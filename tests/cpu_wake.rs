@@ -46,6 +46,12 @@ fn a_short_period_holds_the_cpus_awake_except_while_training_and_a_long_one_does
         return;
     }
     let fast = CpuWake::for_period(0.02);
+    if let WakeStanding::Refused { reason } = fast.standing() {
+        // Readable but not writable (a container, or a user without the udev rule).
+        assert!(reason.contains(DEVICE), "{reason}");
+        eprintln!("skipped: {reason}");
+        return;
+    }
     assert_eq!(fast.standing(), &WakeStanding::Held);
     assert_eq!(current_target_us(), Some(0));
     let busy = CpuWake::training();
