@@ -390,8 +390,11 @@ impl Trainer {
             seed: self.config.seed,
             epoch: self.epoch() as u64,
         });
-        let bf16 = self.config.precision == Precision::Bf16 && Precision::bf16_available();
-        self.mixed.pack(&self.engine.params, bf16);
+        // f32 where the CPU lacks AVX-512 BF16 (`MixedWeights::pack` checks).
+        self.mixed.pack(
+            &self.engine.params,
+            self.config.precision == Precision::Bf16,
+        );
         let mixed = Some(&self.mixed);
         let (engine, pb, d) = (&self.engine, &self.pb, self.config.pb_dim);
         let results: Vec<(f64, Vec<f32>)> = if self.shards.len() == 1 {

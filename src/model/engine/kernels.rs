@@ -9,6 +9,7 @@ mod bf16;
 mod small;
 
 pub(super) use bf16::{available as bf16_available, matmul_bf16, PackedA, PackedB};
+pub(super) use small::gemm_rows;
 
 /// Fast `tanh` for f32: Eigen's rational approximation (odd degree-13
 /// numerator, even degree-6 denominator), clamped so it saturates exactly at
@@ -239,21 +240,6 @@ multiversion!(
     fn small_dy_w(m: usize, n_in: usize, n_out: usize, dy: &[f32], w: &[f32], dx: &mut [f32], acc: bool) => small_dy_w_body
 );
 
-/// `y[m, n] (+)= x[m, k] B[k, n]` for a few rows (`m` small) and a row-major
-/// `B`, where the CPU has AVX-512F; `false` (nothing done) where not.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn rows_times(
-    m: usize,
-    k: usize,
-    n: usize,
-    x: &[f32],
-    b: &[f32],
-    y: &mut [f32],
-    acc: bool,
-) -> bool {
-    small::gemm_rows(m, k, n, x, b, y, acc)
-}
-
 /// `y[m, out] (+)= x[m, in] W^T` for a row-major `W[out, in]`.
 #[allow(clippy::too_many_arguments)]
 #[inline]
@@ -290,7 +276,7 @@ pub(super) fn dy_w(
 ) {
     if m <= SMALL_M {
         // `W[out, in]` is already `[k][n]` for this product.
-        if small::gemm_rows(m, n_out, n_in, dy, w, dx, acc) {
+        if gemm_rows(m, n_out, n_in, dy, w, dx, acc) {
             return;
         }
         return small_dy_w(m, n_in, n_out, dy, w, dx, acc);

@@ -1,7 +1,7 @@
 //! One LSTM tick forward and backward for every sequence of a batch, with
 //! fused gates (i, f, g, o, as candle and PyTorch order them).
 
-use super::kernels::{dy_w, rows_times, sigmoid_slice, tanh_slice, x_wt, Threads};
+use super::kernels::{dy_w, gemm_rows, sigmoid_slice, tanh_slice, x_wt, Threads};
 use super::params::Layer;
 
 /// One LSTM tick for every sequence of the batch. On entry `gates` rows of
@@ -27,7 +27,7 @@ pub(super) fn lstm_cell_forward(
     let (h_prev, h_cur) = h.split_at_mut(t * bsz * hidden);
     if t > 0 {
         let h_prev = &h_prev[(t - 1) * bsz * hidden..];
-        let done = w_hh_t.is_some_and(|wt| rows_times(bsz, hidden, g4, h_prev, wt, g, true));
+        let done = w_hh_t.is_some_and(|wt| gemm_rows(bsz, hidden, g4, h_prev, wt, g, true));
         if !done {
             x_wt(
                 Threads::Single,

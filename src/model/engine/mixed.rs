@@ -105,9 +105,7 @@ impl MixedWeights {
             });
         }
     }
-}
 
-impl MixedWeights {
     /// LSTM layer `k`'s `W_hh^T` (`[hidden][4 hidden]`), if packed.
     pub(super) fn w_hh_t(&self, k: usize) -> Option<&[f32]> {
         self.hh_t
@@ -219,7 +217,8 @@ pub(super) fn dyt_x(
     x: &[f32],
     dw: &mut [f32],
 ) {
-    if lm.on && kernels::bf16_available() && n_in >= MIN_SIDE && n_out > 16 && m > 0 {
+    // `lm.on` only where the CPU has AVX-512 BF16 (`MixedWeights::pack`).
+    if lm.on && n_in >= MIN_SIDE && n_out > 16 && m > 0 {
         sc.a.pack(n_out, m, dy, 1, n_out);
         sc.b.pack(m, n_in, x, n_in, 1);
         kernels::matmul_bf16(&sc.a, &sc.b, dw, n_in, true);
