@@ -7,6 +7,8 @@
 //! convolution over a whole batch is then one product, and every batch-norm
 //! channel is one contiguous row.
 
+mod nt;
+
 use crate::model::engine::matmul;
 pub use crate::model::engine::Threads;
 
@@ -52,8 +54,35 @@ pub(super) fn mm_nt(
     y: &mut [f32],
     acc: bool,
 ) {
+    if k >= LONG_K && m * n <= SMALL_OUT {
+        // A weight gradient: a small output summed over every position of
+        // the batch, as dot products (`nt.rs`: 4-7x `gemm` on these
+        // shapes); with two cores each takes half of `k`, and the halves
+        // are added.
+        if !acc {
+            y[..m * n].fill(0.0);
+        }
+        if t == Threads::All && cores() >= 2 {
+            let half = k / 2;
+            let mut part = vec![0.0f32; m * n];
+            std::thread::scope(|s| {
+                s.spawn(|| nt::dots_nt(m, n, k - half, &a[half..], k, &b[half..], k, &mut part));
+                nt::dots_nt(m, n, half, a, k, b, k, y);
+            });
+            y[..m * n].iter_mut().zip(&part).for_each(|(d, p)| *d += p);
+        } else {
+            nt::dots_nt(m, n, k, a, k, b, k, y);
+        }
+        return;
+    }
     matmul(t, m, n, k, y, n, acc, a, k, 1, b, 1, k);
 }
+
+/// [`mm_nt`] runs as dot products from this `k` (below it, and on larger
+/// outputs, `gemm` is as fast)...
+const LONG_K: usize = 4096;
+/// ... where the output has at most this many elements.
+const SMALL_OUT: usize = 1 << 18;
 
 /// im2col of the 3x3 stride-2 padding-1 geometry: `x [c, b, s, s]` ->
 /// `col [c * 9, b * (s/2)^2]`, `col[(ci*9 + ky*3 + kx), (bi, oy, ox)] =
@@ -346,9 +375,9 @@ pub(super) fn relu(v: &mut [f32]) {
     v.iter_mut().for_each(|x| *x = x.max(0.0));
 }
 
-/// `v = 1 / (1 + exp(-v))`.
+/// `v = 1 / (1 + exp(-v))`, vectorised ([`crate::model::engine::sigmoid_fast`]).
 pub(super) fn sigmoid(v: &mut [f32]) {
-    v.iter_mut().for_each(|x| *x = 1.0 / (1.0 + (-*x).exp()));
+    crate::model::engine::sigmoid_slice(v);
 }
 
 /// `[c, b, p]` -> `[c * p, b]` (the flatten between the last convolution and
