@@ -26,11 +26,14 @@ use crate::profile::{RobotProfile, SignalKind, SignalRole};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StyleCost {
-    /// `||f'_{2:T}||_2` over every muscle-tension channel.
+    /// `||f'_{2:T}||_2` over every muscle-tension channel, each in its
+    /// z-score.
     Tension,
-    /// `||l'_{3:T} - l'_{2:T-1}||_2` over every muscle-length channel.
+    /// `||l'_{3:T} - l'_{2:T-1}||_2` over every muscle-length channel, in
+    /// metres per tick.
     Lvelocity,
-    /// `||theta'_{3:T} - theta'_{2:T-1}||_2` over every joint-angle channel.
+    /// `||theta'_{3:T} - theta'_{2:T-1}||_2` over every joint-angle channel,
+    /// in radians per tick.
     Jvelocity,
 }
 
@@ -111,6 +114,22 @@ impl Channels {
 fn add_p_grad(grad: &mut [f64], dx_p: &[f32]) {
     for (g, &d) in grad.iter_mut().zip(dx_p) {
         *g += d as f64;
+    }
+}
+
+/// The size of one z unit of channel `c` in `cost`'s sum: the velocity costs
+/// are taken in the signals' physical units (rad or m per tick), so that a
+/// joint that hardly moved in the demonstrations does not dominate them (in
+/// z-scores PR2's wrist roll, std 0.002 rad, weighed about 600 times its
+/// shoulder, and the update chased that joint's prediction noise); tension
+/// stays in each muscle's z-score, the scale its `alpha` was chosen on
+/// (in newtons, the muscle with the widest range dominates, and experiment
+/// 1 passed at 3 of 10 seeds instead of 8).
+fn unit_of(std: &[f64], cost: StyleCost, c: usize) -> f64 {
+    if cost.is_velocity() {
+        std[c]
+    } else {
+        1.0
     }
 }
 
@@ -259,7 +278,10 @@ pub struct PbObjective {
     window_z: Vec<f32>,
     steps: usize,
     n_x: usize,
+    /// Per channel, `mean / std`: `z + offset` is the physical value over `std`.
     offset: Vec<f64>,
+    /// Per channel, the physical size of one z unit (the normaliser's `std`).
+    unit: Vec<f64>,
     channels: Channels,
     ws_match: Workspace,
     ws_roll: Workspace,
@@ -291,6 +313,7 @@ impl PbObjective {
                 .zip(&norm.std)
                 .map(|(m, s)| m / s)
                 .collect(),
+            unit: norm.std.clone(),
             channels,
             ws_match: engine.workspace(1, n_pred),
             ws_roll: engine.workspace(1, n_pred),
@@ -393,17 +416,18 @@ impl PbObjective {
                 let chans = self.channels.of(term.cost);
                 let w = term.alpha * scales[1 + k];
                 let mut sq = 0.0f64;
+                let unit = |c: usize| unit_of(&self.unit, term.cost, c);
                 if term.cost.is_velocity() {
                     for t in 1..n_pred {
                         for &c in chans {
-                            let e = (y[t * n_x + c] - y[(t - 1) * n_x + c]) as f64;
+                            let e = (y[t * n_x + c] - y[(t - 1) * n_x + c]) as f64 * unit(c);
                             sq += e * e;
                         }
                     }
                 } else {
                     for t in 0..n_pred {
                         for &c in chans {
-                            let q = y[t * n_x + c] as f64 + self.offset[c];
+                            let q = (y[t * n_x + c] as f64 + self.offset[c]) * unit(c);
                             sq += q * q;
                         }
                     }
@@ -415,10 +439,12 @@ impl PbObjective {
                     continue;
                 }
                 let k_w = w / value;
+                // d value / d y of the physical cost: unit^2 times the z-space one.
                 if term.cost.is_velocity() {
                     for t in 1..n_pred {
                         for &c in chans {
-                            let e = (y[t * n_x + c] - y[(t - 1) * n_x + c]) as f64;
+                            let u2 = unit(c) * unit(c);
+                            let e = (y[t * n_x + c] - y[(t - 1) * n_x + c]) as f64 * u2;
                             dy[t * n_x + c] += k_w * e;
                             dy[(t - 1) * n_x + c] -= k_w * e;
                         }
@@ -426,7 +452,8 @@ impl PbObjective {
                 } else {
                     for t in 0..n_pred {
                         for &c in chans {
-                            dy[t * n_x + c] += k_w * (y[t * n_x + c] as f64 + self.offset[c]);
+                            let u2 = unit(c) * unit(c);
+                            dy[t * n_x + c] += k_w * (y[t * n_x + c] as f64 + self.offset[c]) * u2;
                         }
                     }
                 }

@@ -491,3 +491,47 @@ fn the_reach_guard_of_demonstrations_is_their_shortest_joint_travel_less_the_sla
     assert!(ReachGuard::from_demos(&[demo("still", 0.0)], &[0], 0.1).is_none());
     assert!(ReachGuard::from_demos(&[], &[0], 0.1).is_none());
 }
+
+/// The velocity costs are taken in the signals' own units (metres and
+/// radians per tick), tension in each muscle's z-score: checked against the
+/// network's own rollout, converted to physical values outside the update.
+#[test]
+fn velocity_costs_are_in_physical_units_and_tension_in_z_scores() {
+    let (engine, norm, channels, window) = setup(3);
+    let p = vec![0.2, -0.1];
+    let style = [
+        StyleCost::Lvelocity,
+        StyleCost::Jvelocity,
+        StyleCost::Tension,
+    ]
+    .map(|cost| StyleTerm { cost, alpha: 1.0 })
+    .to_vec();
+    let settings = PbSettings::paper(false, style);
+    let mut objective = PbObjective::new(&engine, &norm, channels, &window);
+    let terms = objective.evaluate(&engine, &p, &settings, &[1.0; 4]).0;
+    let n_pred = window.len() - 1;
+    let roll = crate::model::rollout::rollout(&engine, &norm, &window[0], &p, n_pred);
+    let roll = &roll;
+    let velocity = |chans: &[usize]| {
+        (1..n_pred)
+            .flat_map(|t| {
+                chans
+                    .iter()
+                    .map(move |&c| (roll[t][c] - roll[t - 1][c]).powi(2))
+            })
+            .sum::<f64>()
+            .sqrt()
+    };
+    let tension_z = roll
+        .iter()
+        .map(|x| (x[1] / norm.std[1]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let want = [velocity(&[2, 3]), velocity(&[0]), tension_z];
+    for ((cost, found), want) in terms.style.iter().zip(want) {
+        assert!(
+            (found - want).abs() <= 1e-4 * want,
+            "{cost:?}: {found} vs {want} from the rollout"
+        );
+    }
+}
