@@ -65,10 +65,10 @@ pub(super) fn mm_nt(
         if t == Threads::All && cores() >= 2 {
             let half = k / 2;
             let mut part = vec![0.0f32; m * n];
-            std::thread::scope(|s| {
-                s.spawn(|| nt::dots_nt(m, n, k - half, &a[half..], k, &b[half..], k, &mut part));
-                nt::dots_nt(m, n, half, a, k, b, k, y);
-            });
+            rayon::join(
+                || nt::dots_nt(m, n, k - half, &a[half..], k, &b[half..], k, &mut part),
+                || nt::dots_nt(m, n, half, a, k, b, k, y),
+            );
             y[..m * n].iter_mut().zip(&part).for_each(|(d, p)| *d += p);
         } else {
             nt::dots_nt(m, n, k, a, k, b, k, y);
@@ -223,15 +223,14 @@ fn lane_sum(row: &[f32], f: impl Fn(f32) -> f32) -> f64 {
     total
 }
 
-/// Splits channel-major work in two halves run on two threads when it is
-/// large and `threads` allows; `f(lo, hi)` handles channels `lo..hi`.
+/// Splits channel-major work in two halves run on two threads (rayon's
+/// pool, whose workers `gemm` keeps awake, rather than a thread spawned per
+/// call) when it is large and `threads` allows; `f(lo, hi)` handles
+/// channels `lo..hi`.
 fn par_channels(threads: Threads, c: usize, work: usize, f: &(dyn Fn(usize, usize) + Sync)) {
     if threads == Threads::All && c >= 2 && work >= 1 << 16 && cores() >= 2 {
         let mid = c / 2;
-        std::thread::scope(|s| {
-            s.spawn(|| f(mid, c));
-            f(0, mid);
-        });
+        rayon::join(|| f(mid, c), || f(0, mid));
     } else {
         f(0, c);
     }
