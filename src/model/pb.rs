@@ -120,8 +120,9 @@ fn add_p_grad(grad: &mut [f64], dx_p: &[f32]) {
 /// The size of one z unit of channel `c` in `cost`'s sum: the velocity costs
 /// are taken in the signals' physical units (rad or m per tick), so that a
 /// joint that hardly moved in the demonstrations does not dominate them (in
-/// z-scores PR2's wrist roll, std 0.002 rad, weighed about 600 times its
-/// shoulder, and the update chased that joint's prediction noise); tension
+/// z-scores a radian of PR2's wrist roll, std 0.002 rad, counted 130 times
+/// a radian of its shoulder lift, std 0.27, and the update chased that
+/// joint's prediction noise); tension
 /// stays in each muscle's z-score, the scale its `alpha` was chosen on
 /// (in newtons, the muscle with the widest range dominates, and experiment
 /// 1 passed at 3 of 10 seeds instead of 8).
