@@ -117,23 +117,6 @@ fn add_p_grad(grad: &mut [f64], dx_p: &[f32]) {
     }
 }
 
-/// The size of one z unit of channel `c` in `cost`'s sum: the velocity costs
-/// are taken in the signals' physical units (rad or m per tick), so that a
-/// joint that hardly moved in the demonstrations does not dominate them (in
-/// z-scores a radian of PR2's wrist roll, std 0.002 rad, counted 130 times
-/// a radian of its shoulder lift, std 0.27, and the update chased that
-/// joint's prediction noise); tension
-/// stays in each muscle's z-score, the scale its `alpha` was chosen on
-/// (in newtons, the muscle with the widest range dominates, and experiment
-/// 1 passed at 3 of 10 seeds instead of 8).
-fn unit_of(std: &[f64], cost: StyleCost, c: usize) -> f64 {
-    if cost.is_velocity() {
-        std[c]
-    } else {
-        1.0
-    }
-}
-
 fn norm2(a: &[f64]) -> f64 {
     a.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
@@ -281,7 +264,15 @@ pub struct PbObjective {
     n_x: usize,
     /// Per channel, `mean / std`: `z + offset` is the physical value over `std`.
     offset: Vec<f64>,
-    /// Per channel, the physical size of one z unit (the normaliser's `std`).
+    /// Per channel, the physical size of one z unit (the normaliser's
+    /// `std`). The velocity costs are taken in the signals' physical units
+    /// (rad or m per tick), so that a joint that hardly moved in the
+    /// demonstrations does not dominate them (in z-scores a radian of PR2's
+    /// wrist roll, std 0.002 rad, counted 130 times a radian of its shoulder
+    /// lift, std 0.27, and the update chased that joint's prediction noise).
+    /// Tension stays in each muscle's z-score, the scale its `alpha` was
+    /// chosen on (in newtons, the muscle with the widest range dominates,
+    /// and experiment 1 passed at 3 of 10 seeds instead of 8).
     unit: Vec<f64>,
     channels: Channels,
     ws_match: Workspace,
@@ -417,18 +408,17 @@ impl PbObjective {
                 let chans = self.channels.of(term.cost);
                 let w = term.alpha * scales[1 + k];
                 let mut sq = 0.0f64;
-                let unit = |c: usize| unit_of(&self.unit, term.cost, c);
                 if term.cost.is_velocity() {
                     for t in 1..n_pred {
                         for &c in chans {
-                            let e = (y[t * n_x + c] - y[(t - 1) * n_x + c]) as f64 * unit(c);
+                            let e = (y[t * n_x + c] - y[(t - 1) * n_x + c]) as f64 * self.unit[c];
                             sq += e * e;
                         }
                     }
                 } else {
                     for t in 0..n_pred {
                         for &c in chans {
-                            let q = (y[t * n_x + c] as f64 + self.offset[c]) * unit(c);
+                            let q = y[t * n_x + c] as f64 + self.offset[c];
                             sq += q * q;
                         }
                     }
@@ -440,11 +430,12 @@ impl PbObjective {
                     continue;
                 }
                 let k_w = w / value;
-                // d value / d y of the physical cost: unit^2 times the z-space one.
+                // d value / d y of a velocity cost in physical units: unit^2
+                // times the z-space one.
                 if term.cost.is_velocity() {
                     for t in 1..n_pred {
                         for &c in chans {
-                            let u2 = unit(c) * unit(c);
+                            let u2 = self.unit[c] * self.unit[c];
                             let e = (y[t * n_x + c] - y[(t - 1) * n_x + c]) as f64 * u2;
                             dy[t * n_x + c] += k_w * e;
                             dy[(t - 1) * n_x + c] -= k_w * e;
@@ -453,8 +444,7 @@ impl PbObjective {
                 } else {
                     for t in 0..n_pred {
                         for &c in chans {
-                            let u2 = unit(c) * unit(c);
-                            dy[t * n_x + c] += k_w * (y[t * n_x + c] as f64 + self.offset[c]) * u2;
+                            dy[t * n_x + c] += k_w * (y[t * n_x + c] as f64 + self.offset[c]);
                         }
                     }
                 }
