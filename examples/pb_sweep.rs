@@ -13,10 +13,10 @@ use kata::experiment::{
 };
 
 fn methods() -> Vec<PbMethod> {
-    let mut plain_start = PbMethod::robust();
-    plain_start.start_at_best_pk = false;
-    plain_start.name = "kata-from-p0".into();
-    vec![PbMethod::robust(), plain_start, PbMethod::literal()]
+    let mut all_matched = PbMethod::robust();
+    all_matched.settings.match_unstyled = false;
+    all_matched.name = "kata-match-all".into();
+    vec![PbMethod::robust(), all_matched]
 }
 
 fn main() -> anyhow::Result<()> {

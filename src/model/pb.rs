@@ -170,6 +170,20 @@ pub struct PbSettings {
     /// model, so where the last iterate lands is close to chance.
     #[serde(default)]
     pub keep_best_iterate: bool,
+    /// Term A leaves out the state channels that a style term with a
+    /// non-zero alpha targets, when every channel the style terms target is
+    /// a state channel. A style cost is there to move its signals away from
+    /// how the window's style moved them, so matching those signals to the
+    /// window mistakes a change of style for a change of the robot: on the
+    /// tendon arm, whose window has the tensions of a medium force style,
+    /// term A over every state channel ranked the p_k by force style, not by
+    /// the moment arm r that the joint angle alone told apart at every force
+    /// level. A cost on a command (a length or joint velocity) moves every
+    /// state through the robot, so then no state channel is free of the
+    /// style and term A keeps them all, as it does when nothing would be
+    /// left.
+    #[serde(default)]
+    pub match_unstyled: bool,
 }
 
 impl PbSettings {
@@ -190,6 +204,7 @@ impl PbSettings {
             min_gain: None,
             reach: None,
             keep_best_iterate: false,
+            match_unstyled: false,
         }
     }
 }
@@ -214,8 +229,9 @@ impl PbSettings {
     /// iterations), every term, term A's mismatch and each style cost,
     /// divided by its value at the start (so an alpha weighs relative changes
     /// and means the same on every robot and every trained model), the
-    /// gradient norm clipped to 10, the lowest-loss iterate kept,
-    /// and `p` kept in `region` (normally [`PbRegion::hull`] of the trained
+    /// gradient norm clipped to 10, the lowest-loss iterate kept, term A on
+    /// the state channels no style term targets
+    /// ([`PbSettings::match_unstyled`]), and `p` kept in `region` (normally [`PbRegion::hull`] of the trained
     /// `p_k` with no margin), where the network interpolates between
     /// demonstrated styles instead of extrapolating.
     pub fn robust(term_a: bool, style: Vec<StyleTerm>, region: Option<PbRegion>) -> Self {
@@ -225,6 +241,7 @@ impl PbSettings {
             max_grad_norm: Some(10.0),
             region,
             keep_best_iterate: true,
+            match_unstyled: true,
             ..Self::paper(term_a, style)
         }
     }
@@ -275,6 +292,8 @@ pub struct PbObjective {
     /// and experiment 1 passed at 3 of 10 seeds instead of 8).
     unit: Vec<f64>,
     channels: Channels,
+    /// The state channels term A compares at the current settings.
+    matched: Vec<usize>,
     ws_match: Workspace,
     ws_roll: Workspace,
 }
@@ -306,6 +325,7 @@ impl PbObjective {
                 .map(|(m, s)| m / s)
                 .collect(),
             unit: norm.std.clone(),
+            matched: channels.state.clone(),
             channels,
             ws_match: engine.workspace(1, n_pred),
             ws_roll: engine.workspace(1, n_pred),
@@ -333,6 +353,25 @@ impl PbObjective {
         self.steps
     }
 
+    /// Choose term A's channels for `settings` ([`PbSettings::match_unstyled`]),
+    /// reusing the buffer.
+    fn set_matched(&mut self, settings: &PbSettings) {
+        let channels = &self.channels;
+        let active = || settings.style.iter().filter(|t| t.alpha != 0.0);
+        let styled = |c: usize| active().any(|t| channels.of(t.cost).contains(&c));
+        let only_states = active()
+            .flat_map(|t| channels.of(t.cost))
+            .all(|c| channels.state.contains(c));
+        self.matched.clear();
+        if settings.match_unstyled && only_states {
+            let kept = channels.state.iter().copied().filter(|&c| !styled(c));
+            self.matched.extend(kept);
+        }
+        if self.matched.is_empty() {
+            self.matched.extend_from_slice(&channels.state);
+        }
+    }
+
     /// Raw term values at `p` and the gradient of
     /// `w_a A + sum alpha_j w_j L_j + lambda ||p||` w.r.t. `p`,
     /// where `w_a`, `w_j` are the given term weights (1/scale when scaling).
@@ -351,6 +390,7 @@ impl PbObjective {
         let mut total = 0.0;
         let mut match_a = None;
         if settings.term_a {
+            self.set_matched(settings);
             let ws = &mut self.ws_match;
             for t in 0..n_pred {
                 let row = &mut ws.x0[t * n_in..(t + 1) * n_in];
@@ -363,7 +403,7 @@ impl PbObjective {
             let y = ws.output().to_vec();
             let mut sq = 0.0f64;
             for t in 0..n_pred {
-                for &c in &self.channels.state {
+                for &c in &self.matched {
                     let e = (y[t * n_x + c] - self.window_z[(t + 1) * n_x + c]) as f64;
                     sq += e * e;
                 }
@@ -376,7 +416,7 @@ impl PbObjective {
             if value > 0.0 {
                 let dy = ws.d_output_mut();
                 for t in 0..n_pred {
-                    for &c in &self.channels.state {
+                    for &c in &self.matched {
                         let e = (y[t * n_x + c] - self.window_z[(t + 1) * n_x + c]) as f64;
                         dy[t * n_x + c] = (w * e / value) as f32;
                     }

@@ -219,7 +219,7 @@ pub fn write(
             let s = &method.settings;
             let _ = writeln!(
                 md,
-                "Momentum SGD lr {}, momentum {}, {} iterations, alphas x{} {:?}, term A scaled {}, style terms scaled {}, gradient clip {}, region {}, start {}, reach guard {}.\n",
+                "Momentum SGD lr {}, momentum {}, {} iterations, alphas x{} {:?}, term A scaled {}, style terms scaled {}, gradient clip {}, region {}, start {}, reach guard {}, term A {}.\n",
                 s.lr,
                 s.momentum,
                 s.iterations,
@@ -243,6 +243,11 @@ pub fn write(
                     "{:.0}% of the shortest demonstration's joint travel",
                     (1.0 - slack) * 100.0
                 )),
+                if s.match_unstyled {
+                    "on the state channels no style term targets (all when a command is styled)"
+                } else {
+                    "on every state channel"
+                },
             );
         }
         let _ = writeln!(md, "{}", condition_table(results, &order));

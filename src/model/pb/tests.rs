@@ -535,3 +535,87 @@ fn velocity_costs_are_in_physical_units_and_tension_in_z_scores() {
         );
     }
 }
+
+/// Term A's value at `p` under `settings` (term A on).
+fn match_a(objective: &mut PbObjective, engine: &Engine, p: &[f64], settings: &PbSettings) -> f64 {
+    let ones = vec![1.0; 1 + settings.style.len()];
+    let (terms, _) = objective.evaluate(engine, p, settings, &ones);
+    terms.match_a.unwrap_or(f64::NAN)
+}
+
+#[test]
+fn term_a_leaves_out_the_styled_state_channels_unless_a_command_is_styled() {
+    let (engine, norm, channels, window) = setup(4);
+    let p = vec![0.2, -0.4];
+    let tension = |alpha| StyleTerm {
+        cost: StyleCost::Tension,
+        alpha,
+    };
+    let lvelocity = StyleTerm {
+        cost: StyleCost::Lvelocity,
+        alpha: 0.3,
+    };
+    let mut objective = PbObjective::new(&engine, &norm, channels.clone(), &window);
+    let settings = |style: Vec<StyleTerm>, unstyled: bool| PbSettings {
+        match_unstyled: unstyled,
+        ..PbSettings::paper(true, style)
+    };
+    let every_state = match_a(&mut objective, &engine, &p, &settings(vec![], false));
+    let mut joint_only = PbObjective::new(
+        &engine,
+        &norm,
+        Channels {
+            state: vec![0],
+            ..channels.clone()
+        },
+        &window,
+    );
+    let theta = match_a(&mut joint_only, &engine, &p, &settings(vec![], false));
+    assert!(
+        (every_state - theta).abs() > 1e-3 * every_state,
+        "the fixture's tension must count in term A ({every_state} vs {theta})"
+    );
+    // Tension styled: term A is the joint angle's mismatch alone.
+    let narrowed = match_a(
+        &mut objective,
+        &engine,
+        &p,
+        &settings(vec![tension(0.5)], true),
+    );
+    assert!(
+        (narrowed - theta).abs() <= 1e-9 * theta,
+        "{narrowed} vs {theta}"
+    );
+    // Off, with alpha 0, or with a styled command: every state channel.
+    for (style, unstyled) in [
+        (vec![tension(0.5)], false),
+        (vec![tension(0.0)], true),
+        (vec![tension(0.5), lvelocity], true),
+    ] {
+        let value = match_a(
+            &mut objective,
+            &engine,
+            &p,
+            &settings(style.clone(), unstyled),
+        );
+        assert!(
+            (value - every_state).abs() <= 1e-9 * every_state,
+            "{style:?} unstyled {unstyled}: {value} vs {every_state}"
+        );
+    }
+    // The narrowed term's gradient against finite differences.
+    let s = settings(vec![tension(0.5)], true);
+    let ones = vec![1.0; 2];
+    let (_, grad) = objective.evaluate(&engine, &p, &s, &ones);
+    let h = 1e-3;
+    for j in 0..p.len() {
+        let (mut plus, mut minus) = (p.clone(), p.clone());
+        plus[j] += h;
+        minus[j] -= h;
+        let num = (total(&mut objective, &engine, &plus, &s)
+            - total(&mut objective, &engine, &minus, &s))
+            / (2.0 * h);
+        let tol = 1e-2 * num.abs().max(grad[j].abs()) + 1e-4;
+        assert!((grad[j] - num).abs() <= tol, "dp{j}: {} vs {num}", grad[j]);
+    }
+}
