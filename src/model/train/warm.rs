@@ -12,8 +12,8 @@
 //!   set, and the first and last layers are rewritten ([`renormalize`]) so
 //!   that the network computes exactly what it did, in the new z-scores; the
 //!   run goes on warm ([`WarmStart::refit`] says where the data lay).
-//! - The joint run keeps the checkpoint's Adam moments for the weights and
-//!   has converged once its loss is back at the checkpoint's best (the level
+//! - The joint run keeps the checkpoint's Adam moments for the weights, runs
+//!   at [`WARM_LR_SCALE`] of a fresh run's rate, and has converged once its loss is back at the checkpoint's best (the level
 //!   the model had reached on the earlier data), or at the shorter
 //!   [`Plateau::warm`], whichever comes first.
 
@@ -35,6 +35,15 @@ pub const PB_FIT_STEPS: usize = 300;
 
 /// Learning rate of that fit (`p` is of order one).
 pub const PB_FIT_LR: f32 = 1e-2;
+
+/// The joint run's learning rate, as a share of a fresh run's. A warm run
+/// starts at a minimum, and Adam at the fresh rate knocked it out of it: at
+/// tendon-1 seed 21, adding one episode, the run's best loss was 12 times the
+/// checkpoint's when its plateau stopped it (151 epochs) and one replay missed
+/// its demonstration's mean force by 51 N. At half the rate, 11 of 12 warm
+/// runs at seeds 20-22 (both tendon experiments, one or three episodes added)
+/// replayed as well or better (`kata bench retrain`; README has the figures).
+pub const WARM_LR_SCALE: f32 = 0.5;
 
 /// How a training run started.
 #[derive(Debug, Clone, PartialEq)]
@@ -230,7 +239,8 @@ impl Trainer {
     /// A warm run on `episodes` (each of `n_state` + command channels) from
     /// `ckpt`, trained on an earlier data set for the profile whose hash is
     /// `profile_hash`; see the module's notes. The run's `start` says what it
-    /// kept, added and dropped. `config.lr` is a fresh run's rate;
+    /// kept, added and dropped. `config.lr` is a fresh run's rate (the run
+    /// takes [`WARM_LR_SCALE`] of it);
     /// `config.plateau`, when set, becomes [`Plateau::warm`].
     pub fn warm(
         ckpt: &Checkpoint,
@@ -317,6 +327,7 @@ impl Trainer {
             .collect();
         let config = TrainConfig {
             plateau: config.plateau.map(|_| Plateau::warm()),
+            lr: config.lr * WARM_LR_SCALE,
             ..config
         };
         // The level the model had reached on the earlier data, in this

@@ -83,6 +83,9 @@ fn new_episodes_get_a_fitted_p_old_ones_keep_theirs_and_the_old_loss_does_not_ju
     }
     assert_eq!(t.target_loss, ckpt.meta.best_loss().map(|(l, _)| l));
     assert_eq!(t.config.plateau, Some(Plateau::warm()));
+    let fresh_lr = config(300).lr;
+    assert_eq!(t.config.lr, fresh_lr * WARM_LR_SCALE);
+    assert_eq!(t.adam.lr, fresh_lr * WARM_LR_SCALE, "the joint run's rate");
 
     // The new p_d predicts d better than the origin and every kept p_k.
     let engine = Engine::new(ckpt.params.clone());
