@@ -5,8 +5,9 @@
 //! - Kept episodes keep their `p_k`; removed episodes' `p_k` are dropped.
 //! - A new episode's `p_k` starts at whichever of the kept `p_k` (or the
 //!   origin) predicts it best under the checkpoint's weights (teacher-forced
-//!   loss), then is fitted alone for [`PB_FIT_STEPS`] Adam steps with the
-//!   weights frozen, so the joint run starts near its optimum.
+//!   loss), then the new `p_k` are fitted for [`PB_FIT_STEPS`] Adam steps,
+//!   together as one batch, with the weights frozen, so the joint run starts
+//!   near its optimum.
 //! - The normaliser is kept, unless a new episode lies more than [`FAR_Z`]
 //!   standard deviations outside it: then it is refitted to the whole data
 //!   set, and the first and last layers are rewritten ([`renormalize`]) so
@@ -179,16 +180,22 @@ fn describe(c: &RnnpbConfig) -> String {
     )
 }
 
-/// Mean squared error of `episode` under `engine` with `p`, and its `p`
-/// gradient: a one-episode shard.
-struct OneEpisode {
+/// Mean squared error of a few episodes under `engine` with their `p` (flat,
+/// episode-major), and its `p` gradient: one shard, the weights frozen.
+struct EpisodeSet {
     shard: Shard,
     count: f32,
+    pb_dim: usize,
 }
 
-impl OneEpisode {
-    fn new(engine: &Engine, episode: &Episode, norm: &crate::model::norm::Normalizer) -> Self {
-        let batch = Batch::new(std::slice::from_ref(episode), norm);
+impl EpisodeSet {
+    fn new(
+        engine: &Engine,
+        episodes: &[Episode],
+        norm: &crate::model::norm::Normalizer,
+        pb_dim: usize,
+    ) -> Self {
+        let batch = Batch::new(episodes, norm);
         let count = batch.n_valid_entries().max(1) as f32;
         Self {
             shard: Shard {
@@ -198,41 +205,75 @@ impl OneEpisode {
                 grads: vec![0.0; engine.params.data.len()],
             },
             count,
+            pb_dim,
         }
     }
 
-    fn loss_and_grad(&mut self, engine: &Engine, p: &[f32]) -> (f64, Vec<f32>) {
+    fn loss_and_grad(&mut self, engine: &Engine, pb: &[f32]) -> (f64, Vec<f32>) {
         self.shard
-            .loss_and_grads(engine, p, p.len(), self.count, None, None)
+            .loss_and_grads(engine, pb, self.pb_dim, self.count, None, None)
     }
 }
 
-/// A new episode's starting `p`: the best of `candidates` (named), then
-/// fitted alone with the weights frozen. Returns the `p` and where it began.
-fn fit_new_pb(
+/// The new `episodes`' starting `p`: for each, the best of `candidates`
+/// (named) on its own loss; then all of them fitted together as one batch,
+/// the weights frozen (a step on one episode alone costs most of what a step
+/// on several does: the recurrence over the ticks dominates); each ends at
+/// whichever of its start and its fitted `p` predicts it better. Returns
+/// each `p` and where it began, in order.
+fn fit_new_pbs(
     engine: &Engine,
-    episode: &Episode,
+    episodes: &[Episode],
     norm: &crate::model::norm::Normalizer,
     candidates: &[(PbStart, Vec<f32>)],
-) -> (Vec<f32>, PbStart) {
-    let mut one = OneEpisode::new(engine, episode, norm);
-    let (mut best_loss, mut best, mut from) = (f64::INFINITY, Vec::new(), PbStart::Origin);
-    for (name, p) in candidates {
-        let (loss, _) = one.loss_and_grad(engine, p);
-        if loss < best_loss || best.is_empty() {
-            (best_loss, best, from) = (loss, p.clone(), name.clone());
-        }
+    pb_dim: usize,
+) -> Vec<(Vec<f32>, PbStart)> {
+    if episodes.is_empty() {
+        return Vec::new();
     }
-    let mut p = best.clone();
+    let mut singles: Vec<EpisodeSet> = episodes
+        .iter()
+        .map(|e| EpisodeSet::new(engine, std::slice::from_ref(e), norm, pb_dim))
+        .collect();
+    let starts: Vec<(f64, Vec<f32>, PbStart)> = singles
+        .iter_mut()
+        .map(|one| {
+            let mut best = (f64::INFINITY, vec![0.0; pb_dim], PbStart::Origin);
+            for (name, p) in candidates {
+                let (loss, _) = one.loss_and_grad(engine, p);
+                if loss < best.0 {
+                    best = (loss, p.clone(), name.clone());
+                }
+            }
+            best
+        })
+        .collect();
+    let mut all = EpisodeSet::new(engine, episodes, norm, pb_dim);
+    let mut p: Vec<f32> = starts.iter().flat_map(|(_, s, _)| s.clone()).collect();
+    let (mut best_loss, mut best_p) = (f64::INFINITY, p.clone());
     let mut adam = Adam::new(p.len(), PB_FIT_LR);
     for _ in 0..PB_FIT_STEPS {
-        let (loss, g) = one.loss_and_grad(engine, &p);
+        let (loss, g) = all.loss_and_grad(engine, &p);
         if loss.is_finite() && loss < best_loss {
-            (best_loss, best) = (loss, p.clone());
+            best_loss = loss;
+            best_p.copy_from_slice(&p);
         }
         adam.update(&mut p, &g);
     }
-    (best, from)
+    starts
+        .into_iter()
+        .zip(singles.iter_mut())
+        .zip(best_p.chunks(pb_dim.max(1)))
+        .map(|(((start_loss, start, from), one), fitted)| {
+            let (loss, _) = one.loss_and_grad(engine, fitted);
+            let p = if loss.is_finite() && loss < start_loss {
+                fitted.to_vec()
+            } else {
+                start
+            };
+            (p, from)
+        })
+        .collect()
 }
 
 impl Trainer {
@@ -308,13 +349,22 @@ impl Trainer {
             .filter_map(|id| Some((PbStart::Neighbour(id.clone()), old_p(id)?.clone())))
             .collect();
         candidates.push((PbStart::Origin, vec![0.0; config.pb_dim]));
+        let new_episodes: Vec<Episode> = episodes
+            .iter()
+            .filter(|e| old_p(&e.id).is_none())
+            .cloned()
+            .collect();
+        let mut fitted =
+            fit_new_pbs(&engine, &new_episodes, norm, &candidates, config.pb_dim).into_iter();
         let mut pb = Vec::with_capacity(episodes.len() * config.pb_dim);
         let mut added = Vec::new();
         for e in episodes {
             match old_p(&e.id) {
                 Some(p) => pb.extend_from_slice(p),
                 None => {
-                    let (p, from) = fit_new_pb(&engine, e, norm, &candidates);
+                    let (p, from) = fitted
+                        .next()
+                        .unwrap_or_else(|| (vec![0.0; config.pb_dim], PbStart::Origin));
                     pb.extend_from_slice(&p);
                     added.push((e.id.clone(), from));
                 }

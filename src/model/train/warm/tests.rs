@@ -89,8 +89,8 @@ fn new_episodes_get_a_fitted_p_old_ones_keep_theirs_and_the_old_loss_does_not_ju
 
     // The new p_d predicts d better than the origin and every kept p_k.
     let engine = Engine::new(ckpt.params.clone());
-    let mut one = OneEpisode::new(&engine, &all[3], norm);
-    let at = |one: &mut OneEpisode, p: &[f32]| one.loss_and_grad(&engine, p).0;
+    let mut one = EpisodeSet::new(&engine, std::slice::from_ref(&all[3]), norm, 2);
+    let at = |one: &mut EpisodeSet, p: &[f32]| one.loss_and_grad(&engine, p).0;
     let fitted = at(&mut one, t.pb_of(3));
     for (name, p) in [
         ("the origin", vec![0.0, 0.0]),
@@ -118,6 +118,45 @@ fn new_episodes_get_a_fitted_p_old_ones_keep_theirs_and_the_old_loss_does_not_ju
     eprintln!("old data's loss: {before:.3e} before, {early:.3e} after 10 warm epochs, {after:.3e} at the end ({} epochs)", t.epoch());
     assert!(early < 1.5 * before, "{early} vs {before}");
     assert!(after < 1.5 * before, "{after} vs {before}");
+}
+
+#[test]
+fn several_new_episodes_fitted_together_each_beat_every_start() {
+    let old = old_set();
+    let ckpt = trained(&old, 300);
+    let norm = &ckpt.meta.normalizer;
+    let mut all = old.clone();
+    all.push(episode("d", 2.5));
+    all.push(episode("e", 1.5));
+    let t = Trainer::warm(&ckpt, "hash", &all, 1, config(10)).unwrap();
+    let RunStart::Warm(w) = &t.start else {
+        panic!("{:?}", t.start)
+    };
+    let added: Vec<&str> = w.added.iter().map(|(id, _)| id.as_str()).collect();
+    assert_eq!(added, ["d", "e"]);
+    let engine = Engine::new(ckpt.params.clone());
+    for (k, e) in [(3, &all[3]), (4, &all[4])] {
+        let mut one = EpisodeSet::new(&engine, std::slice::from_ref(e), norm, 2);
+        let fitted = one.loss_and_grad(&engine, t.pb_of(k)).0;
+        let mut starts = vec![("the origin".to_string(), vec![0.0f32, 0.0])];
+        starts.extend(["a", "b", "c"].map(|id| (id.to_string(), p_of(&ckpt, id))));
+        for (name, p) in starts {
+            let start = one.loss_and_grad(&engine, &p).0;
+            assert!(
+                fitted <= start,
+                "{}: fitted {fitted} vs {name} {start}",
+                e.id
+            );
+        }
+        // The fit moved p: it is not simply the best start.
+        assert!(
+            ["a", "b", "c"]
+                .iter()
+                .all(|id| t.pb_of(k) != &p_of(&ckpt, id)[..]),
+            "{} kept a start",
+            e.id
+        );
+    }
 }
 
 #[test]
