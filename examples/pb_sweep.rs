@@ -13,10 +13,18 @@ use kata::experiment::{
 };
 
 fn methods() -> Vec<PbMethod> {
+    let mut plain_start = PbMethod::robust();
+    plain_start.start_at_best_pk = false;
+    plain_start.name = "kata-from-p0".into();
     let mut all_matched = PbMethod::robust();
     all_matched.settings.match_unstyled = false;
     all_matched.name = "kata-match-all".into();
-    vec![PbMethod::robust(), all_matched]
+    vec![
+        PbMethod::robust(),
+        plain_start,
+        all_matched,
+        PbMethod::literal(),
+    ]
 }
 
 fn main() -> anyhow::Result<()> {

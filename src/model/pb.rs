@@ -174,11 +174,11 @@ pub struct PbSettings {
     /// non-zero alpha targets, when every channel the style terms target is
     /// a state channel. A style cost is there to move its signals away from
     /// how the window's style moved them, so matching those signals to the
-    /// window mistakes a change of style for a change of the robot: on the
-    /// tendon arm, whose window has the tensions of a medium force style,
-    /// term A over every state channel ranked the p_k by force style, not by
-    /// the moment arm r that the joint angle alone told apart at every force
-    /// level. A cost on a command (a length or joint velocity) moves every
+    /// window mistakes a change of style for a change of the robot: with a
+    /// window recorded at a medium force style, term A over every state
+    /// channel ranked the p_k by force style rather than by the robot's
+    /// configuration, which the joint angle alone told apart (README, "Seed
+    /// sweep"). A cost on a command (a length or joint velocity) moves every
     /// state through the robot, so then no state channel is free of the
     /// style and term A keeps them all, as it does when nothing would be
     /// left.
@@ -231,9 +231,10 @@ impl PbSettings {
     /// and means the same on every robot and every trained model), the
     /// gradient norm clipped to 10, the lowest-loss iterate kept, term A on
     /// the state channels no style term targets
-    /// ([`PbSettings::match_unstyled`]), and `p` kept in `region` (normally [`PbRegion::hull`] of the trained
-    /// `p_k` with no margin), where the network interpolates between
-    /// demonstrated styles instead of extrapolating.
+    /// ([`PbSettings::match_unstyled`]), and `p` kept in `region` (normally
+    /// [`PbRegion::hull`] of the trained `p_k` with no margin), where the
+    /// network interpolates between demonstrated styles instead of
+    /// extrapolating.
     pub fn robust(term_a: bool, style: Vec<StyleTerm>, region: Option<PbRegion>) -> Self {
         Self {
             scale_match: true,
@@ -284,12 +285,12 @@ pub struct PbObjective {
     /// Per channel, the physical size of one z unit (the normaliser's
     /// `std`). The velocity costs are taken in the signals' physical units
     /// (rad or m per tick), so that a joint that hardly moved in the
-    /// demonstrations does not dominate them (in z-scores a radian of PR2's
-    /// wrist roll, std 0.002 rad, counted 130 times a radian of its shoulder
-    /// lift, std 0.27, and the update chased that joint's prediction noise).
-    /// Tension stays in each muscle's z-score, the scale its `alpha` was
-    /// chosen on (in newtons, the muscle with the widest range dominates,
-    /// and experiment 1 passed at 3 of 10 seeds instead of 8).
+    /// demonstrations does not dominate them: in z-scores a joint with a
+    /// hundredth of another's spread counts a hundred times as much per
+    /// radian, and the update chased that joint's prediction noise. Tension
+    /// stays in each muscle's z-score, the scale its `alpha` was chosen on
+    /// (in newtons, the muscle with the widest range dominates). README's PB
+    /// update section has the figures.
     unit: Vec<f64>,
     channels: Channels,
     /// The state channels term A compares at the current settings.

@@ -14,9 +14,10 @@
 //!   that the network computes exactly what it did, in the new z-scores; the
 //!   run goes on warm ([`WarmStart::refit`] says where the data lay).
 //! - The joint run keeps the checkpoint's Adam moments for the weights, runs
-//!   at [`WARM_LR_SCALE`] of a fresh run's rate, and has converged once its loss is back at the checkpoint's best (the level
-//!   the model had reached on the earlier data), or at the shorter
-//!   [`Plateau::warm`], whichever comes first.
+//!   at [`WARM_LR_SCALE`] of a fresh run's rate, and has converged once its
+//!   loss is back at the checkpoint's best (the level the model had reached
+//!   on the earlier data), or at the shorter [`Plateau::warm`], whichever
+//!   comes first.
 
 use super::{Adam, Plateau, Shard, TrainConfig, Trainer};
 use crate::episode::Episode;
@@ -38,12 +39,11 @@ pub const PB_FIT_STEPS: usize = 300;
 pub const PB_FIT_LR: f32 = 1e-2;
 
 /// The joint run's learning rate, as a share of a fresh run's. A warm run
-/// starts at a minimum, and Adam at the fresh rate knocked it out of it: at
-/// tendon-1 seed 21, adding one episode, the run's best loss was 12 times the
-/// checkpoint's when its plateau stopped it (151 epochs) and one replay missed
-/// its demonstration's mean force by 51 N. At half the rate, 11 of 12 warm
-/// runs at seeds 20-22 (both tendon experiments, one or three episodes added)
-/// replayed as well or better (`kata bench retrain`; README has the figures).
+/// starts at a minimum, and Adam at the fresh rate knocked it out of it
+/// (after one added episode, a best loss 12 times the checkpoint's when the
+/// plateau stopped the run, and a replay 51 N off its demonstration); at
+/// half the rate 11 of 12 measured warm runs replayed as well or better
+/// (`kata bench retrain`; README, "warm rate", has the figures).
 pub const WARM_LR_SCALE: f32 = 0.5;
 
 /// How a training run started.
