@@ -6,6 +6,7 @@
 
 pub mod embedded;
 pub mod lockstep;
+pub mod musculo;
 pub mod node;
 pub mod pr2;
 pub mod render;

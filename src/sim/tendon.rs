@@ -11,6 +11,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
+use super::musculo::chain::{Chain, LinkSpec};
+use super::musculo::{elastic_stretch_m, elastic_tension_n, BodyParams, MuscleSpec, MusculoBody};
 use super::SimRobot;
 use crate::profile::{FieldChecker, ProfileError, RobotProfile};
 
@@ -232,30 +234,14 @@ fn substeps(duration_s: f64, dt_s: f64) -> usize {
 /// `K1*d + K2*d^2` for `d > 0`, else 0 (wires only pull). Returns newtons.
 #[inline]
 pub fn tension_n(params: &TendonParams, stretch_m: f64) -> f64 {
-    elastic(params.k1_n_per_m, params.k2_n_per_m2, stretch_m)
-}
-
-#[inline(always)]
-fn elastic(k1: f64, k2: f64, d: f64) -> f64 {
-    if d > 0.0 {
-        k1 * d + k2 * d * d
-    } else {
-        0.0
-    }
+    elastic_tension_n(params.k1_n_per_m, params.k2_n_per_m2, stretch_m)
 }
 
 /// The stretch [m] at which an elastic element pulls with `f_n` [N]: the
 /// inverse of [`tension_n`], `(-K1 + sqrt(K1^2 + 4*K2*f)) / (2*K2)`. Zero for
 /// `f_n <= 0`; `f/K1` when `K2 = 0`.
 pub fn stretch_for_tension_m(params: &TendonParams, f_n: f64) -> f64 {
-    let (k1, k2) = (params.k1_n_per_m, params.k2_n_per_m2);
-    if f_n <= 0.0 {
-        0.0
-    } else if k2 == 0.0 {
-        f_n / k1
-    } else {
-        (-k1 + (k1 * k1 + 4.0 * k2 * f_n).sqrt()) / (2.0 * k2)
-    }
+    elastic_stretch_m(params.k1_n_per_m, params.k2_n_per_m2, f_n)
 }
 
 /// The body image, the demonstrator's static model: the commanded lengths
@@ -271,17 +257,59 @@ pub fn body_image(params: &TendonParams, theta_ref_rad: f64, f_ref_n: f64) -> [f
     l
 }
 
-/// The simulated 1-DOF tendon arm.
+/// The tendon arm's muscles: moment arms `c_i * r` and, since all three
+/// wires run over the one pulley, the friction lever `r` for each.
+fn tendon_muscles(p: &TendonParams) -> Vec<MuscleSpec> {
+    p.moment_scale
+        .iter()
+        .enumerate()
+        .map(|(i, c)| MuscleSpec {
+            name: format!("muscle{i}"),
+            l0_m: p.l0_m,
+            moment_arm_m: vec![c * p.r_m],
+            friction_lever_m: vec![p.r_m],
+        })
+        .collect()
+}
+
+/// The tendon arm as a [`MusculoBody`]'s constants: one joint about the
+/// base's x axis with the link's mass `M` at `LC` below it (so `theta = 0`
+/// hangs straight down and gravity's torque is `-M G LC sin(theta)`), the
+/// extra inertia as armature, three muscles, no joint stops.
+pub fn body_params(p: &TendonParams) -> BodyParams {
+    let link = LinkSpec {
+        name: "theta".to_string(),
+        origin_m: [0.0; 3],
+        axis: [1.0, 0.0, 0.0],
+        mass_kg: p.mass_kg,
+        com_m: [0.0, 0.0, -p.com_m],
+        inertia_kgm2: [0.0; 3],
+        armature_kgm2: p.extra_inertia_kgm2,
+    };
+    BodyParams {
+        chain: Chain::new(vec![link], [0.0, 0.0, -p.gravity_m_per_s2]),
+        muscles: tendon_muscles(p),
+        k1_n_per_m: p.k1_n_per_m,
+        k2_n_per_m2: p.k2_n_per_m2,
+        muscle_friction: p.muscle_friction,
+        friction_smoothing_rad_per_s: p.friction_smoothing_rad_per_s,
+        joint_viscous_nms: vec![p.viscous_nms],
+        joint_limits_rad: vec![[f64::NEG_INFINITY, f64::INFINITY]],
+        stop_stiffness_nm_per_rad: 0.0,
+        stop_damping_nms: 0.0,
+        dt_s: p.dt_s,
+    }
+}
+
+/// The simulated 1-DOF tendon arm: the `N = 1, M = 3` [`MusculoBody`] with
+/// the spec's sensors.
 ///
 /// State `[theta_rad, f0_n, f1_n, f2_n]`, command `l_ref` (3 lengths [m]).
 /// Starts at rest at `theta = 0` with every `l_ref = L0`.
 #[derive(Debug, Clone)]
 pub struct TendonArm {
     params: TendonParams,
-    theta_rad: f64,
-    omega_rad_per_s: f64,
-    l_ref_m: [f64; N_MUSCLES],
-    steps: u64,
+    body: MusculoBody,
     noise: Option<ChaCha8Rng>,
     noise_theta_rad: f64,
 }
@@ -290,14 +318,10 @@ impl TendonArm {
     /// A new arm at rest at `theta = 0`. Sensor noise is drawn from a
     /// ChaCha8 generator seeded with `noise_seed`; `None` turns it off.
     pub fn new(params: TendonParams, noise_seed: Option<u64>) -> Self {
-        let l_ref_m = [params.l0_m; N_MUSCLES];
         let noise_theta_rad = params.noise_theta_deg.to_radians();
         Self {
+            body: MusculoBody::new(body_params(&params)),
             params,
-            theta_rad: 0.0,
-            omega_rad_per_s: 0.0,
-            l_ref_m,
-            steps: 0,
             noise: noise_seed.map(ChaCha8Rng::seed_from_u64),
             noise_theta_rad,
         }
@@ -310,38 +334,38 @@ impl TendonArm {
 
     /// The true (noise-free) joint angle [rad].
     pub fn true_theta_rad(&self) -> f64 {
-        self.theta_rad
+        self.body.q_rad()[0]
     }
 
     /// The true joint velocity [rad/s].
     pub fn omega_rad_per_s(&self) -> f64 {
-        self.omega_rad_per_s
+        self.body.qd_rad_s()[0]
     }
 
     /// The commanded lengths currently held [m].
     pub fn l_ref_m(&self) -> [f64; N_MUSCLES] {
-        self.l_ref_m
+        let l = self.body.l_ref_m();
+        [l[0], l[1], l[2]]
     }
 
     /// The true (noise-free) tensions of the three muscles [N].
     pub fn tensions_n(&self) -> [f64; N_MUSCLES] {
-        let p = &self.params;
-        std::array::from_fn(|i| {
-            let l = p.l0_m - p.moment_scale[i] * p.r_m * self.theta_rad;
-            elastic(p.k1_n_per_m, p.k2_n_per_m2, l - self.l_ref_m[i])
-        })
+        let mut f = [0.0; N_MUSCLES];
+        self.body.tensions_into(&mut f);
+        f
     }
 
     /// Change the pulley radius r [m] (the robot's configuration), keeping the state.
     pub fn set_r(&mut self, r_m: f64) {
         self.params.r_m = r_m;
+        self.body.set_muscles(tendon_muscles(&self.params));
     }
 
     /// The measured state `[theta_rad, f0_n, f1_n, f2_n]` without allocating.
     /// Noise (if on) is drawn in that order: theta, then each tension.
     pub fn measure_array(&mut self) -> [f64; N_STATE] {
         let f = self.tensions_n();
-        let mut s = [self.theta_rad, f[0], f[1], f[2]];
+        let mut s = [self.true_theta_rad(), f[0], f[1], f[2]];
         if let Some(rng) = self.noise.as_mut() {
             let z: f64 = rng.sample(StandardNormal);
             s[0] += self.noise_theta_rad * z;
@@ -355,43 +379,12 @@ impl TendonArm {
 
     /// Hold the commanded lengths `l_ref_m` [m] from now on.
     pub fn apply_array(&mut self, l_ref_m: [f64; N_MUSCLES]) {
-        self.l_ref_m = l_ref_m;
+        self.body.set_l_ref(&l_ref_m);
     }
 
     /// Run `n` physics substeps of semi-implicit Euler.
     pub fn step_n(&mut self, n: usize) {
-        let p = &self.params;
-        let (k1, k2) = (p.k1_n_per_m, p.k2_n_per_m2);
-        let l0 = p.l0_m;
-        let r = p.r_m;
-        let c = p.moment_scale;
-        let cr = [c[0] * r, c[1] * r, c[2] * r];
-        let lref = self.l_ref_m;
-        let gravity = p.mass_kg * p.gravity_m_per_s2 * p.com_m;
-        let friction = p.muscle_friction * r;
-        let inv_smooth = 1.0 / p.friction_smoothing_rad_per_s;
-        let b = p.viscous_nms;
-        let dt = p.dt_s;
-        let dt_over_i = dt / p.inertia_kgm2();
-        let (mut theta, mut omega) = (self.theta_rad, self.omega_rad_per_s);
-        for _ in 0..n {
-            let mut torque = 0.0;
-            let mut total = 0.0;
-            for i in 0..N_MUSCLES {
-                let f = elastic(k1, k2, l0 - cr[i] * theta - lref[i]);
-                torque += cr[i] * f;
-                total += f;
-            }
-            let tau = torque
-                - gravity * theta.sin()
-                - friction * total * (omega * inv_smooth).tanh()
-                - b * omega;
-            omega += tau * dt_over_i;
-            theta += omega * dt;
-        }
-        self.theta_rad = theta;
-        self.omega_rad_per_s = omega;
-        self.steps += n as u64;
+        self.body.step_n(n);
     }
 }
 
@@ -403,9 +396,7 @@ impl SimRobot for TendonArm {
     /// Holds the first three values as `l_ref` [m]; missing values keep
     /// their previous command.
     fn apply(&mut self, command: &[f64]) {
-        for (l, c) in self.l_ref_m.iter_mut().zip(command) {
-            *l = *c;
-        }
+        self.body.set_l_ref(command);
     }
 
     fn advance(&mut self, duration_s: f64) {
@@ -413,7 +404,7 @@ impl SimRobot for TendonArm {
     }
 
     fn time_s(&self) -> f64 {
-        self.steps as f64 * self.params.dt_s
+        self.body.time_s()
     }
 }
 
