@@ -4,6 +4,7 @@
 //! stepped in the caller's thread ([`lockstep`]). Which simulators exist is
 //! `crate::robots`' registry.
 
+pub mod box_scene;
 pub mod embedded;
 pub mod lockstep;
 pub mod musculo;

@@ -26,9 +26,9 @@ use crate::model::pb::{robust_alpha, Channels, OnlinePb, PbSettings, StyleCost, 
 use crate::model::train::{TrainConfig, TrainProgress, Trainer};
 use crate::model::vision::{Vision, VisionTraining};
 use crate::profile::RobotProfile;
+use crate::sim::box_scene::SceneCommand;
 use crate::sim::lockstep::LockstepLink;
 use crate::sim::pr2::kinematics::{Pr2Arms, Side};
-use crate::sim::pr2::scene::SceneCommand;
 use crate::sim::pr2::{ArmJoints, Pr2Params, Pr2Sim, REST_LEFT};
 use crate::sim::SimRobot;
 use crate::teleop::mirror::MirrorMap;
@@ -368,7 +368,7 @@ fn lowest_at_lip_m(
     joints: &[ArmJoints],
     lid_trace: &[(f64, f64)],
 ) -> Option<f64> {
-    let mut scene = crate::sim::pr2::scene::BoxScene::new(Default::default());
+    let mut scene = crate::sim::box_scene::BoxScene::new(Default::default());
     scene.command(&SceneCommand::Yaw(yaw_deg));
     let (length, band) = (scene.lid_length_m(), scene.params().contact_band_m);
     joints

@@ -368,7 +368,7 @@ fn images_of(cfg: &AutoencoderConfig, frames: &[&Frame]) -> Result<Vec<f32>, Vis
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::pr2::scene::SceneCommand;
+    use crate::sim::box_scene::SceneCommand;
     use crate::sim::pr2::Pr2Sim;
 
     #[test]

@@ -107,7 +107,11 @@ impl BodyParams {
                 self.joint_limits_rad.len()
             ));
         }
-        if let Some([lo, hi]) = self.joint_limits_rad.iter().find(|[lo, hi]| lo.is_nan() || hi.is_nan() || lo >= hi) {
+        if let Some([lo, hi]) = self
+            .joint_limits_rad
+            .iter()
+            .find(|[lo, hi]| lo.is_nan() || hi.is_nan() || lo >= hi)
+        {
             return Err(format!("a joint range [{lo}, {hi}] is empty"));
         }
         if !(self.dt_s.is_finite() && self.dt_s > 0.0) {

@@ -3,25 +3,24 @@
 //! arm position-controlled with a first-order lag inside its velocity and
 //! position limits, the right (leader) arm where the demonstrator puts it
 //! (gravity-compensated: it does not move by itself), the box on the table
-//! with its hinged lid ([`scene`]), and the head camera's 96x96 RGB frames,
+//! with its hinged lid ([`crate::sim::box_scene`]), and the head camera's 96x96 RGB frames,
 //! rendered flat-shaded with [`crate::sim::render`]. Sensor noise on the
 //! joints and the pixels is seeded. No I/O: a node or a lockstep caller
 //! drives it.
 
 use std::sync::Arc;
 
-use rand::{RngCore, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use self::kinematics::{JointLimit, KinematicsError, Pr2Arms, Side, ARM_JOINTS};
-use self::scene::{BoxScene, SceneCommand, SceneParams};
-use crate::sim::render::{self, Camera, Renderer, Rgb, Vec3};
+use crate::sim::box_scene::{BoxScene, SceneCommand, SceneParams};
+use crate::sim::render::{self, f32x3, Camera, Renderer, Rgb, Vec3};
 use crate::wire::image::Frame;
 
 pub mod kinematics;
 pub mod robot;
-pub mod scene;
 
 /// Joint angles of one arm [rad], URDF order (pan, lift, upper-arm roll,
 /// elbow, forearm roll, wrist flex, wrist roll).
@@ -265,17 +264,8 @@ impl Pr2Sim {
             size,
         );
         let mut rgb = self.renderer.render(&self.drawing, &camera).to_vec();
-        let sd = self.params.pixel_noise;
-        if let (Some(rng), true) = (self.noise.as_mut(), sd > 0.0) {
-            // Near-Gaussian noise, cheaply: the sum of four 16-bit uniforms
-            // from one draw (variance 1/3 of a unit uniform's four times).
-            let scale = sd * 3f64.sqrt() / 65536.0;
-            for v in rgb.iter_mut() {
-                let r = rng.next_u64();
-                let sum: u64 = (0..4).map(|k| (r >> (16 * k)) & 0xffff).sum();
-                let u = sum as f64 - 2.0 * 65536.0;
-                *v = (f64::from(*v) + u * scale).round().clamp(0.0, 255.0) as u8;
-            }
+        if let Some(rng) = self.noise.as_mut() {
+            render::add_pixel_noise(&mut rgb, self.params.pixel_noise, rng);
         }
         let side = self.params.image_size_px;
         Frame {
@@ -290,53 +280,8 @@ impl Pr2Sim {
         let d = &mut self.drawing;
         d.clear();
         d.background = Rgb::new(92, 100, 112);
-        let p = &self.params.scene;
+        self.scene.draw(d);
         let ident: [Vec3; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-        // Table top and floor-facing legs are out of view; the top is enough.
-        d.add_cuboid(
-            f32x3([p.table_center_m[0], p.table_center_m[1], p.table_z_m - 0.02]),
-            ident,
-            f32x3([p.table_size_m[0] / 2.0, p.table_size_m[1] / 2.0, 0.02]),
-            Rgb::new(150, 111, 70),
-        );
-        // The box: floor and four walls, in its own frame.
-        let sc = &self.scene;
-        let (ex, ey) = sc.box_axes();
-        let axes = [f32x3(ex), f32x3(ey), [0.0, 0.0, 1.0]];
-        let [bx, by, bz] = p.box_size_m;
-        let wall = 0.008;
-        let box_colour = Rgb::new(214, 120, 40);
-        let walls: [([f64; 3], [f64; 3]); 5] = [
-            (
-                [0.0, 0.0, -bz + wall / 2.0],
-                [bx / 2.0, by / 2.0, wall / 2.0],
-            ),
-            ([bx / 2.0, 0.0, -bz / 2.0], [wall / 2.0, by / 2.0, bz / 2.0]),
-            (
-                [-bx / 2.0, 0.0, -bz / 2.0],
-                [wall / 2.0, by / 2.0, bz / 2.0],
-            ),
-            ([0.0, by / 2.0, -bz / 2.0], [bx / 2.0, wall / 2.0, bz / 2.0]),
-            (
-                [0.0, -by / 2.0, -bz / 2.0],
-                [bx / 2.0, wall / 2.0, bz / 2.0],
-            ),
-        ];
-        for (centre, half) in walls {
-            d.add_cuboid(f32x3(sc.to_world(centre)), axes, f32x3(half), box_colour);
-        }
-        // The lid: a plate from the hinge to its edge at the lid's angle.
-        let length = sc.lid_length_m();
-        let (s, c) = sc.lid_rad().sin_cos();
-        let along = [-c * ex[0], -c * ex[1], s];
-        let normal = [s * ex[0], s * ex[1], c];
-        let mid = sc.lid_point_world(length / 2.0, 0.0);
-        d.add_cuboid(
-            f32x3(mid),
-            [f32x3(along), f32x3(ey), f32x3(normal)],
-            f32x3([length / 2.0, by / 2.0 + 0.005, 0.006]),
-            Rgb::new(250, 214, 90),
-        );
         // The torso and both arms as segments through their joint origins.
         d.add_cuboid(
             [-0.12, 0.0, 0.75],
@@ -356,10 +301,6 @@ impl Pr2Sim {
             }
         }
     }
-}
-
-fn f32x3(v: [f64; 3]) -> Vec3 {
-    [v[0] as f32, v[1] as f32, v[2] as f32]
 }
 
 #[cfg(test)]

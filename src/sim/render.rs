@@ -28,6 +28,7 @@
 //!   the same bytes on every run and platform.
 
 pub use math::{axis_angle, sin_cos, v3, Vec3};
+use rand::RngCore;
 use raster::{draw_triangle, Target, View};
 
 mod math;
@@ -466,6 +467,28 @@ impl Renderer {
         } else {
             None
         }
+    }
+}
+
+/// A world point in the renderer's single precision [m].
+pub fn f32x3(v: [f64; 3]) -> Vec3 {
+    [v[0] as f32, v[1] as f32, v[2] as f32]
+}
+
+/// Add seeded, near-Gaussian noise of standard deviation `sd` [intensity,
+/// 0..255] to every byte of `rgb`, cheaply: the sum of four 16-bit uniforms
+/// from one draw (variance 1/3 of a unit uniform's four times). Nothing
+/// when `sd <= 0`.
+pub fn add_pixel_noise(rgb: &mut [u8], sd: f64, rng: &mut impl RngCore) {
+    if sd.is_nan() || sd <= 0.0 {
+        return;
+    }
+    let scale = sd * 3f64.sqrt() / 65536.0;
+    for v in rgb.iter_mut() {
+        let r = rng.next_u64();
+        let sum: u64 = (0..4).map(|k| (r >> (16 * k)) & 0xffff).sum();
+        let u = sum as f64 - 2.0 * 65536.0;
+        *v = (f64::from(*v) + u * scale).round().clamp(0.0, 255.0) as u8;
     }
 }
 

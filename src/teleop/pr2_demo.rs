@@ -9,8 +9,8 @@ use std::sync::Arc;
 
 use rand::Rng;
 
+use crate::sim::box_scene::BoxScene;
 use crate::sim::pr2::kinematics::{IkParams, Pr2Arms, Side};
-use crate::sim::pr2::scene::BoxScene;
 use crate::sim::pr2::{mirrored, ArmJoints};
 
 /// The speed of the hand along straight parts of the path at style speed 1
@@ -345,7 +345,7 @@ impl BoxOpeningDemo {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::pr2::scene::SceneCommand;
+    use crate::sim::box_scene::SceneCommand;
     use crate::sim::pr2::Pr2Sim;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;

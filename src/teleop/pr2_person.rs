@@ -18,9 +18,9 @@ use std::sync::Arc;
 use super::mirror::{MirrorFollower, MirrorMap};
 use super::pr2_demo::{BoxOpeningDemo, DemoStyle};
 use super::{CommandSource, JogAxis, ParamSpec, Reading, SourceInfo, SourceKey, SourceKind};
+use crate::sim::box_scene::{BoxScene, SceneCommand, SceneParams};
 use crate::sim::pr2::kinematics::{IkParams, Pr2Arms, Side};
 use crate::sim::pr2::robot::leader_command;
-use crate::sim::pr2::scene::{BoxScene, SceneCommand, SceneParams};
 use crate::sim::pr2::{mirrored, ArmJoints};
 
 /// The device an episode of a simulated person records.

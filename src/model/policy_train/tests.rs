@@ -2,7 +2,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
 
 use super::*;
-use crate::sim::pr2::scene::SceneCommand;
+use crate::sim::box_scene::SceneCommand;
 use crate::sim::pr2::Pr2Sim;
 
 fn pr2() -> RobotProfile {

@@ -11,9 +11,9 @@ use std::sync::Arc;
 use serde::Deserialize;
 
 use super::kinematics::{Pr2Arms, Side, ARM_JOINTS};
-use super::scene::SceneCommand;
 use super::{ArmJoints, Pr2Measurement, Pr2Params, Pr2Sim};
 use crate::profile::{FieldChecker, JointField, ProfileError, RobotProfile, Wire};
+use crate::sim::box_scene::SceneCommand;
 use crate::sim::SimRobot;
 use crate::wire::image::Frame;
 

@@ -1,9 +1,11 @@
-//! The table, the box and its hinged lid in front of the simulated PR2, and
-//! the contact between the lid and a gripper's tool frame.
+//! The table, the box and its hinged lid in front of a simulated robot (PR2
+//! opens it, MusashiLarm closes it), the contact between the lid and a
+//! hand's tool frame, and the scene's triangles for the camera.
 //!
-//! Frames: the world is PR2's `base_link` (x forward, y left, z up, metres).
-//! The box frame has its origin at the centre of the box's top, x towards
-//! the box's back (away from the robot at yaw 0), z up. The lid is hinged
+//! Frames: the world is the robot's base frame (x forward, y left, z up,
+//! metres; PR2's `base_link`). The box frame has its origin at the centre of
+//! the box's top, x towards the box's back (away from the robot at yaw 0
+//! when [`SceneParams::base_yaw_rad`] is 0), z up. The lid is hinged
 //! along the top of the back wall (the box frame's y axis through
 //! `(depth/2, 0, 0)`) and, closed, lies over the box with its front edge a
 //! lip past the front wall. Its angle `phi` is 0 closed and grows as it
@@ -16,22 +18,27 @@
 //! stays open. Nothing else collides: the arms pass through the box and the
 //! table (a kinematic simulator).
 
+use crate::sim::render::{self, f32x3, Rgb, Vec3};
+
 /// Standard gravity [m/s^2].
 const GRAVITY_M_S2: f64 = 9.81;
 
 /// Sizes and constants of the table, the box and the lid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneParams {
-    /// Height of the table top in `base_link` [m].
+    /// Height of the table top in the world [m].
     pub table_z_m: f64,
-    /// Table top centre, x and y in `base_link` [m].
+    /// Table top centre, x and y in the world [m].
     pub table_center_m: [f64; 2],
     /// Table top size along x and y [m].
     pub table_size_m: [f64; 2],
-    /// Box footprint centre on the table, x and y in `base_link` [m].
+    /// Box footprint centre on the table, x and y in the world [m].
     pub box_center_m: [f64; 2],
     /// Box depth (along its x), width (along its y) and height [m].
     pub box_size_m: [f64; 3],
+    /// The box's yaw at scene yaw 0 [rad]: 0 puts the hinge on the far
+    /// side (the lid opens away from the robot), pi on the near side.
+    pub base_yaw_rad: f64,
     /// How far the closed lid reaches past the front wall [m].
     pub lid_lip_m: f64,
     /// The stop the open lid rests against [rad], past the vertical.
@@ -59,6 +66,7 @@ impl Default for SceneParams {
             table_size_m: [0.70, 1.20],
             box_center_m: [0.62, 0.22],
             box_size_m: [0.22, 0.28, 0.14],
+            base_yaw_rad: 0.0,
             lid_lip_m: 0.02,
             lid_stop_rad: 110f64.to_radians(),
             lid_damping_per_s: 2.0,
@@ -211,15 +219,15 @@ impl BoxScene {
         self.tool_side = Side::Away;
     }
 
-    /// The box frame's origin (centre of the box's top) in `base_link` [m].
+    /// The box frame's origin (centre of the box's top) in the world [m].
     pub fn box_origin_m(&self) -> [f64; 3] {
         let [x, y] = self.params.box_center_m;
         [x, y, self.params.table_z_m + self.params.box_size_m[2]]
     }
 
-    /// The box frame's x and y axes in `base_link`.
+    /// The box frame's x and y axes in the world.
     pub fn box_axes(&self) -> ([f64; 3], [f64; 3]) {
-        let (s, c) = self.yaw_rad.sin_cos();
+        let (s, c) = (self.yaw_rad + self.params.base_yaw_rad).sin_cos();
         ([c, s, 0.0], [-s, c, 0.0])
     }
 
@@ -275,6 +283,57 @@ impl BoxScene {
     /// The middle of the lid's front edge in the world [m].
     pub fn lid_edge_world(&self) -> [f64; 3] {
         self.lid_point_world(self.lid_length_m(), 0.0)
+    }
+
+    /// Add the table top, the box's floor and walls and the lid as they
+    /// are now to `d`.
+    pub fn draw(&self, d: &mut render::Scene) {
+        let p = &self.params;
+        let ident: [Vec3; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        // Table top and floor-facing legs are out of view; the top is enough.
+        d.add_cuboid(
+            f32x3([p.table_center_m[0], p.table_center_m[1], p.table_z_m - 0.02]),
+            ident,
+            f32x3([p.table_size_m[0] / 2.0, p.table_size_m[1] / 2.0, 0.02]),
+            Rgb::new(150, 111, 70),
+        );
+        // The box: floor and four walls, in its own frame.
+        let (ex, ey) = self.box_axes();
+        let axes = [f32x3(ex), f32x3(ey), [0.0, 0.0, 1.0]];
+        let [bx, by, bz] = p.box_size_m;
+        let wall = 0.008;
+        let box_colour = Rgb::new(214, 120, 40);
+        let walls: [([f64; 3], [f64; 3]); 5] = [
+            (
+                [0.0, 0.0, -bz + wall / 2.0],
+                [bx / 2.0, by / 2.0, wall / 2.0],
+            ),
+            ([bx / 2.0, 0.0, -bz / 2.0], [wall / 2.0, by / 2.0, bz / 2.0]),
+            (
+                [-bx / 2.0, 0.0, -bz / 2.0],
+                [wall / 2.0, by / 2.0, bz / 2.0],
+            ),
+            ([0.0, by / 2.0, -bz / 2.0], [bx / 2.0, wall / 2.0, bz / 2.0]),
+            (
+                [0.0, -by / 2.0, -bz / 2.0],
+                [bx / 2.0, wall / 2.0, bz / 2.0],
+            ),
+        ];
+        for (centre, half) in walls {
+            d.add_cuboid(f32x3(self.to_world(centre)), axes, f32x3(half), box_colour);
+        }
+        // The lid: a plate from the hinge to its edge at the lid's angle.
+        let length = self.lid_length_m();
+        let (s, c) = self.lid_rad().sin_cos();
+        let along = [-c * ex[0], -c * ex[1], s];
+        let normal = [s * ex[0], s * ex[1], c];
+        let mid = self.lid_point_world(length / 2.0, 0.0);
+        d.add_cuboid(
+            f32x3(mid),
+            [f32x3(along), f32x3(ey), f32x3(normal)],
+            f32x3([length / 2.0, by / 2.0 + 0.005, 0.006]),
+            Rgb::new(250, 214, 90),
+        );
     }
 
     /// Whether a point is in the band where it catches the lid's edge, and
