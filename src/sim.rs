@@ -7,6 +7,7 @@
 pub mod box_scene;
 pub mod embedded;
 pub mod lockstep;
+pub mod musashi;
 pub mod musculo;
 pub mod node;
 pub mod pr2;

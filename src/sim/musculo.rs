@@ -20,6 +20,7 @@
 //! Sensors and noise are the robot's own and live with each simulator.
 
 pub mod chain;
+pub mod table;
 
 use chain::{solve_spd, Chain, ChainScratch};
 
@@ -74,6 +75,20 @@ impl BodyParams {
     pub fn n_muscles(&self) -> usize {
         self.muscles.len()
     }
+    /// The nominal body image: the lengths `l_ref_i = l0_i - G_i q -
+    /// stretch(f_n)` [m] that would hold the joints at `q_rad` [rad] with
+    /// every muscle pulling `f_n` [N], ignoring gravity and friction.
+    pub fn nominal_lengths_m(&self, q_rad: &[f64], f_n: f64) -> Vec<f64> {
+        let stretch = elastic_stretch_m(self.k1_n_per_m, self.k2_n_per_m2, f_n);
+        self.muscles
+            .iter()
+            .map(|m| {
+                let path: f64 = m.moment_arm_m.iter().zip(q_rad).map(|(g, q)| g * q).sum();
+                m.l0_m - path - stretch
+            })
+            .collect()
+    }
+
     /// What is wrong with these constants, if anything: sizes that do not
     /// match the chain, non-finite or negative values.
     pub fn check(&self) -> Result<(), String> {
