@@ -1,7 +1,9 @@
 //! Benchmarks that print JSON: model speed (training epoch, inference step,
-//! PB updates), recorder throughput ([`record`]) and the PR2 path ([`pr2`]). Plain timed loops over
+//! PB updates), recorder throughput ([`record`]), the PR2 path ([`pr2`]) and
+//! MusashiLarm's capture path ([`musashi`]). Plain timed loops over
 //! the real code paths, run from the CLI, never from tests.
 
+pub mod musashi;
 pub mod pr2;
 pub mod record;
 pub mod station;

@@ -633,6 +633,9 @@ pub enum BenchKind {
     /// The PR2 path: simulator and camera, IK, encoding a frame,
     /// autoencoder training, RNNPB epoch, online PB update, whole tick.
     Pr2(BenchPr2Args),
+    /// MusashiLarm's capture path: simulator and camera, IK, body image,
+    /// the capture tick.
+    Musashi(BenchPr2Args),
     /// Warm-started retraining against a full retrain, on a tendon experiment.
     Retrain(bench::BenchRetrainArgs),
 }
@@ -766,6 +769,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
             }
             BenchKind::Record(r) => bench::record(&r),
             BenchKind::Pr2(a) => bench::pr2(&a),
+            BenchKind::Musashi(a) => bench::musashi(&a),
             BenchKind::Retrain(a) => bench::retrain(&a),
             BenchKind::Station(s) => {
                 logging::init("bench", true);

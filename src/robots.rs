@@ -12,6 +12,7 @@ use crate::sim::SimRobot;
 use crate::teleop::mirror::MirrorSourceKind;
 use crate::teleop::{ParamSpec, Sources};
 
+pub mod musashi;
 pub mod pr2;
 pub mod tendon;
 
@@ -22,13 +23,14 @@ pub const DEFAULT_PROFILE: &str = "tendon-1dof";
 pub const BUILTIN_PROFILES: &[(&str, &str)] = &[
     ("tendon-1dof", include_str!("../profiles/tendon-1dof.toml")),
     ("pr2", include_str!("../profiles/pr2.toml")),
+    ("musashilarm", include_str!("../profiles/musashilarm.toml")),
 ];
 
 /// Homing time of a robot without a simulator to say otherwise [s].
 pub const DEFAULT_HOME_S: f64 = 2.0;
 
 /// Every simulator kata has, by the name of its `[sim.NAME]` table.
-pub static SIMULATORS: &[&dyn SimKind] = &[&tendon::Tendon, &pr2::Pr2];
+pub static SIMULATORS: &[&dyn SimKind] = &[&tendon::Tendon, &pr2::Pr2, &musashi::Musashi];
 
 /// A constant of a simulator that the command line may set
 /// (`kata sim NAME serve --FLAG VALUE`), overriding the profile's table.

@@ -13,6 +13,8 @@ use crate::link::{RobotLink, StateSample};
 use crate::sim::lockstep::LockstepLink;
 use crate::sim::SimRobot;
 
+pub mod hand_jog;
+pub mod ik;
 pub mod keyboard;
 pub mod mirror;
 pub mod pr2_demo;

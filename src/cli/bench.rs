@@ -170,6 +170,14 @@ pub fn pr2(args: &super::BenchPr2Args) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `kata bench musashi`: MusashiLarm's capture path on its built-in profile.
+pub fn musashi(args: &super::BenchPr2Args) -> Result<ExitCode> {
+    let profile = crate::robots::profile("musashilarm").context("the MusashiLarm profile")?;
+    let result = crate::bench::musashi::run(&profile, args.reps).map_err(anyhow::Error::msg)?;
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    Ok(ExitCode::SUCCESS)
+}
+
 /// `kata bench retrain`
 #[derive(Debug, clap::Args)]
 pub struct BenchRetrainArgs {

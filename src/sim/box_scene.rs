@@ -457,6 +457,42 @@ mod tests {
     }
 
     #[test]
+    fn with_the_hinge_near_the_robot_a_hand_from_its_side_pushes_the_open_lid_shut() {
+        let mut s = BoxScene::new(SceneParams {
+            base_yaw_rad: std::f64::consts::PI,
+            ..SceneParams::default()
+        });
+        s.command(&SceneCommand::Open);
+        // The open lid leans towards the robot: its edge is nearer than the hinge.
+        let hinge = s.to_world(s.hinge_box_m());
+        assert!(s.lid_edge_world()[0] < hinge[0]);
+        // A hand on the robot's side of the lid, just inside its edge,
+        // moving away from the robot and over: it pushes the lid back past
+        // the vertical.
+        let near_edge = |s: &BoxScene, angle: f64| {
+            let h = s.hinge_box_m();
+            let r = s.lid_length_m() - 0.01;
+            s.to_world([h[0] - r * angle.cos(), 0.0, h[2] + r * angle.sin()])
+        };
+        let mut a = s.lid_rad() + 0.05;
+        assert!(
+            near_edge(&s, a)[0] < s.lid_edge_world()[0],
+            "the hand is on the robot's side"
+        );
+        s.step(0.05, Some(near_edge(&s, a)));
+        while a > 1.3 {
+            a -= 0.02;
+            s.step(0.05, Some(near_edge(&s, a)));
+            assert!(s.is_pushed(), "lost the lid at {a}");
+        }
+        // Let go: below the vertical it falls shut.
+        for _ in 0..100 {
+            s.step(0.05, Some([0.0, 0.0, 2.0]));
+        }
+        assert_eq!(s.lid_rad(), 0.0);
+    }
+
+    #[test]
     fn a_tool_lifting_along_the_arc_opens_the_lid_and_it_stays_open() {
         for yaw in [-25.0, 0.0, 25.0] {
             let mut s = scene(yaw);

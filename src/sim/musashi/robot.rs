@@ -46,6 +46,9 @@ pub struct MusashiTable {
     /// Pixel noise (std) [0..255].
     #[serde(default)]
     pub pixel_noise: f64,
+    /// The posture the arm homes to and waits in between episodes, one
+    /// angle per joint [deg].
+    pub home_deg: Vec<f64>,
     /// Settling before an episode, not recorded [s].
     pub settle_s: f64,
     /// Every muscle's tension when homing at the rest posture [N].
@@ -108,16 +111,17 @@ impl MusashiSetup {
     /// signals, with errors naming the file and the field.
     pub fn from_profile(profile: &RobotProfile) -> Result<MusashiSetup, ProfileError> {
         let ck = FieldChecker::new(profile, format!("sim.{SIM_NAME}"));
-        let raw =
-            match &profile.sim {
-                Some(t) if t.name == SIM_NAME => t.table.clone(),
-                _ => return Err(FieldChecker::new(profile, "").err(
+        let raw = match &profile.sim {
+            Some(t) if t.name == SIM_NAME => t.table.clone(),
+            _ => {
+                return Err(FieldChecker::new(profile, "").err(
                     "sim",
                     format!(
                         "expected a `[sim.{SIM_NAME}]` table: this is not a simulated MusashiLarm"
                     ),
-                )),
-            };
+                ))
+            }
+        };
         let table: MusashiTable = toml::Value::Table(raw)
             .try_into()
             .map_err(|e| ck.parse_err(e.to_string().trim_end()))?;
@@ -135,6 +139,24 @@ impl MusashiSetup {
             ck.non_negative(name, v)?;
         }
         ck.positive("camera_fov_deg", table.camera_fov_deg)?;
+        if table.home_deg.len() != body.n_joints() {
+            return Err(ck.err(
+                "home_deg",
+                format!(
+                    "expected {} angles, one per joint, found {}",
+                    body.n_joints(),
+                    table.home_deg.len()
+                ),
+            ));
+        }
+        for (q, [lo, hi]) in table.home_deg.iter().zip(&body.joint_limits_rad) {
+            if !(q.is_finite() && (*lo..=*hi).contains(&q.to_radians())) {
+                return Err(ck.err(
+                    "home_deg",
+                    format!("expected angles inside the joints' ranges, found {q}"),
+                ));
+            }
+        }
         for (name, v) in table
             .hand_m
             .iter()
@@ -238,13 +260,17 @@ impl MusashiSetup {
         })
     }
 
-    /// The command that holds the arm hanging at rest with every muscle at
-    /// the table's home tension, by the nominal body image [m].
+    /// The home posture [rad].
+    pub fn home_rad(&self) -> Vec<f64> {
+        self.table.home_deg.iter().map(|d| d.to_radians()).collect()
+    }
+
+    /// The command that holds the arm in its home posture with every muscle
+    /// at the table's home tension, by the nominal body image [m].
     pub fn home_command(&self) -> Vec<f64> {
-        let q0 = vec![0.0; self.params.body.n_joints()];
         self.params
             .body
-            .nominal_lengths_m(&q0, self.table.home_tension_n)
+            .nominal_lengths_m(&self.home_rad(), self.table.home_tension_n)
     }
 
     /// A new simulated MusashiLarm at rest, the box at the configured yaw

@@ -90,13 +90,19 @@ fn hold(s: &MusashiSetup, q: &[f64], f_n: f64, seconds: f64) -> MusashiRobot {
 }
 
 #[test]
-fn the_home_command_holds_the_arm_hanging_still() {
+fn the_home_command_brings_the_arm_home_and_holds_it_still() {
     let s = setup();
     let mut r = s.robot(None);
     r.apply(&s.home_command());
     r.advance(3.0);
     let q = r.observe();
-    assert!(q.iter().all(|v| v.abs() < 0.1), "{q:?}");
+    let home = s.home_rad();
+    // The nominal body image at 10 N ignores gravity and the build errors:
+    // near home, not on it.
+    assert!(
+        q.iter().zip(&home).all(|(a, b)| (a - b).abs() < 0.35),
+        "{q:?} vs {home:?}"
+    );
     let before = r.sim().hand_m();
     r.advance(1.0);
     let after = r.sim().hand_m();

@@ -1,0 +1,119 @@
+//! The registry entry of the simulated MusashiLarm of the box closing: its
+//! simulator (`sim::musashi`) and its demonstration sources (the hand-target
+//! jog through inverse kinematics and the body image, `teleop::hand_jog`)
+//! behind [`SimKind`] and [`Simulated`].
+
+use std::sync::Arc;
+
+use super::{SimKind, SimOption, Simulated};
+use crate::profile::{ProfileError, RobotProfile};
+use crate::sim::musashi::robot::{MusashiSetup, SIM_NAME};
+use crate::sim::SimRobot;
+use crate::teleop::hand_jog::{HandJogKind, HandJogSetup};
+use crate::teleop::ik::{ChainIk, IkSettings};
+use crate::teleop::{ParamSpec, Sources};
+
+/// MusashiLarm's entry in [`super::SIMULATORS`].
+#[derive(Debug, Clone, Copy)]
+pub struct Musashi;
+
+const OPTIONS: &[SimOption] = &[SimOption {
+    flag: "box-yaw",
+    key: "box_yaw_deg",
+    help: "The box's yaw at start [deg]",
+}];
+
+/// The inverse kinematics a demonstrator's hand target goes through:
+/// position and orientation (0.1 m of weight per radian), 1 mm and about
+/// 1 deg of tolerance, at most 0.2 rad of change per joint a tick, the null
+/// space pulled toward the home posture.
+pub fn ik_settings(home_rad: &[f64]) -> IkSettings {
+    IkSettings {
+        orientation_weight_m_per_rad: 0.1,
+        damping_m: 0.01,
+        max_iterations: 60,
+        tolerance_m: 1e-3,
+        tolerance_rad: 0.02,
+        max_iteration_step_rad: 0.2,
+        max_solve_step_rad: 0.2,
+        nullspace_gain: 0.02,
+        rest_rad: home_rad.to_vec(),
+    }
+}
+
+/// The hand jog of a configured MusashiLarm: its design's chain and hand
+/// point, its nominal body image at 10 N (the paper's `f_ref`), from home.
+pub fn hand_jog_setup(setup: &MusashiSetup) -> HandJogSetup {
+    let body = setup.params.body.clone();
+    let home = setup.home_rad();
+    HandJogSetup {
+        ik: ChainIk::new(
+            body.chain.clone(),
+            setup.params.hand_m,
+            body.joint_limits_rad.clone(),
+            ik_settings(&home),
+        ),
+        body,
+        home_rad: home,
+        f_ref_n: setup.table.home_tension_n,
+    }
+}
+
+impl SimKind for Musashi {
+    fn name(&self) -> &'static str {
+        SIM_NAME
+    }
+
+    fn about(&self) -> &'static str {
+        "MusashiLarm closing a box lid (a designed 7-joint, 18-muscle arm; a camera on its head)"
+    }
+
+    fn default_profile(&self) -> &'static str {
+        "musashilarm"
+    }
+
+    fn options(&self) -> &'static [SimOption] {
+        OPTIONS
+    }
+
+    fn source_params(&self) -> Vec<ParamSpec> {
+        Vec::new()
+    }
+
+    fn configure(&self, profile: &RobotProfile) -> Result<Arc<dyn Simulated>, ProfileError> {
+        let setup = MusashiSetup::from_profile(profile)?;
+        let jog = hand_jog_setup(&setup);
+        Ok(Arc::new(MusashiSimulated { setup, jog }))
+    }
+}
+
+/// A configured simulated MusashiLarm.
+#[derive(Debug, Clone)]
+pub struct MusashiSimulated {
+    setup: MusashiSetup,
+    jog: HandJogSetup,
+}
+
+impl Simulated for MusashiSimulated {
+    fn robot(&self, noise_seed: Option<u64>) -> Box<dyn SimRobot> {
+        Box::new(self.setup.robot(noise_seed))
+    }
+
+    /// The home posture by the nominal body image.
+    fn home_command(&self) -> Vec<f64> {
+        self.setup.home_command()
+    }
+
+    fn home_s(&self) -> f64 {
+        self.setup.table.settle_s
+    }
+
+    /// None: the box's yaw is the demonstrator's to set.
+    fn labels(&self) -> Vec<(String, String)> {
+        Vec::new()
+    }
+
+    fn sources(&self) -> Sources {
+        vec![Arc::new(HandJogKind::new(self.jog.clone()))]
+    }
+}

@@ -1,0 +1,291 @@
+//! The 6-DOF hand-target jog of a muscle-driven arm: keys move a target
+//! pose for the hand in the robot's base frame (position and orientation),
+//! inverse kinematics ([`super::ik`]) turns it into joint angles, at most a
+//! bounded step a tick, warm-started from the last solution, and the body
+//! image turns those into the muscle lengths to command,
+//! `l_ref = h(theta_ref, f_ref)`.
+
+use std::sync::Arc;
+
+use k::nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+
+use super::ik::{ChainIk, IkSolution, IkTarget};
+use super::{CommandSource, JogAxis, Reading, SourceInfo, SourceKey, SourceKind};
+use crate::sim::musculo::BodyParams;
+
+/// What the jog needs of the robot: the solver, the body image and where
+/// it rests.
+#[derive(Debug, Clone)]
+pub struct HandJogSetup {
+    /// Inverse kinematics of the arm's chain to its hand point.
+    pub ik: ChainIk,
+    /// The body whose nominal moment arms are the body image.
+    pub body: BodyParams,
+    /// The posture the arm homes to and the jog starts from [rad].
+    pub home_rad: Vec<f64>,
+    /// Every muscle's tension the body image is asked for, `f_ref` [N].
+    pub f_ref_n: f64,
+}
+
+impl HandJogSetup {
+    /// The muscle lengths of joint angles `q_rad` [m].
+    pub fn lengths_m(&self, q_rad: &[f64]) -> Vec<f64> {
+        self.body.nominal_lengths_m(q_rad, self.f_ref_n)
+    }
+}
+
+/// The jog's axes: the hand target's x (Down/Up), y (Right/Left), z
+/// (`j`/`k`) 1 cm a press, and its roll (`u`/`i`), pitch (`h`/`m`) and yaw
+/// (`b`/`w`) about the base frame's axes, 5 deg a press.
+pub fn hand_target_axes() -> Vec<JogAxis> {
+    let axis = |name, unit, step, keys| JogAxis {
+        name,
+        unit,
+        step,
+        keys,
+    };
+    vec![
+        axis(
+            "hand x (forward)",
+            "cm",
+            1.0,
+            (SourceKey::Down, SourceKey::Up),
+        ),
+        axis(
+            "hand y (left)",
+            "cm",
+            1.0,
+            (SourceKey::Right, SourceKey::Left),
+        ),
+        axis(
+            "hand z (up)",
+            "cm",
+            1.0,
+            (SourceKey::Char('j'), SourceKey::Char('k')),
+        ),
+        axis(
+            "hand roll",
+            "deg",
+            5.0,
+            (SourceKey::Char('u'), SourceKey::Char('i')),
+        ),
+        axis(
+            "hand pitch",
+            "deg",
+            5.0,
+            (SourceKey::Char('h'), SourceKey::Char('m')),
+        ),
+        axis(
+            "hand yaw",
+            "deg",
+            5.0,
+            (SourceKey::Char('b'), SourceKey::Char('w')),
+        ),
+    ]
+}
+
+/// How far the target may go from the home hand position [m], so a held
+/// key cannot wind it away.
+const JOG_REACH_M: f64 = 0.7;
+
+/// The hand-target jog as a station source.
+#[derive(Debug, Clone)]
+pub struct HandJogKind {
+    setup: Arc<HandJogSetup>,
+    info: SourceInfo,
+}
+
+impl HandJogKind {
+    /// The source for `setup`.
+    pub fn new(setup: HandJogSetup) -> Self {
+        HandJogKind {
+            setup: Arc::new(setup),
+            info: SourceInfo {
+                name: "jog",
+                title: "keyboard jog of the hand (IK and body image)",
+                device: "keyboard",
+                params: Vec::new(),
+                axes: hand_target_axes(),
+                scripted: false,
+            },
+        }
+    }
+}
+
+impl SourceKind for HandJogKind {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn build(&self, _params: &[f64]) -> Box<dyn CommandSource> {
+        Box::new(HandTargetJog::new(self.setup.clone()))
+    }
+}
+
+/// A target pose moved by keys and the joint angles that follow it.
+#[derive(Debug, Clone)]
+pub struct HandTargetJog {
+    setup: Arc<HandJogSetup>,
+    home_m: Vector3<f64>,
+    home_rotation: Matrix3<f64>,
+    /// The hand target's position in the base frame [m].
+    pub target_m: Vector3<f64>,
+    /// The hand target's orientation.
+    pub target_rotation: Matrix3<f64>,
+    /// The joint angles commanded, the last IK solution [rad].
+    pub q_ref_rad: Vec<f64>,
+    /// The last solve, if any.
+    pub last: Option<IkSolution>,
+}
+
+impl HandTargetJog {
+    /// At home: the target where the hand is in the home posture.
+    pub fn new(setup: Arc<HandJogSetup>) -> Self {
+        let home = setup.ik.hand_pose(&setup.home_rad);
+        HandTargetJog {
+            home_m: home.position_m,
+            home_rotation: home.rotation,
+            target_m: home.position_m,
+            target_rotation: home.rotation,
+            q_ref_rad: setup.home_rad.clone(),
+            last: None,
+            setup,
+        }
+    }
+
+    /// Move the target by `[x_cm, y_cm, z_cm, roll_deg, pitch_deg,
+    /// yaw_deg]` (missing or non-finite values: no change).
+    pub fn move_target(&mut self, deltas: &[f64]) {
+        let d = |k: usize| {
+            deltas
+                .get(k)
+                .copied()
+                .filter(|v| v.is_finite())
+                .unwrap_or(0.0)
+        };
+        for k in 0..3 {
+            let v = self.target_m[k] + d(k) / 100.0;
+            self.target_m[k] = v.clamp(self.home_m[k] - JOG_REACH_M, self.home_m[k] + JOG_REACH_M);
+        }
+        for (k, axis) in [Vector3::x(), Vector3::y(), Vector3::z()]
+            .into_iter()
+            .enumerate()
+        {
+            let angle = d(3 + k).to_radians();
+            if angle != 0.0 {
+                let turn = Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle);
+                self.target_rotation = turn.into_inner() * self.target_rotation;
+            }
+        }
+    }
+
+    /// One tick: solve toward the target from the last solution (a bounded
+    /// step) and return it.
+    pub fn solve(&mut self) -> &IkSolution {
+        let r = self.target_rotation;
+        let target = IkTarget {
+            position_m: self.target_m.into(),
+            rotation: Some(std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]))),
+        };
+        let sol = self.setup.ik.solve(&target, &self.q_ref_rad);
+        self.q_ref_rad.clone_from(&sol.q_rad);
+        self.last.insert(sol)
+    }
+}
+
+impl CommandSource for HandTargetJog {
+    fn start_command(&self) -> Vec<f64> {
+        self.setup.lengths_m(&self.setup.home_rad)
+    }
+
+    fn reset(&mut self) {
+        self.target_m = self.home_m;
+        self.target_rotation = self.home_rotation;
+        self.q_ref_rad.clone_from(&self.setup.home_rad);
+        self.last = None;
+    }
+
+    /// `[x_cm, y_cm, z_cm, roll_deg, pitch_deg, yaw_deg]` ([`hand_target_axes`]).
+    fn jog(&mut self, deltas: &[f64]) {
+        self.move_target(deltas);
+    }
+
+    fn next_command(&mut self, _reading: &Reading<'_>) -> Vec<f64> {
+        self.solve();
+        self.setup.lengths_m(&self.q_ref_rad)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robots::musashi::hand_jog_setup;
+    use crate::sim::musashi::robot::MusashiSetup;
+    use crate::sim::SimRobot;
+
+    fn setup() -> (MusashiSetup, HandJogSetup) {
+        let profile = crate::robots::profile("musashilarm").unwrap();
+        let sim = MusashiSetup::from_profile(&profile).unwrap();
+        let jog = hand_jog_setup(&sim);
+        (sim, jog)
+    }
+
+    #[test]
+    fn jogging_moves_the_target_and_the_arm_follows_through_ik_and_the_body_image() {
+        let (sim, setup) = setup();
+        let mut robot = sim.robot(None);
+        let mut jog = HandTargetJog::new(Arc::new(setup));
+        robot.apply(&jog.start_command());
+        robot.advance(3.0);
+        let start = robot.sim().hand_m();
+        // 8 cm forward and 5 cm up, a press a tick.
+        for tick in 0..30 {
+            if tick < 8 {
+                jog.jog(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            }
+            if tick < 5 {
+                jog.jog(&[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+            }
+            let u = jog.next_command(&Reading::default());
+            assert_eq!(u.len(), 18);
+            robot.apply(&u);
+            robot.advance(0.2);
+        }
+        let sol = jog.last.clone().unwrap();
+        assert!(sol.reached, "{sol:?}");
+        let end = robot.sim().hand_m();
+        let (dx, dz) = (end[0] - start[0], end[2] - start[2]);
+        // The body image ignores gravity and the build errors: the hand goes
+        // the right way, most of the way.
+        assert!((0.04..0.12).contains(&dx), "dx {dx}");
+        assert!((0.02..0.09).contains(&dz), "dz {dz}");
+    }
+
+    #[test]
+    fn turning_the_target_turns_the_ik_solution_and_reset_goes_home() {
+        let (_, setup) = setup();
+        let home = setup.home_rad.clone();
+        let mut jog = HandTargetJog::new(Arc::new(setup));
+        for _ in 0..4 {
+            jog.jog(&[0.0, 0.0, 0.0, 0.0, 5.0, 0.0]);
+        }
+        for _ in 0..10 {
+            jog.next_command(&Reading::default());
+        }
+        let sol = jog.last.clone().unwrap();
+        assert!(sol.reached, "{sol:?}");
+        let turned = sol
+            .q_rad
+            .iter()
+            .zip(&home)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            turned > 0.1,
+            "the arm should turn the hand: {:?}",
+            sol.q_rad
+        );
+        jog.reset();
+        assert_eq!(jog.q_ref_rad, home);
+        assert!(jog.last.is_none());
+    }
+}
