@@ -273,10 +273,14 @@ impl MusashiSetup {
             .nominal_lengths_m(&self.home_rad(), self.table.home_tension_n)
     }
 
-    /// A new simulated MusashiLarm at rest, the box at the configured yaw
-    /// with its lid open; noise seeded by `noise_seed` (`None`: off).
+    /// A new simulated MusashiLarm at rest in its home posture, holding
+    /// [`MusashiSetup::home_command`] (as a robot is switched on at home),
+    /// the box at the configured yaw with its lid open; noise seeded by
+    /// `noise_seed` (`None`: off).
     pub fn robot(&self, noise_seed: Option<u64>) -> MusashiRobot {
         let mut sim = MusashiSim::new(self.params.clone(), noise_seed);
+        sim.place(&self.home_rad());
+        sim.command(&self.home_command());
         sim.scene_command(&SceneCommand::Yaw(self.table.box_yaw_deg));
         MusashiRobot {
             sim,

@@ -29,8 +29,7 @@ fn the_profile_lays_out_seven_joints_eighteen_muscles_and_a_camera() {
     );
     assert!(state[12..].iter().all(|f| f.is_finite() && *f >= 0.0));
     let observed = r.observe();
-    assert_eq!(observed.len(), 7);
-    assert!(observed.iter().all(|q| q.abs() < 1e-12), "{observed:?}");
+    assert_eq!(observed, s.home_rad(), "it starts at home");
     let frame = r.camera().unwrap();
     assert_eq!((frame.width, frame.height), (96, 96));
     assert!(r.probes()[0].1 > 1.6, "the lid starts open");
