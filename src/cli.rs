@@ -11,6 +11,7 @@ use crate::robots::{self, SimKind};
 use crate::teleop::ParamSpec;
 
 mod bench;
+mod body_image;
 mod episodes;
 pub use episodes::{EpisodesAction, EpisodesArgs};
 mod experiment;
@@ -46,6 +47,9 @@ pub enum Command {
     Experiment(ExperimentArgs),
     /// Benchmarks that print JSON.
     Bench(BenchArgs),
+    /// A muscle-driven robot's body image: learn it from the arm's own motion.
+    #[command(name = "bodyimage")]
+    BodyImage(body_image::BodyImageArgs),
     /// Recorded episodes: list, show, label, remove, verify, recover.
     Episodes(EpisodesArgs),
     /// Write episodes in another tool's format (LeRobot).
@@ -761,6 +765,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         },
         Some(Command::Train(args)) => train::run(&args),
         Some(Command::Experiment(args)) => experiment::run_cmd(&args),
+        Some(Command::BodyImage(args)) => body_image::run(&args),
         Some(Command::Bench(args)) => match args.which {
             BenchKind::Model(m) => bench::model(&m),
             BenchKind::Link(l) => {

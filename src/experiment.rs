@@ -29,6 +29,7 @@ use crate::sim::lockstep::LockstepLink;
 use crate::sim::tendon::{body_image, TendonArm, TendonParams, N_MUSCLES};
 use crate::teleop::scripted::{episode_seed, exp1_demos, exp2_demos};
 
+pub mod body_image;
 pub mod metrics;
 pub mod pr2;
 pub mod report;

@@ -6,6 +6,7 @@
 
 pub mod ae_engine;
 pub mod autoencoder;
+pub mod body_image;
 pub mod checkpoint;
 pub mod dataset;
 pub mod engine;
