@@ -77,7 +77,7 @@ fn train(args: &BodyImageTrainArgs) -> Result<ExitCode> {
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| crate::app::paths::data_dir(&profile.name).join("body_image.json"));
+        .unwrap_or_else(|| crate::robots::musashi::body_image_path(&profile.name));
     let start = Instant::now();
     let period = profile.control_period_s();
     let mut link = LockstepLink::new(sim.robot(Some(args.seed)), profile.n_command(), period);

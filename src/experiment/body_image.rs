@@ -253,6 +253,7 @@ mod tests {
     use crate::robots::Robot;
     use crate::sim::lockstep::LockstepLink;
     use crate::sim::musashi::robot::MusashiSetup;
+    use crate::sim::SimRobot;
 
     #[test]
     fn babbling_on_the_simulated_arm_learns_a_body_image_within_1_mm_better_than_nominal() {
@@ -292,9 +293,26 @@ mod tests {
         let (image, report) = fit(body, &samples, &opts).unwrap();
         assert!(report.rms_mm < 1.0, "{report:?}");
         assert!(report.rms_mm < 0.5 * report.nominal_rms_mm, "{report:?}");
-        // The capture path's question: lengths at 10 N in a posture.
-        let l = image.lengths_at_tension_m(&setup.home_rad(), 10.0).unwrap();
-        assert!(l.iter().all(|v| v.is_finite()) && l.len() == 18);
+        // The capture path's question, lengths at 10 N in a posture: the
+        // learned ones hold the arm nearer it than the nominal map's.
+        let posture = [0.5, 0.3, 0.1, 1.2, 0.2, 0.1, 0.0];
+        let off = |lengths: Vec<f64>| -> f64 {
+            let mut r = setup.robot(None);
+            r.apply(&lengths);
+            r.advance(3.0);
+            let q = r.observe();
+            q.iter()
+                .zip(&posture)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        let learned = off(image.lengths_at_tension_m(&posture, 40.0).unwrap());
+        let nominal = off(body.nominal_lengths_m(&posture, 40.0));
+        assert!(
+            learned < 0.6 * nominal,
+            "learned {learned} rad, nominal {nominal} rad off"
+        );
     }
 
     #[test]

@@ -1,11 +1,14 @@
 //! The registry entry of the simulated MusashiLarm of the box closing: its
 //! simulator (`sim::musashi`) and its demonstration sources (the hand-target
 //! jog through inverse kinematics and the body image, `teleop::hand_jog`)
-//! behind [`SimKind`] and [`Simulated`].
+//! behind [`SimKind`] and [`Simulated`]. A body image learned by `kata
+//! bodyimage train` is read from the robot's data directory.
 
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use super::{SimKind, SimOption, Simulated};
+use crate::model::body_image::BodyImage;
 use crate::profile::{ProfileError, RobotProfile};
 use crate::sim::musashi::robot::{MusashiSetup, SIM_NAME};
 use crate::sim::SimRobot;
@@ -41,8 +44,34 @@ pub fn ik_settings(home_rad: &[f64]) -> IkSettings {
     }
 }
 
+/// The file a robot's learned body image is kept in:
+/// `<data dir>/body_image.json` (`kata bodyimage train` writes it).
+pub fn body_image_path(robot: &str) -> PathBuf {
+    crate::app::paths::data_dir(robot).join("body_image.json")
+}
+
+/// The learned body image of `robot`, if one was trained; a file that does
+/// not load is logged and left out (the nominal map stands in).
+pub fn learned_body_image(robot: &str) -> Option<Arc<BodyImage>> {
+    let path = body_image_path(robot);
+    if !path.exists() {
+        return None;
+    }
+    match BodyImage::load(&path) {
+        Ok(h) => {
+            tracing::info!("body image: {}", path.display());
+            Some(Arc::new(h))
+        }
+        Err(e) => {
+            tracing::warn!("body image not used, the nominal map stands in: {e:#}");
+            None
+        }
+    }
+}
+
 /// The hand jog of a configured MusashiLarm: its design's chain and hand
-/// point, its nominal body image at 10 N (the paper's `f_ref`), from home.
+/// point, its body image at 10 N (the paper's `f_ref`; the nominal map
+/// until one is learned), from home.
 pub fn hand_jog_setup(setup: &MusashiSetup) -> HandJogSetup {
     let body = setup.params.body.clone();
     let home = setup.home_rad();
@@ -56,6 +85,7 @@ pub fn hand_jog_setup(setup: &MusashiSetup) -> HandJogSetup {
         body,
         home_rad: home,
         f_ref_n: setup.table.home_tension_n,
+        learned: None,
     }
 }
 
@@ -82,7 +112,8 @@ impl SimKind for Musashi {
 
     fn configure(&self, profile: &RobotProfile) -> Result<Arc<dyn Simulated>, ProfileError> {
         let setup = MusashiSetup::from_profile(profile)?;
-        let jog = hand_jog_setup(&setup);
+        let mut jog = hand_jog_setup(&setup);
+        jog.learned = learned_body_image(&profile.name);
         Ok(Arc::new(MusashiSimulated { setup, jog }))
     }
 }

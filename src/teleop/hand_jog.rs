@@ -2,8 +2,8 @@
 //! pose for the hand in the robot's base frame (position and orientation),
 //! inverse kinematics ([`super::ik`]) turns it into joint angles, at most a
 //! bounded step a tick, warm-started from the last solution, and the body
-//! image turns those into the muscle lengths to command,
-//! `l_ref = h(theta_ref, f_ref)`.
+//! image (the learned one where trained, else the nominal map) turns those
+//! into the muscle lengths to command, `l_ref = h(theta_ref, f_ref)`.
 
 use std::sync::Arc;
 
@@ -11,6 +11,7 @@ use k::nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
 use super::ik::{ChainIk, IkSolution, IkTarget};
 use super::{CommandSource, JogAxis, Reading, SourceInfo, SourceKey, SourceKind};
+use crate::model::body_image::BodyImage;
 use crate::sim::musculo::BodyParams;
 
 /// What the jog needs of the robot: the solver, the body image and where
@@ -25,12 +26,20 @@ pub struct HandJogSetup {
     pub home_rad: Vec<f64>,
     /// Every muscle's tension the body image is asked for, `f_ref` [N].
     pub f_ref_n: f64,
+    /// The learned body image, when one is trained; else the nominal map
+    /// of [`HandJogSetup::body`].
+    pub learned: Option<Arc<BodyImage>>,
 }
 
 impl HandJogSetup {
-    /// The muscle lengths of joint angles `q_rad` [m].
+    /// The muscle lengths of joint angles `q_rad` [m]: `h(q, f_ref)` by the
+    /// learned body image, or by the nominal map without one (or should the
+    /// learned one fail on these inputs).
     pub fn lengths_m(&self, q_rad: &[f64]) -> Vec<f64> {
-        self.body.nominal_lengths_m(q_rad, self.f_ref_n)
+        self.learned
+            .as_ref()
+            .and_then(|h| h.lengths_at_tension_m(q_rad, self.f_ref_n).ok())
+            .unwrap_or_else(|| self.body.nominal_lengths_m(q_rad, self.f_ref_n))
     }
 }
 
