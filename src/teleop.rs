@@ -13,6 +13,7 @@ use crate::link::{RobotLink, StateSample};
 use crate::sim::lockstep::LockstepLink;
 use crate::sim::SimRobot;
 
+pub mod closing_demo;
 pub mod hand_jog;
 pub mod ik;
 pub mod keyboard;

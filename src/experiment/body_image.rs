@@ -16,7 +16,8 @@ use crate::control::send_filtered;
 use crate::link::safety::SafetyFilter;
 use crate::link::RobotLink;
 use crate::model::body_image::{BodyImage, BodyImageFit, BodySample};
-use crate::profile::{RobotProfile, Signal, SignalKind, Wire};
+use crate::profile::RobotProfile;
+use crate::sim::musculo::layout::BodyLayout;
 use crate::sim::musculo::BodyParams;
 
 /// How to babble and fit.
@@ -77,80 +78,6 @@ pub struct BodyImageReport {
     pub robot_s: f64,
     /// Wall time: babbling and fitting [s].
     pub wall_s: f64,
-}
-
-/// Where each of the body's joints and muscles is in the robot's readings:
-/// joint `j`'s angle at `observed[joints[j]]` or `values[..]`, muscle `i`'s
-/// tension at `values[tensions[i]]`, matched by the JointState entry names.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BodyLayout {
-    joints: Vec<(bool, usize)>,
-    tensions: Vec<usize>,
-}
-
-impl BodyLayout {
-    /// The layout of `body` in `profile`'s signals; the error names what is
-    /// missing.
-    pub fn new(profile: &RobotProfile, body: &BodyParams) -> Result<BodyLayout, String> {
-        let entry = |s: &Signal| match &s.wire {
-            Wire::JointState { joint, .. } => Some(joint.clone()),
-            _ => None,
-        };
-        let find = |signals: &[Signal], kind: SignalKind, name: &str| {
-            signals
-                .iter()
-                .position(|s| s.kind == kind && entry(s).as_deref() == Some(name))
-        };
-        let state = profile.state_signals();
-        let joints = body
-            .chain
-            .specs()
-            .map(|j| {
-                find(state, SignalKind::JointAngle, &j.name)
-                    .map(|i| (false, i))
-                    .or_else(|| {
-                        find(&profile.observed, SignalKind::JointAngle, &j.name).map(|i| (true, i))
-                    })
-                    .ok_or_else(|| {
-                        format!(
-                            "profile `{}` does not read joint `{}`",
-                            profile.name, j.name
-                        )
-                    })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        let tensions = body
-            .muscles
-            .iter()
-            .map(|m| {
-                find(state, SignalKind::MuscleTension, &m.name).ok_or_else(|| {
-                    format!(
-                        "profile `{}` has no tension state of muscle `{}`",
-                        profile.name, m.name
-                    )
-                })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(BodyLayout { joints, tensions })
-    }
-
-    /// Angles [rad] and tensions [N] of one reading.
-    pub fn read(&self, values: &[f64], observed: &[f64]) -> (Vec<f64>, Vec<f64>) {
-        let theta = self
-            .joints
-            .iter()
-            .map(|&(obs, i)| {
-                let from = if obs { observed } else { values };
-                from.get(i).copied().unwrap_or(f64::NAN)
-            })
-            .collect();
-        let f = self
-            .tensions
-            .iter()
-            .map(|&i| values.get(i).copied().unwrap_or(f64::NAN))
-            .collect();
-        (theta, f)
-    }
 }
 
 /// Babble `opts.samples` ticks on `link`: from `home_rad`, random postures
@@ -320,7 +247,8 @@ mod tests {
         let tendon = crate::robots::profile("tendon-1dof").unwrap();
         let musashi =
             MusashiSetup::from_profile(&crate::robots::profile("musashilarm").unwrap()).unwrap();
-        let err = BodyLayout::new(&tendon, &musashi.params.body).unwrap_err();
+        let err = crate::sim::musculo::layout::BodyLayout::new(&tendon, &musashi.params.body)
+            .unwrap_err();
         assert!(
             err.contains("tendon-1dof") && err.contains("shoulder_flexion"),
             "{err}"

@@ -1,6 +1,7 @@
 //! The registry entry of the simulated MusashiLarm of the box closing: its
-//! simulator (`sim::musashi`) and its demonstration sources (the hand-target
-//! jog through inverse kinematics and the body image, `teleop::hand_jog`)
+//! simulator (`sim::musashi`) and its demonstration sources (the scripted
+//! box-closing demonstrator, `teleop::closing_demo`, and the hand-target jog
+//! through inverse kinematics and the body image, `teleop::hand_jog`)
 //! behind [`SimKind`] and [`Simulated`]. A body image learned by `kata
 //! bodyimage train` is read from the robot's data directory.
 
@@ -11,7 +12,9 @@ use super::{SimKind, SimOption, Simulated};
 use crate::model::body_image::BodyImage;
 use crate::profile::{ProfileError, RobotProfile};
 use crate::sim::musashi::robot::{MusashiSetup, SIM_NAME};
+use crate::sim::musculo::layout::BodyLayout;
 use crate::sim::SimRobot;
+use crate::teleop::closing_demo::{closing_params, ClosingSetup, ScriptedClosingKind};
 use crate::teleop::hand_jog::{HandJogKind, HandJogSetup};
 use crate::teleop::ik::{ChainIk, IkSettings};
 use crate::teleop::{ParamSpec, Sources};
@@ -89,6 +92,25 @@ pub fn hand_jog_setup(setup: &MusashiSetup) -> HandJogSetup {
     }
 }
 
+/// The scripted demonstrator of a configured MusashiLarm: its capture path,
+/// where its joints are in `profile`'s readings, its box.
+pub fn closing_setup(
+    setup: &MusashiSetup,
+    profile: &RobotProfile,
+) -> Result<ClosingSetup, ProfileError> {
+    let layout =
+        BodyLayout::new(profile, &setup.params.body).map_err(|e| ProfileError::Invalid {
+            path: profile.origin.clone(),
+            field: "signals".into(),
+            expected: e,
+        })?;
+    Ok(ClosingSetup {
+        jog: Arc::new(hand_jog_setup(setup)),
+        layout,
+        scene: setup.params.scene.clone(),
+    })
+}
+
 impl SimKind for Musashi {
     fn name(&self) -> &'static str {
         SIM_NAME
@@ -107,14 +129,20 @@ impl SimKind for Musashi {
     }
 
     fn source_params(&self) -> Vec<ParamSpec> {
-        Vec::new()
+        closing_params()
     }
 
     fn configure(&self, profile: &RobotProfile) -> Result<Arc<dyn Simulated>, ProfileError> {
         let setup = MusashiSetup::from_profile(profile)?;
         let mut jog = hand_jog_setup(&setup);
         jog.learned = learned_body_image(&profile.name);
-        Ok(Arc::new(MusashiSimulated { setup, jog }))
+        let mut closing = closing_setup(&setup, profile)?;
+        closing.jog = Arc::new(jog.clone());
+        Ok(Arc::new(MusashiSimulated {
+            setup,
+            jog,
+            closing,
+        }))
     }
 }
 
@@ -123,6 +151,7 @@ impl SimKind for Musashi {
 pub struct MusashiSimulated {
     setup: MusashiSetup,
     jog: HandJogSetup,
+    closing: ClosingSetup,
 }
 
 impl Simulated for MusashiSimulated {
@@ -145,6 +174,9 @@ impl Simulated for MusashiSimulated {
     }
 
     fn sources(&self) -> Sources {
-        vec![Arc::new(HandJogKind::new(self.jog.clone()))]
+        vec![
+            Arc::new(ScriptedClosingKind::new(self.closing.clone())),
+            Arc::new(HandJogKind::new(self.jog.clone())),
+        ]
     }
 }

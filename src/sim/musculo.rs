@@ -20,6 +20,7 @@
 //! Sensors and noise are the robot's own and live with each simulator.
 
 pub mod chain;
+pub mod layout;
 pub mod table;
 
 use chain::{solve_spd, Chain, ChainScratch};
