@@ -18,7 +18,7 @@ use rand_distr::{Distribution, Normal};
 use crate::sim::box_scene::{BoxScene, SceneCommand, SceneParams};
 use crate::sim::musculo::chain::Chain;
 use crate::sim::musculo::{BodyParams, MusculoBody};
-use crate::sim::render::{self, f32x3, Camera, Renderer, Rgb};
+use crate::sim::render::{self, f32x3, FixedCamera, Renderer, Rgb};
 use crate::wire::image::Frame;
 
 /// Constants of the simulated MusashiLarm.
@@ -225,24 +225,15 @@ impl MusashiSim {
     /// pixel noise (when on).
     pub fn render(&mut self) -> Frame {
         self.draw_scene();
-        let size = self.params.image_size_px as usize;
-        let camera = Camera::look_at(
-            f32x3(self.params.camera_eye_m),
-            f32x3(self.params.camera_target_m),
-            [0.0, 0.0, 1.0],
-            self.params.camera_fov_deg as f32,
-            size,
-            size,
-        );
-        let mut rgb = self.renderer.render(&self.drawing, &camera).to_vec();
-        if let Some(rng) = self.noise.as_mut() {
-            render::add_pixel_noise(&mut rgb, self.params.pixel_noise, rng);
-        }
-        Frame {
-            width: self.params.image_size_px,
-            height: self.params.image_size_px,
-            rgb,
-        }
+        let p = &self.params;
+        let camera = FixedCamera {
+            eye_m: p.camera_eye_m,
+            target_m: p.camera_target_m,
+            fov_deg: p.camera_fov_deg,
+            size_px: p.image_size_px,
+            pixel_noise: p.pixel_noise,
+        };
+        camera.shoot(&mut self.renderer, &self.drawing, self.noise.as_mut())
     }
 
     fn draw_scene(&mut self) {

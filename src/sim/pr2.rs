@@ -16,7 +16,7 @@ use rand_distr::{Distribution, Normal};
 
 use self::kinematics::{JointLimit, KinematicsError, Pr2Arms, Side, ARM_JOINTS};
 use crate::sim::box_scene::{BoxScene, SceneCommand, SceneParams};
-use crate::sim::render::{self, f32x3, Camera, Renderer, Rgb, Vec3};
+use crate::sim::render::{self, f32x3, FixedCamera, Renderer, Rgb, Vec3};
 use crate::wire::image::Frame;
 
 pub mod kinematics;
@@ -254,25 +254,15 @@ impl Pr2Sim {
     /// pixel noise (when on).
     pub fn render(&mut self) -> Frame {
         self.draw_scene();
-        let size = self.params.image_size_px as usize;
-        let camera = Camera::look_at(
-            f32x3(self.params.camera_eye_m),
-            f32x3(self.params.camera_target_m),
-            [0.0, 0.0, 1.0],
-            self.params.camera_fov_deg as f32,
-            size,
-            size,
-        );
-        let mut rgb = self.renderer.render(&self.drawing, &camera).to_vec();
-        if let Some(rng) = self.noise.as_mut() {
-            render::add_pixel_noise(&mut rgb, self.params.pixel_noise, rng);
-        }
-        let side = self.params.image_size_px;
-        Frame {
-            width: side,
-            height: side,
-            rgb,
-        }
+        let p = &self.params;
+        let camera = FixedCamera {
+            eye_m: p.camera_eye_m,
+            target_m: p.camera_target_m,
+            fov_deg: p.camera_fov_deg,
+            size_px: p.image_size_px,
+            pixel_noise: p.pixel_noise,
+        };
+        camera.shoot(&mut self.renderer, &self.drawing, self.noise.as_mut())
     }
 
     /// Rebuild the triangles of the scene as it is now.

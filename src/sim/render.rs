@@ -29,6 +29,8 @@
 
 pub use math::{axis_angle, sin_cos, v3, Vec3};
 use rand::RngCore;
+
+use crate::wire::image::Frame;
 use raster::{draw_triangle, Target, View};
 
 mod math;
@@ -466,6 +468,52 @@ impl Renderer {
             Some(1.0 / wv)
         } else {
             None
+        }
+    }
+}
+
+/// A fixed camera looking at a point (a robot's head camera): its square
+/// frames, with seeded pixel noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixedCamera {
+    /// Where it is, in the world [m].
+    pub eye_m: [f64; 3],
+    /// The point it looks at [m].
+    pub target_m: [f64; 3],
+    /// Vertical field of view [deg].
+    pub fov_deg: f64,
+    /// Frame width and height [px].
+    pub size_px: u32,
+    /// Standard deviation of the pixel noise [intensity, 0..255].
+    pub pixel_noise: f64,
+}
+
+impl FixedCamera {
+    /// The frame of `scene` by `renderer`, z up; pixel noise drawn from
+    /// `noise` when given.
+    pub fn shoot(
+        &self,
+        renderer: &mut Renderer,
+        scene: &Scene,
+        noise: Option<&mut impl RngCore>,
+    ) -> Frame {
+        let size = self.size_px as usize;
+        let camera = Camera::look_at(
+            f32x3(self.eye_m),
+            f32x3(self.target_m),
+            [0.0, 0.0, 1.0],
+            self.fov_deg as f32,
+            size,
+            size,
+        );
+        let mut rgb = renderer.render(scene, &camera).to_vec();
+        if let Some(rng) = noise {
+            add_pixel_noise(&mut rgb, self.pixel_noise, rng);
+        }
+        Frame {
+            width: self.size_px,
+            height: self.size_px,
+            rgb,
         }
     }
 }
