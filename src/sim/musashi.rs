@@ -42,16 +42,8 @@ pub struct MusashiParams {
     pub joint_noise_rad: f64,
     /// Standard deviation of the tension sensor noise [N].
     pub tension_noise_n: f64,
-    /// Standard deviation of the pixel noise [intensity, 0..255].
-    pub pixel_noise: f64,
-    /// Camera frame size [px].
-    pub image_size_px: u32,
-    /// Head camera position in the base frame [m].
-    pub camera_eye_m: [f64; 3],
-    /// The point the head camera looks at [m].
-    pub camera_target_m: [f64; 3],
-    /// The camera's vertical field of view [deg].
-    pub camera_fov_deg: f64,
+    /// The head camera.
+    pub camera: FixedCamera,
     /// How often the lid's contact with the hand is evaluated [s].
     pub scene_step_s: f64,
 }
@@ -225,15 +217,9 @@ impl MusashiSim {
     /// pixel noise (when on).
     pub fn render(&mut self) -> Frame {
         self.draw_scene();
-        let p = &self.params;
-        let camera = FixedCamera {
-            eye_m: p.camera_eye_m,
-            target_m: p.camera_target_m,
-            fov_deg: p.camera_fov_deg,
-            size_px: p.image_size_px,
-            pixel_noise: p.pixel_noise,
-        };
-        camera.shoot(&mut self.renderer, &self.drawing, self.noise.as_mut())
+        self.params
+            .camera
+            .shoot(&mut self.renderer, &self.drawing, self.noise.as_mut())
     }
 
     fn draw_scene(&mut self) {

@@ -14,6 +14,7 @@ use super::{MusashiMeasurement, MusashiParams, MusashiSim};
 use crate::profile::{FieldChecker, JointField, ProfileError, RobotProfile, SignalKind, Wire};
 use crate::sim::box_scene::{SceneCommand, SceneParams};
 use crate::sim::musculo::table::BodyTable;
+use crate::sim::render::FixedCamera;
 use crate::sim::SimRobot;
 use crate::wire::image::Frame;
 
@@ -236,11 +237,13 @@ impl MusashiSetup {
             build_seed: table.build_seed,
             joint_noise_rad: table.joint_noise_deg.to_radians(),
             tension_noise_n: table.tension_noise_n,
-            pixel_noise: table.pixel_noise,
-            image_size_px: 96,
-            camera_eye_m: table.camera_eye_m,
-            camera_target_m: table.camera_target_m,
-            camera_fov_deg: table.camera_fov_deg,
+            camera: FixedCamera {
+                eye_m: table.camera_eye_m,
+                target_m: table.camera_target_m,
+                fov_deg: table.camera_fov_deg,
+                size_px: 96,
+                pixel_noise: table.pixel_noise,
+            },
             scene_step_s: 0.01,
         };
         if let Some(c) = &profile.camera {
@@ -250,7 +253,7 @@ impl MusashiSetup {
                     "expected a square frame: the simulated head camera renders square frames",
                 ));
             }
-            params.image_size_px = c.width_px;
+            params.camera.size_px = c.width_px;
         }
         Ok(MusashiSetup {
             table,
