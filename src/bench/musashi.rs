@@ -13,6 +13,7 @@ use serde::Serialize;
 
 use super::{percentiles, Percentiles};
 use crate::link::safety::SafetyFilter;
+use crate::model::body_image::BodyImage;
 use crate::profile::RobotProfile;
 use crate::robots::musashi::hand_jog_setup;
 use crate::sim::musashi::robot::MusashiSetup;
@@ -37,8 +38,12 @@ pub struct MusashiBench {
     /// One body-image evaluation, 18 lengths from 7 angles [us] (the
     /// nominal map).
     pub body_image_us: Percentiles,
-    /// Hand target to command out of the safety filter: IK, body image,
-    /// filter [ms].
+    /// One learned body-image evaluation, 18 lengths from 7 angles and 18
+    /// tensions through the correction network (16 hidden units; the cost
+    /// does not depend on the weights) [us].
+    pub learned_body_image_us: Percentiles,
+    /// Hand target to command out of the safety filter: IK, the nominal and
+    /// the learned body image, filter [ms].
     pub capture_tick_ms: Percentiles,
     /// Ticks measured.
     pub ticks: usize,
@@ -58,6 +63,8 @@ pub fn run(profile: &RobotProfile, reps: usize) -> Result<MusashiBench, String> 
     let (mut physics, mut render, mut ik, mut image, mut capture) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut reached = 0usize;
+    let learned = BodyImage::untrained(&setup.params.body, 16, 0).map_err(|e| e.to_string())?;
+    let mut learned_us = Vec::new();
     for rep in 0..reps.max(1) {
         let mut rng = ChaCha8Rng::seed_from_u64(rep as u64);
         let mut robot = setup.robot(Some(rep as u64));
@@ -88,6 +95,13 @@ pub fn run(profile: &RobotProfile, reps: usize) -> Result<MusashiBench, String> 
             let t1 = Instant::now();
             let lengths = jog.lengths_m(&sol.q_rad);
             image.push(t1.elapsed().as_secs_f64() * 1e6);
+            let t4 = Instant::now();
+            std::hint::black_box(
+                learned
+                    .lengths_at_tension_m(&sol.q_rad, jog.f_ref_n)
+                    .map_err(|e| e.to_string())?,
+            );
+            learned_us.push(t4.elapsed().as_secs_f64() * 1e6);
             let sent = filter
                 .filter(&lengths, Some(0.0))
                 .map(|p| p.command)
@@ -117,6 +131,7 @@ pub fn run(profile: &RobotProfile, reps: usize) -> Result<MusashiBench, String> 
         ik_solve_ms: percentiles(ik),
         ik_reached_fraction: reached as f64 / n.max(1) as f64,
         body_image_us: percentiles(image),
+        learned_body_image_us: percentiles(learned_us),
         capture_tick_ms: percentiles(capture),
         ticks: n,
     })
