@@ -72,9 +72,9 @@ pub struct ChainScratch {
     omega: Vec<Vector3<f64>>,
     alpha: Vec<Vector3<f64>>,
     accel: Vec<Vector3<f64>>,
-    force: Vec<Vector3<f64>>,
-    torque: Vec<Vector3<f64>>,
     zeros: Vec<f64>,
+    unit: Vec<f64>,
+    column: Vec<f64>,
 }
 
 impl Chain {
@@ -115,9 +115,9 @@ impl Chain {
             omega: vec![Vector3::zeros(); n],
             alpha: vec![Vector3::zeros(); n],
             accel: vec![Vector3::zeros(); n],
-            force: vec![Vector3::zeros(); n],
-            torque: vec![Vector3::zeros(); n],
             zeros: vec![0.0; n],
+            unit: vec![0.0; n],
+            column: vec![0.0; n],
         }
     }
 
@@ -183,10 +183,11 @@ impl Chain {
     ) {
         let n = self.n_joints();
         self.prepare(q_rad, scratch);
+        // Taken out of the scratch for the passes, which borrow it too.
         let zeros = std::mem::take(&mut scratch.zeros);
+        let mut unit = std::mem::take(&mut scratch.unit);
+        let mut column = std::mem::take(&mut scratch.column);
         self.newton_euler(scratch, qd_rad_s, &zeros, true, bias_nm);
-        let mut unit = zeros.clone();
-        let mut column = zeros.clone();
         for j in 0..n {
             unit[j] = 1.0;
             self.newton_euler(scratch, &zeros, &unit, false, &mut column);
@@ -197,6 +198,8 @@ impl Chain {
             mass[j * n + j] += self.links[j].spec.armature_kgm2;
         }
         scratch.zeros = zeros;
+        scratch.unit = unit;
+        scratch.column = column;
     }
 
     /// Poses and world-frame inertias at `q`.
@@ -259,8 +262,6 @@ impl Chain {
             let n_i = moment + n_next + r.cross(&force) + to_next.cross(&f_next);
             let f_i = force + f_next;
             tau[i] = pose.axis.dot(&n_i);
-            s.force[i] = f_i;
-            s.torque[i] = n_i;
             f_next = f_i;
             n_next = n_i;
             next_joint = pose.joint_m;
