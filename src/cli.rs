@@ -11,6 +11,10 @@ use crate::robots::{self, SimKind};
 use crate::teleop::ParamSpec;
 
 mod bench;
+pub use bench::{
+    BenchArgs, BenchKind, BenchLinkArgs, BenchModelArgs, BenchRecordArgs, BenchRepsArgs,
+    BenchStationArgs,
+};
 mod body_image;
 mod episodes;
 pub use episodes::{EpisodesAction, EpisodesArgs};
@@ -612,121 +616,6 @@ pub enum ExperimentChoice {
     /// online joint-velocity updates (`--profile` does not apply).
     #[value(name = "pr2-box")]
     Pr2Box,
-}
-
-/// `kata bench`
-#[derive(Debug, Args)]
-pub struct BenchArgs {
-    /// Which benchmark.
-    #[command(subcommand)]
-    pub which: BenchKind,
-}
-
-/// Benchmarks.
-#[derive(Debug, Subcommand)]
-pub enum BenchKind {
-    /// Training epoch, inference step and PB update timings.
-    Model(BenchModelArgs),
-    /// State-to-command round trip over loopback Zenoh, between two processes.
-    Link(BenchLinkArgs),
-    /// Recorder throughput: a 96x96 RGB camera plus fast joint states into a
-    /// real episode file, with its periodic syncs.
-    Record(BenchRecordArgs),
-    /// Control-loop jitter of the station while it trains on both cores.
-    Station(BenchStationArgs),
-    /// The PR2 path: simulator and camera, IK, encoding a frame,
-    /// autoencoder training, RNNPB epoch, online PB update, whole tick.
-    Pr2(BenchPr2Args),
-    /// MusashiLarm's capture path: simulator and camera, IK, body image,
-    /// the capture tick.
-    Musashi(BenchPr2Args),
-    /// Warm-started retraining against a full retrain, on a tendon experiment.
-    Retrain(bench::BenchRetrainArgs),
-}
-
-/// `kata bench pr2`
-#[derive(Debug, Args)]
-pub struct BenchPr2Args {
-    /// Repetitions of the slow parts (simulated demos, training steps).
-    #[arg(long, default_value_t = 10)]
-    pub reps: usize,
-}
-
-/// `kata bench station`
-#[derive(Debug, Args)]
-pub struct BenchStationArgs {
-    /// Seconds measured (while training runs, unless `--no-train`).
-    #[arg(long, default_value_t = 30.0)]
-    pub seconds: f64,
-    /// Simulated seconds per wall second (1: the profile's real rate).
-    #[arg(long = "rate-scale", default_value_t = 1.0)]
-    pub rate_scale: f64,
-    /// Epochs of the training run (it is cancelled at the end).
-    #[arg(long, default_value_t = 100_000)]
-    pub epochs: usize,
-    /// Measure without training (the station recording, cores otherwise idle).
-    #[arg(long = "no-train")]
-    pub no_train: bool,
-}
-
-/// `kata bench record`
-#[derive(Debug, Args)]
-pub struct BenchRecordArgs {
-    /// Recorded time [s].
-    #[arg(long, default_value_t = 10.0)]
-    pub seconds: f64,
-    /// Image rate [Hz] (default: 10 times a 30 Hz camera).
-    #[arg(long = "image-hz", default_value_t = 300.0)]
-    pub image_hz: f64,
-    /// Joint-state rate [Hz] (default: 10 times 1 kHz).
-    #[arg(long = "joint-hz", default_value_t = 10_000.0)]
-    pub joint_hz: f64,
-    /// Write at the real rate (in 1 ms batches) instead of as fast as possible.
-    #[arg(long)]
-    pub paced: bool,
-    /// Chunk compression: `none` or `zstd-N`.
-    #[arg(long, default_value = "zstd-1")]
-    pub compression: String,
-    /// zstd worker threads (0: compress on the writing thread).
-    #[arg(long, default_value_t = 0)]
-    pub threads: u32,
-    /// Target chunk size [bytes].
-    #[arg(long, default_value_t = 1 << 20)]
-    pub chunk: u64,
-    /// Longest time between syncs [ms].
-    #[arg(long = "sync-ms", default_value_t = 1000.0)]
-    pub sync_ms: f64,
-    /// Episode directory to record into (default: a temporary one, removed afterwards).
-    #[arg(long)]
-    pub dir: Option<PathBuf>,
-}
-
-/// `kata bench link`
-#[derive(Debug, Args)]
-pub struct BenchLinkArgs {
-    /// Length of the measurement [s].
-    #[arg(long, default_value_t = 60.0)]
-    pub duration: f64,
-    /// States per second.
-    #[arg(long, default_value_t = 1000.0)]
-    pub rate: f64,
-    /// Channels per JointState.
-    #[arg(long, default_value_t = 25)]
-    pub channels: usize,
-    /// Run only the answering side (the benchmark starts it as a second process).
-    #[arg(long, hide = true)]
-    pub echo: bool,
-    /// Network options (the answering side connects, the robot side listens).
-    #[command(flatten)]
-    pub zenoh: ZenohArgs,
-}
-
-/// `kata bench model`
-#[derive(Debug, Args)]
-pub struct BenchModelArgs {
-    /// Repetitions of each measurement.
-    #[arg(long, default_value_t = 30)]
-    pub reps: usize,
 }
 
 /// The command line, with the flags of every registered demonstrator's

@@ -2,14 +2,135 @@
 
 use std::process::ExitCode;
 
+use std::path::PathBuf;
+
 use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+
+use super::ZenohArgs;
 
 use crate::experiment::ExperimentKind;
 use crate::model::pb::Channels;
 
+/// `kata bench`
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Which benchmark.
+    #[command(subcommand)]
+    pub which: BenchKind,
+}
+
+/// Benchmarks.
+#[derive(Debug, Subcommand)]
+pub enum BenchKind {
+    /// Training epoch, inference step and PB update timings.
+    Model(BenchModelArgs),
+    /// State-to-command round trip over loopback Zenoh, between two processes.
+    Link(BenchLinkArgs),
+    /// Recorder throughput: a 96x96 RGB camera plus fast joint states into a
+    /// real episode file, with its periodic syncs.
+    Record(BenchRecordArgs),
+    /// Control-loop jitter of the station while it trains on both cores.
+    Station(BenchStationArgs),
+    /// The PR2 path: simulator and camera, IK, encoding a frame,
+    /// autoencoder training, RNNPB epoch, online PB update, whole tick.
+    Pr2(BenchRepsArgs),
+    /// MusashiLarm's capture path: simulator and camera, IK, body image,
+    /// the capture tick.
+    Musashi(BenchRepsArgs),
+    /// Warm-started retraining against a full retrain, on a tendon experiment.
+    Retrain(BenchRetrainArgs),
+}
+
+/// `kata bench pr2` and `kata bench musashi`
+#[derive(Debug, Args)]
+pub struct BenchRepsArgs {
+    /// Repetitions of the slow parts (simulated demos or 30 s hand paths,
+    /// training steps).
+    #[arg(long, default_value_t = 10)]
+    pub reps: usize,
+}
+
+/// `kata bench station`
+#[derive(Debug, Args)]
+pub struct BenchStationArgs {
+    /// Seconds measured (while training runs, unless `--no-train`).
+    #[arg(long, default_value_t = 30.0)]
+    pub seconds: f64,
+    /// Simulated seconds per wall second (1: the profile's real rate).
+    #[arg(long = "rate-scale", default_value_t = 1.0)]
+    pub rate_scale: f64,
+    /// Epochs of the training run (it is cancelled at the end).
+    #[arg(long, default_value_t = 100_000)]
+    pub epochs: usize,
+    /// Measure without training (the station recording, cores otherwise idle).
+    #[arg(long = "no-train")]
+    pub no_train: bool,
+}
+
+/// `kata bench record`
+#[derive(Debug, Args)]
+pub struct BenchRecordArgs {
+    /// Recorded time [s].
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Image rate [Hz] (default: 10 times a 30 Hz camera).
+    #[arg(long = "image-hz", default_value_t = 300.0)]
+    pub image_hz: f64,
+    /// Joint-state rate [Hz] (default: 10 times 1 kHz).
+    #[arg(long = "joint-hz", default_value_t = 10_000.0)]
+    pub joint_hz: f64,
+    /// Write at the real rate (in 1 ms batches) instead of as fast as possible.
+    #[arg(long)]
+    pub paced: bool,
+    /// Chunk compression: `none` or `zstd-N`.
+    #[arg(long, default_value = "zstd-1")]
+    pub compression: String,
+    /// zstd worker threads (0: compress on the writing thread).
+    #[arg(long, default_value_t = 0)]
+    pub threads: u32,
+    /// Target chunk size [bytes].
+    #[arg(long, default_value_t = 1 << 20)]
+    pub chunk: u64,
+    /// Longest time between syncs [ms].
+    #[arg(long = "sync-ms", default_value_t = 1000.0)]
+    pub sync_ms: f64,
+    /// Episode directory to record into (default: a temporary one, removed afterwards).
+    #[arg(long)]
+    pub dir: Option<PathBuf>,
+}
+
+/// `kata bench link`
+#[derive(Debug, Args)]
+pub struct BenchLinkArgs {
+    /// Length of the measurement [s].
+    #[arg(long, default_value_t = 60.0)]
+    pub duration: f64,
+    /// States per second.
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Channels per JointState.
+    #[arg(long, default_value_t = 25)]
+    pub channels: usize,
+    /// Run only the answering side (the benchmark starts it as a second process).
+    #[arg(long, hide = true)]
+    pub echo: bool,
+    /// Network options (the answering side connects, the robot side listens).
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// `kata bench model`
+#[derive(Debug, Args)]
+pub struct BenchModelArgs {
+    /// Repetitions of each measurement.
+    #[arg(long, default_value_t = 30)]
+    pub reps: usize,
+}
+
 /// `kata bench model`: the paper's experiment 1 data set (15 demonstrations
 /// x 60 ticks).
-pub fn model(args: &super::BenchModelArgs) -> Result<ExitCode> {
+pub fn model(args: &BenchModelArgs) -> Result<ExitCode> {
     let (profile, episodes) = crate::experiment::data_set(ExperimentKind::Tendon1, 0, 60)
         .context("building experiment 1's demonstrations")?;
     let channels = Channels::from_profile(&profile);
@@ -20,7 +141,7 @@ pub fn model(args: &super::BenchModelArgs) -> Result<ExitCode> {
 
 /// `kata bench link`: start the answering side as a second `kata` process,
 /// run the robot side here, print JSON.
-pub fn link(args: &super::BenchLinkArgs) -> Result<ExitCode> {
+pub fn link(args: &BenchLinkArgs) -> Result<ExitCode> {
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
     use std::time::Duration;
@@ -73,7 +194,7 @@ pub fn link(args: &super::BenchLinkArgs) -> Result<ExitCode> {
 }
 
 /// `kata bench record`: recorder throughput, as JSON.
-pub fn record(args: &super::BenchRecordArgs) -> Result<ExitCode> {
+pub fn record(args: &BenchRecordArgs) -> Result<ExitCode> {
     use anyhow::bail;
     use std::time::Duration;
 
@@ -132,7 +253,7 @@ pub fn record(args: &super::BenchRecordArgs) -> Result<ExitCode> {
 }
 
 /// `kata bench station`: control-loop jitter while training, as JSON.
-pub fn station(args: &super::BenchStationArgs) -> Result<ExitCode> {
+pub fn station(args: &BenchStationArgs) -> Result<ExitCode> {
     use crate::bench::station::{run, StationBenchConfig};
 
     if !(args.seconds.is_finite() && args.seconds > 0.0) {
@@ -159,7 +280,7 @@ pub fn station(args: &super::BenchStationArgs) -> Result<ExitCode> {
 }
 
 /// `kata bench pr2`: the PR2 path's speeds on the built-in PR2 profile.
-pub fn pr2(args: &super::BenchPr2Args) -> Result<ExitCode> {
+pub fn pr2(args: &BenchRepsArgs) -> Result<ExitCode> {
     let profile = crate::profile::RobotProfile::from_toml_str(
         crate::experiment::pr2::PROFILE_TEXT,
         std::path::Path::new("builtin:pr2"),
@@ -171,7 +292,7 @@ pub fn pr2(args: &super::BenchPr2Args) -> Result<ExitCode> {
 }
 
 /// `kata bench musashi`: MusashiLarm's capture path on its built-in profile.
-pub fn musashi(args: &super::BenchPr2Args) -> Result<ExitCode> {
+pub fn musashi(args: &BenchRepsArgs) -> Result<ExitCode> {
     let profile = crate::robots::profile("musashilarm").context("the MusashiLarm profile")?;
     let result = crate::bench::musashi::run(&profile, args.reps).map_err(anyhow::Error::msg)?;
     println!("{}", serde_json::to_string_pretty(&result)?);
