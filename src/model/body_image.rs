@@ -19,7 +19,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::sim::musculo::{elastic_stretch_m, BodyParams};
+use crate::sim::musculo::{elastic_stretch_m, path_length_m, BodyParams};
 
 /// Tension that maps to 1 at the network's input [N].
 const TENSION_SCALE_N: f64 = 100.0;
@@ -105,18 +105,15 @@ impl NominalMap {
     /// `l0 - G theta - stretch(f)` [m] for angles `theta_rad` and per-muscle
     /// tensions `f_n`.
     pub fn lengths_m(&self, theta_rad: &[f64], f_n: &[f64]) -> Vec<f64> {
-        let n = theta_rad.len();
+        let n = self.moment_arm_m.len() / self.l0_m.len().max(1);
         self.l0_m
             .iter()
+            .zip(self.moment_arm_m.chunks(n.max(1)))
             .enumerate()
-            .map(|(i, l0)| {
-                let path: f64 = self.moment_arm_m[i * n..(i + 1) * n]
-                    .iter()
-                    .zip(theta_rad)
-                    .map(|(g, q)| g * q)
-                    .sum();
+            .map(|(i, (l0, arms))| {
                 let f = f_n.get(i).copied().unwrap_or(0.0);
-                l0 - path - elastic_stretch_m(self.k1_n_per_m, self.k2_n_per_m2, f)
+                path_length_m(*l0, arms, theta_rad)
+                    - elastic_stretch_m(self.k1_n_per_m, self.k2_n_per_m2, f)
             })
             .collect()
     }

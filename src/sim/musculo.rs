@@ -83,10 +83,7 @@ impl BodyParams {
         let stretch = elastic_stretch_m(self.k1_n_per_m, self.k2_n_per_m2, f_n);
         self.muscles
             .iter()
-            .map(|m| {
-                let path: f64 = m.moment_arm_m.iter().zip(q_rad).map(|(g, q)| g * q).sum();
-                m.l0_m - path - stretch
-            })
+            .map(|m| path_length_m(m.l0_m, &m.moment_arm_m, q_rad) - stretch)
             .collect()
     }
 
@@ -135,6 +132,17 @@ impl BodyParams {
         }
         Ok(())
     }
+}
+
+/// A muscle's path length at `q_rad`, `l0 - sum_j G_j q_j` [m], from its
+/// rest length `l0_m` and its moment arms `moment_arm_m` (one per joint).
+#[inline(always)]
+pub fn path_length_m(l0_m: f64, moment_arm_m: &[f64], q_rad: &[f64]) -> f64 {
+    let mut l = l0_m;
+    for (g, q) in moment_arm_m.iter().zip(q_rad) {
+        l -= g * q;
+    }
+    l
 }
 
 /// Tension of an elastic element stretched by `d` [m]: `K1 d + K2 d^2` for
@@ -275,12 +283,7 @@ impl MusculoBody {
 
     #[inline(always)]
     fn path_length(&self, i: usize, n: usize) -> f64 {
-        let row = &self.moment[i * n..(i + 1) * n];
-        let mut l = self.l0[i];
-        for (g, q) in row.iter().zip(&self.q) {
-            l -= g * q;
-        }
-        l
+        path_length_m(self.l0[i], &self.moment[i * n..(i + 1) * n], &self.q)
     }
 
     /// The true (noise-free) tensions now [N], into `out` (`M` values).
