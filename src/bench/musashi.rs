@@ -83,11 +83,7 @@ pub fn run(profile: &RobotProfile, reps: usize) -> Result<MusashiBench, String> 
                 0.05 * (0.5 * t).cos() - 0.05,
             );
             let tremor = Vector3::from_fn(|_, _| rng.random_range(-0.002..0.002));
-            let r = start.rotation;
-            let target = IkTarget {
-                position_m: (start.position_m + path + tremor).into(),
-                rotation: Some(std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]))),
-            };
+            let target = IkTarget::pose(start.position_m + path + tremor, &start.rotation);
             let t0 = Instant::now();
             let sol = jog.ik.solve(&target, &q);
             ik.push(ms_since(t0));

@@ -49,6 +49,18 @@ pub struct IkTarget {
     pub rotation: Option<[[f64; 3]; 3]>,
 }
 
+impl IkTarget {
+    /// A target at `position_m` [m] with the hand link turned as `rotation`.
+    pub fn pose(position_m: Vector3<f64>, rotation: &Matrix3<f64>) -> IkTarget {
+        IkTarget {
+            position_m: position_m.into(),
+            rotation: Some(std::array::from_fn(|i| {
+                std::array::from_fn(|j| rotation[(i, j)])
+            })),
+        }
+    }
+}
+
 /// What a solve found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IkSolution {

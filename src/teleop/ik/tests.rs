@@ -82,18 +82,11 @@ fn a_pose_with_orientation_is_reached_in_both() {
     for _ in 0..100 {
         let q_true = random_posture(&ik, &mut rng);
         let pose = ik.hand_pose(&q_true);
-        let r = pose.rotation;
         let seed: Vec<f64> = q_true
             .iter()
             .map(|q| q + rng.random_range(-0.2..0.2))
             .collect();
-        let sol = ik.solve(
-            &IkTarget {
-                position_m: pose.position_m.into(),
-                rotation: Some(std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]))),
-            },
-            &seed,
-        );
+        let sol = ik.solve(&IkTarget::pose(pose.position_m, &pose.rotation), &seed);
         assert!(within_limits(&ik, &sol.q_rad));
         if sol.reached {
             reached += 1;
