@@ -11,7 +11,8 @@ use std::fmt::Debug;
 
 use kata::wire::msg::{
     decode, encode, Bool, CompressedImage, Float64MultiArray, Header, Image, JointState,
-    MultiArrayDimension, MultiArrayLayout, RosMessage, StringMsg, Time,
+    MultiArrayDimension, MultiArrayLayout, Point, Pose, PoseStamped, Quaternion, RosMessage,
+    StringMsg, Time,
 };
 use serde_json::{json, Value};
 
@@ -74,10 +75,11 @@ fn rosbags_encodings_decode_to_the_same_values_and_reencode_identically() {
             Bool::TYPE_NAME => check_rosbags_case::<Bool>(case),
             StringMsg::TYPE_NAME => check_rosbags_case::<StringMsg>(case),
             Header::TYPE_NAME => check_rosbags_case::<Header>(case),
+            PoseStamped::TYPE_NAME => check_rosbags_case::<PoseStamped>(case),
             other => panic!("script sent an unexpected type {other}"),
         }
     }
-    assert_eq!(types.len(), 7, "every message type is covered: {types:?}");
+    assert_eq!(types.len(), 8, "every message type is covered: {types:?}");
     assert!(cases.len() >= 15, "{} cases", cases.len());
 }
 
@@ -200,6 +202,25 @@ fn kata_cases() -> Vec<Value> {
         ),
         case("string_empty", &StringMsg::default()),
         case("header", &header(11, 12, "map")),
+        case(
+            "pose_stamped",
+            &PoseStamped {
+                header: header(1_700_000_003, 7, "tracker"),
+                pose: Pose {
+                    position: Point {
+                        x: -0.3,
+                        y: 0.25,
+                        z: 1.5,
+                    },
+                    orientation: Quaternion {
+                        x: 0.5,
+                        y: -0.5,
+                        z: 0.5,
+                        w: 0.5,
+                    },
+                },
+            },
+        ),
     ]
 }
 

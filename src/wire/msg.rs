@@ -588,5 +588,92 @@ impl RosMessage for StringMsg {
     }
 }
 
+macro_rules! point_def {
+    () => {
+        "float64 x\nfloat64 y\nfloat64 z"
+    };
+}
+macro_rules! quaternion_def {
+    () => {
+        "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1"
+    };
+}
+
+/// `geometry_msgs/msg/Point`: a position [m].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// x [m].
+    pub x: f64,
+    /// y [m].
+    pub y: f64,
+    /// z [m].
+    pub z: f64,
+}
+
+/// `geometry_msgs/msg/Quaternion`: an orientation as a unit quaternion
+/// (`w` the scalar part).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    /// Vector part, x.
+    pub x: f64,
+    /// Vector part, y.
+    pub y: f64,
+    /// Vector part, z.
+    pub z: f64,
+    /// Scalar part.
+    pub w: f64,
+}
+
+impl Default for Quaternion {
+    /// The identity, as the `.msg` file's defaults say.
+    fn default() -> Self {
+        Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }
+    }
+}
+
+/// `geometry_msgs/msg/Pose`: a position [m] and an orientation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Where [m].
+    pub position: Point,
+    /// Which way it is turned.
+    pub orientation: Quaternion,
+}
+
+/// `geometry_msgs/msg/PoseStamped`: a pose in a frame at a time (a VIVE
+/// tracker's or controller's pose, as ROS 2 drivers publish it).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseStamped {
+    /// Stamp and the frame the pose is in.
+    pub header: Header,
+    /// The pose.
+    pub pose: Pose,
+}
+
+impl RosMessage for PoseStamped {
+    const TYPE_NAME: &'static str = "geometry_msgs/msg/PoseStamped";
+    const SCHEMA: &'static str = concat!(
+        "std_msgs/Header header\nPose pose",
+        header_deps!(),
+        delimiter!(),
+        "MSG: geometry_msgs/Pose\n",
+        "Point position\nQuaternion orientation",
+        delimiter!(),
+        "MSG: geometry_msgs/Point\n",
+        point_def!(),
+        delimiter!(),
+        "MSG: geometry_msgs/Quaternion\n",
+        quaternion_def!()
+    );
+    fn encoded_len_hint(&self) -> usize {
+        self.header.encoded_len_hint() + 64
+    }
+}
+
 #[cfg(test)]
 mod tests;

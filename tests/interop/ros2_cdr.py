@@ -76,6 +76,10 @@ def cases():
     cimage = T["sensor_msgs/msg/CompressedImage"]
     boolean = T["std_msgs/msg/Bool"]
     string = T["std_msgs/msg/String"]
+    pose_stamped = T["geometry_msgs/msg/PoseStamped"]
+    pose = T["geometry_msgs/msg/Pose"]
+    point = T["geometry_msgs/msg/Point"]
+    quaternion = T["geometry_msgs/msg/Quaternion"]
     big = [(i * 7 + 3) % 256 for i in range(96 * 96 * 3)]
     return [
         ("joint_state_arm", js(
@@ -120,6 +124,15 @@ def cases():
         ("string_status", string(data="estop: 停止 ✓")),
         ("string_empty", string(data="")),
         ("header_alone", header(7, 999_999_999, "wörld")),
+        ("pose_stamped_controller", pose_stamped(
+            header=header(1_700_000_002, 11_000_000, "vive_world"),
+            pose=pose(position=point(x=0.412, y=-1.25, z=1.0e-9),
+                      orientation=quaternion(x=0.1825741858, y=0.3651483717, z=0.5477225575, w=0.7302967433)),
+        )),
+        ("pose_stamped_identity", pose_stamped(
+            header=header(0, 0, ""),
+            pose=pose(position=point(x=0.0, y=0.0, z=0.0), orientation=quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+        )),
     ]
 
 

@@ -304,6 +304,16 @@ fn schemas_follow_the_ros2msg_layout() {
             ["std_msgs/Header", "builtin_interfaces/Time"]
         );
     }
+    assert_eq!(
+        schema_sections(PoseStamped::SCHEMA),
+        [
+            "std_msgs/Header",
+            "builtin_interfaces/Time",
+            "geometry_msgs/Pose",
+            "geometry_msgs/Point",
+            "geometry_msgs/Quaternion"
+        ]
+    );
     assert!(schema_sections(Bool::SCHEMA).is_empty());
     assert_eq!(Bool::SCHEMA, "bool data");
     assert_eq!(StringMsg::SCHEMA, "string data");
@@ -315,6 +325,7 @@ fn schemas_follow_the_ros2msg_layout() {
         CompressedImage::SCHEMA,
         Header::SCHEMA,
         MultiArrayLayout::SCHEMA,
+        PoseStamped::SCHEMA,
     ] {
         let lines: Vec<&str> = schema.lines().collect();
         for (i, l) in lines.iter().enumerate() {
