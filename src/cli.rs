@@ -110,7 +110,13 @@ pub struct StationArgs {
     /// trains on instead of this machine, reached through --connect.
     #[arg(long, value_name = "NAME")]
     pub trainer: Option<String>,
-    /// Network options (ignored with --embedded).
+    /// A hand tracker's `geometry_msgs/msg/PoseStamped` topic (its Zenoh
+    /// key, e.g. `vive/controller/pose`): adds the `tracker` source on a
+    /// robot with an IK hand (MusashiLarm). With --embedded it is reached
+    /// through --connect, --listen or --zenoh-config.
+    #[arg(long, value_name = "KEY")]
+    pub tracker: Option<String>,
+    /// Network options (with --embedded: only for --tracker).
     #[command(flatten)]
     pub zenoh: ZenohArgs,
 }
@@ -129,6 +135,7 @@ impl StationArgs {
             seed: 0,
             store: None,
             trainer: None,
+            tracker: None,
             zenoh: ZenohArgs {
                 connect: Vec::new(),
                 listen: Vec::new(),

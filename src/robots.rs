@@ -9,6 +9,7 @@ use std::sync::Arc;
 
 use crate::profile::{ProfileError, RobotProfile};
 use crate::sim::SimRobot;
+use crate::teleop::hand_jog::HandJogSetup;
 use crate::teleop::mirror::MirrorSourceKind;
 use crate::teleop::{ParamSpec, Sources};
 
@@ -75,6 +76,11 @@ pub trait Simulated: Send + Sync + fmt::Debug {
     fn sources(&self) -> Sources;
     /// The labels an episode on it gets: its configuration (e.g. `r`).
     fn labels(&self) -> Vec<(String, String)>;
+    /// Its hand as a tracker drives it (inverse kinematics and the body
+    /// image), where it has one.
+    fn tracked_hand(&self) -> Option<Arc<HandJogSetup>> {
+        None
+    }
 }
 
 /// The simulator called `name`, if kata has it.
@@ -173,6 +179,11 @@ impl Robot {
             sources.push(Arc::new(m));
         }
         sources
+    }
+
+    /// Its hand as a tracker drives it, where it has one (its simulator's).
+    pub fn tracked_hand(&self) -> Option<Arc<HandJogSetup>> {
+        self.sim.as_ref().and_then(|s| s.tracked_hand())
     }
 
     /// The command that homes it, when kata knows one (its simulator's).

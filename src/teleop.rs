@@ -21,6 +21,7 @@ pub mod mirror;
 pub mod pr2_demo;
 pub mod pr2_person;
 pub mod scripted;
+pub mod tracker;
 
 /// A key a source binds on the Capture tab (the station maps it to the
 /// terminal's keys).
@@ -220,6 +221,24 @@ pub trait CommandSource: Send {
     fn jog(&mut self, deltas: &[f64]) {
         let _ = deltas;
     }
+    /// What it shows of itself after its last command (the hand target
+    /// and how well inverse kinematics reached it, a tracker's
+    /// connection). None by default.
+    fn status(&self) -> Option<SourceStatus> {
+        None
+    }
+}
+
+/// What a source shows of itself on the Capture tab, each tick: named
+/// values in order, and a warning when something needs the demonstrator's
+/// eye (an unreachable target, a lost tracker).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct SourceStatus {
+    /// `(name, value with its unit)`, e.g. `("IK error", "0.4 mm")`.
+    pub lines: Vec<(String, String)>,
+    /// Something wrong, in words.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub warning: Option<String>,
 }
 
 /// What a source sees of the robot in one tick: the state `s` and the

@@ -42,7 +42,7 @@ style PARAM +D|-D|=V (a parameter of the source, e.g. style force =100) | source
 train start [--epochs N] [--scratch] | train cancel
 play start [--origin | --episode ID | --p X,Y] [--ticks N] | play stop | pause
 alpha force|speed|tension|lvelocity|jvelocity +0.5|-0.5|=2 | online on|off | terma on|off | reset-p
-store list | store pull [ID...] (none: every store episode not here)
+store list | store pull [ID...] (none: every store episode not here) | tracker calibrate
 estop | reset-estop | status | wait record|train|play|robot|store | sleep SECONDS | quit";
 
 fn number(s: &str, what: &str) -> Result<f64, String> {
@@ -208,6 +208,7 @@ pub fn parse(line: &str) -> Result<Command, String> {
         ["terma", v @ ("on" | "off")] => act(Action::SetTermA(*v == "on")),
         ["reset-p"] => act(Action::ResetP),
         ["store", "list"] => act(Action::StoreList),
+        ["tracker", "calibrate"] => act(Action::CalibrateTracker),
         ["store", "pull", ids @ ..] => act(Action::StorePull(
             ids.iter().map(|id| id.to_string()).collect(),
         )),

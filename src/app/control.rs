@@ -340,6 +340,7 @@ impl Loop {
                 estopped: self.filter.is_estopped(),
                 state_age_s: age_s,
                 jitter_s,
+                source_status: report.source_status,
                 seen,
             })));
             if now.elapsed() > period {
@@ -405,6 +406,7 @@ impl Loop {
                     }
                 }
                 report.held = self.send(&u, age_s);
+                report.source_status = source.status();
                 *done += 1;
                 report.ticks_in_mode = *done;
                 if ticks.is_some_and(|n| *done > n) {
@@ -588,6 +590,7 @@ struct TickReport {
     ticks_in_mode: usize,
     p: Option<Vec<f64>>,
     pb_terms: Option<crate::model::pb::PbTerms>,
+    source_status: Option<crate::teleop::SourceStatus>,
 }
 
 #[cfg(test)]

@@ -209,6 +209,9 @@ pub enum Action {
     SetSource(String),
     /// Jog the active source: a change along each of its axes, in the axis' unit.
     Jog(Vec<f64>),
+    /// Calibrate the hand tracker: its controller is held at the robot's
+    /// hand, in the home posture, turned as the hand is.
+    CalibrateTracker,
     /// Move the episode selection.
     SelectEpisode(i32),
     /// Toggle the selected episode's `exclude=true` label.
@@ -363,6 +366,10 @@ pub struct RobotTick {
     /// How far this tick came from its period after the previous one [s]
     /// (the loop's jitter).
     pub jitter_s: f64,
+    /// What the teleoperation source showed of itself (its hand target
+    /// and IK, its tracker), in teleoperation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub source_status: Option<crate::teleop::SourceStatus>,
     /// The observed signals and the camera this tick.
     #[serde(skip)]
     pub seen: Seen,
@@ -716,6 +723,9 @@ pub enum Effect {
         /// not change what it finds; `None`: all of them.
         horizon: Option<usize>,
     },
+    /// Calibrate the hand tracker on its newest pose and keep the result
+    /// in the settings.
+    CalibrateTracker,
     /// Persist the station's settings.
     SaveSettings,
     /// Tell the user (headless: a JSON line).

@@ -22,10 +22,12 @@ use crate::clock::{Clock, MonotonicClock};
 use crate::episode::meta::{self, EpisodeKind, EpisodeMeta, Outcome};
 use crate::episode::recover::recover_dir;
 use crate::episode::store::{EpisodeStore, MetaEdit};
-use crate::link::zenoh::{ZenohLink, ZenohOptions};
+use crate::link::zenoh::pose::ZenohPoseSource;
+use crate::link::zenoh::{Role, ZenohLink, ZenohOptions};
 use crate::robots::Robot;
 use crate::sim::embedded::EmbeddedSim;
 use crate::sim::node::NodeSettings;
+use crate::teleop::tracker::{Calibration, TrackedHandKind};
 use crate::wire::topics::robot_topics;
 
 mod play;
@@ -65,6 +67,50 @@ pub struct SessionConfig {
     /// The training server the Train tab trains on (`kata trainer serve
     /// --name NAME`); `None` trains in this process.
     pub trainer: Option<String>,
+    /// A hand tracker to add as the `tracker` source.
+    pub tracker: Option<TrackerChoice>,
+}
+
+/// A hand tracker's `geometry_msgs/msg/PoseStamped` topic and how to reach
+/// it.
+#[derive(Debug, Clone)]
+pub struct TrackerChoice {
+    /// Its Zenoh key, e.g. `vive/controller/pose`.
+    pub key: String,
+    /// The network it is on, when the robot is embedded (a networked
+    /// robot's session reaches it).
+    pub network: ZenohOptions,
+}
+
+/// The `tracker` source of `config`'s tracker, on `zenoh` for a networked
+/// robot: an error when the robot has no hand for it to drive.
+fn open_tracker(
+    config: &SessionConfig,
+    zenoh: &zenoh::Session,
+    clock: &Arc<dyn Clock>,
+    calibration: Option<Calibration>,
+) -> Result<Option<Arc<TrackedHandKind>>, SessionError> {
+    let Some(choice) = &config.tracker else {
+        return Ok(None);
+    };
+    let hand = config.kit.tracked_hand().ok_or_else(|| {
+        SessionError::Other(format!(
+            "--tracker: robot `{}` has no hand for a tracker to drive (its profile gives no \
+             inverse kinematics and body image)",
+            config.kit.profile.name
+        ))
+    })?;
+    let session = match &config.choice {
+        RobotChoice::Network(_) => zenoh.clone(),
+        RobotChoice::Embedded { .. } => choice.network.open(Role::Station)?,
+    };
+    let poses = ZenohPoseSource::subscribe(&session, &choice.key, clock.clone())?;
+    Ok(Some(Arc::new(TrackedHandKind::new(
+        hand,
+        Arc::new(poses),
+        calibration,
+        clock.clone(),
+    ))))
 }
 
 /// Why a session could not open.
@@ -114,6 +160,8 @@ pub struct Session {
     station: String,
     /// Where the Train tab trains when it trains remotely.
     remote: Option<RemoteTrainer>,
+    /// The hand tracker's source, for its calibration.
+    tracker: Option<Arc<TrackedHandKind>>,
     _sim: Option<EmbeddedSim>,
 }
 
@@ -184,7 +232,13 @@ impl Session {
         let link = link.with_state_timeout_s(timing.state_timeout_s);
         let zenoh = link.session().clone();
         let (tx, rx) = std::sync::mpsc::channel();
-        let sources = config.kit.sources();
+        let settings_path = StationSettingsV2::path(&config.data_dir);
+        let settings = StationSettingsV2::load(&settings_path)?;
+        let mut sources = config.kit.sources();
+        let tracker = open_tracker(&config, &zenoh, &clock, settings.tracker_calibration)?;
+        if let Some(t) = &tracker {
+            sources.push(t.clone());
+        }
         let control = ControlThread::spawn(
             Box::new(link),
             profile.clone(),
@@ -196,8 +250,6 @@ impl Session {
         std::fs::create_dir_all(&episodes_dir).map_err(|e| {
             SessionError::Other(format!("cannot create {}: {e}", episodes_dir.display()))
         })?;
-        let settings_path = StationSettingsV2::path(&config.data_dir);
-        let settings = StationSettingsV2::load(&settings_path)?;
         let report = recover_dir(&episodes_dir)?;
         let store = EpisodeStore::new(&episodes_dir);
         let remote = config.trainer.as_ref().map(|server| RemoteTrainer {
@@ -237,6 +289,7 @@ impl Session {
             play_gate: play::PlayGate::default(),
             station: meta::station_name(),
             remote,
+            tracker,
             _sim: sim,
             config,
         };
@@ -273,6 +326,30 @@ impl Session {
 
     fn push_notice(&self, n: Notice) {
         let _ = self.tx.send(Event::Notice(n));
+    }
+
+    /// Calibrate the tracker on its newest pose and keep the calibration
+    /// in `station.toml`.
+    fn calibrate_tracker(&mut self) {
+        let Some(tracker) = &self.tracker else {
+            self.push_notice(Notice::warn(
+                "no tracker to calibrate: start the station with --tracker KEY (a PoseStamped topic)",
+            ));
+            return;
+        };
+        match tracker.calibrate() {
+            Ok(c) => {
+                self.app.settings.tracker_calibration = Some(c);
+                self.worker
+                    .submit(Job::SaveSettings(Box::new(self.app.settings.clone())));
+                let t = c.translation_m;
+                self.push_notice(Notice::info(format!(
+                    "tracker calibrated: its frame's origin at {:+.3} {:+.3} {:+.3} m in the base (kept in station.toml)",
+                    t[0], t[1], t[2]
+                )));
+            }
+            Err(e) => self.push_notice(Notice::warn(format!("tracker not calibrated: {e}"))),
+        }
     }
 
     /// Feed one event through the app and carry out its effects; what it
@@ -432,6 +509,7 @@ impl Session {
                 reference,
                 horizon,
             }),
+            Effect::CalibrateTracker => self.calibrate_tracker(),
             Effect::SaveSettings => self
                 .worker
                 .submit(Job::SaveSettings(Box::new(self.app.settings.clone()))),

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::event::LabelForm;
+use crate::teleop::tracker::Calibration;
 
 /// Format version of the settings file this build writes.
 pub const SETTINGS_VERSION: u32 = 2;
@@ -38,6 +39,10 @@ pub struct StationSettingsV2 {
     /// Label the PB plot is coloured by (empty: the first source
     /// parameter's).
     pub colour_label: String,
+    /// Where the hand tracker's frame sits in the robot's base (set by the
+    /// Capture tab's calibration key; none until then).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tracker_calibration: Option<Calibration>,
 }
 
 impl Default for StationSettingsV2 {
@@ -55,6 +60,7 @@ impl Default for StationSettingsV2 {
             last_labels: String::new(),
             last_notes: String::new(),
             colour_label: String::new(),
+            tracker_calibration: None,
         }
     }
 }
@@ -139,9 +145,13 @@ impl StationSettingsV2 {
                 )))
             }
         };
-        toml::Value::Table(table)
+        let settings: Self = toml::Value::Table(table)
             .try_into()
-            .map_err(|e: toml::de::Error| parse(e.to_string()))
+            .map_err(|e: toml::de::Error| parse(e.to_string()))?;
+        if let Some(c) = &settings.tracker_calibration {
+            c.check().map_err(parse)?;
+        }
+        Ok(settings)
     }
 
     /// Write to `path` atomically and durably ([`crate::durable::write_atomic`]).
@@ -218,6 +228,29 @@ mod tests {
         std::fs::write(&path, "format_version = 9\n").unwrap();
         let err = StationSettingsV2::load(&path).unwrap_err().to_string();
         assert!(err.contains("format_version 9"), "{err}");
+    }
+
+    #[test]
+    fn the_tracker_calibration_is_kept_and_a_bad_one_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = StationSettingsV2::path(dir.path());
+        let c = Calibration {
+            rotation: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+            translation_m: [0.25, -1.5, 0.75],
+        };
+        let s = StationSettingsV2 {
+            tracker_calibration: Some(c),
+            ..StationSettingsV2::default()
+        };
+        s.save(&path).unwrap();
+        assert_eq!(StationSettingsV2::load(&path).unwrap(), s);
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(&path, text.replace("-1.0", "-2.0")).unwrap();
+        let err = StationSettingsV2::load(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("tracker calibration") && err.contains("station.toml"),
+            "{err}"
+        );
     }
 
     #[test]

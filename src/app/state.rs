@@ -614,6 +614,7 @@ impl App {
             Action::VerifyEpisode => self.verify_episode(),
             Action::RelabelEpisode => self.relabel_episode(),
             Action::StoreList => self.store_list(),
+            Action::CalibrateTracker => vec![Effect::CalibrateTracker],
             Action::StorePull(ids) => self.store_pull(ids),
             Action::TrainStart { epochs, scratch } => self.train_start(epochs, scratch),
             Action::TrainCancel => self.train_cancel(),

@@ -171,6 +171,7 @@ pub fn run(
         seed: 0,
         store: None,
         trainer: None,
+        tracker: None,
     })?;
     let slack = 30.0 + 200.0 * period_s;
     let mut scheduling = Scheduling::default();

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::{bail, Context, Result};
 
 use super::StationArgs;
-use crate::app::session::{data_dir_for, RobotChoice, Session, SessionConfig};
+use crate::app::session::{data_dir_for, RobotChoice, Session, SessionConfig, TrackerChoice};
 use crate::robots::Robot;
 
 /// `kata station`.
@@ -58,6 +58,10 @@ pub fn run(args: &StationArgs) -> Result<ExitCode> {
         seed: args.seed,
         store: args.store.clone(),
         trainer: args.trainer.clone(),
+        tracker: args.tracker.clone().map(|key| TrackerChoice {
+            key,
+            network: args.zenoh.options(),
+        }),
     })
     .context("opening the station")?;
     if args.headless {

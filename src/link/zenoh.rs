@@ -22,6 +22,7 @@ use crate::wire::image::{decode_camera, Frame};
 use crate::wire::msg::{self, Bool, JointState, RosMessage};
 use crate::wire::topics::key_expr;
 
+pub mod pose;
 pub mod robot;
 pub mod store;
 pub mod tap;

@@ -134,9 +134,9 @@ impl SimKind for Musashi {
 
     fn configure(&self, profile: &RobotProfile) -> Result<Arc<dyn Simulated>, ProfileError> {
         let setup = MusashiSetup::from_profile(profile)?;
+        let mut closing = closing_setup(&setup, profile)?;
         let mut jog = hand_jog_setup(&setup);
         jog.learned = learned_body_image(&profile.name);
-        let mut closing = closing_setup(&setup, profile)?;
         closing.jog = Arc::new(jog.clone());
         Ok(Arc::new(MusashiSimulated {
             setup,
@@ -178,5 +178,9 @@ impl Simulated for MusashiSimulated {
             Arc::new(ScriptedClosingKind::new(self.closing.clone())),
             Arc::new(HandJogKind::new(self.jog.clone())),
         ]
+    }
+
+    fn tracked_hand(&self) -> Option<Arc<HandJogSetup>> {
+        Some(self.closing.jog.clone())
     }
 }

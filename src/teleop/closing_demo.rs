@@ -14,9 +14,9 @@ use k::nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::hand_jog::HandJogSetup;
+use super::hand_jog::{HandFollower, HandJogSetup};
 use super::ik::IkTarget;
-use super::{CommandSource, ParamSpec, Reading, SourceInfo, SourceKey, SourceKind};
+use super::{CommandSource, ParamSpec, Reading, SourceInfo, SourceKey, SourceKind, SourceStatus};
 use crate::sim::box_scene::{BoxScene, SceneCommand, SceneParams};
 use crate::sim::musculo::layout::BodyLayout;
 
@@ -168,7 +168,7 @@ pub struct ScriptedClosing {
     tick: usize,
     correction_m: Vector3<f64>,
     last_plan_m: Vector3<f64>,
-    q_ref_rad: Vec<f64>,
+    follower: HandFollower,
     home_m: Vector3<f64>,
     rotation: Matrix3<f64>,
     tremor: ChaCha8Rng,
@@ -187,7 +187,7 @@ impl ScriptedClosing {
             tick: 0,
             correction_m: Vector3::zeros(),
             last_plan_m: home.position_m,
-            q_ref_rad: setup.jog.home_rad.clone(),
+            follower: HandFollower::new(setup.jog.clone()),
             home_m: home.position_m,
             rotation: home.rotation,
             tremor: ChaCha8Rng::seed_from_u64(0),
@@ -215,7 +215,7 @@ impl CommandSource for ScriptedClosing {
         self.tick = 0;
         self.correction_m = Vector3::zeros();
         self.last_plan_m = self.home_m;
-        self.q_ref_rad.clone_from(&self.setup.jog.home_rad);
+        self.follower.reset();
         // The tremor differs between styles, the same for the same style.
         self.tremor = ChaCha8Rng::seed_from_u64(
             (self.speed * 1000.0) as u64 ^ (self.yaw_deg * 10.0) as i64 as u64,
@@ -249,14 +249,14 @@ impl CommandSource for ScriptedClosing {
         self.tick += 1;
         self.last_plan_m = plan;
         let tremor = Vector3::from_fn(|_, _| self.tremor.random_range(-0.002..0.002));
-        let r = self.rotation;
-        let target = IkTarget {
-            position_m: (plan + self.correction_m + tremor).into(),
-            rotation: Some(std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]))),
-        };
-        let sol = self.setup.jog.ik.solve(&target, &self.q_ref_rad);
-        self.q_ref_rad = sol.q_rad;
-        self.setup.jog.lengths_m(&self.q_ref_rad)
+        let target = IkTarget::pose(plan + self.correction_m + tremor, &self.rotation);
+        self.follower.follow(&target);
+        self.follower.lengths_m()
+    }
+
+    fn status(&self) -> Option<SourceStatus> {
+        let target = self.last_plan_m + self.correction_m;
+        Some(self.follower.status(&target))
     }
 
     fn scene_commands(&mut self) -> Vec<String> {

@@ -9,8 +9,8 @@ use std::sync::Arc;
 
 use k::nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
-use super::ik::{ChainIk, IkSolution, IkTarget};
-use super::{CommandSource, JogAxis, Reading, SourceInfo, SourceKey, SourceKind};
+use super::ik::{ChainIk, HandPose, IkSolution, IkTarget};
+use super::{CommandSource, JogAxis, Reading, SourceInfo, SourceKey, SourceKind, SourceStatus};
 use crate::model::body_image::BodyImage;
 use crate::sim::musculo::BodyParams;
 
@@ -131,35 +131,139 @@ impl SourceKind for HandJogKind {
     }
 }
 
-/// A target pose moved by keys and the joint angles that follow it.
+/// The joint angles and muscle lengths that follow a hand target through
+/// inverse kinematics (warm-started, a bounded step a tick) and the body
+/// image: the part every hand-target source shares (keyboard jog, tracker).
 #[derive(Debug, Clone)]
-pub struct HandTargetJog {
-    setup: Arc<HandJogSetup>,
-    home_m: Vector3<f64>,
-    home_rotation: Matrix3<f64>,
-    /// The hand target's position in the base frame [m].
-    pub target_m: Vector3<f64>,
-    /// The hand target's orientation.
-    pub target_rotation: Matrix3<f64>,
+pub struct HandFollower {
+    /// The robot's solver, body image and home.
+    pub setup: Arc<HandJogSetup>,
     /// The joint angles commanded, the last IK solution [rad].
     pub q_ref_rad: Vec<f64>,
     /// The last solve, if any.
     pub last: Option<IkSolution>,
 }
 
-impl HandTargetJog {
-    /// At home: the target where the hand is in the home posture.
+impl HandFollower {
+    /// At home, nothing solved yet.
     pub fn new(setup: Arc<HandJogSetup>) -> Self {
-        let home = setup.ik.hand_pose(&setup.home_rad);
-        HandTargetJog {
-            home_m: home.position_m,
-            home_rotation: home.rotation,
-            target_m: home.position_m,
-            target_rotation: home.rotation,
+        HandFollower {
             q_ref_rad: setup.home_rad.clone(),
             last: None,
             setup,
         }
+    }
+
+    /// The hand's pose at home (where a target starts).
+    pub fn home_pose(&self) -> HandPose {
+        self.setup.ik.hand_pose(&self.setup.home_rad)
+    }
+
+    /// The hand's pose at the commanded joint angles.
+    pub fn commanded_pose(&self) -> HandPose {
+        self.setup.ik.hand_pose(&self.q_ref_rad)
+    }
+
+    /// Back home, nothing solved.
+    pub fn reset(&mut self) {
+        self.q_ref_rad.clone_from(&self.setup.home_rad);
+        self.last = None;
+    }
+
+    /// Solve toward `target` from the last solution (a bounded step) and
+    /// keep it.
+    pub fn follow(&mut self, target: &IkTarget) -> &IkSolution {
+        let sol = self.setup.ik.solve(target, &self.q_ref_rad);
+        self.q_ref_rad.clone_from(&sol.q_rad);
+        self.last.insert(sol)
+    }
+
+    /// The muscle lengths of the commanded joint angles [m].
+    pub fn lengths_m(&self) -> Vec<f64> {
+        self.setup.lengths_m(&self.q_ref_rad)
+    }
+
+    /// The hand target `target_m` [m] and how the last solve reached it:
+    /// status lines, and a warning when it did not.
+    pub fn status(&self, target_m: &Vector3<f64>) -> SourceStatus {
+        let cm = |v: &Vector3<f64>| {
+            format!(
+                "{:+.1} {:+.1} {:+.1} cm",
+                v[0] * 100.0,
+                v[1] * 100.0,
+                v[2] * 100.0
+            )
+        };
+        let mut lines = vec![
+            ("hand target".to_string(), cm(target_m)),
+            (
+                "hand reached".to_string(),
+                cm(&self.commanded_pose().position_m),
+            ),
+        ];
+        let mut warning = None;
+        if let Some(sol) = &self.last {
+            lines.push((
+                "IK error".into(),
+                format!(
+                    "{:.1} mm, {:.1} deg",
+                    sol.position_error_m * 1000.0,
+                    sol.orientation_error_rad.to_degrees()
+                ),
+            ));
+            let state = if sol.reached {
+                "reached"
+            } else if sol.step_limited {
+                "following (step-limited)"
+            } else {
+                "out of reach: closest pose"
+            };
+            lines.push(("IK".into(), state.into()));
+            if !sol.reached && !sol.step_limited {
+                warning = Some(format!(
+                    "hand target out of reach: holding the closest pose, {:.0} mm away",
+                    sol.position_error_m * 1000.0
+                ));
+            }
+        }
+        SourceStatus { lines, warning }
+    }
+}
+
+/// A target pose moved by keys and the joint angles that follow it.
+#[derive(Debug, Clone)]
+pub struct HandTargetJog {
+    follower: HandFollower,
+    home_m: Vector3<f64>,
+    home_rotation: Matrix3<f64>,
+    /// The hand target's position in the base frame [m].
+    pub target_m: Vector3<f64>,
+    /// The hand target's orientation.
+    pub target_rotation: Matrix3<f64>,
+}
+
+impl HandTargetJog {
+    /// At home: the target where the hand is in the home posture.
+    pub fn new(setup: Arc<HandJogSetup>) -> Self {
+        let follower = HandFollower::new(setup);
+        let home = follower.home_pose();
+        HandTargetJog {
+            follower,
+            home_m: home.position_m,
+            home_rotation: home.rotation,
+            target_m: home.position_m,
+            target_rotation: home.rotation,
+        }
+    }
+
+    /// The joint angles commanded, the last IK solution [rad].
+    pub fn q_ref_rad(&self) -> &[f64] {
+        &self.follower.q_ref_rad
+    }
+
+    /// The last solve, if any.
+    pub fn last(&self) -> Option<&IkSolution> {
+        self.follower.last.as_ref()
     }
 
     /// Move the target by `[x_cm, y_cm, z_cm, roll_deg, pitch_deg,
@@ -191,27 +295,20 @@ impl HandTargetJog {
     /// One tick: solve toward the target from the last solution (a bounded
     /// step) and return it.
     pub fn solve(&mut self) -> &IkSolution {
-        let r = self.target_rotation;
-        let target = IkTarget {
-            position_m: self.target_m.into(),
-            rotation: Some(std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]))),
-        };
-        let sol = self.setup.ik.solve(&target, &self.q_ref_rad);
-        self.q_ref_rad.clone_from(&sol.q_rad);
-        self.last.insert(sol)
+        let target = IkTarget::pose(self.target_m, &self.target_rotation);
+        self.follower.follow(&target)
     }
 }
 
 impl CommandSource for HandTargetJog {
     fn start_command(&self) -> Vec<f64> {
-        self.setup.lengths_m(&self.setup.home_rad)
+        self.follower.setup.lengths_m(&self.follower.setup.home_rad)
     }
 
     fn reset(&mut self) {
         self.target_m = self.home_m;
         self.target_rotation = self.home_rotation;
-        self.q_ref_rad.clone_from(&self.setup.home_rad);
-        self.last = None;
+        self.follower.reset();
     }
 
     /// `[x_cm, y_cm, z_cm, roll_deg, pitch_deg, yaw_deg]` ([`hand_target_axes`]).
@@ -221,7 +318,11 @@ impl CommandSource for HandTargetJog {
 
     fn next_command(&mut self, _reading: &Reading<'_>) -> Vec<f64> {
         self.solve();
-        self.setup.lengths_m(&self.q_ref_rad)
+        self.follower.lengths_m()
+    }
+
+    fn status(&self) -> Option<SourceStatus> {
+        Some(self.follower.status(&self.target_m))
     }
 }
 
@@ -260,7 +361,7 @@ mod tests {
             robot.apply(&u);
             robot.advance(0.2);
         }
-        let sol = jog.last.clone().unwrap();
+        let sol = jog.last().cloned().unwrap();
         assert!(sol.reached, "{sol:?}");
         let end = robot.sim().hand_m();
         let (dx, dz) = (end[0] - start[0], end[2] - start[2]);
@@ -281,7 +382,7 @@ mod tests {
         for _ in 0..10 {
             jog.next_command(&Reading::default());
         }
-        let sol = jog.last.clone().unwrap();
+        let sol = jog.last().cloned().unwrap();
         assert!(sol.reached, "{sol:?}");
         let turned = sol
             .q_rad
@@ -294,7 +395,7 @@ mod tests {
             sol.q_rad
         );
         jog.reset();
-        assert_eq!(jog.q_ref_rad, home);
-        assert!(jog.last.is_none());
+        assert_eq!(jog.q_ref_rad(), home);
+        assert!(jog.last().is_none());
     }
 }

@@ -126,12 +126,6 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
             "waiting for the robot's state...",
         );
     }
-    let [source, rec, log] = Layout::vertical([
-        Constraint::Length(7),
-        Constraint::Length(7),
-        Constraint::Min(3),
-    ])
-    .areas(side);
     let key = |k: &str| {
         Span::styled(
             k.to_string(),
@@ -139,10 +133,29 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
         )
     };
     let source_lines = source_lines(app, &key);
+    let status_lines = status_lines(app, theme, side.width.saturating_sub(2) as usize);
+    let status_height = if status_lines.is_empty() {
+        0
+    } else {
+        status_lines.len() as u16 + 2
+    };
+    let [source, status, rec, log] = Layout::vertical([
+        Constraint::Length((source_lines.len() as u16 + 2).max(7)),
+        Constraint::Length(status_height),
+        Constraint::Length(7),
+        Constraint::Min(3),
+    ])
+    .areas(side);
     frame.render_widget(
         Paragraph::new(source_lines).block(Block::bordered().title(" Source ")),
         source,
     );
+    if !status_lines.is_empty() {
+        frame.render_widget(
+            Paragraph::new(status_lines).block(Block::bordered().title(" Hand ")),
+            status,
+        );
+    }
     let mut rec_lines = match (&app.recording, &app.pending) {
         (Some(r), _) => vec![
             Line::from(Span::styled(
@@ -195,6 +208,55 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
     );
 }
 
+/// What the source showed of itself in the last teleoperation tick (its
+/// hand target, IK, tracker), its warning in red; none outside
+/// teleoperation.
+fn status_lines<'a>(app: &App, theme: &Theme, width: usize) -> Vec<Line<'a>> {
+    let Some(status) = app
+        .history
+        .back()
+        .filter(|t| t.mode == crate::app::event::ModeKind::Teleop)
+        .and_then(|t| t.source_status.as_ref())
+    else {
+        return Vec::new();
+    };
+    let name_width = status.lines.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
+    let mut lines: Vec<Line<'a>> = status
+        .lines
+        .iter()
+        .map(|(k, v)| Line::from(format!("{k:<name_width$} {v}")))
+        .collect();
+    if let Some(w) = &status.warning {
+        for piece in wrap_words(w, width.max(10)) {
+            lines.push(Line::from(Span::styled(
+                piece,
+                theme.fg(Color::Red).add_modifier(Modifier::BOLD),
+            )));
+        }
+    }
+    lines
+}
+
+/// `text` broken at spaces into lines of at most `width` characters (a
+/// longer word gets a line of its own).
+fn wrap_words(text: &str, width: usize) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    let mut line = String::new();
+    for word in text.split_whitespace() {
+        if !line.is_empty() && line.chars().count() + 1 + word.chars().count() > width {
+            out.push(std::mem::take(&mut line));
+        }
+        if !line.is_empty() {
+            line.push(' ');
+        }
+        line.push_str(word);
+    }
+    if !line.is_empty() {
+        out.push(line);
+    }
+    out
+}
+
 /// The source panel: the active source, its parameters and jog axes with
 /// their keys, the episode length, and the key to the next source.
 fn source_lines<'a>(app: &App, key: &dyn Fn(&str) -> Span<'a>) -> Vec<Line<'a>> {
@@ -232,6 +294,12 @@ fn source_lines<'a>(app: &App, key: &dyn Fn(&str) -> Span<'a>) -> Vec<Line<'a>> 
                 "until stopped".into()
             }
         )));
+    }
+    if info.name == "tracker" {
+        lines.push(Line::from(vec![
+            key("C"),
+            Span::raw(" calibrate (controller at the hand, home)"),
+        ]));
     }
     if app.sources.len() > 1 {
         let next = &app.sources[(app.source.active + 1) % app.sources.len()];

@@ -55,6 +55,7 @@ fn tick(k: usize, mode: ModeKind, p: Option<Vec<f64>>) -> Event {
         estopped: false,
         state_age_s: 0.002,
         jitter_s: 0.0015,
+        source_status: None,
         seen: Default::default(),
     }))
 }
@@ -244,6 +245,7 @@ fn a_tension_command_profile_plays_and_draws() {
             estopped: false,
             state_age_s: 0.0,
             jitter_s: 0.0,
+            source_status: None,
             seen: Default::default(),
         })));
     }
@@ -284,6 +286,7 @@ fn capture_pr2_camera_and_mirror() {
             estopped: false,
             state_age_s: 0.0,
             jitter_s: 0.0,
+            source_status: None,
             seen: crate::app::event::Seen {
                 observed: observed.clone(),
                 frame: Some(frame.clone()),
@@ -366,4 +369,60 @@ fn episodes_with_the_lab_store_listed() {
             .collect()),
     }));
     insta::assert_snapshot!(render(&app, 110, 30));
+}
+
+/// MusashiLarm's hand jog on the Capture tab: its six axes with their
+/// keys, and the Hand panel with the target, the reached pose and the IK
+/// status the source reported; a warning is drawn wrapped to the panel.
+#[test]
+fn capture_musashi_hand_status() {
+    use crate::app::event::Action;
+    use crate::teleop::Reading;
+    let kit = crate::robots::Robot::resolve("musashilarm").unwrap();
+    let (mut app, clock) = app_of(&kit);
+    app.update(Event::Action(Action::SetSource("jog".into())));
+    let sources = kit.sources();
+    let jog = sources.iter().find(|s| s.info().name == "jog").unwrap();
+    let mut source = jog.build(&[]);
+    source.jog(&[3.0, 0.0, 2.0, 0.0, 0.0, 0.0]);
+    let mut command = source.start_command();
+    let tick = |k: u64, command: &[f64], status| {
+        Event::Robot(Box::new(RobotTick {
+            seq: k,
+            stamp_s: k as f64 * 0.2,
+            state: vec![f64::NAN; kit.profile.n_state()],
+            command: Some(command.to_vec()),
+            mode: ModeKind::Teleop,
+            paused: false,
+            ticks_in_mode: k as usize,
+            p: None,
+            pb_terms: None,
+            safety: SafetyCounts::default(),
+            estopped: false,
+            state_age_s: 0.0,
+            jitter_s: 0.0,
+            source_status: status,
+            seen: Default::default(),
+        }))
+    };
+    for k in 0..3u64 {
+        clock.advance(0.2);
+        command = source.next_command(&Reading::default());
+        app.update(tick(k, &command, source.status()));
+    }
+    let screen = render(&app, 120, 44);
+    assert!(screen.contains("b/w hand yaw"), "{screen}");
+    assert!(screen.contains("hand target  +"), "{screen}");
+    assert!(screen.contains("IK           reached"), "{screen}");
+    insta::assert_snapshot!(screen);
+
+    let mut status = source.status().unwrap();
+    status.warning = Some("tracker lost (1.2 s without a pose): holding the last pose".into());
+    app.update(tick(3, &command, Some(status)));
+    let screen = render(&app, 120, 44);
+    assert!(
+        screen.contains("│tracker lost (1.2 s without a pose):"),
+        "{screen}"
+    );
+    assert!(screen.contains("│holding the last pose "), "{screen}");
 }

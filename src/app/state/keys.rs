@@ -210,6 +210,13 @@ pub static KEYS: &[Binding] = &[
         Action::CycleSource,
     ),
     key(
+        CAPTURE,
+        KeyCode::Char('C'),
+        "C",
+        "calibrate the tracker (controller held at the hand, at home)",
+        Action::CalibrateTracker,
+    ),
+    key(
         EPISODES,
         KeyCode::Up,
         "Up",

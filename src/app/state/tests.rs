@@ -53,6 +53,7 @@ pub(crate) fn idle_tick(seq: u64) -> Event {
         estopped: false,
         state_age_s: 0.0,
         jitter_s: 0.001,
+        source_status: None,
         seen: Default::default(),
     }))
 }

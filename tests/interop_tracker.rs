@@ -1,0 +1,138 @@
+//! A hand tracker over Zenoh against code no one here wrote: Python's
+//! `eclipse-zenoh` publishes `geometry_msgs/msg/PoseStamped` serialised by
+//! `rosbags`, as a ROS 2 VIVE driver on another machine would, and kata's
+//! `ZenohPoseSource` takes them; then the MusashiLarm's tracked hand
+//! follows them through the calibration, IK and the body image.
+
+#[path = "common/python.rs"]
+mod python;
+#[path = "common/sim_node.rs"]
+mod sim_node;
+
+use std::sync::Arc;
+
+use kata::clock::ManualClock;
+use kata::link::zenoh::pose::ZenohPoseSource;
+use kata::link::zenoh::{Role, ZenohOptions};
+use kata::robots::musashi::hand_jog_setup;
+use kata::sim::musashi::robot::MusashiSetup;
+use kata::teleop::ik::HandPose;
+use kata::teleop::tracker::{pose_from_msg, Calibration, PoseSource, TrackedHandKind};
+use kata::teleop::{CommandSource, Reading};
+use kata::wire::msg;
+use serde_json::Value;
+use sim_node::free_port;
+
+#[test]
+fn poses_from_a_python_ros2_tracker_drive_the_tracked_hand() {
+    let Some(py) = python::interpreter("interop_tracker") else {
+        return;
+    };
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let options = ZenohOptions {
+        listen: vec![endpoint.clone()],
+        ..Default::default()
+    };
+    let session = options.open(Role::Robot).expect("a Zenoh session");
+    // Poses are timed on a manual clock, so that their freshness is the
+    // test's to decide, not the machine's load.
+    let manual = Arc::new(ManualClock::new());
+    let key = "vive/controller/pose";
+    let tracker: Arc<dyn PoseSource> =
+        Arc::new(ZenohPoseSource::subscribe(&session, key, manual.clone()).unwrap());
+
+    let out = python::run(
+        &py,
+        &python::script("pose_publisher.py"),
+        &[&endpoint, key, "150"],
+        "",
+    );
+    let v: Value = serde_json::from_str(out.trim()).expect("JSON from pose_publisher.py");
+    let sent = v["sent"].as_array().unwrap();
+    let last = pose_of(sent.last().unwrap());
+
+    let counts = tracker.counts();
+    assert!(counts.received >= 100, "{counts:?}");
+    assert_eq!(counts.rejected, 1, "{counts:?}");
+    assert!(counts.last_error.unwrap().contains("PoseStamped"));
+    let got = tracker.latest().expect("a pose");
+    assert!((got.pose.position_m - last.position_m).norm() < 1e-12);
+    // 15 deg about z: the rotation's first column is (cos 15, sin 15, 0).
+    let r = got.pose.rotation;
+    assert!((r[(0, 0)] - 15f64.to_radians().cos()).abs() < 1e-9, "{r}");
+    assert!((r[(1, 0)] - 15f64.to_radians().sin()).abs() < 1e-9, "{r}");
+    assert_eq!(got.received_s, 0.0, "timed on the manual clock");
+
+    // The tracked hand follows it: calibrated on the first pose sent (the
+    // controller held at the hand at home), the arm goes where the
+    // controller went, 10 cm and 15 deg away, through IK and the body image.
+    let profile = kata::robots::profile("musashilarm").unwrap();
+    let setup = Arc::new(hand_jog_setup(
+        &MusashiSetup::from_profile(&profile).unwrap(),
+    ));
+    let home = setup.ik.hand_pose(&setup.home_rad);
+    let first = pose_of(&sent[0]);
+    let calibration = Calibration::from_pair(&first, &home);
+    let kind = TrackedHandKind::new(
+        setup.clone(),
+        tracker.clone(),
+        Some(calibration),
+        manual.clone(),
+    );
+    let mut hand = kind.source();
+    hand.reset();
+    for _ in 0..15 {
+        hand.next_command(&Reading::default());
+    }
+    let expected = calibration.apply(&got.pose);
+    let reached = setup.ik.hand_pose(hand.q_ref_rad());
+    let moved = (expected.position_m - home.position_m).norm();
+    assert!((moved - 0.1).abs() < 1e-6, "the target moved {moved} m");
+    let error = (reached.position_m - expected.position_m).norm();
+    assert!(
+        error < 5e-3,
+        "the hand is {error} m from the tracker's target: {:?}",
+        hand.status()
+    );
+    let status = hand.status().unwrap();
+    assert!(status.warning.is_none(), "{status:?}");
+    assert!(
+        status.lines[0].1.starts_with("zenoh vive/controller/pose"),
+        "{status:?}"
+    );
+
+    // Calibrating now puts the controller's pose at home; a second without
+    // a pose and the hand holds, saying so.
+    let c = kind.calibrate().expect("a fresh pose to calibrate on");
+    assert!((c.apply(&got.pose).position_m - home.position_m).norm() < 1e-9);
+    manual.advance(1.0);
+    let held = hand.q_ref_rad().to_vec();
+    hand.next_command(&Reading::default());
+    assert_eq!(hand.q_ref_rad(), held);
+    let warning = hand.status().unwrap().warning.unwrap();
+    assert!(warning.contains("tracker lost"), "{warning}");
+}
+
+/// `[x, y, z, qx, qy, qz, qw]` as the script sent it, as a pose.
+fn pose_of(v: &Value) -> HandPose {
+    let n: Vec<f64> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    pose_from_msg(&msg::Pose {
+        position: msg::Point {
+            x: n[0],
+            y: n[1],
+            z: n[2],
+        },
+        orientation: msg::Quaternion {
+            x: n[3],
+            y: n[4],
+            z: n[5],
+            w: n[6],
+        },
+    })
+    .unwrap()
+}
