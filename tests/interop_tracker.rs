@@ -4,11 +4,17 @@
 //! `ZenohPoseSource` takes them; then the MusashiLarm's tracked hand
 //! follows them through the calibration, IK and the body image.
 
+#[path = "common/busy.rs"]
+mod busy;
 #[path = "common/python.rs"]
 mod python;
 #[path = "common/sim_node.rs"]
 mod sim_node;
+#[path = "common/station.rs"]
+mod station;
 
+use std::io::{Read, Write};
+use std::process::{Command, Stdio};
 use std::sync::Arc;
 
 use kata::clock::ManualClock;
@@ -44,7 +50,7 @@ fn poses_from_a_python_ros2_tracker_drive_the_tracked_hand() {
     let out = python::run(
         &py,
         &python::script("pose_publisher.py"),
-        &[&endpoint, key, "150"],
+        &["burst", &endpoint, key, "150"],
         "",
     );
     let v: Value = serde_json::from_str(out.trim()).expect("JSON from pose_publisher.py");
@@ -135,4 +141,97 @@ fn pose_of(v: &Value) -> HandPose {
         },
     })
     .unwrap()
+}
+
+/// The whole path as a demonstrator at the arm takes it, headless: `kata
+/// station --embedded --robot musashilarm --tracker KEY` with a Python
+/// tracker on the network; calibrate with the controller resting at the
+/// hand, record while the controller moves 8 cm, and the episode's
+/// commanded lengths follow it; the calibration is kept in `station.toml`.
+#[test]
+fn the_station_records_the_arm_following_a_python_tracker() {
+    let Some(py) = python::interpreter("interop_tracker station") else {
+        return;
+    };
+    let _one = busy::one_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let key = "vive/controller/pose";
+    let mut st = station::Station::start_with(
+        data,
+        &[
+            "--embedded",
+            "--robot",
+            "musashilarm",
+            "--tracker",
+            key,
+            "--listen",
+            &endpoint,
+        ],
+    );
+    st.expect(30, "ready", |v| v["event"] == "ready");
+    let mut hand = Command::new(&py)
+        .arg(python::script("pose_publisher.py"))
+        .args(["hand", &endpoint, key])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start pose_publisher.py");
+    let mut to_hand = hand.stdin.take().unwrap();
+    st.send("wait robot");
+    st.expect(60, "the robot", |v| v["event"] == "waited");
+    st.send("source tracker");
+    // Calibrate once the tracker's poses arrive (the script needs a moment
+    // to start and connect).
+    let mut calibrated = false;
+    for _ in 0..60 {
+        st.send("tracker calibrate");
+        let v = st.expect(30, "the calibration's notice", |v| {
+            v["event"] == "notice" && v["text"].as_str().is_some_and(|t| t.contains("tracker"))
+        });
+        if v["text"]
+            .as_str()
+            .unwrap()
+            .starts_with("tracker calibrated")
+        {
+            calibrated = true;
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    }
+    assert!(calibrated, "the station never saw the tracker's poses");
+    st.send("record start --ticks 20");
+    st.expect(60, "the recording", |v| v["detail"]["notice"] == "started");
+    writeln!(to_hand, "go").unwrap();
+    to_hand.flush().unwrap();
+    let id = st.kept();
+    writeln!(to_hand, "stop").unwrap();
+    drop(to_hand);
+    st.send("quit");
+    let status = hand.wait().unwrap();
+    let mut err = String::new();
+    hand.stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(status.success(), "pose_publisher.py failed: {err}");
+
+    let profile = kata::robots::profile("musashilarm").unwrap();
+    let store = kata::episode::store::EpisodeStore::new(data.join("episodes"));
+    let loaded = kata::episode::align::load_episode(&store.file_path(&id), &profile).unwrap();
+    let ep = &loaded.episode;
+    assert!(ep.len() >= 15, "{}", ep.len());
+    let (first, last) = (&ep.command[0], ep.command.last().unwrap());
+    let moved: f64 = first
+        .iter()
+        .zip(last)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(moved > 2e-3, "the lengths moved {moved} m");
+    let settings = std::fs::read_to_string(data.join("station.toml")).unwrap();
+    assert!(settings.contains("[tracker_calibration]"), "{settings}");
 }

@@ -20,6 +20,9 @@ use crate::wire::msg::{self, PoseStamped};
 pub struct ZenohPoseSource {
     slot: Arc<PoseSlot>,
     _subscriber: Subscriber<()>,
+    // The session lives as long as the source (a session of its own, for a
+    // station whose robot is embedded, would close when dropped).
+    _session: zenoh::Session,
 }
 
 impl fmt::Debug for ZenohPoseSource {
@@ -67,6 +70,7 @@ impl ZenohPoseSource {
         Ok(ZenohPoseSource {
             slot,
             _subscriber: subscriber,
+            _session: session.clone(),
         })
     }
 }
