@@ -10,6 +10,7 @@ pub mod command;
 pub mod control;
 pub mod drive;
 pub mod event;
+pub mod gamepad;
 pub mod jobs;
 pub mod paths;
 pub mod policy;

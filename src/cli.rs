@@ -116,6 +116,10 @@ pub struct StationArgs {
     /// through --connect, --listen or --zenoh-config.
     #[arg(long, value_name = "KEY")]
     pub tracker: Option<String>,
+    /// The gamepad mapping (TOML; feature `gamepad`) [default:
+    /// `~/.config/kata/gamepad.toml` if present, else the built-in one].
+    #[arg(long, value_name = "PATH")]
+    pub gamepad_map: Option<PathBuf>,
     /// Network options (with --embedded: only for --tracker).
     #[command(flatten)]
     pub zenoh: ZenohArgs,
@@ -136,6 +140,7 @@ impl StationArgs {
             store: None,
             trainer: None,
             tracker: None,
+            gamepad_map: None,
             zenoh: ZenohArgs {
                 connect: Vec::new(),
                 listen: Vec::new(),

@@ -14,6 +14,7 @@ use crate::sim::lockstep::LockstepLink;
 use crate::sim::SimRobot;
 
 pub mod closing_demo;
+pub mod gamepad;
 pub mod hand_jog;
 pub mod ik;
 pub mod keyboard;

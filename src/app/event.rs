@@ -209,6 +209,12 @@ pub enum Action {
     SetSource(String),
     /// Jog the active source: a change along each of its axes, in the axis' unit.
     Jog(Vec<f64>),
+    /// Jog the active source by these many steps of each of its axes (a
+    /// gamepad's sticks); axes it lacks are ignored, and a source that
+    /// cannot be jogged ignores it.
+    JogSteps(Vec<f64>),
+    /// Start a recording, or stop the one running (or homing) and keep it.
+    RecordToggle,
     /// Calibrate the hand tracker: its controller is held at the robot's
     /// hand, in the home posture, turned as the hand is.
     CalibrateTracker,

@@ -25,3 +25,16 @@ pub fn current_checkpoint(robot: &str) -> PathBuf {
         .join("checkpoints")
         .join("current.safetensors")
 }
+
+/// The gamepad mapping of this machine's stations:
+/// `~/.config/kata/gamepad.toml` (or `$KATA_CONFIG_DIR/gamepad.toml`);
+/// without the file, the built-in mapping.
+pub fn gamepad_mapping() -> PathBuf {
+    match std::env::var_os("KATA_CONFIG_DIR") {
+        Some(d) => PathBuf::from(d),
+        None => dirs::config_dir()
+            .unwrap_or_else(std::env::temp_dir)
+            .join("kata"),
+    }
+    .join("gamepad.toml")
+}

@@ -608,6 +608,8 @@ impl App {
             Action::CycleSource => self.cycle_source(),
             Action::SetSource(name) => self.set_source(&name),
             Action::Jog(deltas) => self.jog(deltas),
+            Action::JogSteps(steps) => self.jog_steps(&steps),
+            Action::RecordToggle => self.record_toggle(),
             Action::SelectEpisode(d) => self.select_episode(d),
             Action::ToggleExclude => self.toggle_exclude(),
             Action::DeleteEpisode => self.delete_episode(),

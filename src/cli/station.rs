@@ -49,6 +49,21 @@ pub fn run(args: &StationArgs) -> Result<ExitCode> {
         RobotChoice::Network(args.zenoh.options())
     };
     let data_dir = data_dir_for(&robot, args.data.as_deref());
+    #[cfg(feature = "gamepad")]
+    let pad_mapping = crate::teleop::gamepad::GamepadMapping::load_or_default(
+        &args
+            .gamepad_map
+            .clone()
+            .unwrap_or_else(crate::app::paths::gamepad_mapping),
+    )
+    .context("the gamepad mapping")?;
+    #[cfg(not(feature = "gamepad"))]
+    if args.gamepad_map.is_some() {
+        bail!(
+            "--gamepad-map: this kata was built without gamepads \
+             (cargo build --release --features gamepad)"
+        );
+    }
     let session = Session::open(SessionConfig {
         robot,
         kit,
@@ -64,6 +79,10 @@ pub fn run(args: &StationArgs) -> Result<ExitCode> {
         }),
     })
     .context("opening the station")?;
+    // The pad's thread ends by itself once the session is gone.
+    #[cfg(feature = "gamepad")]
+    crate::app::gamepad::spawn(pad_mapping, session.sender())
+        .context("starting the gamepad thread")?;
     if args.headless {
         crate::headless::run(session);
     } else {

@@ -262,6 +262,40 @@ impl App {
         }
     }
 
+    /// `steps` of each of the active source's jog axes, as a jog in their
+    /// units; nothing for a source without axes or steps that are all 0.
+    pub(super) fn jog_steps(&mut self, steps: &[f64]) -> Vec<Effect> {
+        let Some(info) = self.active_source() else {
+            return Vec::new();
+        };
+        let deltas: Vec<f64> = info
+            .axes
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                steps
+                    .get(i)
+                    .copied()
+                    .filter(|s| s.is_finite())
+                    .unwrap_or(0.0)
+                    * a.step
+            })
+            .collect();
+        if deltas.iter().all(|d| *d == 0.0) {
+            return Vec::new();
+        }
+        vec![Effect::Control(ControlCmd::Jog(deltas))]
+    }
+
+    /// Stop and keep the recording running or homing, else start one.
+    pub(super) fn record_toggle(&mut self) -> Vec<Effect> {
+        if self.recording.is_some() || self.pending.is_some() {
+            self.record_stop(None)
+        } else {
+            self.record_start(None)
+        }
+    }
+
     pub(super) fn on_recording(&mut self, n: RecordingNotice) -> Vec<Effect> {
         match n {
             RecordingNotice::Started { id } => {

@@ -734,3 +734,47 @@ fn a_recording_that_cannot_start_stops_the_take() {
     assert!(app.recording.is_none());
     assert_eq!(app.mode, ModeKind::Idle);
 }
+
+#[test]
+fn a_gamepad_jogs_in_the_axes_units_and_toggles_the_recording() {
+    let (mut app, _clock) = test_app();
+    // The scripted demonstrator has no axes: a stick does nothing, quietly.
+    assert!(app
+        .update(Event::Action(Action::JogSteps(vec![1.0, 1.0])))
+        .is_empty());
+    app.update(Event::Action(Action::SetSource("jog".into())));
+    let axes = app.active_source().unwrap().axes.clone();
+    assert!(axes.len() >= 2);
+    let effects = app.update(Event::Action(Action::JogSteps(vec![2.0, -0.5, 9.0, 9.0])));
+    let expected: Vec<f64> = [2.0, -0.5]
+        .iter()
+        .chain(std::iter::repeat(&0.0))
+        .zip(&axes)
+        .map(|(s, a)| s * a.step)
+        .collect();
+    assert_eq!(effects, vec![Effect::Control(ControlCmd::Jog(expected))]);
+    assert!(app
+        .update(Event::Action(Action::JogSteps(vec![0.0; 6])))
+        .is_empty());
+    // Record: it homes, then records; again: it stops and keeps.
+    let effects = app.update(Event::Action(Action::RecordToggle));
+    assert!(
+        effects
+            .iter()
+            .any(|e| matches!(e, Effect::Control(ControlCmd::Teleop { .. }))),
+        "{effects:?}"
+    );
+    app.update(Event::Control(ControlNotice::Homed {
+        mode: ModeKind::Teleop,
+    }));
+    app.update(Event::Recording(RecordingNotice::Started {
+        id: "ep1".into(),
+    }));
+    assert!(app.recording.is_some());
+    app.update(Event::Action(Action::RecordToggle));
+    assert!(
+        matches!(app.popup, Some(Popup::Form(_))),
+        "stopping opens the label form: {:?}",
+        app.popup
+    );
+}
