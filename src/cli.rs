@@ -114,8 +114,12 @@ pub struct StationArgs {
     /// key, e.g. `vive/controller/pose`): adds the `tracker` source on a
     /// robot with an IK hand (MusashiLarm). With --embedded it is reached
     /// through --connect, --listen or --zenoh-config.
-    #[arg(long, value_name = "KEY")]
+    #[arg(long, value_name = "KEY", conflicts_with = "vive")]
     pub tracker: Option<String>,
+    /// The right-hand VIVE controller through OpenVR on this machine
+    /// (feature `vive`, SteamVR running) as the `tracker` source.
+    #[arg(long)]
+    pub vive: bool,
     /// The gamepad mapping (TOML; feature `gamepad`) [default:
     /// `~/.config/kata/gamepad.toml` if present, else the built-in one].
     #[arg(long, value_name = "PATH")]
@@ -140,6 +144,7 @@ impl StationArgs {
             store: None,
             trainer: None,
             tracker: None,
+            vive: false,
             gamepad_map: None,
             zenoh: ZenohArgs {
                 connect: Vec::new(),

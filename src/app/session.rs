@@ -27,7 +27,7 @@ use crate::link::zenoh::{Role, ZenohLink, ZenohOptions};
 use crate::robots::Robot;
 use crate::sim::embedded::EmbeddedSim;
 use crate::sim::node::NodeSettings;
-use crate::teleop::tracker::{Calibration, TrackedHandKind};
+use crate::teleop::tracker::{Calibration, PoseSource, TrackedHandKind, TrackerAction};
 use crate::wire::topics::robot_topics;
 
 mod play;
@@ -71,43 +71,83 @@ pub struct SessionConfig {
     pub tracker: Option<TrackerChoice>,
 }
 
-/// A hand tracker's `geometry_msgs/msg/PoseStamped` topic and how to reach
-/// it.
+/// A hand tracker for the `tracker` source.
 #[derive(Debug, Clone)]
-pub struct TrackerChoice {
-    /// Its Zenoh key, e.g. `vive/controller/pose`.
-    pub key: String,
-    /// The network it is on, when the robot is embedded (a networked
-    /// robot's session reaches it).
-    pub network: ZenohOptions,
+pub enum TrackerChoice {
+    /// A `geometry_msgs/msg/PoseStamped` topic.
+    Zenoh {
+        /// Its Zenoh key, e.g. `vive/controller/pose`.
+        key: String,
+        /// The network it is on, when the robot is embedded (a networked
+        /// robot's session reaches it).
+        network: ZenohOptions,
+    },
+    /// The right-hand VIVE controller through OpenVR on this machine
+    /// (feature `vive`).
+    Vive,
 }
 
-/// The `tracker` source of `config`'s tracker, on `zenoh` for a networked
-/// robot: an error when the robot has no hand for it to drive.
+/// The station's action for a tracker button's.
+pub fn tracker_action(a: TrackerAction) -> super::event::Action {
+    use super::event::Action;
+    match a {
+        TrackerAction::ToggleRecording => Action::RecordToggle,
+        TrackerAction::Discard => Action::RecordDiscard,
+        TrackerAction::Label => Action::RelabelEpisode,
+    }
+}
+
+/// The `tracker` source of `config`'s tracker (a Zenoh one on `zenoh` for
+/// a networked robot); its buttons' presses go to `events`. An error when
+/// the robot has no hand for it to drive.
 fn open_tracker(
     config: &SessionConfig,
     zenoh: &zenoh::Session,
     clock: &Arc<dyn Clock>,
     calibration: Option<Calibration>,
+    events: &Sender<Event>,
 ) -> Result<Option<Arc<TrackedHandKind>>, SessionError> {
     let Some(choice) = &config.tracker else {
         return Ok(None);
     };
     let hand = config.kit.tracked_hand().ok_or_else(|| {
         SessionError::Other(format!(
-            "--tracker: robot `{}` has no hand for a tracker to drive (its profile gives no \
+            "the tracker: robot `{}` has no hand for a tracker to drive (its profile gives no \
              inverse kinematics and body image)",
             config.kit.profile.name
         ))
     })?;
-    let session = match &config.choice {
-        RobotChoice::Network(_) => zenoh.clone(),
-        RobotChoice::Embedded { .. } => choice.network.open(Role::Station)?,
+    let poses: Arc<dyn PoseSource> = match choice {
+        TrackerChoice::Zenoh { key, network } => {
+            let session = match &config.choice {
+                RobotChoice::Network(_) => zenoh.clone(),
+                RobotChoice::Embedded { .. } => network.open(Role::Station)?,
+            };
+            Arc::new(ZenohPoseSource::subscribe(&session, key, clock.clone())?)
+        }
+        #[cfg(feature = "vive")]
+        TrackerChoice::Vive => {
+            let slot = Arc::new(crate::teleop::tracker::PoseSlot::new("VIVE (OpenVR)"));
+            let events = events.clone();
+            crate::teleop::tracker::vive::spawn(slot.clone(), clock.clone(), move |a| {
+                events.send(Event::Action(tracker_action(a))).is_ok()
+            })
+            .map_err(|e| SessionError::Other(format!("cannot start the VIVE thread: {e}")))?;
+            slot
+        }
+        #[cfg(not(feature = "vive"))]
+        TrackerChoice::Vive => {
+            let _ = events;
+            return Err(SessionError::Other(
+                "--vive: this kata was built without feature `vive` (cargo build --release \
+                 --features vive; it needs cmake, a C++ compiler and libclang)"
+                    .into(),
+            ));
+        }
     };
-    let poses = ZenohPoseSource::subscribe(&session, &choice.key, clock.clone())?;
     Ok(Some(Arc::new(TrackedHandKind::new(
         hand,
-        Arc::new(poses),
+        poses,
         calibration,
         clock.clone(),
     ))))
@@ -235,7 +275,7 @@ impl Session {
         let settings_path = StationSettingsV2::path(&config.data_dir);
         let settings = StationSettingsV2::load(&settings_path)?;
         let mut sources = config.kit.sources();
-        let tracker = open_tracker(&config, &zenoh, &clock, settings.tracker_calibration)?;
+        let tracker = open_tracker(&config, &zenoh, &clock, settings.tracker_calibration, &tx)?;
         if let Some(t) = &tracker {
             sources.push(t.clone());
         }

@@ -73,10 +73,14 @@ pub fn run(args: &StationArgs) -> Result<ExitCode> {
         seed: args.seed,
         store: args.store.clone(),
         trainer: args.trainer.clone(),
-        tracker: args.tracker.clone().map(|key| TrackerChoice {
-            key,
-            network: args.zenoh.options(),
-        }),
+        tracker: match (&args.tracker, args.vive) {
+            (Some(key), _) => Some(TrackerChoice::Zenoh {
+                key: key.clone(),
+                network: args.zenoh.options(),
+            }),
+            (None, true) => Some(TrackerChoice::Vive),
+            (None, false) => None,
+        },
     })
     .context("opening the station")?;
     // The pad's thread ends by itself once the session is gone.

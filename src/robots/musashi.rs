@@ -5,7 +5,7 @@
 //! behind [`SimKind`] and [`Simulated`]. A body image learned by `kata
 //! bodyimage train` is read from the robot's data directory.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use super::{SimKind, SimOption, Simulated};
@@ -56,11 +56,16 @@ pub fn body_image_path(robot: &str) -> PathBuf {
 /// The learned body image of `robot`, if one was trained; a file that does
 /// not load is logged and left out (the nominal map stands in).
 pub fn learned_body_image(robot: &str) -> Option<Arc<BodyImage>> {
-    let path = body_image_path(robot);
+    learned_body_image_at(&body_image_path(robot))
+}
+
+/// The body image in `path`, if there is one; a file that does not load
+/// is logged and left out (the nominal map stands in).
+pub fn learned_body_image_at(path: &Path) -> Option<Arc<BodyImage>> {
     if !path.exists() {
         return None;
     }
-    match BodyImage::load(&path) {
+    match BodyImage::load(path) {
         Ok(h) => {
             tracing::info!("body image: {}", path.display());
             Some(Arc::new(h))
@@ -133,16 +138,10 @@ impl SimKind for Musashi {
     }
 
     fn configure(&self, profile: &RobotProfile) -> Result<Arc<dyn Simulated>, ProfileError> {
-        let setup = MusashiSetup::from_profile(profile)?;
-        let mut closing = closing_setup(&setup, profile)?;
-        let mut jog = hand_jog_setup(&setup);
-        jog.learned = learned_body_image(&profile.name);
-        closing.jog = Arc::new(jog.clone());
-        Ok(Arc::new(MusashiSimulated {
-            setup,
-            jog,
-            closing,
-        }))
+        Ok(Arc::new(MusashiSimulated::new(
+            profile,
+            learned_body_image(&profile.name),
+        )?))
     }
 }
 
@@ -154,14 +153,36 @@ pub struct MusashiSimulated {
     closing: ClosingSetup,
 }
 
+impl MusashiSimulated {
+    /// The simulated arm of `profile`, its capture path and home through
+    /// `learned` (a trained body image) where given, else the nominal map.
+    pub fn new(
+        profile: &RobotProfile,
+        learned: Option<Arc<BodyImage>>,
+    ) -> Result<Self, ProfileError> {
+        let setup = MusashiSetup::from_profile(profile)?;
+        let mut closing = closing_setup(&setup, profile)?;
+        let mut jog = hand_jog_setup(&setup);
+        jog.learned = learned;
+        closing.jog = Arc::new(jog.clone());
+        Ok(MusashiSimulated {
+            setup,
+            jog,
+            closing,
+        })
+    }
+}
+
 impl Simulated for MusashiSimulated {
     fn robot(&self, noise_seed: Option<u64>) -> Box<dyn SimRobot> {
         Box::new(self.setup.robot(noise_seed))
     }
 
-    /// The home posture by the nominal body image.
+    /// The home posture through the body image the capture path uses (the
+    /// learned one where trained): where the station homes the arm and
+    /// where a play run, and so its PB update, starts.
     fn home_command(&self) -> Vec<f64> {
-        self.setup.home_command()
+        self.jog.lengths_m(&self.jog.home_rad)
     }
 
     fn home_s(&self) -> f64 {
@@ -182,5 +203,43 @@ impl Simulated for MusashiSimulated {
 
     fn tracked_hand(&self) -> Option<Arc<HandJogSetup>> {
         Some(self.closing.jog.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A body image found in the data directory is the one the capture
+    /// path, the homing and a play run's start go through; a file that does
+    /// not load leaves the nominal map in place.
+    #[test]
+    fn a_learned_body_image_drives_the_capture_path_and_the_home_command() {
+        let profile = crate::robots::profile("musashilarm").unwrap();
+        let nominal = MusashiSimulated::new(&profile, None).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("body_image.json");
+        assert!(learned_body_image_at(&path).is_none());
+        // The body image of an arm whose first muscle is 5 mm longer at rest.
+        let mut body = nominal.setup.params.body.clone();
+        body.muscles[0].l0_m += 0.005;
+        BodyImage::untrained(&body, 8, 1)
+            .unwrap()
+            .save(&path)
+            .unwrap();
+        let learned = learned_body_image_at(&path).expect("the body image loads");
+        let with = MusashiSimulated::new(&profile, Some(learned)).unwrap();
+        let (a, b) = (nominal.home_command(), with.home_command());
+        assert!((b[0] - a[0] - 0.005).abs() < 1e-6, "{} vs {}", b[0], a[0]);
+        assert!(a[1..]
+            .iter()
+            .zip(&b[1..])
+            .all(|(x, y)| (x - y).abs() < 1e-6));
+        for source in with.sources() {
+            let start = source.build(&source.info().defaults()).start_command();
+            assert!((start[0] - b[0]).abs() < 1e-12, "{}", source.info().name);
+        }
+        std::fs::write(&path, "{ not a body image").unwrap();
+        assert!(learned_body_image_at(&path).is_none());
     }
 }

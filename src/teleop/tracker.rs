@@ -6,7 +6,7 @@
 //! frame to the robot's base; [`TrackedHand`] solves inverse kinematics
 //! toward the calibrated pose and sends the body image's muscle lengths,
 //! like the keyboard jog ([`super::hand_jog`]). No I/O here: the adapters
-//! live in `link::zenoh::pose` and behind feature `vive`.
+//! live in `link::zenoh::pose` and, behind feature `vive`, `tracker/vive`.
 
 use std::fmt;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -264,6 +264,10 @@ impl ButtonEdges {
     }
 }
 
+/// The name of the tracked hand's source (its calibration key is shown
+/// while it is the active source).
+pub const TRACKER_SOURCE: &str = "tracker";
+
 /// How old a tracker's pose may be and still be followed [s]; past it the
 /// arm holds where it is.
 pub const MAX_POSE_AGE_S: f64 = 0.25;
@@ -302,7 +306,7 @@ impl TrackedHandKind {
             calibration: Arc::new(Mutex::new(calibration)),
             clock,
             info: SourceInfo {
-                name: "tracker",
+                name: TRACKER_SOURCE,
                 title: "hand tracker (IK and body image)",
                 device: "tracker",
                 params: Vec::new(),
@@ -344,7 +348,18 @@ impl TrackedHandKind {
             .tracker
             .latest()
             .filter(|s| now - s.received_s <= MAX_POSE_AGE_S)
-            .ok_or_else(|| format!("no fresh pose from {} to calibrate on", self.tracker.name()))?;
+            .ok_or_else(|| {
+                let why = self
+                    .tracker
+                    .counts()
+                    .last_error
+                    .map(|e| format!(" (its last error: {e})"))
+                    .unwrap_or_default();
+                format!(
+                    "no fresh pose from {} to calibrate on{why}",
+                    self.tracker.name()
+                )
+            })?;
         let home = self.setup.ik.hand_pose(&self.setup.home_rad);
         let c = Calibration::from_pair(&sample.pose, &home);
         *self.calibration.lock().unwrap_or_else(|e| e.into_inner()) = Some(c);
@@ -506,6 +521,9 @@ pub mod openvr_map {
         })
     }
 }
+
+#[cfg(feature = "vive")]
+pub mod vive;
 
 #[cfg(test)]
 mod tests;

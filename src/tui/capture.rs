@@ -295,10 +295,10 @@ fn source_lines<'a>(app: &App, key: &dyn Fn(&str) -> Span<'a>) -> Vec<Line<'a>> 
             }
         )));
     }
-    if info.name == "tracker" {
+    if info.name == crate::teleop::tracker::TRACKER_SOURCE {
         lines.push(Line::from(vec![
             key("C"),
-            Span::raw(" calibrate (controller at the hand, home)"),
+            Span::raw(" calibrate: controller at the hand"),
         ]));
     }
     if app.sources.len() > 1 {

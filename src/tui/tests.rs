@@ -426,3 +426,46 @@ fn capture_musashi_hand_status() {
     );
     assert!(screen.contains("│holding the last pose "), "{screen}");
 }
+
+/// With the tracker as the source, the Capture tab shows its calibration
+/// key in the source panel and the key line, and `C` calibrates.
+#[test]
+fn capture_with_the_tracker_shows_its_calibration_key() {
+    use crate::app::event::{Action, Effect};
+    use crate::teleop::tracker::{PoseSlot, TrackedHandKind};
+    use crate::teleop::SourceKind;
+    use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+    use std::sync::Arc;
+    let kit = crate::robots::Robot::resolve("musashilarm").unwrap();
+    let clock = Arc::new(crate::clock::ManualClock::new());
+    let tracker = TrackedHandKind::new(
+        kit.tracked_hand().unwrap(),
+        Arc::new(PoseSlot::new("zenoh vive/pose")),
+        None,
+        clock.clone(),
+    );
+    let mut spec = crate::app::state::tests::spec_of(&kit);
+    spec.sources.push(tracker.info().clone());
+    let mut app = App::new(
+        spec,
+        clock,
+        crate::app::settings::StationSettingsV2::default(),
+        true,
+    );
+    app.update(Event::Action(Action::SetSource("tracker".into())));
+    let screen = render(&app, 120, 44);
+    assert!(
+        screen.contains("hand tracker (IK and body image)"),
+        "{screen}"
+    );
+    assert!(
+        screen.contains("C calibrate: controller at the hand"),
+        "{screen}"
+    );
+    assert!(screen.contains("C calibrate the tracker"), "{screen}");
+    let effects = app.update(Event::Key(KeyEvent::new(
+        KeyCode::Char('C'),
+        KeyModifiers::SHIFT,
+    )));
+    assert_eq!(effects, vec![Effect::CalibrateTracker]);
+}

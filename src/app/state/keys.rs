@@ -210,13 +210,6 @@ pub static KEYS: &[Binding] = &[
         Action::CycleSource,
     ),
     key(
-        CAPTURE,
-        KeyCode::Char('C'),
-        "C",
-        "calibrate the tracker (controller held at the hand, at home)",
-        Action::CalibrateTracker,
-    ),
-    key(
         EPISODES,
         KeyCode::Up,
         "Up",
@@ -506,8 +499,8 @@ fn step_text(step: f64) -> String {
 }
 
 impl App {
-    /// The active source's keys: one pair per parameter (down, up) and one
-    /// per jog axis (minus, plus).
+    /// The active source's keys: one pair per parameter (down, up), the
+    /// tracker's calibration, and one pair per jog axis (minus, plus).
     pub fn source_bindings(&self) -> Vec<Binding> {
         let Some(info) = self.active_source() else {
             return Vec::new();
@@ -532,6 +525,13 @@ impl App {
                     },
                 ));
             }
+        }
+        if info.name == crate::teleop::tracker::TRACKER_SOURCE {
+            out.push(source_key(
+                SourceKey::Char('C'),
+                "calibrate the tracker (controller held at the hand, at home)".into(),
+                Action::CalibrateTracker,
+            ));
         }
         for (i, a) in info.axes.iter().enumerate() {
             for (k, sign) in [(a.keys.0, -1.0), (a.keys.1, 1.0)] {
