@@ -114,8 +114,12 @@ pub struct StationArgs {
     /// key, e.g. `vive/controller/pose`): adds the `tracker` source on a
     /// robot with an IK hand (MusashiLarm). With --embedded it is reached
     /// through --connect, --listen or --zenoh-config.
-    #[arg(long, value_name = "KEY", conflicts_with = "vive")]
+    #[arg(long, value_name = "KEY", conflicts_with_all = ["vive", "tracker_replay"])]
     pub tracker: Option<String>,
+    /// An episode file whose recorded tracker poses (`PoseStamped`) replay
+    /// as the `tracker` source, from the start of each episode.
+    #[arg(long, value_name = "EPISODE", conflicts_with = "vive")]
+    pub tracker_replay: Option<PathBuf>,
     /// The right-hand VIVE controller through OpenVR on this machine
     /// (feature `vive`, SteamVR running) as the `tracker` source.
     #[arg(long)]
@@ -144,6 +148,7 @@ impl StationArgs {
             store: None,
             trainer: None,
             tracker: None,
+            tracker_replay: None,
             vive: false,
             gamepad_map: None,
             zenoh: ZenohArgs {

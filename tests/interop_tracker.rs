@@ -23,6 +23,7 @@ use kata::link::zenoh::{Role, ZenohOptions};
 use kata::robots::musashi::hand_jog_setup;
 use kata::sim::musashi::robot::MusashiSetup;
 use kata::teleop::ik::HandPose;
+use kata::teleop::tracker::replay::PoseReplay;
 use kata::teleop::tracker::{pose_from_msg, Calibration, PoseSource, TrackedHandKind};
 use kata::teleop::{CommandSource, Reading};
 use kata::wire::msg;
@@ -45,7 +46,7 @@ fn poses_from_a_python_ros2_tracker_drive_the_tracked_hand() {
     let manual = Arc::new(ManualClock::new());
     let key = "vive/controller/pose";
     let tracker: Arc<dyn PoseSource> =
-        Arc::new(ZenohPoseSource::subscribe(&session, key, manual.clone()).unwrap());
+        Arc::new(ZenohPoseSource::subscribe(&session, key, manual.clone(), None).unwrap());
 
     let out = python::run(
         &py,
@@ -202,7 +203,7 @@ fn the_station_records_the_arm_following_a_python_tracker() {
         std::thread::sleep(std::time::Duration::from_millis(500));
     }
     assert!(calibrated, "the station never saw the tracker's poses");
-    st.send("record start --ticks 20");
+    st.send("record start --ticks 30");
     st.expect(60, "the recording", |v| v["detail"]["notice"] == "started");
     writeln!(to_hand, "go").unwrap();
     to_hand.flush().unwrap();
@@ -234,4 +235,67 @@ fn the_station_records_the_arm_following_a_python_tracker() {
     assert!(moved > 2e-3, "the lengths moved {moved} m");
     let settings = std::fs::read_to_string(data.join("station.toml")).unwrap();
     assert!(settings.contains("[tracker_calibration]"), "{settings}");
+
+    // The episode kept the tracker's poses beside the robot's topics, and
+    // they replay as a tracker: the controller's move along -x.
+    let path = store.file_path(&id);
+    let file = kata::episode::reading::EpisodeFile::open(&path).unwrap();
+    let pose_channel = file
+        .channels
+        .iter()
+        .find(|c| c.topic == "/vive/controller/pose")
+        .expect("the tracker's channel");
+    assert_eq!(pose_channel.schema_name, "geometry_msgs/msg/PoseStamped");
+    let manual = Arc::new(ManualClock::new());
+    let replay = PoseReplay::from_episode(&path, None, manual.clone()).unwrap();
+    assert!(replay.duration_s() > 2.0, "{}", replay.duration_s());
+    let first = replay.latest().expect("the first pose at once");
+    manual.advance(replay.duration_s());
+    let last = replay.latest().unwrap();
+    // The recording starts about when the controller does (the script
+    // moves on `go`, sent as the recording starts) and ends with it at rest
+    // 8 cm along -x of where it was.
+    let (x0, x1) = (first.pose.position_m[0], last.pose.position_m[0]);
+    assert!((x1 - 1.12).abs() < 1e-9, "the replay ends at x = {x1} m");
+    assert!(
+        (1.15..=1.2).contains(&x0),
+        "the replay starts at x = {x0} m"
+    );
+    assert!(replay.counts().received >= 50);
+
+    // The station again, the tracker now that episode's replay: with the
+    // calibration it kept, a new recording's commands follow the replayed
+    // hand as they followed the live one.
+    let mut st = station::Station::start_with(
+        data,
+        &[
+            "--embedded",
+            "--robot",
+            "musashilarm",
+            "--tracker-replay",
+            path.to_str().unwrap(),
+        ],
+    );
+    st.expect(30, "ready", |v| v["event"] == "ready");
+    st.send("wait robot");
+    st.expect(60, "the robot", |v| v["event"] == "waited");
+    st.send("source tracker");
+    st.send("record start --ticks 30");
+    let again = st.kept();
+    st.send("quit");
+    let replayed = kata::episode::align::load_episode(&store.file_path(&again), &profile).unwrap();
+    let (u0, u1) = (
+        &replayed.episode.command[0],
+        replayed.episode.command.last().unwrap(),
+    );
+    let moved_again: f64 = u0
+        .iter()
+        .zip(u1)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        (moved_again - moved).abs() < 0.5 * moved,
+        "live {moved} m, replayed {moved_again} m"
+    );
 }

@@ -27,8 +27,10 @@ use crate::link::zenoh::{Role, ZenohLink, ZenohOptions};
 use crate::robots::Robot;
 use crate::sim::embedded::EmbeddedSim;
 use crate::sim::node::NodeSettings;
+use crate::teleop::tracker::replay::PoseReplay;
 use crate::teleop::tracker::{Calibration, PoseSource, TrackedHandKind, TrackerAction};
-use crate::wire::topics::robot_topics;
+use crate::wire::msg::PoseStamped;
+use crate::wire::topics::{robot_topics, Topic};
 
 mod play;
 
@@ -85,6 +87,20 @@ pub enum TrackerChoice {
     /// The right-hand VIVE controller through OpenVR on this machine
     /// (feature `vive`).
     Vive,
+    /// The pose stream an episode file recorded from a tracker, played
+    /// again from the start of each episode.
+    Replay(PathBuf),
+}
+
+impl TrackerChoice {
+    /// The topic an episode records of this tracker (a Zenoh one's), beside
+    /// the robot's.
+    pub fn recorded_topic(&self) -> Option<Topic> {
+        match self {
+            TrackerChoice::Zenoh { key, .. } => Some(Topic::absolute::<PoseStamped>(key)),
+            TrackerChoice::Vive | TrackerChoice::Replay(_) => None,
+        }
+    }
 }
 
 /// The station's action for a tracker button's.
@@ -119,12 +135,23 @@ fn open_tracker(
     })?;
     let poses: Arc<dyn PoseSource> = match choice {
         TrackerChoice::Zenoh { key, network } => {
-            let session = match &config.choice {
-                RobotChoice::Network(_) => zenoh.clone(),
-                RobotChoice::Embedded { .. } => network.open(Role::Station)?,
+            // An embedded robot's station session reaches no network: the
+            // tracker gets one of its own, and its messages are passed on to
+            // the station's session for the recorder.
+            let (session, forward) = match &config.choice {
+                RobotChoice::Network(_) => (zenoh.clone(), None),
+                RobotChoice::Embedded { .. } => (network.open(Role::Station)?, Some(zenoh.clone())),
             };
-            Arc::new(ZenohPoseSource::subscribe(&session, key, clock.clone())?)
+            Arc::new(ZenohPoseSource::subscribe(
+                &session,
+                key,
+                clock.clone(),
+                forward,
+            )?)
         }
+        TrackerChoice::Replay(path) => Arc::new(
+            PoseReplay::from_episode(path, None, clock.clone()).map_err(SessionError::Other)?,
+        ),
         #[cfg(feature = "vive")]
         TrackerChoice::Vive => {
             let slot = Arc::new(crate::teleop::tracker::PoseSlot::new("VIVE (OpenVR)"));
@@ -462,7 +489,15 @@ impl Session {
                         kind,
                         labels,
                     )),
-                    topics: robot_topics(profile, &self.config.robot),
+                    topics: robot_topics(profile, &self.config.robot)
+                        .into_iter()
+                        .chain(
+                            self.config
+                                .tracker
+                                .as_ref()
+                                .and_then(TrackerChoice::recorded_topic),
+                        )
+                        .collect(),
                 });
             }
             Effect::FinishRecording {

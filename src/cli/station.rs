@@ -79,7 +79,7 @@ pub fn run(args: &StationArgs) -> Result<ExitCode> {
                 network: args.zenoh.options(),
             }),
             (None, true) => Some(TrackerChoice::Vive),
-            (None, false) => None,
+            (None, false) => args.tracker_replay.clone().map(TrackerChoice::Replay),
         },
     })
     .context("opening the station")?;

@@ -63,6 +63,9 @@ pub trait PoseSource: Send + Sync + fmt::Debug {
     fn latest(&self) -> Option<TrackerSample>;
     /// What it has delivered and refused so far.
     fn counts(&self) -> PoseCounts;
+    /// An episode starts (a replay starts its stream again). Nothing by
+    /// default: a live tracker goes on.
+    fn restart(&self) {}
 }
 
 /// The newest sample of a tracker, written by its adapter (a subscriber's
@@ -326,8 +329,9 @@ impl TrackedHandKind {
         *self.calibration.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// A fresh source for an episode.
+    /// A fresh source for an episode (a replayed tracker starts again).
     pub fn source(&self) -> TrackedHand {
+        self.tracker.restart();
         TrackedHand {
             follower: HandFollower::new(self.setup.clone()),
             tracker: self.tracker.clone(),
@@ -522,6 +526,7 @@ pub mod openvr_map {
     }
 }
 
+pub mod replay;
 #[cfg(feature = "vive")]
 pub mod vive;
 

@@ -46,6 +46,17 @@ impl Topic {
         }
     }
 
+    /// Topic `key` (a full Zenoh key, not under a robot's name, e.g. a
+    /// tracker's `vive/controller/pose`), carrying messages of type `M`.
+    pub fn absolute<M: RosMessage>(key: &str) -> Self {
+        Topic {
+            ros_topic: format!("/{key}"),
+            key: key.to_string(),
+            type_name: M::TYPE_NAME,
+            schema: M::SCHEMA,
+        }
+    }
+
     /// Whether it carries states (`sensor_msgs/msg/JointState`).
     pub fn is_state(&self) -> bool {
         self.type_name == JointState::TYPE_NAME

@@ -36,18 +36,30 @@ impl fmt::Debug for ZenohPoseSource {
 impl ZenohPoseSource {
     /// Subscribe to `key` (e.g. `vive/controller/pose`) on `session`,
     /// timing each pose on `clock`. Messages that do not decode or hold no
-    /// rotation are counted and logged, never followed.
+    /// rotation are counted and logged, never followed. Each message is
+    /// also put, unchanged, on `forward` where given (the station's own
+    /// session, where its recorder listens, when the tracker is on another).
     pub fn subscribe(
         session: &zenoh::Session,
         key: &str,
         clock: Arc<dyn Clock>,
+        forward: Option<zenoh::Session>,
     ) -> Result<Self, LinkError> {
         let slot = Arc::new(PoseSlot::new(format!("zenoh {key}")));
         let writer = slot.clone();
+        let forward_key = key.to_string();
         let subscriber = session
             .declare_subscriber(key.to_string())
             .callback(move |sample: Sample| {
-                let pose = msg::decode::<PoseStamped>(&sample.payload().to_bytes())
+                let bytes = sample.payload().to_bytes();
+                if let Some(f) = &forward {
+                    // A session without transports delivers at once, to its
+                    // own subscribers.
+                    if let Err(e) = f.put(&forward_key, bytes.to_vec()).wait() {
+                        tracing::warn!("tracker pose not passed to the recorder: {e}");
+                    }
+                }
+                let pose = msg::decode::<PoseStamped>(&bytes)
                     .map_err(|e| e.to_string())
                     .and_then(|m| pose_from_msg(&m.pose));
                 match pose {

@@ -257,3 +257,39 @@ fn the_hand_follows_a_calibrated_tracker_and_holds_without_one() {
     let warning = hand.status().unwrap().warning.unwrap();
     assert!(warning.contains("out of reach"), "{warning}");
 }
+
+#[test]
+fn a_replay_gives_each_pose_at_its_offset_and_starts_again_with_an_episode() {
+    use super::replay::PoseReplay;
+    let clock = Arc::new(ManualClock::new());
+    clock.advance(100.0);
+    let at = |x: f64| pose(x, 0.0, 0.0, Matrix3::identity());
+    // Times of any origin, out of order.
+    let replay = PoseReplay::new(
+        "replay /vive/pose",
+        vec![(50.5, at(2.0)), (50.0, at(1.0)), (51.5, at(3.0))],
+        clock.clone(),
+    )
+    .unwrap();
+    assert_eq!(replay.duration_s(), 1.5);
+    let x = |r: &PoseReplay| r.latest().unwrap().pose.position_m[0];
+    assert_eq!(x(&replay), 1.0);
+    clock.advance(0.6);
+    assert_eq!(x(&replay), 2.0);
+    assert_eq!(replay.counts().received, 2);
+    clock.advance(1.0);
+    let last = replay.latest().unwrap();
+    assert_eq!(last.pose.position_m[0], 3.0);
+    assert_eq!(last.received_s, 101.5);
+    // Past its end the last pose ages, so a tracked hand holds.
+    clock.advance(1.0);
+    assert!(clock.now_s() - replay.latest().unwrap().received_s > MAX_POSE_AGE_S);
+    replay.restart();
+    assert_eq!(x(&replay), 1.0);
+    assert!(PoseReplay::new("empty", Vec::new(), clock.clone())
+        .unwrap_err()
+        .contains("no poses"));
+    assert!(PoseReplay::new("nan", vec![(f64::NAN, at(0.0))], clock)
+        .unwrap_err()
+        .contains("not finite"));
+}
