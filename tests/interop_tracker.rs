@@ -159,7 +159,7 @@ fn the_station_records_the_arm_following_a_python_tracker() {
     let data = tmp.path();
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let key = "vive/controller/pose";
-    let mut st = station::Station::start_with(
+    let mut st = station::Station::start_waited(
         data,
         &[
             "--embedded",
@@ -171,7 +171,6 @@ fn the_station_records_the_arm_following_a_python_tracker() {
             &endpoint,
         ],
     );
-    st.expect(30, "ready", |v| v["event"] == "ready");
     let mut hand = Command::new(&py)
         .arg(python::script("pose_publisher.py"))
         .args(["hand", &endpoint, key])
@@ -181,8 +180,6 @@ fn the_station_records_the_arm_following_a_python_tracker() {
         .spawn()
         .expect("start pose_publisher.py");
     let mut to_hand = hand.stdin.take().unwrap();
-    st.send("wait robot");
-    st.expect(60, "the robot", |v| v["event"] == "waited");
     st.send("source tracker");
     // Calibrate once the tracker's poses arrive (the script needs a moment
     // to start and connect).
@@ -225,13 +222,7 @@ fn the_station_records_the_arm_following_a_python_tracker() {
     let loaded = kata::episode::align::load_episode(&store.file_path(&id), &profile).unwrap();
     let ep = &loaded.episode;
     assert!(ep.len() >= 15, "{}", ep.len());
-    let (first, last) = (&ep.command[0], ep.command.last().unwrap());
-    let moved: f64 = first
-        .iter()
-        .zip(last)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum::<f64>()
-        .sqrt();
+    let moved = station::command_travel(ep);
     assert!(moved > 2e-3, "the lengths moved {moved} m");
     let settings = std::fs::read_to_string(data.join("station.toml")).unwrap();
     assert!(settings.contains("[tracker_calibration]"), "{settings}");
@@ -266,7 +257,7 @@ fn the_station_records_the_arm_following_a_python_tracker() {
     // The station again, the tracker now that episode's replay: with the
     // calibration it kept, a new recording's commands follow the replayed
     // hand as they followed the live one.
-    let mut st = station::Station::start_with(
+    let mut st = station::Station::start_waited(
         data,
         &[
             "--embedded",
@@ -276,24 +267,12 @@ fn the_station_records_the_arm_following_a_python_tracker() {
             path.to_str().unwrap(),
         ],
     );
-    st.expect(30, "ready", |v| v["event"] == "ready");
-    st.send("wait robot");
-    st.expect(60, "the robot", |v| v["event"] == "waited");
     st.send("source tracker");
     st.send("record start --ticks 30");
     let again = st.kept();
     st.send("quit");
     let replayed = kata::episode::align::load_episode(&store.file_path(&again), &profile).unwrap();
-    let (u0, u1) = (
-        &replayed.episode.command[0],
-        replayed.episode.command.last().unwrap(),
-    );
-    let moved_again: f64 = u0
-        .iter()
-        .zip(u1)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum::<f64>()
-        .sqrt();
+    let moved_again = station::command_travel(&replayed.episode);
     assert!(
         (moved_again - moved).abs() < 0.5 * moved,
         "live {moved} m, replayed {moved_again} m"

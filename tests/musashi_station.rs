@@ -20,13 +20,10 @@ fn musashilarm_jog_records_an_episode_headless() {
     let _one = busy::one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
-    let mut st = Station::start_with(
+    let mut st = Station::start_waited(
         data,
         &["--embedded", "--robot", "musashilarm", "--rate-scale", "4"],
     );
-    st.expect(30, "ready", |v| v["event"] == "ready");
-    st.send("wait robot");
-    st.expect(60, "the robot", |v| v["event"] == "waited");
     st.send("source jog");
     st.send("record start --ticks 25");
     st.expect(60, "the recording", |v| v["detail"]["notice"] == "started");
@@ -55,13 +52,7 @@ fn musashilarm_jog_records_an_episode_headless() {
     assert!(ep.state.iter().all(|s| s.len() == 30));
     assert!(ep.command.iter().all(|u| u.len() == 18));
     // The commands changed as the target moved: the jog reached the arm.
-    let (first, last) = (&ep.command[0], ep.command.last().unwrap());
-    let moved: f64 = first
-        .iter()
-        .zip(last)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum::<f64>()
-        .sqrt();
+    let moved = station::command_travel(ep);
     assert!(moved > 1e-3, "the lengths moved {moved} m");
     // And the tensions are the robot's, finite and pulling.
     assert!(ep

@@ -22,10 +22,8 @@ fn pr2_record_train_play_headless() {
     let _one = busy::one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path();
-    let mut st = Station::start_with(data, &["--embedded", "--robot", "pr2", "--rate-scale", "8"]);
-    st.expect(30, "ready", |v| v["event"] == "ready");
-    st.send("wait robot");
-    st.expect(60, "the robot", |v| v["event"] == "waited");
+    let mut st =
+        Station::start_waited(data, &["--embedded", "--robot", "pr2", "--rate-scale", "8"]);
     st.send("source scripted");
     let mut kept = Vec::new();
     for (speed, yaw) in [(1.4, -15.0), (0.8, 15.0), (1.2, 5.0)] {
@@ -66,14 +64,7 @@ fn pr2_record_train_play_headless() {
     assert!(!runs.is_empty(), "a policy run was recorded: {played}");
     let run = load_episode(&store.file_path(&runs[0].id), &profile).unwrap();
     assert!(run.episode.command.iter().flatten().all(|v| v.is_finite()));
-    let first = &run.episode.command[0];
-    let last = run.episode.command.last().unwrap();
-    let moved: f64 = first
-        .iter()
-        .zip(last)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum::<f64>()
-        .sqrt();
+    let moved = station::command_travel(&run.episode);
     assert!(
         moved > 0.01,
         "the policy moved the follower ({run_id}): {moved} rad"

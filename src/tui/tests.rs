@@ -259,6 +259,34 @@ fn a_tension_command_profile_plays_and_draws() {
 
 /// The PR2's Capture tab: the camera (a grey ramp without colour), what
 /// the autoencoder sees, the leader beside the follower command.
+/// Teleoperation tick `k` (5 Hz) with `state`, the held `command`, what
+/// the source reported and what the robot showed.
+fn teleop_tick(
+    k: u64,
+    state: Vec<f64>,
+    command: &[f64],
+    source_status: Option<crate::teleop::SourceStatus>,
+    seen: crate::app::event::Seen,
+) -> Event {
+    Event::Robot(Box::new(RobotTick {
+        seq: k,
+        stamp_s: k as f64 * 0.2,
+        state,
+        command: Some(command.to_vec()),
+        mode: ModeKind::Teleop,
+        paused: false,
+        ticks_in_mode: k as usize,
+        p: None,
+        pb_terms: None,
+        safety: SafetyCounts::default(),
+        estopped: false,
+        state_age_s: 0.0,
+        jitter_s: 0.0,
+        source_status,
+        seen,
+    }))
+}
+
 #[test]
 fn capture_pr2_camera_and_mirror() {
     use crate::sim::SimRobot;
@@ -272,27 +300,17 @@ fn capture_pr2_camera_and_mirror() {
     let command = observed[..7].to_vec();
     for k in 0..3u64 {
         clock.advance(0.2);
-        app.update(Event::Robot(Box::new(RobotTick {
-            seq: k,
-            stamp_s: k as f64 * 0.2,
-            state: vec![f64::NAN; 12],
-            command: Some(command.clone()),
-            mode: ModeKind::Teleop,
-            paused: false,
-            ticks_in_mode: k as usize,
-            p: None,
-            pb_terms: None,
-            safety: SafetyCounts::default(),
-            estopped: false,
-            state_age_s: 0.0,
-            jitter_s: 0.0,
-            source_status: None,
-            seen: crate::app::event::Seen {
+        app.update(teleop_tick(
+            k,
+            vec![f64::NAN; 12],
+            &command,
+            None,
+            crate::app::event::Seen {
                 observed: observed.clone(),
                 frame: Some(frame.clone()),
                 reconstruction: None,
             },
-        })));
+        ));
     }
     let screen = render(&app, 120, 44);
     assert!(screen.contains("camera head_camera/image_raw"), "{screen}");
@@ -386,24 +404,15 @@ fn capture_musashi_hand_status() {
     let mut source = jog.build(&[]);
     source.jog(&[3.0, 0.0, 2.0, 0.0, 0.0, 0.0]);
     let mut command = source.start_command();
+    let n_state = kit.profile.n_state();
     let tick = |k: u64, command: &[f64], status| {
-        Event::Robot(Box::new(RobotTick {
-            seq: k,
-            stamp_s: k as f64 * 0.2,
-            state: vec![f64::NAN; kit.profile.n_state()],
-            command: Some(command.to_vec()),
-            mode: ModeKind::Teleop,
-            paused: false,
-            ticks_in_mode: k as usize,
-            p: None,
-            pb_terms: None,
-            safety: SafetyCounts::default(),
-            estopped: false,
-            state_age_s: 0.0,
-            jitter_s: 0.0,
-            source_status: status,
-            seen: Default::default(),
-        }))
+        teleop_tick(
+            k,
+            vec![f64::NAN; n_state],
+            command,
+            status,
+            Default::default(),
+        )
     };
     for k in 0..3u64 {
         clock.advance(0.2);

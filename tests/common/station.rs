@@ -103,6 +103,16 @@ impl Station {
         v["text"].as_str().unwrap_or_default().to_string()
     }
 
+    /// Started as [`Station::start_with`], ready, with the robot's first
+    /// state in.
+    pub fn start_waited(data: &std::path::Path, robot: &[&str]) -> Self {
+        let mut st = Self::start_with(data, robot);
+        st.expect(30, "ready", |v| v["event"] == "ready");
+        st.send("wait robot");
+        st.expect(60, "the robot", |v| v["event"] == "waited");
+        st
+    }
+
     pub fn kept(&mut self) -> String {
         let v = self.expect(60, "a kept episode", |v| v["detail"]["notice"] == "kept");
         v["detail"]["id"].as_str().unwrap().to_string()
@@ -116,6 +126,20 @@ impl Station {
     /// The mean tension of the next finished play run [N].
     pub fn played(&mut self) -> f64 {
         self.played_event()["mean_tension_n"].as_f64().unwrap()
+    }
+}
+
+/// How far an episode's command went, first tick to last: the Euclidean
+/// distance between them (profile units).
+pub fn command_travel(ep: &kata::episode::Episode) -> f64 {
+    match (ep.command.first(), ep.command.last()) {
+        (Some(first), Some(last)) => first
+            .iter()
+            .zip(last)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt(),
+        _ => 0.0,
     }
 }
 
