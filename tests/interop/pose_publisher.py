@@ -63,7 +63,7 @@ def burst(endpoint, key, n):
     s = session(endpoint)
     pub = s.declare_publisher(key)
     # Let the route to the subscriber settle before the stream starts.
-    time.sleep(1.0)
+    time.sleep(2.0)
     sent = []
     for i in range(n):
         values = pose(i, n)
