@@ -186,19 +186,11 @@ impl HandFollower {
     /// The hand target `target_m` [m] and how the last solve reached it:
     /// status lines, and a warning when it did not.
     pub fn status(&self, target_m: &Vector3<f64>) -> SourceStatus {
-        let cm = |v: &Vector3<f64>| {
-            format!(
-                "{:+.1} {:+.1} {:+.1} cm",
-                v[0] * 100.0,
-                v[1] * 100.0,
-                v[2] * 100.0
-            )
-        };
         let mut lines = vec![
-            ("hand target".to_string(), cm(target_m)),
+            ("hand target".to_string(), cm_text(target_m.as_slice())),
             (
                 "hand reached".to_string(),
-                cm(&self.commanded_pose().position_m),
+                cm_text(self.commanded_pose().position_m.as_slice()),
             ),
         ];
         let mut warning = None;
@@ -228,6 +220,15 @@ impl HandFollower {
         }
         SourceStatus { lines, warning }
     }
+}
+
+/// A position [m] as the Capture tab shows it, `+26.3 +1.5 -15.4 cm`.
+pub fn cm_text(position_m: &[f64]) -> String {
+    let cm: Vec<String> = position_m
+        .iter()
+        .map(|v| format!("{:+.1}", v * 100.0))
+        .collect();
+    format!("{} cm", cm.join(" "))
 }
 
 /// A target pose moved by keys and the joint angles that follow it.

@@ -15,9 +15,12 @@
 
 use std::sync::Arc;
 
+use super::hand_jog::cm_text;
 use super::mirror::{MirrorFollower, MirrorMap};
 use super::pr2_demo::{BoxOpeningDemo, DemoStyle};
-use super::{CommandSource, JogAxis, ParamSpec, Reading, SourceInfo, SourceKey, SourceKind};
+use super::{
+    CommandSource, JogAxis, ParamSpec, Reading, SourceInfo, SourceKey, SourceKind, SourceStatus,
+};
 use crate::sim::box_scene::{BoxScene, SceneCommand, SceneParams};
 use crate::sim::pr2::kinematics::{IkParams, Pr2Arms, Side};
 use crate::sim::pr2::robot::leader_command;
@@ -371,7 +374,28 @@ impl CommandSource for HandJog {
     fn scene_commands(&mut self) -> Vec<String> {
         std::mem::take(&mut self.pending)
     }
+
+    /// The tool frame's target and how far the left arm's IK left it.
+    fn status(&self) -> Option<SourceStatus> {
+        let lines = vec![
+            ("hand target".to_string(), cm_text(&self.target_m)),
+            (
+                "IK error".to_string(),
+                format!("{:.1} mm", self.ik_error_m * 1000.0),
+            ),
+        ];
+        let warning = (self.ik_error_m > JOG_TOLERANCE_M).then(|| {
+            format!(
+                "hand target out of reach: the closest pose is {:.0} mm away",
+                self.ik_error_m * 1000.0
+            )
+        });
+        Some(SourceStatus { lines, warning })
+    }
 }
+
+/// IK error over which the jogged target counts as out of reach [m].
+const JOG_TOLERANCE_M: f64 = 0.005;
 
 #[cfg(test)]
 mod tests {
@@ -469,5 +493,14 @@ mod tests {
             hand[0] - hand0[0]
         );
         assert!((hand[2] - hand0[2]).abs() < 0.01);
+        let status = src.status().unwrap();
+        assert!(status.warning.is_none(), "{status:?}");
+        assert_eq!(status.lines[0].0, "hand target");
+        // 60 cm up and forward of rest is beyond the arm: flagged.
+        for _ in 0..30 {
+            src.jog(&[2.0, 0.0, 2.0]);
+        }
+        let warning = src.status().unwrap().warning.unwrap();
+        assert!(warning.contains("out of reach"), "{warning}");
     }
 }
