@@ -78,7 +78,7 @@ fn poses_from_a_python_ros2_tracker_drive_the_tracked_hand() {
     let setup = Arc::new(hand_jog_setup(
         &MusashiSetup::from_profile(&profile).unwrap(),
     ));
-    let home = setup.ik.hand_pose(&setup.home_rad);
+    let home = setup.home_pose();
     let first = pose_of(&sent[0]);
     let calibration = Calibration::from_pair(&first, &home);
     let kind = TrackedHandKind::new(

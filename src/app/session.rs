@@ -395,6 +395,12 @@ impl Session {
         let _ = self.tx.send(Event::Notice(n));
     }
 
+    /// Write the station's settings, on the disk worker.
+    fn save_settings(&self) {
+        self.worker
+            .submit(Job::SaveSettings(Box::new(self.app.settings.clone())));
+    }
+
     /// Calibrate the tracker on its newest pose and keep the calibration
     /// in `station.toml`.
     fn calibrate_tracker(&mut self) {
@@ -407,8 +413,7 @@ impl Session {
         match tracker.calibrate() {
             Ok(c) => {
                 self.app.settings.tracker_calibration = Some(c);
-                self.worker
-                    .submit(Job::SaveSettings(Box::new(self.app.settings.clone())));
+                self.save_settings();
                 let t = c.translation_m;
                 self.push_notice(Notice::info(format!(
                     "tracker calibrated: its frame's origin at {:+.3} {:+.3} {:+.3} m in the base (kept in station.toml)",
@@ -585,9 +590,7 @@ impl Session {
                 horizon,
             }),
             Effect::CalibrateTracker => self.calibrate_tracker(),
-            Effect::SaveSettings => self
-                .worker
-                .submit(Job::SaveSettings(Box::new(self.app.settings.clone()))),
+            Effect::SaveSettings => self.save_settings(),
             Effect::Emit(n) => {
                 match n.level {
                     Level::Error => tracing::error!("{}", n.text),

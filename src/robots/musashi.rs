@@ -182,7 +182,7 @@ impl Simulated for MusashiSimulated {
     /// learned one where trained): where the station homes the arm and
     /// where a play run, and so its PB update, starts.
     fn home_command(&self) -> Vec<f64> {
-        self.jog.lengths_m(&self.jog.home_rad)
+        self.jog.home_lengths_m()
     }
 
     fn home_s(&self) -> f64 {

@@ -177,7 +177,7 @@ pub struct ScriptedClosing {
 
 impl ScriptedClosing {
     fn new(setup: Arc<ClosingSetup>) -> Self {
-        let home = setup.jog.ik.hand_pose(&setup.jog.home_rad);
+        let home = setup.jog.home_pose();
         ScriptedClosing {
             speed: 1.0,
             yaw_deg: 0.0,
@@ -204,7 +204,7 @@ impl ScriptedClosing {
 
 impl CommandSource for ScriptedClosing {
     fn start_command(&self) -> Vec<f64> {
-        self.setup.jog.lengths_m(&self.setup.jog.home_rad)
+        self.setup.jog.home_lengths_m()
     }
 
     fn reset(&mut self) {

@@ -41,6 +41,18 @@ impl HandJogSetup {
             .and_then(|h| h.lengths_at_tension_m(q_rad, self.f_ref_n).ok())
             .unwrap_or_else(|| self.body.nominal_lengths_m(q_rad, self.f_ref_n))
     }
+
+    /// The hand's pose in the home posture (where every hand target
+    /// starts, and where a tracker is calibrated).
+    pub fn home_pose(&self) -> HandPose {
+        self.ik.hand_pose(&self.home_rad)
+    }
+
+    /// The muscle lengths of the home posture [m]: what a hand source
+    /// starts with and the arm homes to.
+    pub fn home_lengths_m(&self) -> Vec<f64> {
+        self.lengths_m(&self.home_rad)
+    }
 }
 
 /// The jog's axes: the hand target's x (Down/Up), y (Right/Left), z
@@ -154,11 +166,6 @@ impl HandFollower {
         }
     }
 
-    /// The hand's pose at home (where a target starts).
-    pub fn home_pose(&self) -> HandPose {
-        self.setup.ik.hand_pose(&self.setup.home_rad)
-    }
-
     /// The hand's pose at the commanded joint angles.
     pub fn commanded_pose(&self) -> HandPose {
         self.setup.ik.hand_pose(&self.q_ref_rad)
@@ -246,8 +253,8 @@ pub struct HandTargetJog {
 impl HandTargetJog {
     /// At home: the target where the hand is in the home posture.
     pub fn new(setup: Arc<HandJogSetup>) -> Self {
+        let home = setup.home_pose();
         let follower = HandFollower::new(setup);
-        let home = follower.home_pose();
         HandTargetJog {
             follower,
             home_m: home.position_m,
@@ -303,7 +310,7 @@ impl HandTargetJog {
 
 impl CommandSource for HandTargetJog {
     fn start_command(&self) -> Vec<f64> {
-        self.follower.setup.lengths_m(&self.follower.setup.home_rad)
+        self.follower.setup.home_lengths_m()
     }
 
     fn reset(&mut self) {

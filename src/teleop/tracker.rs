@@ -339,6 +339,7 @@ impl TrackedHandKind {
             clock: self.clock.clone(),
             target_m: None,
             age_s: None,
+            battery_fraction: None,
             calibrated: false,
         }
     }
@@ -364,8 +365,7 @@ impl TrackedHandKind {
                     self.tracker.name()
                 )
             })?;
-        let home = self.setup.ik.hand_pose(&self.setup.home_rad);
-        let c = Calibration::from_pair(&sample.pose, &home);
+        let c = Calibration::from_pair(&sample.pose, &self.setup.home_pose());
         *self.calibration.lock().unwrap_or_else(|e| e.into_inner()) = Some(c);
         Ok(c)
     }
@@ -391,6 +391,7 @@ pub struct TrackedHand {
     clock: Arc<dyn Clock>,
     target_m: Option<Vector3<f64>>,
     age_s: Option<f64>,
+    battery_fraction: Option<f64>,
     calibrated: bool,
 }
 
@@ -418,7 +419,7 @@ impl TrackedHand {
 
 impl CommandSource for TrackedHand {
     fn start_command(&self) -> Vec<f64> {
-        self.follower.setup.lengths_m(&self.follower.setup.home_rad)
+        self.follower.setup.home_lengths_m()
     }
 
     fn reset(&mut self) {
@@ -431,6 +432,7 @@ impl CommandSource for TrackedHand {
         self.calibrated = calibration.is_some();
         let sample = self.tracker.latest();
         self.age_s = sample.map(|s| self.clock.now_s() - s.received_s);
+        self.battery_fraction = sample.and_then(|s| s.battery_fraction);
         let fresh = self.age_s.is_some_and(|a| a <= MAX_POSE_AGE_S);
         if let (Some(c), Some(s), true) = (calibration, sample, fresh) {
             let target = c.apply(&s.pose);
@@ -455,7 +457,7 @@ impl CommandSource for TrackedHand {
             0,
             ("tracker".into(), format!("{}: {link}", self.tracker.name())),
         );
-        if let Some(b) = self.tracker.latest().and_then(|s| s.battery_fraction) {
+        if let Some(b) = self.battery_fraction {
             status
                 .lines
                 .insert(1, ("battery".into(), format!("{:.0} %", b * 100.0)));

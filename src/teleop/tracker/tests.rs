@@ -161,7 +161,7 @@ fn rig() -> Rig {
     let profile = crate::robots::profile("musashilarm").unwrap();
     let sim = MusashiSetup::from_profile(&profile).unwrap();
     let setup = Arc::new(hand_jog_setup(&sim));
-    let home = setup.ik.hand_pose(&setup.home_rad);
+    let home = setup.home_pose();
     let slot = Arc::new(PoseSlot::new("test tracker"));
     let clock = Arc::new(ManualClock::new());
     let kind = TrackedHandKind::new(setup, slot.clone(), None, clock.clone());
