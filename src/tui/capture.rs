@@ -3,7 +3,7 @@
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier};
 use ratatui::text::{Line, Span};
-use ratatui::widgets::{Block, Paragraph};
+use ratatui::widgets::{Block, Paragraph, Wrap};
 use ratatui::Frame;
 
 use super::widgets::{chart, Series};
@@ -133,12 +133,15 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
         )
     };
     let source_lines = source_lines(app, &key);
-    let status_lines = status_lines(app, theme, side.width.saturating_sub(2) as usize);
-    let status_height = if status_lines.is_empty() {
-        0
-    } else {
-        status_lines.len() as u16 + 2
-    };
+    let hand = hand_panel(app, theme);
+    let inner_width = side.width.saturating_sub(2) as usize;
+    let warning_rows = hand
+        .as_ref()
+        .and_then(|(_, w)| w.as_ref())
+        .map_or(0, |w| super::wrapped_rows(w, inner_width));
+    let status_height = hand
+        .as_ref()
+        .map_or(0, |(lines, _)| (lines.len() + warning_rows) as u16 + 2);
     let [source, status, rec, log] = Layout::vertical([
         Constraint::Length((source_lines.len() as u16 + 2).max(7)),
         Constraint::Length(status_height),
@@ -150,11 +153,16 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
         Paragraph::new(source_lines).block(Block::bordered().title(" Source ")),
         source,
     );
-    if !status_lines.is_empty() {
-        frame.render_widget(
-            Paragraph::new(status_lines).block(Block::bordered().title(" Hand ")),
-            status,
-        );
+    if let Some((lines, warning)) = hand {
+        let block = Block::bordered().title(" Hand ");
+        let [values, warned] =
+            Layout::vertical([Constraint::Length(lines.len() as u16), Constraint::Min(0)])
+                .areas(block.inner(status));
+        frame.render_widget(block, status);
+        frame.render_widget(Paragraph::new(lines), values);
+        if let Some(w) = warning {
+            frame.render_widget(Paragraph::new(w).wrap(Wrap { trim: true }), warned);
+        }
     }
     let mut rec_lines = match (&app.recording, &app.pending) {
         (Some(r), _) => vec![
@@ -209,52 +217,27 @@ pub(super) fn draw(frame: &mut Frame, app: &App, theme: &Theme, area: Rect) {
 }
 
 /// What the source showed of itself in the last teleoperation tick (its
-/// hand target, IK, tracker), its warning in red; none outside
-/// teleoperation.
-fn status_lines<'a>(app: &App, theme: &Theme, width: usize) -> Vec<Line<'a>> {
-    let Some(status) = app
+/// hand target, IK, tracker): its values, a line each, and its warning in
+/// red (wrapped to the panel); none outside teleoperation.
+fn hand_panel<'a>(app: &App, theme: &Theme) -> Option<(Vec<Line<'a>>, Option<Line<'a>>)> {
+    let status = app
         .history
         .back()
         .filter(|t| t.mode == crate::app::event::ModeKind::Teleop)
-        .and_then(|t| t.source_status.as_ref())
-    else {
-        return Vec::new();
-    };
+        .and_then(|t| t.source_status.as_ref())?;
     let name_width = status.lines.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
-    let mut lines: Vec<Line<'a>> = status
+    let lines = status
         .lines
         .iter()
         .map(|(k, v)| Line::from(format!("{k:<name_width$} {v}")))
         .collect();
-    if let Some(w) = &status.warning {
-        for piece in wrap_words(w, width.max(10)) {
-            lines.push(Line::from(Span::styled(
-                piece,
-                theme.fg(Color::Red).add_modifier(Modifier::BOLD),
-            )));
-        }
-    }
-    lines
-}
-
-/// `text` broken at spaces into lines of at most `width` characters (a
-/// longer word gets a line of its own).
-fn wrap_words(text: &str, width: usize) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    let mut line = String::new();
-    for word in text.split_whitespace() {
-        if !line.is_empty() && line.chars().count() + 1 + word.chars().count() > width {
-            out.push(std::mem::take(&mut line));
-        }
-        if !line.is_empty() {
-            line.push(' ');
-        }
-        line.push_str(word);
-    }
-    if !line.is_empty() {
-        out.push(line);
-    }
-    out
+    let warning = status.warning.as_ref().map(|w| {
+        Line::from(Span::styled(
+            w.clone(),
+            theme.fg(Color::Red).add_modifier(Modifier::BOLD),
+        ))
+    });
+    Some((lines, warning))
 }
 
 /// The source panel: the active source, its parameters and jog axes with
