@@ -284,7 +284,7 @@ impl App {
         if deltas.iter().all(|d| *d == 0.0) {
             return Vec::new();
         }
-        vec![Effect::Control(ControlCmd::Jog(deltas))]
+        self.jog(deltas)
     }
 
     /// Stop and keep the recording running or homing, else start one.
