@@ -15,10 +15,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::hand_jog::{HandFollower, HandJogSetup};
-use super::ik::IkTarget;
+use super::ik::{HandPose, IkTarget};
 use super::{CommandSource, ParamSpec, Reading, SourceInfo, SourceKey, SourceKind, SourceStatus};
 use crate::sim::box_scene::{BoxScene, SceneCommand, SceneParams};
 use crate::sim::musculo::layout::BodyLayout;
+
+pub mod tracker;
 
 /// The device an episode of the scripted demonstrator records.
 pub const DEMO_DEVICE: &str = "hand tracker (scripted demonstrator)";
@@ -158,38 +160,99 @@ impl SourceKind for ScriptedClosingKind {
     }
 }
 
-/// One scripted demonstration in progress.
+/// The scripted demonstrator's hand, whatever carries it to the arm (the
+/// station's source here, a tracker's pose stream in `closing_demo::tracker`):
+/// one demonstration's plan and the correction of its target by where the
+/// robot's hand really is, a hand target per tick in the base frame.
 #[derive(Debug, Clone)]
-pub struct ScriptedClosing {
-    setup: Arc<ClosingSetup>,
-    speed: f64,
-    yaw_deg: f64,
+pub struct ClosingHand {
     plan: ClosingPlan,
     tick: usize,
     correction_m: Vector3<f64>,
     last_plan_m: Vector3<f64>,
-    follower: HandFollower,
     home_m: Vector3<f64>,
-    rotation: Matrix3<f64>,
-    tremor: ChaCha8Rng,
-    pending: Vec<String>,
+    /// The hand's orientation throughout: the home pose's.
+    pub rotation: Matrix3<f64>,
 }
 
-impl ScriptedClosing {
-    fn new(setup: Arc<ClosingSetup>) -> Self {
-        let home = setup.jog.home_pose();
-        ScriptedClosing {
-            speed: 1.0,
-            yaw_deg: 0.0,
+impl ClosingHand {
+    /// A hand resting at `home`, with no plan yet.
+    pub fn new(home: &HandPose) -> Self {
+        ClosingHand {
             plan: ClosingPlan {
                 points_m: Vec::new(),
             },
             tick: 0,
             correction_m: Vector3::zeros(),
             last_plan_m: home.position_m,
-            follower: HandFollower::new(setup.jog.clone()),
             home_m: home.position_m,
             rotation: home.rotation,
+        }
+    }
+
+    /// Plan a demonstration at the box of `scene` turned to `yaw_deg` (its
+    /// lid open) at `speed`, from home.
+    pub fn start(&mut self, scene: &SceneParams, yaw_deg: f64, speed: f64) {
+        let mut scene = BoxScene::new(scene.clone());
+        scene.command(&SceneCommand::Yaw(yaw_deg));
+        scene.command(&SceneCommand::Open);
+        self.plan = ClosingPlan::new(&scene, self.home_m, speed);
+        self.tick = 0;
+        self.correction_m = Vector3::zeros();
+        self.last_plan_m = self.home_m;
+    }
+
+    /// The next tick's target [m]: the plan's next point, corrected by how
+    /// far the hand, seen at `hand_m` (`None`: not seen this tick), is off
+    /// the last one. Home once the plan has run out.
+    pub fn next_target_m(&mut self, hand_m: Option<Vector3<f64>>) -> Vector3<f64> {
+        if let Some(hand) = hand_m {
+            self.correction_m += CORRECTION_GAIN * (self.last_plan_m - hand);
+            self.correction_m = self
+                .correction_m
+                .map(|v| v.clamp(-MAX_CORRECTION_M, MAX_CORRECTION_M));
+        }
+        let plan = self
+            .plan
+            .points_m
+            .get(self.tick)
+            .copied()
+            .unwrap_or(self.home_m);
+        self.tick += 1;
+        self.last_plan_m = plan;
+        self.target_m()
+    }
+
+    /// The target of the last tick [m].
+    pub fn target_m(&self) -> Vector3<f64> {
+        self.last_plan_m + self.correction_m
+    }
+
+    /// Whether the plan has run out (the hand is home).
+    pub fn is_done(&self) -> bool {
+        self.tick >= self.plan.points_m.len()
+    }
+}
+
+/// One scripted demonstration in progress.
+#[derive(Debug, Clone)]
+pub struct ScriptedClosing {
+    setup: Arc<ClosingSetup>,
+    speed: f64,
+    yaw_deg: f64,
+    hand: ClosingHand,
+    follower: HandFollower,
+    tremor: ChaCha8Rng,
+    pending: Vec<String>,
+}
+
+impl ScriptedClosing {
+    fn new(setup: Arc<ClosingSetup>) -> Self {
+        ScriptedClosing {
+            speed: 1.0,
+            yaw_deg: 0.0,
+            hand: ClosingHand::new(&setup.jog.home_pose()),
+            follower: HandFollower::new(setup.jog.clone()),
             tremor: ChaCha8Rng::seed_from_u64(0),
             pending: Vec::new(),
             setup,
@@ -198,7 +261,7 @@ impl ScriptedClosing {
 
     /// Whether the plan has run out (the hand is home).
     pub fn is_done(&self) -> bool {
-        self.tick >= self.plan.points_m.len()
+        self.hand.is_done()
     }
 }
 
@@ -208,13 +271,7 @@ impl CommandSource for ScriptedClosing {
     }
 
     fn reset(&mut self) {
-        let mut scene = BoxScene::new(self.setup.scene.clone());
-        scene.command(&SceneCommand::Yaw(self.yaw_deg));
-        scene.command(&SceneCommand::Open);
-        self.plan = ClosingPlan::new(&scene, self.home_m, self.speed);
-        self.tick = 0;
-        self.correction_m = Vector3::zeros();
-        self.last_plan_m = self.home_m;
+        self.hand.start(&self.setup.scene, self.yaw_deg, self.speed);
         self.follower.reset();
         // The tremor differs between styles, the same for the same style.
         self.tremor = ChaCha8Rng::seed_from_u64(
@@ -233,30 +290,19 @@ impl CommandSource for ScriptedClosing {
 
     fn next_command(&mut self, reading: &Reading<'_>) -> Vec<f64> {
         let (theta, _) = self.setup.layout.read(reading.state, reading.observed);
-        if theta.iter().all(|q| q.is_finite()) {
-            let hand = self.setup.jog.ik.hand_pose(&theta).position_m;
-            self.correction_m += CORRECTION_GAIN * (self.last_plan_m - hand);
-            self.correction_m = self
-                .correction_m
-                .map(|v| v.clamp(-MAX_CORRECTION_M, MAX_CORRECTION_M));
-        }
-        let plan = self
-            .plan
-            .points_m
-            .get(self.tick)
-            .copied()
-            .unwrap_or(self.home_m);
-        self.tick += 1;
-        self.last_plan_m = plan;
+        let seen = theta
+            .iter()
+            .all(|q| q.is_finite())
+            .then(|| self.setup.jog.ik.hand_pose(&theta).position_m);
+        let target = self.hand.next_target_m(seen);
         let tremor = Vector3::from_fn(|_, _| self.tremor.random_range(-0.002..0.002));
-        let target = IkTarget::pose(plan + self.correction_m + tremor, &self.rotation);
-        self.follower.follow(&target);
+        self.follower
+            .follow(&IkTarget::pose(target + tremor, &self.hand.rotation));
         self.follower.lengths_m()
     }
 
     fn status(&self) -> Option<SourceStatus> {
-        let target = self.last_plan_m + self.correction_m;
-        Some(self.follower.status(&target))
+        Some(self.follower.status(&self.hand.target_m()))
     }
 
     fn scene_commands(&mut self) -> Vec<String> {

@@ -213,6 +213,16 @@ impl Calibration {
         }
     }
 
+    /// The pose in the tracker's frame that [`Calibration::apply`] puts at
+    /// `base` (a pose in the base frame).
+    pub fn to_tracker(&self, base: &HandPose) -> HandPose {
+        let r = self.rotation_matrix();
+        HandPose {
+            position_m: r.transpose() * (base.position_m - Vector3::from(self.translation_m)),
+            rotation: r.transpose() * base.rotation,
+        }
+    }
+
     /// Whether every number is finite and the rotation is one (orthonormal,
     /// determinant +1, within 1e-6): a hand-edited `station.toml` may say
     /// otherwise.
