@@ -9,13 +9,13 @@
 use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
-use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use super::metrics::{distance, fit_linear, r2_quadratic};
+use super::metrics::distance;
+use super::pipeline::{autoencode, label_r2, train_rnnpb, Cache, CameraDemo, Encoded};
 use super::ExperimentError;
 use crate::control::{run_closed_loop, RunRecord, RunSettings};
 use crate::episode::Episode;
@@ -23,8 +23,8 @@ use crate::link::safety::SafetyFilter;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{robust_alpha, Channels, OnlinePb, PbSettings, StyleCost, StyleTerm};
-use crate::model::train::{TrainConfig, TrainProgress, Trainer};
-use crate::model::vision::{Vision, VisionTraining};
+use crate::model::train::{TrainConfig, TrainProgress};
+use crate::model::vision::Vision;
 use crate::profile::RobotProfile;
 use crate::sim::box_scene::SceneCommand;
 use crate::sim::lockstep::LockstepLink;
@@ -36,10 +36,9 @@ use crate::teleop::pr2_demo::{BoxOpeningDemo, DemoStyle};
 use crate::teleop::scripted::episode_seed;
 use crate::wire::image::Frame;
 
-mod cache;
 pub mod report;
 
-use cache::Cache;
+pub use super::pipeline::AeMetrics;
 
 /// The built-in profile the experiment runs on.
 pub const PROFILE_TEXT: &str = include_str!("../../profiles/pr2.toml");
@@ -432,22 +431,6 @@ pub struct Disturbance {
     pub time_to_reopen_s: Option<f64>,
 }
 
-/// Autoencoder figures.
-#[derive(Debug, Clone, Serialize)]
-pub struct AeMetrics {
-    /// Mean |pixel - reconstruction| on held-out frames, pixels in [0, 1].
-    pub mean_abs_pixel_error: f64,
-    /// R^2 of a linear read-out of the lid angle from `z` on held-out frames
-    /// (fitted on the training frames).
-    pub lid_r2: f64,
-    /// Training wall time [s].
-    pub wall_s: f64,
-    /// Images per second in training.
-    pub images_per_s: f64,
-    /// Loss per epoch.
-    pub loss_history: Vec<f64>,
-}
-
 /// RNNPB figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct Pr2Training {
@@ -513,87 +496,42 @@ pub fn run(
     );
     let demos = record_demos(&profile, &arms, opts)?;
     let period = profile.control_period_s();
-
-    // Autoencoder: every tenth demonstration held out (the last one, with
-    // fewer than ten).
-    let n_demos = demos.len();
-    let held_out = move |k: usize| k % 10 == 9 || (n_demos < 10 && k + 1 == n_demos);
-    let train_frames: Vec<&Frame> = demos
+    let cache = opts.cache_dir.as_ref().map(|d| {
+        Cache::new(
+            d,
+            format!(
+                "seed {} demos {} yaw {} steps {} ae_epochs {} epochs {} profile {} demonstrator {}",
+                opts.seed,
+                opts.demos,
+                opts.yaw_range_deg,
+                opts.steps,
+                opts.ae_epochs,
+                opts.epochs,
+                profile.source_hash,
+                DEMONSTRATOR_VERSION
+            ),
+        )
+    });
+    let camera: Vec<CameraDemo<'_>> = demos
         .iter()
-        .enumerate()
-        .filter(|(k, _)| !held_out(*k))
-        .flat_map(|(_, d)| d.frames.iter())
+        .map(|d| CameraDemo {
+            frames: &d.frames,
+            lid_rad: &d.lid_rad,
+        })
         .collect();
-    let cache = opts
-        .cache_dir
-        .as_ref()
-        .map(|d| Cache::new(d, opts, &profile.source_hash));
-    let VisionTraining {
+    let Encoded {
         vision,
-        loss_history: ae_loss,
-        images_per_s,
-        wall_s: ae_wall_s,
-    } = match cache.as_ref().and_then(Cache::vision) {
-        Some(v) => v,
-        None => {
-            let t = Vision::train(&train_frames, opts.ae_epochs, opts.seed, cancel, |p| {
-                on_progress("autoencoder", p)
-            })
-            .map_err(|e| match e {
-                crate::model::vision::VisionError::Cancelled => ExperimentError::Cancelled,
-                other => ExperimentError::Setup(other.to_string()),
-            })?;
-            if let Some(c) = &cache {
-                c.keep_vision(&t)?;
-            }
-            t
-        }
-    };
-    let mut vision = vision;
-    let encode_all = |vision: &mut Vision, d: &Pr2Demo| -> Vec<Vec<f64>> {
-        d.frames.iter().map(|f| vision.encode(f)).collect()
-    };
-    let zs: Vec<Vec<Vec<f64>>> = demos.iter().map(|d| encode_all(&mut vision, d)).collect();
-    let (mut fit_z, mut fit_lid, mut test_z, mut test_lid) = (vec![], vec![], vec![], vec![]);
-    let mut pixel_err = (0.0, 0usize);
-    let mut frames = Vec::new();
-    for (k, d) in demos.iter().enumerate() {
-        for (t, z) in zs[k].iter().enumerate() {
-            if held_out(k) {
-                test_z.push(z.clone());
-                test_lid.push(d.lid_rad[t]);
-                if t % 4 == 0 {
-                    let recon = vision.reconstruct(&d.frames[t]);
-                    let e: f64 = recon
-                        .rgb
-                        .iter()
-                        .zip(&d.frames[t].rgb)
-                        .map(|(a, b)| f64::from(a.abs_diff(*b)) / 255.0)
-                        .sum();
-                    pixel_err.0 += e;
-                    pixel_err.1 += recon.rgb.len();
-                    if frames.len() < 6 && t % 20 == 0 {
-                        frames.push((d.frames[t].clone(), recon));
-                    }
-                }
-            } else {
-                fit_z.push(z.clone());
-                fit_lid.push(d.lid_rad[t]);
-            }
-        }
-    }
-    let lid_r2 = held_out_r2(&fit_z, &fit_lid, &test_z, &test_lid);
-    let autoencoder = AeMetrics {
-        mean_abs_pixel_error: if pixel_err.1 > 0 {
-            pixel_err.0 / pixel_err.1 as f64
-        } else {
-            f64::NAN
-        },
-        lid_r2,
-        wall_s: ae_wall_s,
-        images_per_s,
-        loss_history: ae_loss,
-    };
+        metrics: autoencoder,
+        zs,
+        frames,
+    } = autoencode(
+        &camera,
+        opts.ae_epochs,
+        opts.seed,
+        cache.as_ref(),
+        cancel,
+        &mut on_progress,
+    )?;
 
     // RNNPB on s = z, u = theta_ref.
     let episodes: Vec<Episode> = demos
@@ -613,42 +551,22 @@ pub fn run(
         pb_dim: profile.pb_dim,
         ..TrainConfig::default()
     };
-    let ckpt = match cache.as_ref().and_then(Cache::rnnpb) {
-        Some(c) => c,
-        None => {
-            let start = Instant::now();
-            let mut trainer = Trainer::new(&episodes, profile.n_state(), config);
-            if !trainer.run(cancel, |_, p| {
-                on_progress("rnnpb", p);
-                true
-            }) {
-                return Err(ExperimentError::Cancelled);
-            }
-            let wall_s = start.elapsed().as_secs_f64();
-            let ckpt =
-                trainer.to_checkpoint(&episodes, &profile.name, &profile.source_hash, wall_s);
-            if let Some(c) = &cache {
-                c.keep_rnnpb(&ckpt)?;
-            }
-            ckpt
-        }
-    };
+    let ckpt = train_rnnpb(
+        &episodes,
+        &profile,
+        config,
+        cache.as_ref(),
+        cancel,
+        &mut on_progress,
+    )?;
     let wall_s = ckpt.meta.wall_s;
     let engine = Engine::new(ckpt.params.clone());
     let norm = ckpt.meta.normalizer.clone();
     let pks: Vec<Vec<f64>> = ckpt.meta.pb.iter().map(|e| e.p.clone()).collect();
-    let mut r2 = BTreeMap::new();
-    for label in ["speed", "yaw_deg"] {
-        let ys: Vec<f64> = episodes
-            .iter()
-            .map(|e| e.label_f64(label).unwrap_or(f64::NAN))
-            .collect();
-        r2.insert(label.to_string(), r2_quadratic(&pks, &ys));
-    }
     let training = Pr2Training {
         final_loss: ckpt.meta.best_loss().map_or(f64::NAN, |(l, _)| l),
         wall_s,
-        r2_quadratic: r2,
+        r2_quadratic: label_r2(&pks, &episodes, &["speed", "yaw_deg"]),
     };
 
     // Closed loop.
@@ -767,27 +685,4 @@ pub fn run(
         frames,
         period_s: period,
     })
-}
-
-/// R^2 on `(test_x, test_y)` of the linear read-out fitted on
-/// `(fit_x, fit_y)`.
-fn held_out_r2(fit_x: &[Vec<f64>], fit_y: &[f64], test_x: &[Vec<f64>], test_y: &[f64]) -> f64 {
-    let Some(coef) = fit_linear(fit_x, fit_y) else {
-        return f64::NAN;
-    };
-    let pred = |x: &[f64]| -> f64 {
-        x.iter().zip(&coef).map(|(a, c)| a * c).sum::<f64>() + coef.last().copied().unwrap_or(0.0)
-    };
-    let mean = test_y.iter().sum::<f64>() / test_y.len().max(1) as f64;
-    let ss_tot: f64 = test_y.iter().map(|y| (y - mean) * (y - mean)).sum();
-    let ss_res: f64 = test_x
-        .iter()
-        .zip(test_y)
-        .map(|(x, y)| (y - pred(x)) * (y - pred(x)))
-        .sum();
-    if ss_tot > 0.0 {
-        1.0 - ss_res / ss_tot
-    } else {
-        f64::NAN
-    }
 }

@@ -11,6 +11,7 @@
 //! bias vectors of any dimension.
 
 mod figures;
+pub mod trials;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

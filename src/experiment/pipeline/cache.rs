@@ -1,39 +1,72 @@
-//! The experiment's trained models kept in its output directory, keyed by
-//! the options, the profile and the demonstrator, so that a rerun on the
+//! A camera experiment's trained models kept in its output directory, keyed
+//! by the options, the profile and the demonstrator, so that a rerun on the
 //! same options only evaluates.
 
-use super::{Pr2Options, DEMONSTRATOR_VERSION};
 use crate::experiment::ExperimentError;
+use crate::model::body_image::BodyImage;
 use crate::model::vision::{Vision, VisionTraining};
 
 /// The trained models of a run, kept in its output directory: the
 /// autoencoder (`vision.safetensors`, with `vision.json`: its loss history,
-/// throughput and the options it was trained with) and the RNNPB
-/// (`rnnpb.safetensors` with its sidecar, and `rnnpb.key`).
-pub(super) struct Cache {
+/// throughput and the options it was trained with), the RNNPB
+/// (`rnnpb.safetensors` with its sidecar, and `rnnpb.key`) and, for a
+/// muscle-driven arm, the body image (`body_image.json` and its `.key`).
+pub struct Cache {
     dir: std::path::PathBuf,
     key: String,
 }
 
 impl Cache {
-    pub(super) fn new(dir: &std::path::Path, opts: &Pr2Options, profile_hash: &str) -> Cache {
+    /// The models in `dir` trained on the options, profile and
+    /// demonstrator that `key` names.
+    pub fn new(dir: &std::path::Path, key: String) -> Cache {
         Cache {
             dir: dir.to_path_buf(),
-            key: format!(
-                "seed {} demos {} yaw {} steps {} ae_epochs {} epochs {} profile {} demonstrator {}",
-                opts.seed,
-                opts.demos,
-                opts.yaw_range_deg,
-                opts.steps,
-                opts.ae_epochs,
-                opts.epochs,
-                profile_hash,
-                DEMONSTRATOR_VERSION
-            ),
+            key,
         }
     }
 
-    pub(super) fn vision(&self) -> Option<VisionTraining> {
+    fn key_matches(&self, name: &str) -> bool {
+        std::fs::read_to_string(self.dir.join(name)).is_ok_and(|k| k == self.key)
+    }
+
+    fn keep_key(&self, name: &str) -> Result<(), ExperimentError> {
+        crate::durable::write_atomic(&self.dir.join(name), self.key.as_bytes())
+            .map_err(|e| ExperimentError::write(&self.dir.join(name), e))
+    }
+
+    /// The kept body image, if it was learned on the same key.
+    pub fn body_image(&self) -> Option<(BodyImage, serde_json::Value)> {
+        if !self.key_matches("body_image.key") {
+            return None;
+        }
+        let report =
+            serde_json::from_slice(&std::fs::read(self.dir.join("body_image_report.json")).ok()?)
+                .ok()?;
+        Some((
+            BodyImage::load(&self.dir.join("body_image.json")).ok()?,
+            report,
+        ))
+    }
+
+    /// Keep a learned body image and its report.
+    pub fn keep_body_image(
+        &self,
+        image: &BodyImage,
+        report: &impl serde::Serialize,
+    ) -> Result<(), ExperimentError> {
+        let path = self.dir.join("body_image.json");
+        image
+            .save(&path)
+            .map_err(|e| ExperimentError::write(&path, e))?;
+        let path = self.dir.join("body_image_report.json");
+        let json = serde_json::to_vec(report).map_err(|e| ExperimentError::write(&path, e))?;
+        crate::durable::write_atomic(&path, &json).map_err(|e| ExperimentError::write(&path, e))?;
+        self.keep_key("body_image.key")
+    }
+
+    /// The kept autoencoder, if it was trained on the same key.
+    pub fn vision(&self) -> Option<VisionTraining> {
         let meta: serde_json::Value =
             serde_json::from_slice(&std::fs::read(self.dir.join("vision.json")).ok()?).ok()?;
         if meta["key"].as_str()? != self.key {
@@ -51,7 +84,8 @@ impl Cache {
         })
     }
 
-    pub(super) fn keep_vision(&self, t: &VisionTraining) -> Result<(), ExperimentError> {
+    /// Keep a trained autoencoder.
+    pub fn keep_vision(&self, t: &VisionTraining) -> Result<(), ExperimentError> {
         t.vision
             .params()
             .save(&self.dir.join("vision.safetensors"))
@@ -66,22 +100,21 @@ impl Cache {
             .map_err(|e| ExperimentError::write(&self.dir.join("vision.json"), e))
     }
 
-    pub(super) fn rnnpb(&self) -> Option<crate::model::checkpoint::Checkpoint> {
-        let key = std::fs::read_to_string(self.dir.join("rnnpb.key")).ok()?;
-        (key == self.key)
-            .then(|| {
-                crate::model::checkpoint::Checkpoint::load(&self.dir.join("rnnpb.safetensors")).ok()
-            })
-            .flatten()
+    /// The kept RNNPB, if it was trained on the same key.
+    pub fn rnnpb(&self) -> Option<crate::model::checkpoint::Checkpoint> {
+        if !self.key_matches("rnnpb.key") {
+            return None;
+        }
+        crate::model::checkpoint::Checkpoint::load(&self.dir.join("rnnpb.safetensors")).ok()
     }
 
-    pub(super) fn keep_rnnpb(
+    /// Keep a trained RNNPB.
+    pub fn keep_rnnpb(
         &self,
         c: &crate::model::checkpoint::Checkpoint,
     ) -> Result<(), ExperimentError> {
         c.save(&self.dir.join("rnnpb.safetensors"))
             .map_err(|e| ExperimentError::write(&self.dir.join("rnnpb.safetensors"), e))?;
-        crate::durable::write_atomic(&self.dir.join("rnnpb.key"), self.key.as_bytes())
-            .map_err(|e| ExperimentError::write(&self.dir.join("rnnpb.key"), e))
+        self.keep_key("rnnpb.key")
     }
 }

@@ -8,12 +8,13 @@ use std::path::{Path, PathBuf};
 
 use super::{Pr2Metrics, Pr2Outcome, Trial, YawResult};
 use crate::experiment::metrics::Check;
+use crate::experiment::report::trials::{
+    before_after_lines, series_csv, write_file, write_frame_sheet,
+};
 use crate::experiment::report::{
-    fmt_opt, markdown_table, plot_panels, plot_pb_space, PbPoint, SeriesLine, SeriesPanel,
-    UpdatedPb,
+    fmt_opt, markdown_table, plot_panels, plot_pb_space, PbPoint, SeriesPanel, UpdatedPb,
 };
 use crate::experiment::ExperimentError;
-use crate::wire::image::{encode_png, Frame};
 
 fn mean_time(trials: &[Trial]) -> Option<f64> {
     let times: Vec<f64> = trials.iter().filter_map(|t| t.time_to_open_s).collect();
@@ -94,34 +95,6 @@ pub fn acceptance(m: &Pr2Metrics) -> Vec<Check> {
     checks
 }
 
-fn write(path: &Path, bytes: &[u8]) -> Result<PathBuf, ExperimentError> {
-    crate::durable::write_atomic(path, bytes).map_err(|e| ExperimentError::write(path, e))?;
-    Ok(path.to_path_buf())
-}
-
-/// Camera frames (top row) over their reconstructions (bottom row), as one
-/// frame.
-fn frame_sheet(pairs: &[(Frame, Frame)]) -> Option<Frame> {
-    let (first, _) = pairs.first()?;
-    let (w, h) = (first.width as usize, first.height as usize);
-    let cols = pairs.len();
-    let mut rgb = vec![0u8; cols * w * 2 * h * 3];
-    for (c, (orig, recon)) in pairs.iter().enumerate() {
-        for (r, f) in [orig, recon].into_iter().enumerate() {
-            if f.width as usize != w || f.height as usize != h {
-                return None;
-            }
-            for y in 0..h {
-                let src = &f.rgb[y * w * 3..(y + 1) * w * 3];
-                let row = r * h + y;
-                let at = (row * cols * w + c * w) * 3;
-                rgb[at..at + w * 3].copy_from_slice(src);
-            }
-        }
-    }
-    Frame::new((cols * w) as u32, (2 * h) as u32, rgb).ok()
-}
-
 fn trial_cells(trials: &[Trial]) -> String {
     trials
         .iter()
@@ -138,48 +111,18 @@ fn speed_cells(trials: &[Trial]) -> String {
         .join(" / ")
 }
 
-/// Per tick, the mean over the trials that reach it.
-fn average(trials: &[Trial]) -> Vec<f64> {
-    let len = trials.iter().map(|t| t.theta_dist.len()).max().unwrap_or(0);
-    (0..len)
-        .map(|i| {
-            let at: Vec<f64> = trials
-                .iter()
-                .filter_map(|t| t.theta_dist.get(i).copied())
-                .collect();
-            at.iter().sum::<f64>() / at.len().max(1) as f64
-        })
-        .collect()
-}
-
 /// The paper's evaluation figure: a panel per condition and yaw with the
 /// trials before and after the update and their averages.
 fn theta_dist_panels(m: &Pr2Metrics) -> Vec<SeriesPanel> {
+    fn series(trials: &[Trial]) -> Vec<&[f64]> {
+        trials.iter().map(|t| t.theta_dist.as_slice()).collect()
+    }
     let mut panels = Vec::new();
     for (name, ys) in &m.conditions {
         for y in ys {
-            let mut lines = Vec::new();
-            for (when, group, trials) in [("before", 0, &y.before), ("after", 3, &y.after)] {
-                for t in trials.iter() {
-                    lines.push(SeriesLine {
-                        legend: format!("{when}-1..{}", trials.len()),
-                        values: t.theta_dist.clone(),
-                        group,
-                        bold: false,
-                    });
-                }
-                if !trials.is_empty() {
-                    lines.push(SeriesLine {
-                        legend: format!("{when}-ave"),
-                        values: average(trials),
-                        group,
-                        bold: true,
-                    });
-                }
-            }
             panels.push(SeriesPanel {
                 title: format!("{name}, box yaw {:.0}°", y.yaw_deg),
-                lines,
+                lines: before_after_lines(&series(&y.before), &series(&y.after)),
             });
         }
     }
@@ -193,7 +136,7 @@ pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, Exper
     let mut files = Vec::new();
     let json = serde_json::to_vec_pretty(m)
         .map_err(|e| ExperimentError::write(&dir.join("metrics.json"), e))?;
-    files.push(write(&dir.join("metrics.json"), &json)?);
+    files.push(write_file(&dir.join("metrics.json"), &json)?);
 
     // The PB space: every p_k, coloured by its speed bin, and the online trails.
     let points: Vec<PbPoint> = outcome
@@ -257,25 +200,8 @@ pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, Exper
             }
         }
     }
-    let rows = columns.iter().map(|(_, c)| c.len()).max().unwrap_or(0);
-    let mut csv = String::from("tick");
-    for (name, _) in &columns {
-        let _ = write!(csv, ",{name}");
-    }
-    csv.push('\n');
-    for t in 0..rows {
-        let _ = write!(csv, "{t}");
-        for (_, c) in &columns {
-            match c.get(t) {
-                Some(v) => {
-                    let _ = write!(csv, ",{v:.5}");
-                }
-                None => csv.push(','),
-            }
-        }
-        csv.push('\n');
-    }
-    files.push(write(&dir.join("theta_dist.csv"), csv.as_bytes())?);
+    let csv = series_csv(&columns);
+    files.push(write_file(&dir.join("theta_dist.csv"), csv.as_bytes())?);
     files.extend(
         plot_panels(
             &dir.join("theta_dist"),
@@ -288,11 +214,7 @@ pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, Exper
         .map_err(|e| ExperimentError::write(&dir.join("theta_dist"), e))?,
     );
 
-    if let Some(sheet) = frame_sheet(&outcome.frames) {
-        let png = encode_png(&sheet.clone().resized(sheet.width * 3, sheet.height * 3))
-            .map_err(|e| ExperimentError::write(&dir.join("frames.png"), e))?;
-        files.push(write(&dir.join("frames.png"), &png)?);
-    }
+    files.extend(write_frame_sheet(dir, &outcome.frames)?);
 
     let mut md = String::new();
     let _ = writeln!(md, "# pr2-box: seed {}, {} epochs\n", m.seed, m.epochs);
@@ -356,6 +278,6 @@ pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, Exper
         md,
         "PB space: `pb_space.png`/`.svg` (first two dimensions of the 3-D p). `theta_dist.png`/`.svg`: the paper's figure, every trial before and after the update and their averages; `theta_dist.csv`: its data. `frames.png`: camera frames over their reconstructions."
     );
-    files.push(write(&dir.join("report.md"), md.as_bytes())?);
+    files.push(write_file(&dir.join("report.md"), md.as_bytes())?);
     Ok(files)
 }
