@@ -619,3 +619,54 @@ fn term_a_leaves_out_the_styled_state_channels_unless_a_command_is_styled() {
         assert!((grad[j] - num).abs() <= tol, "dp{j}: {} vs {num}", grad[j]);
     }
 }
+
+/// Term B's rollout goes on past the window by `style_horizon_ticks`, and
+/// its tension cost can be taken in newtons: a longer rollout weighs more
+/// ticks, one tension channel's cost in newtons is its z-score cost times
+/// the channel's std, and the gradient of both still matches finite
+/// differences.
+#[test]
+fn the_style_horizon_and_the_tension_in_newtons_change_term_b_as_documented() {
+    let (engine, norm, channels, window) = setup(2);
+    let mut objective = PbObjective::new(&engine, &norm, channels, &window);
+    let p = vec![0.2, 0.1];
+    let base = PbSettings::paper(
+        false,
+        vec![StyleTerm {
+            cost: StyleCost::Tension,
+            alpha: 1.0,
+        }],
+    );
+    let ones = [1.0, 1.0];
+    let mut style_value = |s: &PbSettings| objective.evaluate(&engine, &p, s, &ones).0.style[0].1;
+    let window_only = style_value(&base);
+    let longer = PbSettings {
+        style_horizon_ticks: 6,
+        ..base.clone()
+    };
+    assert!(style_value(&longer) > window_only);
+    let newtons = PbSettings {
+        tension_newtons: true,
+        ..base.clone()
+    };
+    // The tension channel's std is 10 N.
+    let in_newtons = style_value(&newtons);
+    assert!((in_newtons - 10.0 * window_only).abs() < 1e-9 * in_newtons);
+    let both = PbSettings {
+        style_horizon_ticks: 6,
+        tension_newtons: true,
+        ..base
+    };
+    let (_, grad) = objective.evaluate(&engine, &p, &both, &ones);
+    let h = 1e-3;
+    for j in 0..p.len() {
+        let (mut plus, mut minus) = (p.clone(), p.clone());
+        plus[j] += h;
+        minus[j] -= h;
+        let num = (total(&mut objective, &engine, &plus, &both)
+            - total(&mut objective, &engine, &minus, &both))
+            / (2.0 * h);
+        let tol = 1e-2 * num.abs().max(grad[j].abs()) + 1e-4;
+        assert!((grad[j] - num).abs() <= tol, "dp{j}: {} vs {num}", grad[j]);
+    }
+}
