@@ -610,19 +610,44 @@ pub struct ExperimentArgs {
     /// `[sim.tendon]` table, the robot of the paper's experiments.
     #[arg(long, default_value = crate::experiment::PROFILE)]
     pub profile: String,
-    /// pr2-box: demonstrations to record.
-    #[arg(long, default_value_t = 42)]
-    pub demos: usize,
-    /// pr2-box: autoencoder training epochs.
+    /// pr2-box, musashi-box: demonstrations to record [default: 42 and 40,
+    /// the paper's].
+    #[arg(long)]
+    pub demos: Option<usize>,
+    /// pr2-box, musashi-box: autoencoder training epochs.
     #[arg(long, default_value_t = 30)]
     pub ae_epochs: usize,
-    /// pr2-box: trials before and after each online update.
+    /// musashi-box: the range of the demonstrations' body-image target
+    /// tension f_ref, `LO,HI` [N] (`10,10`: the paper's fixed 10 N)
+    /// [default: 2,20].
+    #[arg(long, value_parser = parse_range)]
+    pub f_ref_range: Option<[f64; 2]>,
+    /// pr2-box, musashi-box: trials before and after each online update.
     #[arg(long, default_value_t = 3)]
     pub trials: usize,
     /// Arithmetic of the training products: f32 (the reference), or bf16
     /// (bf16 operands, f32 accumulation; f32 where the CPU lacks AVX-512 BF16).
     #[arg(long, default_value_t = crate::model::train::Precision::F32)]
     pub precision: crate::model::train::Precision,
+}
+
+/// `LO,HI`: two finite numbers, `LO <= HI`.
+fn parse_range(text: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let [lo, hi] = parts.as_slice() else {
+        return Err(format!("expected LO,HI, found `{text}`"));
+    };
+    let num = |s: &str| -> Result<f64, String> {
+        s.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("expected a number, found `{s}`"))
+    };
+    let (lo, hi) = (num(lo)?, num(hi)?);
+    if lo > hi {
+        return Err(format!("expected LO <= HI, found {lo} > {hi}"));
+    }
+    Ok([lo, hi])
 }
 
 /// The experiments `kata experiment` runs.
@@ -638,6 +663,12 @@ pub enum ExperimentChoice {
     /// online joint-velocity updates (`--profile` does not apply).
     #[value(name = "pr2-box")]
     Pr2Box,
+    /// MusashiLarm closes a box: the body image learned by babbling,
+    /// demonstrations through a tracker stream, IK and the body image, the
+    /// camera autoencoder, online length-velocity and tension updates
+    /// (`--profile` does not apply).
+    #[value(name = "musashi-box")]
+    MusashiBox,
 }
 
 /// The command line, with the flags of every registered demonstrator's

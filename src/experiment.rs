@@ -31,6 +31,7 @@ use crate::teleop::scripted::{episode_seed, exp1_demos, exp2_demos};
 
 pub mod body_image;
 pub mod metrics;
+pub mod musashi;
 pub mod pipeline;
 pub mod pr2;
 pub mod report;

@@ -181,6 +181,104 @@ fn pr2_box_writes_metrics_in_the_documented_shape() {
     assert_eq!(m2["conditions"], m["conditions"]);
 }
 
+/// `kata experiment musashi-box`, reduced: the whole path (the body image
+/// babbled and fitted, demonstrations through the tracker stream, IK and
+/// the body image, autoencoder, RNNPB, online length-velocity and tension
+/// updates) runs and writes metrics.json in the shape, report.md and
+/// the figures; a rerun reuses the kept models.
+#[test]
+fn musashi_box_writes_metrics_in_the_documented_shape() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("musashi");
+    let run_once = || {
+        Command::new(env!("CARGO_BIN_EXE_kata"))
+            .args([
+                "experiment",
+                "musashi-box",
+                "--demos",
+                "3",
+                "--ae-epochs",
+                "1",
+                "--epochs",
+                "20",
+                "--trials",
+                "1",
+                "--seed",
+                "5",
+                "--out",
+            ])
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let run = run_once();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = std::fs::read_to_string(out.join("metrics.json")).unwrap();
+    let m: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(m["experiment"], "musashi-box");
+    assert_eq!(m["seed"], 5);
+    assert_eq!(m["epochs"], 20);
+    let bi = &m["body_image"];
+    assert!(bi["rms_mm"].as_f64().unwrap() < bi["nominal_rms_mm"].as_f64().unwrap());
+    assert!(m["autoencoder"]["mean_abs_pixel_error"].is_number());
+    let t = &m["training"];
+    assert!(t["final_loss"].is_number() && t["wall_s"].is_number());
+    assert!(t["r2_quadratic"].get("speed").is_some() && t["r2_quadratic"].get("yaw_deg").is_some());
+    for cond in ["lvelocity-max", "tension-min"] {
+        let yaws = m["conditions"][cond].as_array().unwrap();
+        assert_eq!(yaws.len(), 2, "{cond}");
+        for y in yaws {
+            assert!(y["yaw_deg"].is_number());
+            assert_eq!(y["p_after"].as_array().map(Vec::len), Some(3));
+            for phase in ["before", "after"] {
+                let trials = y[phase].as_array().unwrap();
+                assert_eq!(trials.len(), 1);
+                for trial in trials {
+                    assert!(trial["closed"].is_boolean());
+                    assert!(trial["mean_tension_norm_n"].as_f64().unwrap() > 0.0);
+                    assert!(trial["mean_lvelocity_m_s"].is_number());
+                    assert!(
+                        trial["time_to_close_s"].is_number() || trial["time_to_close_s"].is_null()
+                    );
+                }
+            }
+        }
+    }
+    assert!(m["pb_trail_cosine_v1_v2"].is_number() || m["pb_trail_cosine_v1_v2"].is_null());
+    let demos = m["capture"]["demos_closed"].as_array().unwrap();
+    assert_eq!(demos[1], 3);
+    assert_eq!(demos[0], 3, "every scripted demonstration closes the box");
+    for f in [
+        "report.md",
+        "pb_space.png",
+        "pb_space.svg",
+        "lvelocity.csv",
+        "lvelocity.png",
+        "lvelocity.svg",
+        "tension.csv",
+        "tension.png",
+        "tension.svg",
+        "frames.png",
+        "body_image.json",
+        "rnnpb.key",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(out.join("tension.csv")).unwrap();
+    assert!(csv.lines().count() > 60, "one row per tick");
+    let again = run_once();
+    assert!(again.status.success());
+    let m2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m2["body_image"], m["body_image"]);
+    assert_eq!(m2["training"], m["training"]);
+    assert_eq!(m2["conditions"], m["conditions"]);
+}
+
 /// `kata experiment tendon-2 --seeds 4-5`, reduced: every seed gets its own
 /// directory and a row of every check in sweep.md and sweep.json.
 #[test]

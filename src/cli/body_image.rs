@@ -4,15 +4,12 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 
-use crate::experiment::body_image::{babble, fit, BabbleOptions};
-use crate::link::safety::SafetyFilter;
+use crate::experiment::body_image::{learn_on_sim, BabbleOptions};
 use crate::robots::Robot;
-use crate::sim::lockstep::LockstepLink;
 use crate::sim::musashi::robot::MusashiSetup;
 
 /// `kata bodyimage`
@@ -78,29 +75,18 @@ fn train(args: &BodyImageTrainArgs) -> Result<ExitCode> {
         .out
         .clone()
         .unwrap_or_else(|| crate::robots::musashi::body_image_path(&profile.name));
-    let start = Instant::now();
-    let period = profile.control_period_s();
-    let mut link = LockstepLink::new(sim.robot(Some(args.seed)), profile.n_command(), period);
-    let mut filter = SafetyFilter::new(&profile)?;
     eprintln!(
-        "kata: bodyimage: babbling {} ticks on the simulated {}",
+        "kata: bodyimage: babbling {} ticks on the simulated {}, then fitting",
         opts.samples, profile.name
     );
-    let samples = babble(
-        &mut link,
-        &mut filter,
+    let (image, report) = learn_on_sim(
+        sim.robot(Some(args.seed)),
         &profile,
         &setup.params.body,
         &setup.home_rad(),
         &opts,
     )
     .map_err(anyhow::Error::msg)?;
-    let robot_s = link.into_robot().time_s();
-    eprintln!("kata: bodyimage: fitting on {} samples", samples.len());
-    let (image, mut report) =
-        fit(&setup.params.body, &samples, &opts).map_err(anyhow::Error::msg)?;
-    report.robot_s = robot_s;
-    report.wall_s = start.elapsed().as_secs_f64();
     if let Some(dir) = out.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

@@ -9,6 +9,8 @@ use super::progress::ProgressLine;
 use super::ExperimentChoice;
 use crate::durable::write_atomic;
 use crate::experiment::metrics::Check;
+use crate::experiment::musashi::report::{acceptance as musashi_acceptance, write_musashi};
+use crate::experiment::musashi::MusashiOptions;
 use crate::experiment::pr2::report::{acceptance as pr2_acceptance, write_pr2};
 use crate::experiment::pr2::Pr2Options;
 use crate::experiment::report::write_experiment;
@@ -20,10 +22,13 @@ pub fn run_cmd(args: &super::ExperimentArgs) -> Result<ExitCode> {
     let kind = match args.which {
         ExperimentChoice::Tendon1 => ExperimentKind::Tendon1,
         ExperimentChoice::Tendon2 => ExperimentKind::Tendon2,
-        ExperimentChoice::Pr2Box if args.seeds.is_some() => {
-            anyhow::bail!("--seeds sweeps tendon-1 and tendon-2; run pr2-box one --seed at a time")
+        ExperimentChoice::Pr2Box | ExperimentChoice::MusashiBox if args.seeds.is_some() => {
+            anyhow::bail!(
+                "--seeds sweeps tendon-1 and tendon-2; run pr2-box and musashi-box one --seed at a time"
+            )
         }
         ExperimentChoice::Pr2Box => return run_pr2(args),
+        ExperimentChoice::MusashiBox => return run_musashi(args),
     };
     let profile = crate::robots::profile(&args.profile).context("loading the robot profile")?;
     if let Some(text) = &args.seeds {
@@ -147,7 +152,7 @@ fn run_sweep(
 /// `kata experiment pr2-box`.
 fn run_pr2(args: &super::ExperimentArgs) -> Result<ExitCode> {
     let opts = Pr2Options {
-        demos: args.demos,
+        demos: args.demos.unwrap_or(42),
         ae_epochs: args.ae_epochs,
         trials: args.trials,
         cache_dir: Some(args.out.clone()),
@@ -190,6 +195,71 @@ fn run_pr2(args: &super::ExperimentArgs) -> Result<ExitCode> {
     eprintln!(
         "wrote {} files, see {}",
         files.len(),
+        args.out.join("report.md").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `kata experiment musashi-box`.
+fn run_musashi(args: &super::ExperimentArgs) -> Result<ExitCode> {
+    let paper = MusashiOptions::paper(args.seed, args.epochs);
+    let opts = MusashiOptions {
+        demos: args.demos.unwrap_or(paper.demos),
+        f_ref_range_n: args.f_ref_range.unwrap_or(paper.f_ref_range_n),
+        ae_epochs: args.ae_epochs,
+        trials: args.trials,
+        cache_dir: Some(args.out.clone()),
+        ..paper
+    };
+    eprintln!(
+        "kata experiment musashi-box: seed {}, {} demonstrations (f_ref {}-{} N), {} autoencoder epochs, {} RNNPB epochs, writing to {}",
+        opts.seed,
+        opts.demos,
+        opts.f_ref_range_n[0],
+        opts.f_ref_range_n[1],
+        opts.ae_epochs,
+        opts.epochs,
+        args.out.display()
+    );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let cancel = AtomicBool::new(false);
+    let start = std::time::Instant::now();
+    let mut ae_bar = ProgressLine::new("autoencoder");
+    let mut rnn_bar = ProgressLine::new("rnnpb");
+    let outcome = crate::experiment::musashi::run(
+        &opts,
+        &cancel,
+        |stage| eprintln!("[{:6.1} s] {stage}", start.elapsed().as_secs_f64()),
+        |what, p| {
+            if what == "autoencoder" {
+                ae_bar.update(p)
+            } else {
+                rnn_bar.update(p)
+            }
+        },
+    )?;
+    ae_bar.finish();
+    rnn_bar.finish();
+    let files = write_musashi(&args.out, &outcome)?;
+    let m = &outcome.metrics;
+    eprintln!(
+        "body image {:.3} mm (nominal {:.3} mm); demonstrations closed {} of {}; autoencoder {:.1} s (pixel error {:.4}); RNNPB {:.1} s, final loss {:.3e}; R^2 {}",
+        m.body_image.rms_mm,
+        m.body_image.nominal_rms_mm,
+        m.capture.demos_closed.0,
+        m.capture.demos_closed.1,
+        m.autoencoder.wall_s,
+        m.autoencoder.mean_abs_pixel_error,
+        m.training.wall_s,
+        m.training.final_loss,
+        crate::experiment::metrics::r2_summary(&m.training.r2_quadratic)
+    );
+    print_checks(&musashi_acceptance(m));
+    eprintln!(
+        "wrote {} files in {:.0} s, see {}",
+        files.len(),
+        start.elapsed().as_secs_f64(),
         args.out.join("report.md").display()
     );
     Ok(ExitCode::SUCCESS)

@@ -174,6 +174,32 @@ pub fn fit(
     ))
 }
 
+/// Learn a body image on a simulated arm: babble `opts.samples` ticks on
+/// `robot` in lockstep at `profile`'s control rate, every command through a
+/// fresh safety filter, then [`fit`]; the report carries the robot time
+/// babbled and the whole wall time.
+pub fn learn_on_sim(
+    robot: Box<dyn crate::sim::SimRobot>,
+    profile: &RobotProfile,
+    design: &BodyParams,
+    home_rad: &[f64],
+    opts: &BabbleOptions,
+) -> Result<(BodyImage, BodyImageReport), String> {
+    let start = Instant::now();
+    let mut link = crate::sim::lockstep::LockstepLink::new(
+        robot,
+        profile.n_command(),
+        profile.control_period_s(),
+    );
+    let mut filter = SafetyFilter::new(profile).map_err(|e| e.to_string())?;
+    let samples = babble(&mut link, &mut filter, profile, design, home_rad, opts)?;
+    let robot_s = link.into_robot().time_s();
+    let (image, mut report) = fit(design, &samples, opts)?;
+    report.robot_s = robot_s;
+    report.wall_s = start.elapsed().as_secs_f64();
+    Ok((image, report))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,883 @@
+//! The paper's MusashiLarm box closing (`kata experiment musashi-box`), in
+//! lockstep on the simulated arm: the body image learned by babbling, then
+//! demonstrations through the whole capture path (a person's tracker
+//! stream at 90 Hz with tremor, its calibration at the robot's hand, the
+//! tracked hand's inverse kinematics and the learned body image at
+//! `f_ref`, every command through the safety filter) at box yaws and
+//! speeds drawn per episode; the autoencoder on their frames, the RNNPB on
+//! `s = (z, f)`, `u = l_ref` with a 3-D `p`; and the online PB update
+//! maximising muscle-length velocity (v1, v2) and minimising tension (f1,
+//! f2) at two box yaws not in the data.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::body_image::{learn_on_sim, BabbleOptions, BodyImageReport};
+use super::metrics::distance;
+use super::pipeline::{autoencode, label_r2, train_rnnpb, AeMetrics, Cache, CameraDemo, Encoded};
+use super::ExperimentError;
+use crate::clock::{Clock, ManualClock};
+use crate::control::perception::Perception;
+use crate::control::{run_closed_loop_seeing, RunRecord, RunSettings};
+use crate::episode::Episode;
+use crate::link::safety::SafetyFilter;
+use crate::model::body_image::BodyImage;
+use crate::model::engine::Engine;
+use crate::model::norm::Normalizer;
+use crate::model::pb::{
+    robust_alpha, Channels, OnlinePb, PbRegion, PbSettings, StyleCost, StyleTerm,
+};
+use crate::model::train::{TrainConfig, TrainProgress};
+use crate::model::vision::Vision;
+use crate::profile::RobotProfile;
+use crate::robots::musashi::hand_jog_setup;
+use crate::sim::lockstep::LockstepLink;
+use crate::sim::musashi::robot::{MusashiRobot, MusashiSetup};
+use crate::sim::musculo::layout::BodyLayout;
+use crate::sim::SimRobot;
+use crate::teleop::closing_demo::tracker::{room_frame, ScriptedTracker};
+use crate::teleop::scripted::episode_seed;
+use crate::teleop::tracker::{Calibration, PoseSlot, TrackedHandKind};
+use crate::teleop::{CommandSource, Reading};
+use crate::wire::image::Frame;
+
+pub mod report;
+
+/// The built-in profile the experiment runs on.
+pub const PROFILE_TEXT: &str = include_str!("../../profiles/musashilarm.toml");
+
+/// Bump when the demonstrator or the recording changes, so that a rerun in
+/// the same `--out` trains afresh.
+pub const DEMONSTRATOR_VERSION: u32 = 1;
+
+/// The lid counts as shut at or below this angle [rad].
+pub const SHUT_RAD: f64 = 1e-3;
+
+/// Options of `kata experiment musashi-box`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MusashiOptions {
+    /// Seed of everything.
+    pub seed: u64,
+    /// RNNPB training epochs (upper bound).
+    pub epochs: usize,
+    /// Autoencoder training epochs.
+    pub ae_epochs: usize,
+    /// Demonstrations.
+    pub demos: usize,
+    /// The demonstrator's speed, uniform in this range [1].
+    pub speed_range: [f64; 2],
+    /// Box yaws of the demonstrations: uniform in +-this [deg].
+    pub yaw_range_deg: f64,
+    /// The target tension `f_ref` of each demonstration's body image, uniform
+    /// in this range [N]: the demonstrator's co-contraction, as the paper's
+    /// closing discussion proposes to take it from the person (myoelectricity).
+    /// `[10, 10]` is the paper's literal, fixed `f_ref`.
+    pub f_ref_range_n: [f64; 2],
+    /// Ticks per demonstration and per closed-loop run.
+    pub steps: usize,
+    /// Box yaws of the closed-loop runs, not in the data [deg].
+    pub eval_yaws_deg: Vec<f64>,
+    /// Trials before and after each update.
+    pub trials: usize,
+    /// Ticks babbled to learn the body image.
+    pub body_image_samples: usize,
+    /// Keep the learned body image, autoencoder and RNNPB here, and use
+    /// them instead of training when they were trained on the same options.
+    #[serde(skip)]
+    pub cache_dir: Option<std::path::PathBuf>,
+}
+
+impl MusashiOptions {
+    /// The paper's scale: 40 demonstrations, two yaws, three trials each.
+    pub fn paper(seed: u64, epochs: usize) -> Self {
+        MusashiOptions {
+            seed,
+            epochs,
+            ae_epochs: 30,
+            demos: 40,
+            speed_range: [0.6, 1.3],
+            yaw_range_deg: 30.0,
+            f_ref_range_n: [2.0, 20.0],
+            steps: 70,
+            eval_yaws_deg: vec![-17.0, 23.0],
+            trials: 3,
+            body_image_samples: 3000,
+            cache_dir: None,
+        }
+    }
+
+    fn cache_key(&self, profile_hash: &str) -> String {
+        format!(
+            "musashi-box seed {} demos {} speed {:?} yaw {} f_ref {:?} steps {} body_image {} ae_epochs {} epochs {} profile {} demonstrator {}",
+            self.seed,
+            self.demos,
+            self.speed_range,
+            self.yaw_range_deg,
+            self.f_ref_range_n,
+            self.steps,
+            self.body_image_samples,
+            self.ae_epochs,
+            self.epochs,
+            profile_hash,
+            DEMONSTRATOR_VERSION
+        )
+    }
+}
+
+/// One recorded demonstration.
+#[derive(Debug, Clone)]
+pub struct MusashiDemo {
+    /// Camera frame of each tick.
+    pub frames: Vec<Frame>,
+    /// The profile's state of each tick (the latents NaN until encoded).
+    pub state: Vec<Vec<f64>>,
+    /// Muscle lengths sent at each tick [m].
+    pub commands: Vec<Vec<f64>>,
+    /// Lid angle at each tick [rad].
+    pub lid_rad: Vec<f64>,
+    /// Speed and box yaw.
+    pub labels: BTreeMap<String, String>,
+    /// From the first tick to the lid shut [s].
+    pub time_to_close_s: Option<f64>,
+    /// Ticks at which the IK could not reach the tracked target.
+    pub unreachable_ticks: usize,
+}
+
+/// The simulated arm with what the metrics need of each tick: the lid, the
+/// motors' muscle lengths and the tensions, after every advance.
+struct TracedMusashi {
+    robot: MusashiRobot,
+    lid_trace: Vec<(f64, f64)>,
+    lengths_m: Vec<Vec<f64>>,
+    tensions_n: Vec<Vec<f64>>,
+}
+
+impl TracedMusashi {
+    fn new(robot: MusashiRobot) -> Self {
+        TracedMusashi {
+            robot,
+            lid_trace: Vec::new(),
+            lengths_m: Vec::new(),
+            tensions_n: Vec::new(),
+        }
+    }
+}
+
+impl SimRobot for TracedMusashi {
+    fn measure(&mut self) -> Vec<f64> {
+        self.robot.measure()
+    }
+    fn observe(&mut self) -> Vec<f64> {
+        self.robot.observe()
+    }
+    fn camera(&mut self) -> Option<Frame> {
+        self.robot.camera()
+    }
+    fn scene_command(&mut self, text: &str) -> Result<String, String> {
+        self.robot.scene_command(text)
+    }
+    fn probes(&self) -> Vec<(&'static str, f64)> {
+        self.robot.probes()
+    }
+    fn apply(&mut self, command: &[f64]) {
+        self.robot.apply(command);
+    }
+    fn advance(&mut self, duration_s: f64) {
+        self.robot.advance(duration_s);
+        let sim = self.robot.sim();
+        self.lid_trace.push((sim.time_s(), sim.scene().lid_rad()));
+        self.lengths_m.push(sim.body().l_ref_m().to_vec());
+        self.tensions_n.push(sim.body().tensions_n());
+    }
+    fn time_s(&self) -> f64 {
+        self.robot.time_s()
+    }
+}
+
+/// The arm at `yaw_deg`, settled at home holding `home_command`.
+fn robot_at(
+    setup: &MusashiSetup,
+    yaw_deg: f64,
+    home_command: &[f64],
+    noise_seed: u64,
+) -> Result<MusashiRobot, ExperimentError> {
+    let mut robot = setup.robot(Some(noise_seed));
+    robot
+        .scene_command(&format!("yaw {yaw_deg}"))
+        .map_err(ExperimentError::Setup)?;
+    robot.apply(home_command);
+    robot.advance(setup.table.settle_s);
+    Ok(robot)
+}
+
+/// Record `opts.demos` demonstrations through the whole capture path: the
+/// person calibrates the tracker at the robot's hand once, then closes the
+/// box at a yaw and a speed drawn per episode. Returns them and the
+/// calibration found.
+pub fn record_demos(
+    profile: &RobotProfile,
+    setup: &MusashiSetup,
+    learned: Arc<BodyImage>,
+    opts: &MusashiOptions,
+) -> Result<(Vec<MusashiDemo>, Calibration), ExperimentError> {
+    let period = profile.control_period_s();
+    let settle_s = setup.table.settle_s;
+    let mut jog = hand_jog_setup(setup);
+    jog.learned = Some(learned);
+    let jog = Arc::new(jog);
+    let layout = BodyLayout::new(profile, &setup.params.body).map_err(ExperimentError::Setup)?;
+    let clock = Arc::new(ManualClock::new());
+    let slot = Arc::new(PoseSlot::new("scripted VIVE controller"));
+    let kind = TrackedHandKind::new(jog.clone(), slot.clone(), None, clock.clone());
+    let mut person = ScriptedTracker::new(
+        &jog.home_pose(),
+        slot,
+        room_frame(),
+        opts.seed ^ 0x5649_5645,
+    );
+    let home_command = jog.home_lengths_m();
+    let hand_of = |robot: &mut MusashiRobot| {
+        let (theta, _) = layout.read(&robot.measure(), &robot.observe());
+        theta
+            .iter()
+            .all(|q| q.is_finite())
+            .then(|| jog.ik.hand_pose(&theta))
+    };
+
+    // Calibration: the controller held at the robot's hand, at home.
+    let mut robot = robot_at(setup, 0.0, &home_command, episode_seed(opts.seed, 999))?;
+    clock.advance(settle_s);
+    let at_hand = hand_of(&mut robot)
+        .ok_or_else(|| ExperimentError::Setup("the arm's joint readings are not finite".into()))?;
+    person.hold(&at_hand, 0.0, clock.now_s());
+    let calibration = kind.calibrate().map_err(ExperimentError::Setup)?;
+
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x4d55_5341);
+    let mut demos = Vec::with_capacity(opts.demos);
+    for k in 0..opts.demos {
+        let yaw = rng.random_range(-opts.yaw_range_deg..=opts.yaw_range_deg);
+        let [lo, hi] = opts.speed_range;
+        let speed = rng.random_range(lo..=hi);
+        let [lo, hi] = opts.f_ref_range_n;
+        let f_ref_n = if hi > lo {
+            rng.random_range(lo..=hi)
+        } else {
+            lo
+        };
+        // This demonstration's capture path: the same tracker, calibration
+        // and IK, the body image at the demonstrator's co-contraction.
+        let mut styled = (*jog).clone();
+        styled.f_ref_n = f_ref_n;
+        let styled = TrackedHandKind::new(
+            Arc::new(styled),
+            kind.tracker().clone(),
+            Some(calibration),
+            clock.clone(),
+        );
+        let mut source = styled.source();
+        source.reset();
+        let mut robot = robot_at(
+            setup,
+            yaw,
+            &source.start_command(),
+            episode_seed(opts.seed, k),
+        )?;
+        // Between recordings the person holds the controller at home.
+        let from = clock.now_s();
+        clock.advance(settle_s);
+        person.hold(&jog.home_pose(), from, clock.now_s());
+        let mut filter = SafetyFilter::new(profile)?;
+        filter.set_reference(&source.start_command())?;
+        let mut held = source.start_command();
+        person.start(&setup.params.scene, yaw, speed);
+        let mut rec = MusashiDemo {
+            frames: Vec::with_capacity(opts.steps),
+            state: Vec::with_capacity(opts.steps),
+            commands: Vec::with_capacity(opts.steps),
+            lid_rad: Vec::with_capacity(opts.steps),
+            labels: [
+                ("speed".to_string(), format!("{speed:.3}")),
+                ("yaw_deg".to_string(), format!("{yaw:.2}")),
+                ("f_ref_n".to_string(), format!("{f_ref_n:.2}")),
+            ]
+            .into_iter()
+            .collect(),
+            time_to_close_s: None,
+            unreachable_ticks: 0,
+        };
+        let start_s = robot.time_s();
+        for _ in 0..opts.steps {
+            let (state, observed) = (robot.measure(), robot.observe());
+            let frame = robot
+                .camera()
+                .ok_or_else(|| ExperimentError::Setup("the simulated arm has no camera".into()))?;
+            rec.frames.push(frame);
+            rec.lid_rad.push(robot.sim().scene().lid_rad());
+            let (theta, _) = layout.read(&state, &observed);
+            let seen = theta
+                .iter()
+                .all(|q| q.is_finite())
+                .then(|| jog.ik.hand_pose(&theta).position_m);
+            person.tick(seen, clock.now_s(), period);
+            let wanted = source.next_command(&Reading {
+                state: &state,
+                observed: &observed,
+            });
+            if source
+                .status()
+                .is_some_and(|s| s.warning.is_some_and(|w| w.contains("reach")))
+            {
+                rec.unreachable_ticks += 1;
+            }
+            // A refused command is not sent: the arm holds the last one.
+            if let Ok(passed) = filter.filter(&wanted, Some(0.0)) {
+                held = passed.command;
+            }
+            rec.state.push(state);
+            rec.commands.push(held.clone());
+            robot.apply(&held);
+            robot.advance(period);
+            clock.advance(period);
+            if rec.time_to_close_s.is_none() && robot.sim().scene().lid_rad() <= SHUT_RAD {
+                rec.time_to_close_s = Some(robot.time_s() - start_s);
+            }
+        }
+        demos.push(rec);
+    }
+    Ok((demos, calibration))
+}
+
+/// Ticks of a closed-loop run for the online update: the demonstrations'
+/// mean time to close the box, plus the run's two settling ticks (at least
+/// the update's threshold, 10 ticks, plus one).
+pub fn online_update_ticks(demos: &[MusashiDemo], period_s: f64) -> usize {
+    let times: Vec<f64> = demos.iter().filter_map(|d| d.time_to_close_s).collect();
+    let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
+    ((mean / period_s).round() as usize + 2).max(11)
+}
+
+/// One closed-loop trial's figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Trial {
+    /// The lid was shut during the run.
+    pub closed: bool,
+    /// From the run's start to the lid shut [s].
+    pub time_to_close_s: Option<f64>,
+    /// Mean `||f_t||_2` over the run [N].
+    pub mean_tension_norm_n: f64,
+    /// Mean `||l_{t+1} - l_t||_2 / dt` over the run [m/s].
+    pub mean_lvelocity_m_s: f64,
+    /// `||l_t - l_init||_2` per tick [m].
+    #[serde(skip)]
+    pub l_dist_m: Vec<f64>,
+    /// `||f_t||_2` per tick [N].
+    #[serde(skip)]
+    pub f_norm_n: Vec<f64>,
+}
+
+impl Trial {
+    /// `||l_t - l_init||_2` per tick [m].
+    pub fn l_dist(&self) -> &[f64] {
+        &self.l_dist_m
+    }
+
+    /// `||f_t||_2` per tick [N].
+    pub fn f_norm(&self) -> &[f64] {
+        &self.f_norm_n
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn trial_of(robot: &TracedMusashi, start_s: f64, period_s: f64, settle_ticks: usize) -> Trial {
+    // The settling ticks are not the run's.
+    let skip = settle_ticks.min(robot.lengths_m.len());
+    let lengths = &robot.lengths_m[skip..];
+    let tensions = &robot.tensions_n[skip..];
+    let run_start_s = start_s + settle_ticks as f64 * period_s;
+    let closed_at = robot.lid_trace[skip..]
+        .iter()
+        .find(|(_, lid)| *lid <= SHUT_RAD)
+        .map(|(t, _)| t - run_start_s);
+    let l_init = lengths.first().cloned().unwrap_or_default();
+    let speeds: Vec<f64> = lengths
+        .windows(2)
+        .map(|w| distance(&w[1], &w[0]) / period_s)
+        .collect();
+    let f_norm: Vec<f64> = tensions.iter().map(|f| norm(f)).collect();
+    Trial {
+        closed: closed_at.is_some(),
+        time_to_close_s: closed_at,
+        mean_tension_norm_n: mean(&f_norm),
+        mean_lvelocity_m_s: mean(&speeds),
+        l_dist_m: lengths.iter().map(|l| distance(l, &l_init)).collect(),
+        f_norm_n: f_norm,
+    }
+}
+
+/// One yaw of one condition.
+#[derive(Debug, Clone, Serialize)]
+pub struct YawResult {
+    /// Box yaw [deg].
+    pub yaw_deg: f64,
+    /// Trials with `p = 0`.
+    pub before: Vec<Trial>,
+    /// Trials with the `p` the online update ended with.
+    pub after: Vec<Trial>,
+    /// That `p`.
+    pub p_after: Vec<f64>,
+    /// The online run itself.
+    pub online: Trial,
+    /// `p` at every tick of the online run.
+    #[serde(skip)]
+    pub p_trail: Vec<Vec<f64>>,
+}
+
+/// The body image's figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct BodyImageMetrics {
+    /// Held-out RMS length error of the learned body image [mm].
+    pub rms_mm: f64,
+    /// Held-out RMS length error of the nominal map [mm].
+    pub nominal_rms_mm: f64,
+    /// The whole report of the babbling and the fit.
+    pub report: serde_json::Value,
+}
+
+/// RNNPB figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct MusashiTraining {
+    /// Loss of the best epoch.
+    pub final_loss: f64,
+    /// Training wall time [s].
+    pub wall_s: f64,
+    /// R^2 of a quadratic fit from `p_k` to each label.
+    pub r2_quadratic: BTreeMap<String, f64>,
+}
+
+/// One demonstration's style and figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct DemoSummary {
+    /// The demonstrator's speed [1].
+    pub speed: f64,
+    /// The body image's target tension [N].
+    pub f_ref_n: f64,
+    /// Box yaw [deg].
+    pub yaw_deg: f64,
+    /// From the first tick to the lid shut [s].
+    pub time_to_close_s: Option<f64>,
+    /// Mean `||f_t||_2` over the demonstration [N].
+    pub mean_tension_norm_n: f64,
+}
+
+/// The capture path's figures over the demonstrations.
+#[derive(Debug, Clone, Serialize)]
+pub struct CaptureMetrics {
+    /// Every demonstration, in order.
+    pub demos: Vec<DemoSummary>,
+    /// Demonstrations that shut the lid, of all.
+    pub demos_closed: (usize, usize),
+    /// Their mean time to shut it [s].
+    pub mean_time_to_close_s: f64,
+    /// Ticks the IK could not reach the tracked target, over all demonstrations.
+    pub unreachable_ticks: usize,
+    /// The tracker's calibration found at the robot's hand.
+    pub calibration: Calibration,
+    /// How far that calibration is off the tracker's true frame: the
+    /// home hand's position through one and the other [mm].
+    pub calibration_error_mm: f64,
+}
+
+/// metrics.json of `musashi-box`.
+#[derive(Debug, Clone, Serialize)]
+pub struct MusashiMetrics {
+    /// `musashi-box`.
+    pub experiment: &'static str,
+    /// Seed.
+    pub seed: u64,
+    /// RNNPB epochs.
+    pub epochs: usize,
+    /// Options.
+    pub options: MusashiOptions,
+    /// The learned body image.
+    pub body_image: BodyImageMetrics,
+    /// The demonstrations.
+    pub capture: CaptureMetrics,
+    /// Autoencoder.
+    pub autoencoder: AeMetrics,
+    /// RNNPB.
+    pub training: MusashiTraining,
+    /// `lvelocity-max` (v1, v2) and `tension-min` (f1, f2), one entry per
+    /// yaw, with kata's robust PB settings (as every experiment's).
+    pub conditions: BTreeMap<String, Vec<YawResult>>,
+    /// The same with [`horizon_pb_settings`], for comparison.
+    pub conditions_with_horizon: BTreeMap<String, Vec<YawResult>>,
+    /// Cosine of the displacements of `p` by the two `lvelocity-max` updates.
+    pub pb_trail_cosine_v1_v2: f64,
+    /// Ticks of the online runs in which `p` was updated.
+    pub online_update_ticks: usize,
+}
+
+/// Everything the experiment produced.
+pub struct MusashiOutcome {
+    /// The figures.
+    pub metrics: MusashiMetrics,
+    /// The trained `p_k`, demo order.
+    pub pks: Vec<Vec<f64>>,
+    /// Demo labels, demo order.
+    pub labels: Vec<BTreeMap<String, String>>,
+    /// A few held-out frames with their reconstructions.
+    pub frames: Vec<(Frame, Frame)>,
+    /// The control period the trials ran at [s].
+    pub period_s: f64,
+}
+
+/// What runs the policy on the simulated arm.
+struct Bench<'a> {
+    profile: &'a RobotProfile,
+    setup: &'a MusashiSetup,
+    home_command: Vec<f64>,
+    engine: &'a Engine,
+    norm: &'a Normalizer,
+    vision: &'a Vision,
+    steps: usize,
+}
+
+/// Settling ticks of a closed-loop run.
+const SETTLE_TICKS: usize = 2;
+
+impl Bench<'_> {
+    fn run(
+        &self,
+        yaw_deg: f64,
+        p: &[f64],
+        online: Option<&mut OnlinePb>,
+        noise_seed: u64,
+    ) -> Result<(RunRecord, Trial), ExperimentError> {
+        let robot = robot_at(self.setup, yaw_deg, &self.home_command, noise_seed)?;
+        let start_s = robot.time_s();
+        let period = self.profile.control_period_s();
+        let mut link =
+            LockstepLink::new(TracedMusashi::new(robot), self.profile.n_command(), period);
+        let settings = RunSettings {
+            steps: self.steps,
+            settle_ticks: SETTLE_TICKS,
+            start_command: self.home_command.clone(),
+            state_timeout_s: 1.0,
+        };
+        let mut filter = SafetyFilter::new(self.profile)?;
+        let mut perception = Perception::new(self.vision.clone(), self.profile)
+            .ok_or_else(|| ExperimentError::Setup("the profile has no camera latents".into()))?;
+        let record = run_closed_loop_seeing(
+            &mut link,
+            &mut filter,
+            self.engine,
+            self.norm,
+            p,
+            online,
+            &settings,
+            Some(&mut perception),
+        )?;
+        let robot = link.into_robot();
+        let trial = trial_of(&robot, start_s, period, SETTLE_TICKS);
+        Ok((record, trial))
+    }
+}
+
+/// The comparison's settings: kata's robust ones with term B's rollout going
+/// on a task's length (`update_ticks`) past its window and the tension cost
+/// in newtons, the units of the `||f||` it is judged by. Meant to stop a
+/// slow style's lower tension in the first seconds of the reach (the arm
+/// still low) from walking `p` to the slow styles, whose arm then stays
+/// raised the longer; chosen on seed 100, it did worse than the robust
+/// settings alone on seeds 101 and 102 (README's MusashiLarm section).
+pub fn horizon_pb_settings(
+    style: Vec<StyleTerm>,
+    region: Option<PbRegion>,
+    update_ticks: usize,
+) -> PbSettings {
+    PbSettings {
+        style_horizon_ticks: update_ticks,
+        tension_newtons: true,
+        ..PbSettings::robust(true, style, region)
+    }
+}
+
+/// Cosine of the angle between two vectors (NaN when either is zero).
+fn cosine(a: &[f64], b: &[f64]) -> f64 {
+    let dot: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+    let n = norm(a) * norm(b);
+    if n > 0.0 {
+        dot / n
+    } else {
+        f64::NAN
+    }
+}
+
+/// Run the experiment end to end.
+pub fn run(
+    opts: &MusashiOptions,
+    cancel: &AtomicBool,
+    mut on_stage: impl FnMut(&str),
+    mut on_progress: impl FnMut(&str, &TrainProgress),
+) -> Result<MusashiOutcome, ExperimentError> {
+    let profile =
+        RobotProfile::from_toml_str(PROFILE_TEXT, std::path::Path::new("builtin:musashilarm"))
+            .map_err(|e| ExperimentError::Setup(e.to_string()))?;
+    let setup =
+        MusashiSetup::from_profile(&profile).map_err(|e| ExperimentError::Setup(e.to_string()))?;
+    let period = profile.control_period_s();
+    let cache = opts
+        .cache_dir
+        .as_ref()
+        .map(|d| Cache::new(d, opts.cache_key(&profile.source_hash)));
+
+    // The body image, babbled on the arm.
+    let (image, bi_report) = match cache.as_ref().and_then(Cache::body_image) {
+        Some(kept) => kept,
+        None => {
+            on_stage("body image: babbling and fitting");
+            let babble = BabbleOptions {
+                samples: opts.body_image_samples.max(10),
+                seed: opts.seed,
+                ..BabbleOptions::default()
+            };
+            let (image, report): (BodyImage, BodyImageReport) = learn_on_sim(
+                Box::new(setup.robot(Some(opts.seed ^ 0x4249))),
+                &profile,
+                &setup.params.body,
+                &setup.home_rad(),
+                &babble,
+            )
+            .map_err(ExperimentError::Setup)?;
+            if let Some(c) = &cache {
+                c.keep_body_image(&image, &report)?;
+            }
+            let report =
+                serde_json::to_value(&report).map_err(|e| ExperimentError::Setup(e.to_string()))?;
+            (image, report)
+        }
+    };
+    let body_image = BodyImageMetrics {
+        rms_mm: bi_report["rms_mm"].as_f64().unwrap_or(f64::NAN),
+        nominal_rms_mm: bi_report["nominal_rms_mm"].as_f64().unwrap_or(f64::NAN),
+        report: bi_report,
+    };
+    let image = Arc::new(image);
+
+    // Demonstrations through the capture path.
+    on_stage("demonstrations through the tracker, IK and the body image");
+    let (demos, calibration) = record_demos(&profile, &setup, image.clone(), opts)?;
+    let mut jog = hand_jog_setup(&setup);
+    jog.learned = Some(image);
+    let home_command = jog.home_lengths_m();
+    let home_pose = jog.home_pose();
+    let through_true = room_frame().apply(&calibration.to_tracker(&home_pose));
+    let times: Vec<f64> = demos.iter().filter_map(|d| d.time_to_close_s).collect();
+    let tensions = profile.state_indices_of_kind(crate::profile::SignalKind::MuscleTension);
+    let capture = CaptureMetrics {
+        demos: demos
+            .iter()
+            .map(|d| DemoSummary {
+                speed: d.labels["speed"].parse().unwrap_or(f64::NAN),
+                f_ref_n: d.labels["f_ref_n"].parse().unwrap_or(f64::NAN),
+                yaw_deg: d.labels["yaw_deg"].parse().unwrap_or(f64::NAN),
+                time_to_close_s: d.time_to_close_s,
+                mean_tension_norm_n: mean(
+                    &d.state
+                        .iter()
+                        .map(|s| norm(&tensions.iter().map(|&i| s[i]).collect::<Vec<_>>()))
+                        .collect::<Vec<_>>(),
+                ),
+            })
+            .collect(),
+        demos_closed: (times.len(), demos.len()),
+        mean_time_to_close_s: mean(&times),
+        unreachable_ticks: demos.iter().map(|d| d.unreachable_ticks).sum(),
+        calibration,
+        calibration_error_mm: (through_true.position_m - home_pose.position_m).norm() * 1000.0,
+    };
+
+    let camera: Vec<CameraDemo<'_>> = demos
+        .iter()
+        .map(|d| CameraDemo {
+            frames: &d.frames,
+            lid_rad: &d.lid_rad,
+        })
+        .collect();
+    let Encoded {
+        vision,
+        metrics: autoencoder,
+        zs,
+        frames,
+    } = autoencode(
+        &camera,
+        opts.ae_epochs,
+        opts.seed,
+        cache.as_ref(),
+        cancel,
+        &mut on_progress,
+    )?;
+
+    // RNNPB on s = (z, f), u = l_ref.
+    let latents = profile.state_indices_of_kind(crate::profile::SignalKind::ImageLatent);
+    let episodes: Vec<Episode> = demos
+        .iter()
+        .zip(&zs)
+        .enumerate()
+        .map(|(k, (d, z))| {
+            let state = d
+                .state
+                .iter()
+                .zip(z)
+                .map(|(s, z)| {
+                    let mut s = s.clone();
+                    for (&i, v) in latents.iter().zip(z) {
+                        s[i] = *v;
+                    }
+                    s
+                })
+                .collect();
+            Episode {
+                id: format!("musashi-demo-{k:02}"),
+                labels: d.labels.clone(),
+                state,
+                command: d.commands.clone(),
+            }
+        })
+        .collect();
+    let config = TrainConfig {
+        epochs: opts.epochs,
+        seed: opts.seed,
+        pb_dim: profile.pb_dim,
+        ..TrainConfig::default()
+    };
+    let ckpt = train_rnnpb(
+        &episodes,
+        &profile,
+        config,
+        cache.as_ref(),
+        cancel,
+        &mut on_progress,
+    )?;
+    let engine = Engine::new(ckpt.params.clone());
+    let norm_ = ckpt.meta.normalizer.clone();
+    let pks: Vec<Vec<f64>> = ckpt.meta.pb.iter().map(|e| e.p.clone()).collect();
+    let training = MusashiTraining {
+        final_loss: ckpt.meta.best_loss().map_or(f64::NAN, |(l, _)| l),
+        wall_s: ckpt.meta.wall_s,
+        r2_quadratic: label_r2(&pks, &episodes, &["speed", "yaw_deg", "f_ref_n"]),
+    };
+
+    // Closed loop.
+    on_stage("closed loop: trials and online updates");
+    let bench = Bench {
+        profile: &profile,
+        setup: &setup,
+        home_command,
+        engine: &engine,
+        norm: &norm_,
+        vision: &vision,
+        steps: opts.steps,
+    };
+    let p0 = vec![0.0; profile.pb_dim];
+    let channels = Channels::from_profile(&profile);
+    let seed_of = |i: usize| episode_seed(opts.seed.wrapping_add(9_000_001), i);
+    let update_ticks = online_update_ticks(&demos, period);
+    let mut befores: Vec<Vec<Trial>> = Vec::new();
+    for (yi, &yaw) in opts.eval_yaws_deg.iter().enumerate() {
+        let mut trials = Vec::new();
+        for k in 0..opts.trials {
+            trials.push(bench.run(yaw, &p0, None, seed_of(100 * yi + k))?.1);
+        }
+        befores.push(trials);
+    }
+    type Settings<'a> = &'a dyn Fn(Vec<StyleTerm>, Option<PbRegion>) -> PbSettings;
+    let run_conditions =
+        |settings_of: Settings<'_>| -> Result<BTreeMap<String, Vec<YawResult>>, ExperimentError> {
+            let mut conditions = BTreeMap::new();
+            for (name, cost, sign) in [
+                ("lvelocity-max", StyleCost::Lvelocity, -1.0),
+                ("tension-min", StyleCost::Tension, 1.0),
+            ] {
+                let mut per_yaw = Vec::new();
+                for (yi, &yaw) in opts.eval_yaws_deg.iter().enumerate() {
+                    let style = vec![StyleTerm {
+                        cost,
+                        alpha: sign * robust_alpha(cost),
+                    }];
+                    let settings = settings_of(style, PbRegion::hull(&pks, 0.0));
+                    let mut online = OnlinePb::new(p0.clone(), settings, channels.clone());
+                    online.update_ticks = Some(update_ticks);
+                    let (record, online_trial) =
+                        bench.run(yaw, &p0, Some(&mut online), seed_of(100 * yi + 50))?;
+                    let p_after = online.p().to_vec();
+                    let mut after = Vec::new();
+                    for k in 0..opts.trials {
+                        after.push(
+                            bench
+                                .run(yaw, &p_after, None, seed_of(100 * yi + 60 + k))?
+                                .1,
+                        );
+                    }
+                    per_yaw.push(YawResult {
+                        yaw_deg: yaw,
+                        before: befores[yi].clone(),
+                        after,
+                        p_after,
+                        online: online_trial,
+                        p_trail: record.p_trail,
+                    });
+                }
+                conditions.insert(name.to_string(), per_yaw);
+            }
+            Ok(conditions)
+        };
+    let conditions = run_conditions(&|style, region| PbSettings::robust(true, style, region))?;
+    let conditions_with_horizon =
+        run_conditions(&|style, region| horizon_pb_settings(style, region, update_ticks))?;
+    let displacement =
+        |y: &YawResult| -> Vec<f64> { y.p_after.iter().zip(&p0).map(|(a, b)| a - b).collect() };
+    let v = conditions
+        .get("lvelocity-max")
+        .map(Vec::as_slice)
+        .unwrap_or_default();
+    let pb_trail_cosine_v1_v2 = match v {
+        [v1, v2, ..] => cosine(&displacement(v1), &displacement(v2)),
+        _ => f64::NAN,
+    };
+    Ok(MusashiOutcome {
+        metrics: MusashiMetrics {
+            experiment: "musashi-box",
+            seed: opts.seed,
+            epochs: opts.epochs,
+            options: opts.clone(),
+            body_image,
+            capture,
+            autoencoder,
+            training,
+            conditions,
+            conditions_with_horizon,
+            pb_trail_cosine_v1_v2,
+            online_update_ticks: update_ticks,
+        },
+        pks,
+        labels: episodes.iter().map(|e| e.labels.clone()).collect(),
+        frames,
+        period_s: period,
+    })
+}
+
+#[cfg(test)]
+mod tests;
