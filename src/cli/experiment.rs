@@ -169,17 +169,9 @@ fn run_pr2(args: &super::ExperimentArgs) -> Result<ExitCode> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let cancel = AtomicBool::new(false);
-    let mut ae_bar = ProgressLine::new("autoencoder");
-    let mut rnn_bar = ProgressLine::new("rnnpb");
-    let outcome = crate::experiment::pr2::run(&opts, &cancel, |what, p| {
-        if what == "autoencoder" {
-            ae_bar.update(p)
-        } else {
-            rnn_bar.update(p)
-        }
-    })?;
-    ae_bar.finish();
-    rnn_bar.finish();
+    let mut bars = CameraBars::new();
+    let outcome = crate::experiment::pr2::run(&opts, &cancel, |what, p| bars.update(what, p))?;
+    bars.finish();
     let files = write_pr2(&args.out, &outcome)?;
     let m = &outcome.metrics;
     eprintln!(
@@ -225,22 +217,14 @@ fn run_musashi(args: &super::ExperimentArgs) -> Result<ExitCode> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let cancel = AtomicBool::new(false);
     let start = std::time::Instant::now();
-    let mut ae_bar = ProgressLine::new("autoencoder");
-    let mut rnn_bar = ProgressLine::new("rnnpb");
+    let mut bars = CameraBars::new();
     let outcome = crate::experiment::musashi::run(
         &opts,
         &cancel,
         |stage| eprintln!("[{:6.1} s] {stage}", start.elapsed().as_secs_f64()),
-        |what, p| {
-            if what == "autoencoder" {
-                ae_bar.update(p)
-            } else {
-                rnn_bar.update(p)
-            }
-        },
+        |what, p| bars.update(what, p),
     )?;
-    ae_bar.finish();
-    rnn_bar.finish();
+    bars.finish();
     let files = write_musashi(&args.out, &outcome)?;
     let m = &outcome.metrics;
     eprintln!(
@@ -263,6 +247,36 @@ fn run_musashi(args: &super::ExperimentArgs) -> Result<ExitCode> {
         args.out.join("report.md").display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The two progress lines of a camera experiment: the autoencoder's and
+/// the RNNPB's.
+struct CameraBars {
+    autoencoder: ProgressLine,
+    rnnpb: ProgressLine,
+}
+
+impl CameraBars {
+    fn new() -> Self {
+        CameraBars {
+            autoencoder: ProgressLine::new("autoencoder"),
+            rnnpb: ProgressLine::new("rnnpb"),
+        }
+    }
+
+    /// Progress of the stage `what` names (`autoencoder`, else the RNNPB).
+    fn update(&mut self, what: &str, p: &crate::model::train::TrainProgress) {
+        if what == "autoencoder" {
+            self.autoencoder.update(p)
+        } else {
+            self.rnnpb.update(p)
+        }
+    }
+
+    fn finish(&mut self) {
+        self.autoencoder.finish();
+        self.rnnpb.finish();
+    }
 }
 
 /// One line per acceptance check on stderr.

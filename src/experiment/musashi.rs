@@ -19,7 +19,9 @@ use serde::Serialize;
 
 use super::body_image::{learn_on_sim, BabbleOptions, BodyImageReport};
 use super::metrics::distance;
-use super::pipeline::{autoencode, label_r2, train_rnnpb, AeMetrics, Cache, CameraDemo, Encoded};
+use super::pipeline::{
+    autoencode, train_rnnpb, AeMetrics, Cache, CameraDemo, Encoded, RnnpbMetrics, TrainedRnnpb,
+};
 use super::ExperimentError;
 use crate::clock::{Clock, ManualClock};
 use crate::control::perception::Perception;
@@ -32,7 +34,7 @@ use crate::model::norm::Normalizer;
 use crate::model::pb::{
     robust_alpha, Channels, OnlinePb, PbRegion, PbSettings, StyleCost, StyleTerm,
 };
-use crate::model::train::{TrainConfig, TrainProgress};
+use crate::model::train::TrainProgress;
 use crate::model::vision::Vision;
 use crate::profile::RobotProfile;
 use crate::robots::musashi::hand_jog_setup;
@@ -47,6 +49,9 @@ use crate::teleop::{CommandSource, Reading};
 use crate::wire::image::Frame;
 
 pub mod report;
+
+/// One yaw of one condition.
+pub type YawResult = super::pipeline::YawResult<Trial>;
 
 /// The built-in profile the experiment runs on.
 pub const PROFILE_TEXT: &str = include_str!("../../profiles/musashilarm.toml");
@@ -426,24 +431,6 @@ fn trial_of(robot: &TracedMusashi, start_s: f64, period_s: f64, settle_ticks: us
     }
 }
 
-/// One yaw of one condition.
-#[derive(Debug, Clone, Serialize)]
-pub struct YawResult {
-    /// Box yaw [deg].
-    pub yaw_deg: f64,
-    /// Trials with `p = 0`.
-    pub before: Vec<Trial>,
-    /// Trials with the `p` the online update ended with.
-    pub after: Vec<Trial>,
-    /// That `p`.
-    pub p_after: Vec<f64>,
-    /// The online run itself.
-    pub online: Trial,
-    /// `p` at every tick of the online run.
-    #[serde(skip)]
-    pub p_trail: Vec<Vec<f64>>,
-}
-
 /// The body image's figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct BodyImageMetrics {
@@ -453,17 +440,6 @@ pub struct BodyImageMetrics {
     pub nominal_rms_mm: f64,
     /// The whole report of the babbling and the fit.
     pub report: serde_json::Value,
-}
-
-/// RNNPB figures.
-#[derive(Debug, Clone, Serialize)]
-pub struct MusashiTraining {
-    /// Loss of the best epoch.
-    pub final_loss: f64,
-    /// Training wall time [s].
-    pub wall_s: f64,
-    /// R^2 of a quadratic fit from `p_k` to each label.
-    pub r2_quadratic: BTreeMap<String, f64>,
 }
 
 /// One demonstration's style and figures.
@@ -517,7 +493,7 @@ pub struct MusashiMetrics {
     /// Autoencoder.
     pub autoencoder: AeMetrics,
     /// RNNPB.
-    pub training: MusashiTraining,
+    pub training: RnnpbMetrics,
     /// `lvelocity-max` (v1, v2) and `tension-min` (f1, f2), one entry per
     /// yaw, with kata's robust PB settings (as every experiment's).
     pub conditions: BTreeMap<String, Vec<YawResult>>,
@@ -757,28 +733,21 @@ pub fn run(
             }
         })
         .collect();
-    let config = TrainConfig {
-        epochs: opts.epochs,
-        seed: opts.seed,
-        pb_dim: profile.pb_dim,
-        ..TrainConfig::default()
-    };
-    let ckpt = train_rnnpb(
+    let TrainedRnnpb {
+        engine,
+        normalizer: norm_,
+        pks,
+        metrics: training,
+    } = train_rnnpb(
         &episodes,
         &profile,
-        config,
+        opts.epochs,
+        opts.seed,
+        &["speed", "yaw_deg", "f_ref_n"],
         cache.as_ref(),
         cancel,
         &mut on_progress,
     )?;
-    let engine = Engine::new(ckpt.params.clone());
-    let norm_ = ckpt.meta.normalizer.clone();
-    let pks: Vec<Vec<f64>> = ckpt.meta.pb.iter().map(|e| e.p.clone()).collect();
-    let training = MusashiTraining {
-        final_loss: ckpt.meta.best_loss().map_or(f64::NAN, |(l, _)| l),
-        wall_s: ckpt.meta.wall_s,
-        r2_quadratic: label_r2(&pks, &episodes, &["speed", "yaw_deg", "f_ref_n"]),
-    };
 
     // Closed loop.
     on_stage("closed loop: trials and online updates");

@@ -14,6 +14,8 @@ use super::metrics::{fit_linear, r2_quadratic};
 use super::ExperimentError;
 use crate::episode::Episode;
 use crate::model::checkpoint::Checkpoint;
+use crate::model::engine::Engine;
+use crate::model::norm::Normalizer;
 use crate::model::train::{TrainConfig, TrainProgress, Trainer};
 use crate::model::vision::{Vision, VisionTraining};
 use crate::profile::RobotProfile;
@@ -37,6 +39,48 @@ pub struct AeMetrics {
     pub images_per_s: f64,
     /// Loss per epoch.
     pub loss_history: Vec<f64>,
+}
+
+/// One box yaw of one PB-update condition of a camera experiment, its
+/// trials of type `T`.
+#[derive(Debug, Clone, Serialize)]
+pub struct YawResult<T> {
+    /// Box yaw [deg].
+    pub yaw_deg: f64,
+    /// Trials with `p = 0`.
+    pub before: Vec<T>,
+    /// Trials with the `p` the online update ended with.
+    pub after: Vec<T>,
+    /// That `p`.
+    pub p_after: Vec<f64>,
+    /// The online run itself.
+    pub online: T,
+    /// `p` at every tick of the online run.
+    #[serde(skip)]
+    pub p_trail: Vec<Vec<f64>>,
+}
+
+/// RNNPB figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct RnnpbMetrics {
+    /// Loss of the best epoch.
+    pub final_loss: f64,
+    /// Training wall time [s].
+    pub wall_s: f64,
+    /// R^2 of a quadratic fit from `p_k` to each label.
+    pub r2_quadratic: BTreeMap<String, f64>,
+}
+
+impl RnnpbMetrics {
+    /// The figures of `ckpt`, trained on `episodes`, for `labels`.
+    pub fn of(ckpt: &Checkpoint, episodes: &[Episode], labels: &[&str]) -> Self {
+        let pks: Vec<Vec<f64>> = ckpt.meta.pb.iter().map(|e| e.p.clone()).collect();
+        RnnpbMetrics {
+            final_loss: ckpt.meta.best_loss().map_or(f64::NAN, |(l, _)| l),
+            wall_s: ckpt.meta.wall_s,
+            r2_quadratic: label_r2(&pks, episodes, labels),
+        }
+    }
 }
 
 /// One demonstration's camera: its frames and the lid's angle at each
@@ -154,32 +198,62 @@ pub fn autoencode(
     })
 }
 
-/// Train (or take from `cache`) the RNNPB on `episodes` for `profile`.
+/// A trained RNNPB ready to run, with its figures.
+pub struct TrainedRnnpb {
+    /// The network.
+    pub engine: Engine,
+    /// Its normaliser.
+    pub normalizer: Normalizer,
+    /// The trained `p_k`, episode order.
+    pub pks: Vec<Vec<f64>>,
+    /// Its figures, R^2 for the labels asked.
+    pub metrics: RnnpbMetrics,
+}
+
+/// Train (or take from `cache`) the RNNPB on `episodes` for `profile`, for
+/// at most `epochs` from `seed`; its `p_k` judged against `labels`.
+#[allow(clippy::too_many_arguments)]
 pub fn train_rnnpb(
     episodes: &[Episode],
     profile: &RobotProfile,
-    config: TrainConfig,
+    epochs: usize,
+    seed: u64,
+    labels: &[&str],
     cache: Option<&Cache>,
     cancel: &AtomicBool,
     on_progress: &mut impl FnMut(&str, &TrainProgress),
-) -> Result<Checkpoint, ExperimentError> {
-    if let Some(c) = cache.and_then(Cache::rnnpb) {
-        return Ok(c);
-    }
-    let start = Instant::now();
-    let mut trainer = Trainer::new(episodes, profile.n_state(), config);
-    if !trainer.run(cancel, |_, p| {
-        on_progress("rnnpb", p);
-        true
-    }) {
-        return Err(ExperimentError::Cancelled);
-    }
-    let wall_s = start.elapsed().as_secs_f64();
-    let ckpt = trainer.to_checkpoint(episodes, &profile.name, &profile.source_hash, wall_s);
-    if let Some(c) = cache {
-        c.keep_rnnpb(&ckpt)?;
-    }
-    Ok(ckpt)
+) -> Result<TrainedRnnpb, ExperimentError> {
+    let ckpt = match cache.and_then(Cache::rnnpb) {
+        Some(c) => c,
+        None => {
+            let config = TrainConfig {
+                epochs,
+                seed,
+                pb_dim: profile.pb_dim,
+                ..TrainConfig::default()
+            };
+            let start = Instant::now();
+            let mut trainer = Trainer::new(episodes, profile.n_state(), config);
+            if !trainer.run(cancel, |_, p| {
+                on_progress("rnnpb", p);
+                true
+            }) {
+                return Err(ExperimentError::Cancelled);
+            }
+            let wall_s = start.elapsed().as_secs_f64();
+            let ckpt = trainer.to_checkpoint(episodes, &profile.name, &profile.source_hash, wall_s);
+            if let Some(c) = cache {
+                c.keep_rnnpb(&ckpt)?;
+            }
+            ckpt
+        }
+    };
+    Ok(TrainedRnnpb {
+        engine: Engine::new(ckpt.params.clone()),
+        normalizer: ckpt.meta.normalizer.clone(),
+        pks: ckpt.meta.pb.iter().map(|e| e.p.clone()).collect(),
+        metrics: RnnpbMetrics::of(&ckpt, episodes, labels),
+    })
 }
 
 /// R^2 of a quadratic fit from the trained `p_k` to each of `labels`.

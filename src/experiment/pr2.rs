@@ -15,7 +15,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::metrics::distance;
-use super::pipeline::{autoencode, label_r2, train_rnnpb, Cache, CameraDemo, Encoded};
+use super::pipeline::{
+    autoencode, train_rnnpb, Cache, CameraDemo, Encoded, RnnpbMetrics, TrainedRnnpb,
+};
 use super::ExperimentError;
 use crate::control::{run_closed_loop, RunRecord, RunSettings};
 use crate::episode::Episode;
@@ -23,7 +25,7 @@ use crate::link::safety::SafetyFilter;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{robust_alpha, Channels, OnlinePb, PbSettings, StyleCost, StyleTerm};
-use crate::model::train::{TrainConfig, TrainProgress};
+use crate::model::train::TrainProgress;
 use crate::model::vision::Vision;
 use crate::profile::RobotProfile;
 use crate::sim::box_scene::SceneCommand;
@@ -39,6 +41,9 @@ use crate::wire::image::Frame;
 pub mod report;
 
 pub use super::pipeline::AeMetrics;
+
+/// One yaw of one condition.
+pub type YawResult = super::pipeline::YawResult<Trial>;
 
 /// The built-in profile the experiment runs on.
 pub const PROFILE_TEXT: &str = include_str!("../../profiles/pr2.toml");
@@ -402,24 +407,6 @@ fn trial_of(ran: &Ran, period_s: f64, settle_s: f64, arms: &Pr2Arms, yaw_deg: f6
     }
 }
 
-/// One yaw of one condition.
-#[derive(Debug, Clone, Serialize)]
-pub struct YawResult {
-    /// Box yaw [deg].
-    pub yaw_deg: f64,
-    /// Trials with `p = 0`.
-    pub before: Vec<Trial>,
-    /// Trials with the `p` the online update ended with.
-    pub after: Vec<Trial>,
-    /// That `p`.
-    pub p_after: Vec<f64>,
-    /// The online run itself.
-    pub online: Trial,
-    /// `p` at every tick of the online run.
-    #[serde(skip)]
-    pub p_trail: Vec<Vec<f64>>,
-}
-
 /// The disturbance trial.
 #[derive(Debug, Clone, Serialize)]
 pub struct Disturbance {
@@ -429,17 +416,6 @@ pub struct Disturbance {
     pub reopened: bool,
     /// From the disturbance to the lid passing the vertical again [s].
     pub time_to_reopen_s: Option<f64>,
-}
-
-/// RNNPB figures.
-#[derive(Debug, Clone, Serialize)]
-pub struct Pr2Training {
-    /// Loss of the last epoch.
-    pub final_loss: f64,
-    /// Training wall time [s].
-    pub wall_s: f64,
-    /// R^2 of a quadratic fit from `p_k` to each label.
-    pub r2_quadratic: BTreeMap<String, f64>,
 }
 
 /// metrics.json of `pr2-box`.
@@ -456,7 +432,7 @@ pub struct Pr2Metrics {
     /// Autoencoder.
     pub autoencoder: AeMetrics,
     /// RNNPB.
-    pub training: Pr2Training,
+    pub training: RnnpbMetrics,
     /// `jvelocity-max` and `jvelocity-min`, one entry per yaw.
     pub conditions: BTreeMap<String, Vec<YawResult>>,
     /// The disturbance trial.
@@ -545,29 +521,21 @@ pub fn run(
             command: d.commands.clone(),
         })
         .collect();
-    let config = TrainConfig {
-        epochs: opts.epochs,
-        seed: opts.seed,
-        pb_dim: profile.pb_dim,
-        ..TrainConfig::default()
-    };
-    let ckpt = train_rnnpb(
+    let TrainedRnnpb {
+        engine,
+        normalizer: norm,
+        pks,
+        metrics: training,
+    } = train_rnnpb(
         &episodes,
         &profile,
-        config,
+        opts.epochs,
+        opts.seed,
+        &["speed", "yaw_deg"],
         cache.as_ref(),
         cancel,
         &mut on_progress,
     )?;
-    let wall_s = ckpt.meta.wall_s;
-    let engine = Engine::new(ckpt.params.clone());
-    let norm = ckpt.meta.normalizer.clone();
-    let pks: Vec<Vec<f64>> = ckpt.meta.pb.iter().map(|e| e.p.clone()).collect();
-    let training = Pr2Training {
-        final_loss: ckpt.meta.best_loss().map_or(f64::NAN, |(l, _)| l),
-        wall_s,
-        r2_quadratic: label_r2(&pks, &episodes, &["speed", "yaw_deg"]),
-    };
 
     // Closed loop.
     let bench = Bench {

@@ -10,11 +10,9 @@ use std::path::{Path, PathBuf};
 use super::{MusashiMetrics, MusashiOutcome, Trial, YawResult};
 use crate::experiment::metrics::Check;
 use crate::experiment::report::trials::{
-    before_after_lines, series_csv, write_file, write_frame_sheet,
+    before_after_lines, series_csv, write_file, write_frame_sheet, write_pb_space,
 };
-use crate::experiment::report::{
-    fmt_opt, markdown_table, plot_panels, plot_pb_space, PbPoint, SeriesPanel, UpdatedPb,
-};
+use crate::experiment::report::{fmt_opt, markdown_table, plot_panels, SeriesPanel};
 use crate::experiment::ExperimentError;
 
 /// Mean time to close over `trials`; `None` unless every one closed.
@@ -205,43 +203,13 @@ pub fn write_musashi(
         .map_err(|e| ExperimentError::write(&dir.join("metrics.json"), e))?;
     files.push(write_file(&dir.join("metrics.json"), &json)?);
 
-    let points: Vec<PbPoint> = outcome
-        .pks
-        .iter()
-        .zip(&outcome.labels)
-        .map(|(p, l)| {
-            let num =
-                |key: &str| -> f64 { l.get(key).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN) };
-            let (speed, yaw) = (num("speed"), num("yaw_deg"));
-            let bin = if speed < 0.83 {
-                "slow (<0.83)"
-            } else if speed < 1.07 {
-                "medium"
-            } else {
-                "fast (>=1.07)"
-            };
-            PbPoint {
-                label: format!("{speed:.2}x {yaw:.0}deg"),
-                p: p.clone(),
-                group: format!("speed {bin}"),
-            }
-        })
-        .collect();
-    let updated: Vec<UpdatedPb> = m
-        .conditions
-        .iter()
-        .flat_map(|(name, ys)| {
-            ys.iter().map(move |y| UpdatedPb {
-                condition: format!("{name} {:.0}deg", y.yaw_deg),
-                p: y.p_after.clone(),
-                trail: y.p_trail.clone(),
-            })
-        })
-        .collect();
-    files.extend(
-        plot_pb_space(&dir.join("pb_space"), &points, &updated)
-            .map_err(|e| ExperimentError::write(&dir.join("pb_space"), e))?,
-    );
+    files.extend(write_pb_space(
+        dir,
+        &outcome.pks,
+        &outcome.labels,
+        [0.83, 1.07],
+        &m.conditions,
+    )?);
 
     for (stem, name, series, title, unit) in [
         (

@@ -6,14 +6,12 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::{Pr2Metrics, Pr2Outcome, Trial, YawResult};
+use super::{Pr2Metrics, Pr2Outcome, Trial};
 use crate::experiment::metrics::Check;
 use crate::experiment::report::trials::{
-    before_after_lines, series_csv, write_file, write_frame_sheet,
+    before_after_lines, series_csv, write_file, write_frame_sheet, write_pb_space,
 };
-use crate::experiment::report::{
-    fmt_opt, markdown_table, plot_panels, plot_pb_space, PbPoint, SeriesPanel, UpdatedPb,
-};
+use crate::experiment::report::{fmt_opt, markdown_table, plot_panels, SeriesPanel};
 use crate::experiment::ExperimentError;
 
 fn mean_time(trials: &[Trial]) -> Option<f64> {
@@ -139,48 +137,13 @@ pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, Exper
     files.push(write_file(&dir.join("metrics.json"), &json)?);
 
     // The PB space: every p_k, coloured by its speed bin, and the online trails.
-    let points: Vec<PbPoint> = outcome
-        .pks
-        .iter()
-        .zip(&outcome.labels)
-        .map(|(p, l)| {
-            let speed: f64 = l
-                .get("speed")
-                .and_then(|s| s.parse().ok())
-                .unwrap_or(f64::NAN);
-            let yaw: f64 = l
-                .get("yaw_deg")
-                .and_then(|s| s.parse().ok())
-                .unwrap_or(f64::NAN);
-            let bin = if speed < 0.93 {
-                "slow (<0.93)"
-            } else if speed < 1.27 {
-                "medium"
-            } else {
-                "fast (>=1.27)"
-            };
-            PbPoint {
-                label: format!("{speed:.2}x {yaw:.0}deg"),
-                p: p.clone(),
-                group: format!("speed {bin}"),
-            }
-        })
-        .collect();
-    let updated: Vec<UpdatedPb> = m
-        .conditions
-        .iter()
-        .flat_map(|(name, ys)| {
-            ys.iter().map(move |y: &YawResult| UpdatedPb {
-                condition: format!("{name} {:.0}deg", y.yaw_deg),
-                p: y.p_after.clone(),
-                trail: y.p_trail.clone(),
-            })
-        })
-        .collect();
-    files.extend(
-        plot_pb_space(&dir.join("pb_space"), &points, &updated)
-            .map_err(|e| ExperimentError::write(&dir.join("pb_space"), e))?,
-    );
+    files.extend(write_pb_space(
+        dir,
+        &outcome.pks,
+        &outcome.labels,
+        [0.93, 1.27],
+        &m.conditions,
+    )?);
 
     // ||theta_t - theta_init||_2 of every trial, one column each.
     let mut columns: Vec<(String, &[f64])> = Vec::new();

@@ -5,7 +5,10 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::SeriesLine;
+use std::collections::BTreeMap;
+
+use super::{plot_pb_space, PbPoint, SeriesLine, UpdatedPb};
+use crate::experiment::pipeline::YawResult;
 use crate::experiment::ExperimentError;
 use crate::wire::image::{encode_png, Frame};
 
@@ -73,6 +76,53 @@ pub fn series_csv(columns: &[(String, &[f64])]) -> String {
         csv.push('\n');
     }
     csv
+}
+
+/// The PB space (`pb_space.png` and `.svg` in `dir`): every trained `p_k`,
+/// labelled by its demonstration's speed and box yaw and coloured by its
+/// speed, below `speed_bins[0]`, below `speed_bins[1]` or above; and every
+/// online update's trail and end, per condition and yaw.
+pub fn write_pb_space<T>(
+    dir: &Path,
+    pks: &[Vec<f64>],
+    labels: &[BTreeMap<String, String>],
+    speed_bins: [f64; 2],
+    conditions: &BTreeMap<String, Vec<YawResult<T>>>,
+) -> Result<Vec<PathBuf>, ExperimentError> {
+    let points: Vec<PbPoint> = pks
+        .iter()
+        .zip(labels)
+        .map(|(p, l)| {
+            let num =
+                |key: &str| -> f64 { l.get(key).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN) };
+            let (speed, yaw) = (num("speed"), num("yaw_deg"));
+            let [slow, fast] = speed_bins;
+            let bin = if speed < slow {
+                format!("slow (<{slow})")
+            } else if speed < fast {
+                "medium".to_string()
+            } else {
+                format!("fast (>={fast})")
+            };
+            PbPoint {
+                label: format!("{speed:.2}x {yaw:.0}deg"),
+                p: p.clone(),
+                group: format!("speed {bin}"),
+            }
+        })
+        .collect();
+    let updated: Vec<UpdatedPb> = conditions
+        .iter()
+        .flat_map(|(name, ys)| {
+            ys.iter().map(move |y| UpdatedPb {
+                condition: format!("{name} {:.0}deg", y.yaw_deg),
+                p: y.p_after.clone(),
+                trail: y.p_trail.clone(),
+            })
+        })
+        .collect();
+    let stem = dir.join("pb_space");
+    plot_pb_space(&stem, &points, &updated).map_err(|e| ExperimentError::write(&stem, e))
 }
 
 /// Camera frames (top row) over their reconstructions (bottom row), as one
