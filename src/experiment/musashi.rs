@@ -315,8 +315,7 @@ pub fn record_demos(
             time_to_close_s: None,
             unreachable_ticks: 0,
         };
-        let start_s = robot.time_s();
-        for _ in 0..opts.steps {
+        for tick in 0..opts.steps {
             let (state, observed) = (robot.measure(), robot.observe());
             let frame = robot
                 .camera()
@@ -349,7 +348,9 @@ pub fn record_demos(
             robot.advance(period);
             clock.advance(period);
             if rec.time_to_close_s.is_none() && robot.sim().scene().lid_rad() <= SHUT_RAD {
-                rec.time_to_close_s = Some(robot.time_s() - start_s);
+                // Whole ticks: robot time summed tick by tick drifts by
+                // 1e-15 s, which a comparison of times must not see.
+                rec.time_to_close_s = Some((tick + 1) as f64 * period);
             }
         }
         demos.push(rec);
@@ -405,16 +406,17 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
-fn trial_of(robot: &TracedMusashi, start_s: f64, period_s: f64, settle_ticks: usize) -> Trial {
+fn trial_of(robot: &TracedMusashi, period_s: f64, settle_ticks: usize) -> Trial {
     // The settling ticks are not the run's.
     let skip = settle_ticks.min(robot.lengths_m.len());
     let lengths = &robot.lengths_m[skip..];
     let tensions = &robot.tensions_n[skip..];
-    let run_start_s = start_s + settle_ticks as f64 * period_s;
+    // In whole ticks (each trace entry is one tick's advance): robot time
+    // summed tick by tick drifts by 1e-15 s, which the 20% check must not see.
     let closed_at = robot.lid_trace[skip..]
         .iter()
-        .find(|(_, lid)| *lid <= SHUT_RAD)
-        .map(|(t, _)| t - run_start_s);
+        .position(|(_, lid)| *lid <= SHUT_RAD)
+        .map(|i| (i + 1) as f64 * period_s);
     let l_init = lengths.first().cloned().unwrap_or_default();
     let speeds: Vec<f64> = lengths
         .windows(2)
@@ -542,7 +544,6 @@ impl Bench<'_> {
         noise_seed: u64,
     ) -> Result<(RunRecord, Trial), ExperimentError> {
         let robot = robot_at(self.setup, yaw_deg, &self.home_command, noise_seed)?;
-        let start_s = robot.time_s();
         let period = self.profile.control_period_s();
         let mut link =
             LockstepLink::new(TracedMusashi::new(robot), self.profile.n_command(), period);
@@ -566,7 +567,7 @@ impl Bench<'_> {
             Some(&mut perception),
         )?;
         let robot = link.into_robot();
-        let trial = trial_of(&robot, start_s, period, SETTLE_TICKS);
+        let trial = trial_of(&robot, period, SETTLE_TICKS);
         Ok((record, trial))
     }
 }

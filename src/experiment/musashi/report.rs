@@ -58,7 +58,8 @@ pub fn acceptance(m: &MusashiMetrics) -> Vec<Check> {
     let mut parts = Vec::new();
     for y in yaws(m, "lvelocity-max") {
         let (b, a) = (mean_time(&y.before), mean_time(&y.after));
-        ok &= matches!((b, a), (Some(b), Some(a)) if a <= 0.8 * b);
+        // 1e-9 s: three equal times' mean is not exactly the time.
+        ok &= matches!((b, a), (Some(b), Some(a)) if a <= 0.8 * b + 1e-9);
         parts.push(format!(
             "yaw {:.0}: {} -> {} s",
             y.yaw_deg,

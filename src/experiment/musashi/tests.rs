@@ -62,7 +62,7 @@ fn a_trial_is_measured_after_the_settling_ticks() {
         traced.lengths_m.push(l.clone());
         traced.tensions_n.push(vec![3.0, 4.0 + k as f64]);
     }
-    let trial = trial_of(&traced, 0.0, period, 2);
+    let trial = trial_of(&traced, period, 2);
     assert!(trial.closed);
     // Shut at 0.8 s, the run starting after two ticks (0.4 s).
     assert!((trial.time_to_close_s.unwrap() - 0.4).abs() < 1e-9);
