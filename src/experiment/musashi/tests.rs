@@ -9,38 +9,44 @@ fn arm() -> (RobotProfile, MusashiSetup) {
 }
 
 /// Demonstrations through the tracker stream, its calibration, the IK and
-/// a body image close the box at every drawn yaw, a faster demonstrator
-/// sooner, and record the profile's state and commands at each tick.
+/// a body image close the box at every drawn yaw, a fast demonstrator
+/// sooner than a slow one at the same yaws, and record the profile's state
+/// and commands at each tick.
 #[test]
 fn demonstrations_through_the_tracker_close_the_box_faster_when_faster() {
     let (profile, setup) = arm();
     let image = Arc::new(BodyImage::untrained(&setup.params.body, 8, 1).unwrap());
-    let opts = MusashiOptions {
-        demos: 4,
+    // The same seed draws the same yaws for both.
+    let at = |speed_range: [f64; 2]| MusashiOptions {
+        demos: 2,
+        speed_range,
         ..MusashiOptions::paper(11, 1)
     };
-    let (demos, calibration) = record_demos(&profile, &setup, image, &opts).unwrap();
-    // Found on the controller held at the hand, in the room's frame.
-    calibration.check().unwrap();
-    assert!(Calibration::default() != calibration);
-    let mut by_speed: Vec<(f64, f64)> = Vec::new();
-    for d in &demos {
-        assert_eq!(d.frames.len(), opts.steps);
-        assert_eq!(d.state.len(), opts.steps);
-        assert!(d.state.iter().all(|s| s.len() == profile.n_state()));
-        assert!(d.commands.iter().flatten().all(|l| l.is_finite()));
-        let t = d
-            .time_to_close_s
-            .unwrap_or_else(|| panic!("the lid stayed open: {:?}", d.labels));
-        by_speed.push((d.labels["speed"].parse().unwrap(), t));
-        // The lengths sent move: the arm was driven, not held.
-        let first = &d.commands[0];
-        assert!(d.commands.iter().any(|c| distance(c, first) > 0.005));
+    let mut times = Vec::new();
+    for opts in [at([0.6, 0.65]), at([1.25, 1.3])] {
+        let (demos, calibration) = record_demos(&profile, &setup, image.clone(), &opts).unwrap();
+        // Found on the controller held at the hand, in the room's frame.
+        calibration.check().unwrap();
+        assert!(Calibration::default() != calibration);
+        let mut closed = Vec::new();
+        for d in &demos {
+            assert_eq!(d.frames.len(), opts.steps);
+            assert_eq!(d.state.len(), opts.steps);
+            assert!(d.state.iter().all(|s| s.len() == profile.n_state()));
+            assert!(d.commands.iter().flatten().all(|l| l.is_finite()));
+            // The lengths sent move: the arm was driven, not held.
+            let first = &d.commands[0];
+            assert!(d.commands.iter().any(|c| distance(c, first) > 0.005));
+            closed.push(
+                d.time_to_close_s
+                    .unwrap_or_else(|| panic!("the lid stayed open: {:?}", d.labels)),
+            );
+        }
+        times.push(closed);
     }
-    by_speed.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (slow, fast) = (by_speed[0], by_speed[by_speed.len() - 1]);
-    assert!(fast.0 > slow.0 + 0.1, "{by_speed:?}");
-    assert!(fast.1 < slow.1, "{by_speed:?}");
+    let slowest_fast = times[1].iter().copied().fold(f64::MIN, f64::max);
+    let fastest_slow = times[0].iter().copied().fold(f64::MAX, f64::min);
+    assert!(slowest_fast < fastest_slow, "{times:?}");
 }
 
 /// A trial's figures come from the traces after the settling ticks: the

@@ -201,6 +201,10 @@ mod tests {
     use super::*;
     use crate::teleop::tracker::PoseSource;
 
+    /// The most the tremor and jitter can put a pose off its target: three
+    /// axes of at most 1.5 x TREMOR_M of waves and JITTER_M each [m].
+    const MOST_OFF_M: f64 = 1.8 * (1.5 * TREMOR_M + JITTER_M);
+
     fn home() -> HandPose {
         HandPose {
             position_m: Vector3::new(0.3, 0.1, -0.2),
@@ -222,7 +226,7 @@ mod tests {
         assert!((s.pose.position_m - home().position_m).norm() > 0.5);
         let c = Calibration::from_pair(&s.pose, &home());
         let back = room_frame().apply(&s.pose);
-        assert!((back.position_m - home().position_m).norm() < 2.0 * TREMOR_M);
+        assert!((back.position_m - home().position_m).norm() < MOST_OFF_M);
         // The calibration found on one pose maps the next ones near the hand.
         person.hold(&home(), 1.0, 1.5);
         let next = c.apply(&slot.latest().unwrap().pose);
@@ -243,7 +247,7 @@ mod tests {
         assert_eq!(slot.counts().received - before, 18);
         let latest = room_frame().apply(&slot.latest().unwrap().pose);
         let target = person.hand().target_m();
-        assert!((latest.position_m - target).norm() < 2.0 * TREMOR_M);
+        assert!((latest.position_m - target).norm() < MOST_OFF_M);
         assert!((target - home().position_m).norm() > 0.005);
     }
 }
