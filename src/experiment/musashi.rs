@@ -16,7 +16,7 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use super::body_image::{learn_on_sim, BabbleOptions, BodyImageReport};
-use super::metrics::distance;
+use super::metrics::{distance, mean_force_n};
 use super::pipeline::{
     autoencode, train_rnnpb, AeMetrics, Cache, CameraDemo, Encoded, RnnpbMetrics, TrainedRnnpb,
 };
@@ -472,36 +472,13 @@ pub fn run(
 
     // Demonstrations through the capture path.
     on_stage("demonstrations through the tracker, IK and the body image");
-    let (demos, calibration) = record_demos(&profile, &setup, image.clone(), opts)?;
     let mut jog = hand_jog_setup(&setup);
     jog.learned = Some(image);
+    let jog = Arc::new(jog);
+    let (demos, calibration) = record_demos(&profile, &setup, jog.clone(), opts)?;
     let home_command = jog.home_lengths_m();
     let home_pose = jog.home_pose();
     let through_true = room_frame().apply(&calibration.to_tracker(&home_pose));
-    let times: Vec<f64> = demos.iter().filter_map(|d| d.time_to_close_s).collect();
-    let tensions = profile.state_indices_of_kind(crate::profile::SignalKind::MuscleTension);
-    let capture = CaptureMetrics {
-        demos: demos
-            .iter()
-            .map(|d| DemoSummary {
-                speed: d.labels["speed"].parse().unwrap_or(f64::NAN),
-                f_ref_n: d.labels["f_ref_n"].parse().unwrap_or(f64::NAN),
-                yaw_deg: d.labels["yaw_deg"].parse().unwrap_or(f64::NAN),
-                time_to_close_s: d.time_to_close_s,
-                mean_tension_norm_n: mean(
-                    &d.state
-                        .iter()
-                        .map(|s| norm(&tensions.iter().map(|&i| s[i]).collect::<Vec<_>>()))
-                        .collect::<Vec<_>>(),
-                ),
-            })
-            .collect(),
-        demos_closed: (times.len(), demos.len()),
-        mean_time_to_close_s: mean(&times),
-        unreachable_ticks: demos.iter().map(|d| d.unreachable_ticks).sum(),
-        calibration,
-        calibration_error_mm: (through_true.position_m - home_pose.position_m).norm() * 1000.0,
-    };
 
     let camera: Vec<CameraDemo<'_>> = demos
         .iter()
@@ -551,6 +528,26 @@ pub fn run(
             }
         })
         .collect();
+    let times: Vec<f64> = demos.iter().filter_map(|d| d.time_to_close_s).collect();
+    let label = |e: &Episode, key: &str| e.label_f64(key).unwrap_or(f64::NAN);
+    let capture = CaptureMetrics {
+        demos: episodes
+            .iter()
+            .zip(&demos)
+            .map(|(e, d)| DemoSummary {
+                speed: label(e, "speed"),
+                f_ref_n: label(e, "f_ref_n"),
+                yaw_deg: label(e, "yaw_deg"),
+                time_to_close_s: d.time_to_close_s,
+                mean_tension_norm_n: mean_force_n(&profile, e),
+            })
+            .collect(),
+        demos_closed: (times.len(), demos.len()),
+        mean_time_to_close_s: mean(&times),
+        unreachable_ticks: demos.iter().map(|d| d.unreachable_ticks).sum(),
+        calibration,
+        calibration_error_mm: (through_true.position_m - home_pose.position_m).norm() * 1000.0,
+    };
     let TrainedRnnpb {
         engine,
         normalizer,

@@ -13,13 +13,12 @@ use super::{MusashiOptions, SHUT_RAD};
 use crate::clock::{Clock, ManualClock};
 use crate::experiment::ExperimentError;
 use crate::link::safety::SafetyFilter;
-use crate::model::body_image::BodyImage;
 use crate::profile::RobotProfile;
-use crate::robots::musashi::hand_jog_setup;
 use crate::sim::musashi::robot::{MusashiRobot, MusashiSetup};
 use crate::sim::musculo::layout::BodyLayout;
 use crate::sim::SimRobot;
 use crate::teleop::closing_demo::tracker::{room_frame, ScriptedTracker};
+use crate::teleop::hand_jog::HandJogSetup;
 use crate::teleop::scripted::episode_seed;
 use crate::teleop::tracker::{Calibration, PoseSlot, TrackedHandKind};
 use crate::teleop::{CommandSource, Reading};
@@ -62,19 +61,17 @@ pub(super) fn robot_at(
 
 /// Record `opts.demos` demonstrations through the whole capture path: the
 /// person calibrates the tracker at the robot's hand once, then closes the
-/// box at a yaw and a speed drawn per episode. Returns them and the
-/// calibration found.
+/// box at a yaw, a speed and an `f_ref` drawn per episode, through `jog`
+/// (the arm's IK and body image at `f_ref = 10 N`, each episode's `f_ref`
+/// put in a copy). Returns them and the calibration found.
 pub fn record_demos(
     profile: &RobotProfile,
     setup: &MusashiSetup,
-    learned: Arc<BodyImage>,
+    jog: Arc<HandJogSetup>,
     opts: &MusashiOptions,
 ) -> Result<(Vec<MusashiDemo>, Calibration), ExperimentError> {
     let period = profile.control_period_s();
     let settle_s = setup.table.settle_s;
-    let mut jog = hand_jog_setup(setup);
-    jog.learned = Some(learned);
-    let jog = Arc::new(jog);
     let layout = BodyLayout::new(profile, &setup.params.body).map_err(ExperimentError::Setup)?;
     let clock = Arc::new(ManualClock::new());
     let slot = Arc::new(PoseSlot::new("scripted VIVE controller"));

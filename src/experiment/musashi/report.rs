@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 use super::{MusashiMetrics, MusashiOutcome, Trial, YawResult};
 use crate::experiment::metrics::Check;
 use crate::experiment::report::trials::{
-    before_after_lines, series_csv, write_file, write_frame_sheet, write_pb_space,
+    before_after_lines, series_csv, write_file, write_frame_sheet, write_metrics_json,
+    write_pb_space,
 };
 use crate::experiment::report::{fmt_opt, markdown_table, plot_panels, SeriesPanel};
 use crate::experiment::ExperimentError;
@@ -197,12 +198,8 @@ pub fn write_musashi(
     dir: &Path,
     outcome: &MusashiOutcome,
 ) -> Result<Vec<PathBuf>, ExperimentError> {
-    std::fs::create_dir_all(dir).map_err(|e| ExperimentError::write(dir, e))?;
     let m = &outcome.metrics;
-    let mut files = Vec::new();
-    let json = serde_json::to_vec_pretty(m)
-        .map_err(|e| ExperimentError::write(&dir.join("metrics.json"), e))?;
-    files.push(write_file(&dir.join("metrics.json"), &json)?);
+    let mut files = vec![write_metrics_json(dir, m)?];
 
     files.extend(write_pb_space(
         dir,

@@ -15,7 +15,11 @@ fn arm() -> (RobotProfile, MusashiSetup) {
 #[test]
 fn demonstrations_through_the_tracker_close_the_box_faster_when_faster() {
     let (profile, setup) = arm();
-    let image = Arc::new(BodyImage::untrained(&setup.params.body, 8, 1).unwrap());
+    let mut jog = hand_jog_setup(&setup);
+    jog.learned = Some(Arc::new(
+        BodyImage::untrained(&setup.params.body, 8, 1).unwrap(),
+    ));
+    let jog = Arc::new(jog);
     // The same seed draws the same yaws for both.
     let at = |speed_range: [f64; 2]| MusashiOptions {
         demos: 2,
@@ -24,7 +28,7 @@ fn demonstrations_through_the_tracker_close_the_box_faster_when_faster() {
     };
     let mut times = Vec::new();
     for opts in [at([0.6, 0.65]), at([1.25, 1.3])] {
-        let (demos, calibration) = record_demos(&profile, &setup, image.clone(), &opts).unwrap();
+        let (demos, calibration) = record_demos(&profile, &setup, jog.clone(), &opts).unwrap();
         // Found on the controller held at the hand, in the room's frame.
         calibration.check().unwrap();
         assert!(Calibration::default() != calibration);

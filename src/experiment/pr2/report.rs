@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 use super::{Pr2Metrics, Pr2Outcome, Trial};
 use crate::experiment::metrics::Check;
 use crate::experiment::report::trials::{
-    before_after_lines, series_csv, write_file, write_frame_sheet, write_pb_space,
+    before_after_lines, series_csv, write_file, write_frame_sheet, write_metrics_json,
+    write_pb_space,
 };
 use crate::experiment::report::{fmt_opt, markdown_table, plot_panels, SeriesPanel};
 use crate::experiment::ExperimentError;
@@ -129,12 +130,8 @@ fn theta_dist_panels(m: &Pr2Metrics) -> Vec<SeriesPanel> {
 
 /// Write every output of `outcome` into `dir`; returns the files.
 pub fn write_pr2(dir: &Path, outcome: &Pr2Outcome) -> Result<Vec<PathBuf>, ExperimentError> {
-    std::fs::create_dir_all(dir).map_err(|e| ExperimentError::write(dir, e))?;
     let m = &outcome.metrics;
-    let mut files = Vec::new();
-    let json = serde_json::to_vec_pretty(m)
-        .map_err(|e| ExperimentError::write(&dir.join("metrics.json"), e))?;
-    files.push(write_file(&dir.join("metrics.json"), &json)?);
+    let mut files = vec![write_metrics_json(dir, m)?];
 
     // The PB space: every p_k, coloured by its speed bin, and the online trails.
     files.extend(write_pb_space(

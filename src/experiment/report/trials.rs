@@ -18,6 +18,18 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<PathBuf, ExperimentError>
     Ok(path.to_path_buf())
 }
 
+/// Create `dir` and write `metrics` into it as pretty `metrics.json`;
+/// returns its path.
+pub fn write_metrics_json(
+    dir: &Path,
+    metrics: &impl serde::Serialize,
+) -> Result<PathBuf, ExperimentError> {
+    std::fs::create_dir_all(dir).map_err(|e| ExperimentError::write(dir, e))?;
+    let path = dir.join("metrics.json");
+    let json = serde_json::to_vec_pretty(metrics).map_err(|e| ExperimentError::write(&path, e))?;
+    write_file(&path, &json)
+}
+
 /// Per tick, the mean over the series that reach it.
 pub fn mean_series(series: &[&[f64]]) -> Vec<f64> {
     let len = series.iter().map(|s| s.len()).max().unwrap_or(0);
