@@ -437,8 +437,18 @@ pub fn run(
         .as_ref()
         .map(|d| Cache::new(d, opts.cache_key(&profile.source_hash)));
 
-    // The body image, babbled on the arm.
-    let (image, bi_report) = match cache.as_ref().and_then(Cache::body_image) {
+    // The body image, babbled on the arm: kept under a key of its own, since
+    // it depends on none of the demonstrations' or the training's options.
+    let body_cache = opts.cache_dir.as_ref().map(|d| {
+        Cache::new(
+            d,
+            format!(
+                "musashi-box body image seed {} samples {} profile {}",
+                opts.seed, opts.body_image_samples, profile.source_hash
+            ),
+        )
+    });
+    let (image, bi_report) = match body_cache.as_ref().and_then(Cache::body_image) {
         Some(kept) => kept,
         None => {
             on_stage("body image: babbling and fitting");
@@ -455,7 +465,7 @@ pub fn run(
                 &babble,
             )
             .map_err(ExperimentError::Setup)?;
-            if let Some(c) = &cache {
+            if let Some(c) = &body_cache {
                 c.keep_body_image(&image, &report)?;
             }
             let report =
