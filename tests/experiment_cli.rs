@@ -77,6 +77,7 @@ fn experiment_writes_metrics_report_and_plots() {
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(m2["training"]["final_loss"], m["training"]["final_loss"]);
     assert_eq!(m2["conditions"], m["conditions"]);
+    assert_eq!(m2["styles"], m["styles"]);
 }
 
 /// `kata experiment pr2-box`, reduced: the whole path (mirrored
@@ -270,6 +271,17 @@ fn musashi_box_writes_metrics_in_the_documented_shape() {
     }
     let csv = std::fs::read_to_string(out.join("tension.csv")).unwrap();
     assert!(csv.lines().count() > 60, "one row per tick");
+    // Every p_k held, and p = 0, at each of the two yaws.
+    let styles = m["styles"].as_array().unwrap();
+    assert_eq!(styles.len(), 2);
+    for s in styles {
+        assert_eq!(s["closed"][1], 3);
+        assert!(s["p0_mean_tension_norm_n"].as_f64().unwrap() > 0.0);
+    }
+    let styles_csv = std::fs::read_to_string(out.join("styles.csv")).unwrap();
+    assert_eq!(styles_csv.lines().count(), 1 + 2 * (1 + 3));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## The demonstrated styles in closed loop"));
     let again = run_once();
     assert!(again.status.success());
     let m2: serde_json::Value =

@@ -45,9 +45,11 @@ use crate::wire::image::Frame;
 
 mod capture;
 pub mod report;
+pub mod styles;
 
 use capture::robot_at;
 pub use capture::{online_update_ticks, record_demos, MusashiDemo};
+use styles::{StyleTrial, StyleYaw};
 
 /// One yaw of one condition.
 pub type YawResult = super::pipeline::YawResult<Trial>;
@@ -322,6 +324,10 @@ pub struct MusashiMetrics {
     pub pb_trail_cosine_v1_v2: f64,
     /// Ticks of the online runs in which `p` was updated.
     pub online_update_ticks: usize,
+    /// Every trained `p_k`, held, in one trial at each yaw, summed up
+    /// ([`styles`]): what the update could reach inside their hull, and
+    /// whether the closed loop keeps the demonstrated styles.
+    pub styles: Vec<StyleYaw>,
 }
 
 /// Everything the experiment produced.
@@ -336,6 +342,8 @@ pub struct MusashiOutcome {
     pub frames: Vec<(Frame, Frame)>,
     /// The control period the trials ran at [s].
     pub period_s: f64,
+    /// The trials of [`MusashiMetrics::styles`], yaw by yaw.
+    pub style_trials: Vec<StyleTrial>,
 }
 
 /// What runs the policy on the simulated arm.
@@ -597,6 +605,26 @@ pub fn run(
         }
         befores.push(trials);
     }
+    let demo_label = |k: usize, key: &str| label(&episodes[k], key);
+    let mut style_trials = Vec::new();
+    let mut styles = Vec::new();
+    for (yi, &yaw) in opts.eval_yaws_deg.iter().enumerate() {
+        let mut at_yaw = Vec::new();
+        let held =
+            std::iter::once((None, &p0)).chain(pks.iter().enumerate().map(|(k, p)| (Some(k), p)));
+        for (demo, p) in held {
+            let (_, trial) = bench.run(yaw, p, None, seed_of(100 * yi + 90))?;
+            at_yaw.push(StyleTrial {
+                yaw_deg: yaw,
+                demo,
+                speed: demo.map_or(f64::NAN, |k| demo_label(k, "speed")),
+                f_ref_n: demo.map_or(f64::NAN, |k| demo_label(k, "f_ref_n")),
+                trial,
+            });
+        }
+        styles.push(styles::summarize(yaw, &at_yaw));
+        style_trials.extend(at_yaw);
+    }
     type Settings<'a> = &'a dyn Fn(Vec<StyleTerm>, Option<PbRegion>) -> PbSettings;
     let run_conditions =
         |settings_of: Settings<'_>| -> Result<BTreeMap<String, Vec<YawResult>>, ExperimentError> {
@@ -665,11 +693,13 @@ pub fn run(
             conditions_with_horizon,
             pb_trail_cosine_v1_v2,
             online_update_ticks: update_ticks,
+            styles,
         },
         pks,
         labels: episodes.iter().map(|e| e.labels.clone()).collect(),
         frames,
         period_s: period,
+        style_trials,
     })
 }
 

@@ -7,6 +7,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use super::styles::{self, StyleYaw};
 use super::{MusashiMetrics, MusashiOutcome, Trial, YawResult};
 use crate::experiment::metrics::Check;
 use crate::experiment::report::trials::{
@@ -289,11 +290,51 @@ pub fn write_musashi(
         m.online_update_ticks
     );
     md.push_str(&trials_table(&m.conditions_with_horizon));
+    md.push_str(&styles_table(&m.styles));
+    files.push(write_file(
+        &dir.join("styles.csv"),
+        styles::csv(&outcome.style_trials).as_bytes(),
+    )?);
     let _ = writeln!(
         md,
-        "\nCosine of the v1 and v2 displacements of p: {:.3}.\n\n`lvelocity.png`/`.svg`: ||l_t - l_init|| of every v1/v2 trial before and after, with averages (`lvelocity.csv`); `tension.png`/`.svg`: ||f_t|| of every f1/f2 trial (`tension.csv`); `pb_space.png`/`.svg`: the p_k (first two of three dimensions) coloured by speed, and the trails of p; `frames.png`: camera frames over their reconstructions.",
+        "\nCosine of the v1 and v2 displacements of p: {:.3}.\n\n`styles.csv`: the trials at every held p_k; `lvelocity.png`/`.svg`: ||l_t - l_init|| of every v1/v2 trial before and after, with averages (`lvelocity.csv`); `tension.png`/`.svg`: ||f_t|| of every f1/f2 trial (`tension.csv`); `pb_space.png`/`.svg`: the p_k (first two of three dimensions) coloured by speed, and the trails of p; `frames.png`: camera frames over their reconstructions.",
         m.pb_trail_cosine_v1_v2
     );
     files.push(write_file(&dir.join("report.md"), md.as_bytes())?);
     Ok(files)
+}
+
+/// The report's section on the held `p_k` ([`styles`]).
+fn styles_table(styles: &[StyleYaw]) -> String {
+    let rows: Vec<Vec<String>> = styles
+        .iter()
+        .map(|s| {
+            vec![
+                format!("{:.0}", s.yaw_deg),
+                format!("{} of {}", s.closed.0, s.closed.1),
+                fmt_opt(s.p0_time_to_close_s, 1),
+                fmt_opt(s.soonest_close_s, 1),
+                format!("{:.1}", s.p0_mean_tension_norm_n),
+                fmt_opt(s.least_tension_n, 1),
+                format!("{:.2}", s.r_time_speed),
+                format!("{:.2}", s.r_tension_f_ref),
+            ]
+        })
+        .collect();
+    format!(
+        "\n## The demonstrated styles in closed loop\n\nOne trial at every trained p_k, held, at each yaw: the best an update inside their hull could reach, and whether the closed loop keeps the demonstrations' styles (r: Pearson correlation over the p_k that closed).\n\n{}",
+        markdown_table(
+            &[
+                "yaw [deg]",
+                "p_k closed",
+                "close at p = 0 [s]",
+                "soonest [s]",
+                "||f|| at p = 0 [N]",
+                "least [N]",
+                "r(time, speed)",
+                "r(||f||, f_ref)",
+            ],
+            &rows,
+        )
+    )
 }
