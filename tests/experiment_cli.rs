@@ -77,7 +77,6 @@ fn experiment_writes_metrics_report_and_plots() {
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(m2["training"]["final_loss"], m["training"]["final_loss"]);
     assert_eq!(m2["conditions"], m["conditions"]);
-    assert_eq!(m2["styles"], m["styles"]);
 }
 
 /// `kata experiment pr2-box`, reduced: the whole path (mirrored
@@ -191,7 +190,7 @@ fn pr2_box_writes_metrics_in_the_documented_shape() {
 fn musashi_box_writes_metrics_in_the_documented_shape() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("musashi");
-    let run_once = || {
+    let run_once_at = |epochs: &str| {
         Command::new(env!("CARGO_BIN_EXE_kata"))
             .args([
                 "experiment",
@@ -201,7 +200,7 @@ fn musashi_box_writes_metrics_in_the_documented_shape() {
                 "--ae-epochs",
                 "1",
                 "--epochs",
-                "20",
+                epochs,
                 "--trials",
                 "1",
                 "--seed",
@@ -212,6 +211,7 @@ fn musashi_box_writes_metrics_in_the_documented_shape() {
             .output()
             .unwrap()
     };
+    let run_once = || run_once_at("20");
     let run = run_once();
     assert!(
         run.status.success(),
@@ -289,6 +289,15 @@ fn musashi_box_writes_metrics_in_the_documented_shape() {
     assert_eq!(m2["body_image"], m["body_image"]);
     assert_eq!(m2["training"], m["training"]);
     assert_eq!(m2["conditions"], m["conditions"]);
+    assert_eq!(m2["styles"], m["styles"]);
+    // Other RNNPB epochs retrain the RNNPB alone: the autoencoder is kept.
+    let other = run_once_at("21");
+    assert!(other.status.success());
+    let m3: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m3["epochs"], 21);
+    assert_eq!(m3["autoencoder"], m["autoencoder"]);
+    assert_ne!(m3["training"], m["training"]);
 }
 
 /// `kata experiment tendon-2 --seeds 4-5`, reduced: every seed gets its own

@@ -117,9 +117,12 @@ impl MusashiOptions {
         }
     }
 
-    fn cache_key(&self, profile_hash: &str) -> String {
+    /// The key of what the demonstrations and the autoencoder trained on
+    /// their frames depend on: every option but the RNNPB's epochs, so that
+    /// a rerun with other `--epochs` keeps the autoencoder.
+    fn autoencoder_key(&self, profile_hash: &str) -> String {
         format!(
-            "musashi-box seed {} demos {} speed {:?} yaw {} f_ref {:?} steps {} body_image {} ae_epochs {} epochs {} profile {} demonstrator {}",
+            "musashi-box seed {} demos {} speed {:?} yaw {} f_ref {:?} steps {} body_image {} ae_epochs {} profile {} demonstrator {}",
             self.seed,
             self.demos,
             self.speed_range,
@@ -128,9 +131,17 @@ impl MusashiOptions {
             self.steps,
             self.body_image_samples,
             self.ae_epochs,
-            self.epochs,
             profile_hash,
             DEMONSTRATOR_VERSION
+        )
+    }
+
+    /// The RNNPB's key: the autoencoder's and the epochs.
+    fn rnnpb_key(&self, profile_hash: &str) -> String {
+        format!(
+            "{} epochs {}",
+            self.autoencoder_key(profile_hash),
+            self.epochs
         )
     }
 }
@@ -440,10 +451,14 @@ pub fn run(
     let setup =
         MusashiSetup::from_profile(&profile).map_err(|e| ExperimentError::Setup(e.to_string()))?;
     let period = profile.control_period_s();
-    let cache = opts
+    let ae_cache = opts
         .cache_dir
         .as_ref()
-        .map(|d| Cache::new(d, opts.cache_key(&profile.source_hash)));
+        .map(|d| Cache::new(d, opts.autoencoder_key(&profile.source_hash)));
+    let rnnpb_cache = opts
+        .cache_dir
+        .as_ref()
+        .map(|d| Cache::new(d, opts.rnnpb_key(&profile.source_hash)));
 
     // The body image, babbled on the arm: kept under a key of its own, since
     // it depends on none of the demonstrations' or the training's options.
@@ -514,7 +529,7 @@ pub fn run(
         &camera,
         opts.ae_epochs,
         opts.seed,
-        cache.as_ref(),
+        ae_cache.as_ref(),
         cancel,
         &mut on_progress,
     )?;
@@ -577,7 +592,7 @@ pub fn run(
         opts.epochs,
         opts.seed,
         &["speed", "yaw_deg", "f_ref_n"],
-        cache.as_ref(),
+        rnnpb_cache.as_ref(),
         cancel,
         &mut on_progress,
     )?;

@@ -472,22 +472,21 @@ pub fn run(
     );
     let demos = record_demos(&profile, &arms, opts)?;
     let period = profile.control_period_s();
-    let cache = opts.cache_dir.as_ref().map(|d| {
-        Cache::new(
-            d,
-            format!(
-                "seed {} demos {} yaw {} steps {} ae_epochs {} epochs {} profile {} demonstrator {}",
-                opts.seed,
-                opts.demos,
-                opts.yaw_range_deg,
-                opts.steps,
-                opts.ae_epochs,
-                opts.epochs,
-                profile.source_hash,
-                DEMONSTRATOR_VERSION
-            ),
-        )
-    });
+    // The autoencoder depends on every option but the RNNPB's epochs, so
+    // that a rerun with other `--epochs` keeps it; the RNNPB on them too.
+    let ae_key = format!(
+        "seed {} demos {} yaw {} steps {} ae_epochs {} profile {} demonstrator {}",
+        opts.seed,
+        opts.demos,
+        opts.yaw_range_deg,
+        opts.steps,
+        opts.ae_epochs,
+        profile.source_hash,
+        DEMONSTRATOR_VERSION
+    );
+    let rnnpb_key = format!("{ae_key} epochs {}", opts.epochs);
+    let ae_cache = opts.cache_dir.as_ref().map(|d| Cache::new(d, ae_key));
+    let rnnpb_cache = opts.cache_dir.as_ref().map(|d| Cache::new(d, rnnpb_key));
     let camera: Vec<CameraDemo<'_>> = demos
         .iter()
         .map(|d| CameraDemo {
@@ -504,7 +503,7 @@ pub fn run(
         &camera,
         opts.ae_epochs,
         opts.seed,
-        cache.as_ref(),
+        ae_cache.as_ref(),
         cancel,
         &mut on_progress,
     )?;
@@ -532,7 +531,7 @@ pub fn run(
         opts.epochs,
         opts.seed,
         &["speed", "yaw_deg"],
-        cache.as_ref(),
+        rnnpb_cache.as_ref(),
         cancel,
         &mut on_progress,
     )?;
