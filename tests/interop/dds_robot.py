@@ -1,5 +1,5 @@
 """A ROS 2 robot as a real DDS participant (Eclipse Cyclone DDS, the
-`cyclonedds` package), for tests/interop_ros2dds.rs. Its topics and types are
+`cyclonedds` package), for tests/integration/interop_ros2dds.rs. Its topics and types are
 named exactly as rmw_cyclonedds names them: ROS topic `/joint_states` is DDS
 topic `rt/joint_states` of type `sensor_msgs::msg::dds_::JointState_`.
 

@@ -1,4 +1,4 @@
-"""LeRobot datasets v3.0 read and written by outside code, for tests/interop_lerobot.rs.
+"""LeRobot datasets v3.0 read and written by outside code, for tests/integration/interop_lerobot.rs.
 
 `read DIR`: load a dataset the way LeRobot's `LeRobotDatasetMetadata` and
 `load_nested_dataset` do (Hugging Face `datasets` with the features that

@@ -1,4 +1,4 @@
-"""A hand tracker on another machine, for tests/interop_tracker.rs: a ROS 2
+"""A hand tracker on another machine, for tests/integration/interop_tracker.rs: a ROS 2
 VIVE driver's geometry_msgs/msg/PoseStamped, serialised by rosbags and
 published with eclipse-zenoh.
 

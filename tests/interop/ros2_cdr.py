@@ -1,4 +1,4 @@
-"""CDR interop with rosbags and mcap_ros2, for tests/interop_cdr.rs.
+"""CDR interop with rosbags and mcap_ros2, for tests/integration/interop_cdr.rs.
 
   ros2_cdr.py serialize   prints JSON {"cases": [...]}: messages built and
                           CDR-serialised by rosbags (little and big endian),

@@ -1,4 +1,4 @@
-"""Zenoh interop with eclipse-zenoh and rosbags, for tests/interop_zenoh.rs.
+"""Zenoh interop with eclipse-zenoh and rosbags, for tests/integration/interop_zenoh.rs.
 
   zenoh_peer.py station ENDPOINT ROBOT
       Plays a ROS 2 station against `kata sim tendon serve`: connects to

@@ -6,14 +6,10 @@
 //! queues behind it and can be cancelled; the station's Train tab trains
 //! remotely with progress and a verified checkpoint.
 
-#[path = "common/cli.rs"]
-mod cli;
-#[path = "common/process.rs"]
-mod process;
-#[path = "common/sim_node.rs"]
-mod sim_node;
-#[path = "common/station.rs"]
-mod station;
+use crate::common::cli;
+use crate::common::process;
+use crate::common::sim_node;
+use crate::common::station;
 
 use std::path::Path;
 use std::process::{Command, Output, Stdio};

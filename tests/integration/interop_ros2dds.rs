@@ -3,16 +3,11 @@
 //! as rmw_cyclonedds writes them) and the real `zenoh-plugin-ros2dds` in
 //! `kata-bridge-ros2dds`, with kata's own processes on the zenoh side.
 
-#[path = "common/bridge.rs"]
-mod bridge;
-#[path = "common/cli.rs"]
-mod cli;
-#[path = "common/python.rs"]
-mod python;
-#[path = "common/sim_node.rs"]
-mod sim_node;
-#[path = "common/station.rs"]
-mod station;
+use crate::common::bridge;
+use crate::common::cli;
+use crate::common::python;
+use crate::common::sim_node;
+use crate::common::station;
 
 use std::path::Path;
 use std::sync::{Arc, Mutex, MutexGuard};

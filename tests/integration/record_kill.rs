@@ -4,8 +4,7 @@
 //! episodes recover` and by the next `kata record`, which salvages what an
 //! earlier crash left before it starts.
 
-#[path = "common/sim_node.rs"]
-mod sim_node;
+use crate::common::sim_node;
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;

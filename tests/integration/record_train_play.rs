@@ -4,10 +4,8 @@
 //! `kata play` from each trained `p_k`, every step a real kata process. The
 //! Foxglove layout for the robot's episodes reads the recorded signals.
 
-#[path = "common/cli.rs"]
-mod cli;
-#[path = "common/sim_node.rs"]
-mod sim_node;
+use crate::common::cli;
+use crate::common::sim_node;
 
 use cli::{json_lines, kata};
 use kata::episode::align::load_episode;

@@ -1,5 +1,5 @@
 //! `kata experiment` writes metrics.json in the documented shape, report.md
-//! and the plots (a short run: the figures are checked in tests/acceptance.rs).
+//! and the plots (a short run: the figures are checked in tests/integration/acceptance.rs).
 
 use std::path::Path;
 use std::process::{Command, Output};

@@ -6,8 +6,7 @@
 //! `KATA_KILL_CHILD_DIR`), which writes messages at a steady rate and prints
 //! a line after every sync.
 
-#[path = "common/crash.rs"]
-mod crash;
+use crate::common::crash;
 
 use std::path::Path;
 use std::process::Command;
@@ -23,7 +22,12 @@ use kata::episode::store::EpisodeStore;
 
 const CHILD_ENV: &str = "KATA_KILL_CHILD_DIR";
 const ID: &str = "killed";
-const TEST_NAME: &str = "sigkill_at_random_moments_loses_no_synced_message";
+/// This test's name in the test binary, as `--exact` wants it: its module
+/// path without the crate's name.
+fn test_name() -> String {
+    let module = module_path!().split_once("::").map_or("", |(_, m)| m);
+    format!("{module}::sigkill_at_random_moments_loses_no_synced_message")
+}
 
 /// Message `k`: every 20th a 27 KB "image" on `/image`, else a string on `/joint`.
 fn expected(k: u64) -> (&'static str, Vec<u8>) {
@@ -113,7 +117,12 @@ fn sigkill_at_random_moments_loses_no_synced_message() {
         let after = Duration::from_millis(rng.random_range(5..700));
         let run = crash::run_and_kill(
             Command::new(&exe)
-                .args([TEST_NAME, "--exact", "--nocapture", "--test-threads=1"])
+                .args([
+                    test_name().as_str(),
+                    "--exact",
+                    "--nocapture",
+                    "--test-threads=1",
+                ])
                 .env(CHILD_ENV, dir.path()),
             after,
         );

@@ -8,12 +8,9 @@ use kata::episode::align::load_episode;
 use kata::episode::meta::EpisodeKind;
 use kata::episode::store::EpisodeStore;
 
-#[path = "common/busy.rs"]
-mod busy;
-#[path = "common/cycle.rs"]
-mod cycle;
-#[path = "common/station.rs"]
-mod station;
+use crate::common::busy;
+use crate::common::cycle;
+use crate::common::station;
 
 use station::Station;
 

@@ -2,8 +2,7 @@
 //! written by the library's recorder (and, for plots, by `kata record` from
 //! the simulated arm).
 
-#[path = "common/sim_node.rs"]
-mod sim_node;
+use crate::common::sim_node;
 
 use std::collections::BTreeMap;
 use std::fs;

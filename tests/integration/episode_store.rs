@@ -6,12 +6,9 @@
 //! copy left by a broken connection (and throws away a corrupt one). The
 //! station's Episodes tab lists the store and pulls what it lacks.
 
-#[path = "common/process.rs"]
-mod process;
-#[path = "common/sim_node.rs"]
-mod sim_node;
-#[path = "common/station.rs"]
-mod station;
+use crate::common::process;
+use crate::common::sim_node;
+use crate::common::station;
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -19,8 +19,7 @@ use kata::sim::pr2::{mirrored, REST_LEFT};
 use kata::wire::msg::{self, Float64};
 use zenoh::Wait;
 
-#[path = "common/sim_node.rs"]
-mod sim_node;
+use crate::common::sim_node;
 
 use sim_node::free_port;
 

@@ -4,14 +4,10 @@
 //! `ZenohPoseSource` takes them; then the MusashiLarm's tracked hand
 //! follows them through the calibration, IK and the body image.
 
-#[path = "common/busy.rs"]
-mod busy;
-#[path = "common/python.rs"]
-mod python;
-#[path = "common/sim_node.rs"]
-mod sim_node;
-#[path = "common/station.rs"]
-mod station;
+use crate::common::busy;
+use crate::common::python;
+use crate::common::sim_node;
+use crate::common::station;
 
 use std::io::{Read, Write};
 use std::process::{Command, Stdio};

@@ -2,10 +2,8 @@
 //! with `rosbags` messages plays a ROS 2 station against a real
 //! `kata sim tendon serve`, and a ROS 2 robot against kata's `ZenohLink`.
 
-#[path = "common/python.rs"]
-mod python;
-#[path = "common/sim_node.rs"]
-mod sim_node;
+use crate::common::python;
+use crate::common::sim_node;
 
 use std::sync::Arc;
 use std::time::Duration;

@@ -3,10 +3,8 @@
 //! wrote): every message decodes through the schema in the file, to the
 //! values kata's own reader sees, and the episode's metadata is there.
 
-#[path = "common/python.rs"]
-mod python;
-#[path = "common/sim_node.rs"]
-mod sim_node;
+use crate::common::python;
+use crate::common::sim_node;
 
 use std::process::Command;
 

@@ -5,8 +5,7 @@
 //! The bridge is a workspace package of its own (it needs cmake and libclang
 //! to build Cyclone DDS), so `cargo test` does not build it: `.ci/run` does,
 //! with `cargo build --profile bridge -p kata-bridge-ros2dds`. Without it a test
-//! skips loudly, or fails when `KATA_REQUIRE_INTEROP=1` (a test crate that
-//! includes this module includes `common/python.rs` as `python` too).
+//! skips loudly, or fails when `KATA_REQUIRE_INTEROP=1`.
 
 #![allow(dead_code)]
 
@@ -44,7 +43,7 @@ pub fn binary(test: &str) -> Option<PathBuf> {
         return Some(exe.clone());
     }
     let exe = &candidates[0];
-    crate::python::skip_unless_required(&format!(
+    super::python::skip_unless_required(&format!(
         "no {} (build it with `cargo build --profile bridge -p kata-bridge-ros2dds`, or \
          set KATA_BRIDGE_ROS2DDS): {test}",
         exe.display()

@@ -1,5 +1,4 @@
-//! The Python interpreter for interop tests, shared by every `tests/interop_*.rs`
-//! (`#[path = "common/python.rs"] mod python;`).
+//! The Python interpreter for interop tests, shared by every `tests/integration/interop_*.rs`.
 //!
 //! The interpreter is `KATA_PYTHON` if set, else `<crate>/.venv/bin/python`
 //! (made by `.ci/run`). Without one, a test skips loudly, or fails when

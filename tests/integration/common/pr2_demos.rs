@@ -1,6 +1,6 @@
 //! Mirrored PR2 demonstrations recorded in lockstep with the simulator, as
 //! MCAP from the robot's raw topics, for the tests that need camera
-//! episodes (`#[path = "common/pr2_demos.rs"] mod pr2_demos;`).
+//! episodes.
 
 #![allow(dead_code)]
 

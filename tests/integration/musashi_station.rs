@@ -8,10 +8,8 @@ use kata::episode::align::load_episode;
 use kata::episode::reading::EpisodeFile;
 use kata::episode::store::EpisodeStore;
 
-#[path = "common/busy.rs"]
-mod busy;
-#[path = "common/station.rs"]
-mod station;
+use crate::common::busy;
+use crate::common::station;
 
 use station::Station;
 

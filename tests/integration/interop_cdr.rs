@@ -1,10 +1,9 @@
 //! CDR interop against code no one here wrote: rosbags (and mcap_ros2 for
 //! the schemas), both directions, byte for byte.
 //!
-//! Needs the Python venv (see `tests/common/python.rs`); skips loudly without one.
+//! Needs the Python venv (see `tests/integration/common/python.rs`); skips loudly without one.
 
-#[path = "common/python.rs"]
-mod python;
+use crate::common::python;
 
 use std::collections::BTreeSet;
 use std::fmt::Debug;

@@ -11,12 +11,9 @@
 //!   the way LeRobot's `decode_video_frames_pyav` reads them, frame by
 //!   frame at each episode's timestamps, to the frames kata recorded.
 
-#[path = "common/pr2_demos.rs"]
-mod pr2_demos;
-#[path = "common/python.rs"]
-mod python;
-#[path = "common/sim_node.rs"]
-mod sim_node;
+use crate::common::pr2_demos;
+use crate::common::python;
+use crate::common::sim_node;
 
 use std::path::Path;
 use std::process::Command;

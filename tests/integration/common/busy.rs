@@ -43,8 +43,9 @@ impl Drop for BusyCore {
     }
 }
 
-/// One station cycle at a time within a test binary: the idle and the busy
-/// variants must not load each other.
+/// One station cycle at a time in the test binary, whichever file it is in:
+/// the idle and the busy variants, and the robots' cycles, must not load
+/// each other.
 pub fn one_at_a_time() -> MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())

@@ -21,8 +21,7 @@ use kata::model::vision::Vision;
 use kata::profile::RobotProfile;
 use kata::wire::image::Frame;
 
-#[path = "common/pr2_demos.rs"]
-mod pr2_demos;
+use crate::common::pr2_demos;
 
 const EPISODES: usize = 4;
 const TICKS: usize = 16;

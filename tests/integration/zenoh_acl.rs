@@ -3,8 +3,7 @@
 //! An operator's commands reach the robot; an authenticated observer sees the
 //! state but cannot command; a peer without credentials gets nothing through.
 
-#[path = "common/sim_node.rs"]
-mod sim_node;
+use crate::common::sim_node;
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};

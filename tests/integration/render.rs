@@ -1,7 +1,6 @@
 //! Behaviour tests for the head-camera rasterizer.
 
-#[path = "render/scene.rs"]
-mod common;
+mod scene;
 
 use kata::sim::render::{
     axis_angle, encode_ppm, upscale_nearest, Camera, Lighting, Renderer, Rgb, Scene, Vec3,
@@ -495,17 +494,17 @@ fn frame_layout_is_row_major_rgb_top_to_bottom() {
 
 #[test]
 fn rendering_is_deterministic_and_reuses_buffers() {
-    let cam = common::pr2_camera(96, 96);
+    let cam = scene::pr2_camera(96, 96);
     let mut s = Scene::new();
-    common::pr2_scene(&mut s, 0.0);
+    scene::pr2_scene(&mut s, 0.0);
     let mut r = Renderer::new();
     let first = r.render(&s, &cam).to_vec();
     let ptr = r.frame().as_ptr();
     let mut other = Scene::new();
-    common::pr2_scene(&mut other, 1.3);
+    scene::pr2_scene(&mut other, 1.3);
     let moved = r.render(&other, &cam).to_vec();
     assert_ne!(first, moved);
-    common::pr2_scene(&mut other, 0.0);
+    scene::pr2_scene(&mut other, 0.0);
     assert_eq!(r.render(&other, &cam), &first[..]);
     assert_eq!(r.frame().as_ptr(), ptr, "buffers reallocated");
     assert_eq!(Renderer::new().render(&s, &cam), &first[..]);
@@ -513,9 +512,9 @@ fn rendering_is_deterministic_and_reuses_buffers() {
 
 #[test]
 fn golden_pr2_scene() {
-    let cam = common::pr2_camera(96, 96);
+    let cam = scene::pr2_camera(96, 96);
     let mut s = Scene::new();
-    common::pr2_scene(&mut s, 0.0);
+    scene::pr2_scene(&mut s, 0.0);
     let mut r = Renderer::new();
     let frame = r.render(&s, &cam).to_vec();
     let ppm = encode_ppm(96, 96, &frame).unwrap_or_default();

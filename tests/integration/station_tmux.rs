@@ -14,10 +14,8 @@ use std::time::{Duration, Instant};
 use kata::episode::meta::EpisodeKind;
 use kata::episode::store::EpisodeStore;
 
-#[path = "common/busy.rs"]
-mod busy;
-#[path = "common/cycle.rs"]
-mod cycle;
+use crate::common::busy;
+use crate::common::cycle;
 
 struct Tmux {
     socket: String,
