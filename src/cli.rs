@@ -625,6 +625,10 @@ pub struct ExperimentArgs {
     /// pr2-box, musashi-box: trials before and after each online update.
     #[arg(long, default_value_t = 3)]
     pub trials: usize,
+    /// musashi-box: the online updates' alphas as a multiple of kata's
+    /// robust ones (3 for muscle-length velocity, 6 for tension).
+    #[arg(long, default_value_t = 1.0, value_parser = parse_positive)]
+    pub alpha_scale: f64,
     /// Arithmetic of the training products: f32 (the reference), or bf16
     /// (bf16 operands, f32 accumulation; f32 where the CPU lacks AVX-512 BF16).
     #[arg(long, default_value_t = crate::model::train::Precision::F32)]
@@ -648,6 +652,15 @@ fn parse_range(text: &str) -> Result<[f64; 2], String> {
         return Err(format!("expected LO <= HI, found {lo} > {hi}"));
     }
     Ok([lo, hi])
+}
+
+/// A finite number above zero.
+fn parse_positive(text: &str) -> Result<f64, String> {
+    text.trim()
+        .parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .ok_or_else(|| format!("expected a number above zero, found `{text}`"))
 }
 
 /// The experiments `kata experiment` runs.

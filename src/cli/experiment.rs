@@ -200,17 +200,19 @@ fn run_musashi(args: &super::ExperimentArgs) -> Result<ExitCode> {
         f_ref_range_n: args.f_ref_range.unwrap_or(paper.f_ref_range_n),
         ae_epochs: args.ae_epochs,
         trials: args.trials,
+        alpha_scale: args.alpha_scale,
         cache_dir: Some(args.out.clone()),
         ..paper
     };
     eprintln!(
-        "kata experiment musashi-box: seed {}, {} demonstrations (f_ref {}-{} N), {} autoencoder epochs, {} RNNPB epochs, writing to {}",
+        "kata experiment musashi-box: seed {}, {} demonstrations (f_ref {}-{} N), {} autoencoder epochs, {} RNNPB epochs, alphas x{}, writing to {}",
         opts.seed,
         opts.demos,
         opts.f_ref_range_n[0],
         opts.f_ref_range_n[1],
         opts.ae_epochs,
         opts.epochs,
+        opts.alpha_scale,
         args.out.display()
     );
     std::fs::create_dir_all(&args.out)

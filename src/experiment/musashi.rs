@@ -92,6 +92,9 @@ pub struct MusashiOptions {
     pub trials: usize,
     /// Ticks babbled to learn the body image.
     pub body_image_samples: usize,
+    /// The online updates' alphas as a multiple of kata's robust ones
+    /// ([`robust_alpha`]: 3 for muscle-length velocity, 6 for tension) [1].
+    pub alpha_scale: f64,
     /// Keep the learned body image, autoencoder and RNNPB here, and use
     /// them instead of training when they were trained on the same options.
     #[serde(skip)]
@@ -113,6 +116,7 @@ impl MusashiOptions {
             eval_yaws_deg: vec![-17.0, 23.0],
             trials: 3,
             body_image_samples: 3000,
+            alpha_scale: 1.0,
             cache_dir: None,
         }
     }
@@ -652,7 +656,7 @@ pub fn run(
                 for (yi, &yaw) in opts.eval_yaws_deg.iter().enumerate() {
                     let style = vec![StyleTerm {
                         cost,
-                        alpha: sign * robust_alpha(cost),
+                        alpha: sign * robust_alpha(cost) * opts.alpha_scale,
                     }];
                     let settings = settings_of(style, PbRegion::hull(&pks, 0.0));
                     let mut online = OnlinePb::new(p0.clone(), settings, channels.clone());

@@ -190,7 +190,7 @@ fn pr2_box_writes_metrics_in_the_documented_shape() {
 fn musashi_box_writes_metrics_in_the_documented_shape() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("musashi");
-    let run_once_at = |epochs: &str| {
+    let run_with = |epochs: &str, more: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_kata"))
             .args([
                 "experiment",
@@ -208,10 +208,19 @@ fn musashi_box_writes_metrics_in_the_documented_shape() {
                 "--out",
             ])
             .arg(&out)
+            .args(more)
             .output()
             .unwrap()
     };
+    let run_once_at = |epochs: &str| run_with(epochs, &[]);
     let run_once = || run_once_at("20");
+    let refused = run_with("20", &["--alpha-scale", "0"]);
+    assert!(!refused.status.success());
+    let said = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        said.contains("--alpha-scale") && said.contains("above zero"),
+        "{said}"
+    );
     let run = run_once();
     assert!(
         run.status.success(),
@@ -290,6 +299,15 @@ fn musashi_box_writes_metrics_in_the_documented_shape() {
     assert_eq!(m2["training"], m["training"]);
     assert_eq!(m2["conditions"], m["conditions"]);
     assert_eq!(m2["styles"], m["styles"]);
+    assert_eq!(m2["options"]["alpha_scale"], 1.0);
+    // Other alphas: the models are kept and the scale is on record.
+    let halved = run_with("20", &["--alpha-scale", "0.5"]);
+    assert!(halved.status.success());
+    let mh: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(mh["options"]["alpha_scale"], 0.5);
+    assert_eq!(mh["training"], m["training"]);
+    assert_eq!(mh["styles"], m["styles"]);
     // Other RNNPB epochs retrain the RNNPB alone: the autoencoder is kept.
     let other = run_once_at("21");
     assert!(other.status.success());
