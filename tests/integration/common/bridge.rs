@@ -7,8 +7,6 @@
 //! with `cargo build --profile bridge -p kata-bridge-ros2dds`. Without it a test
 //! skips loudly, or fails when `KATA_REQUIRE_INTEROP=1`.
 
-#![allow(dead_code)]
-
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};

@@ -1,8 +1,6 @@
 //! Keeping one core busy for a test, as another process would on a loaded
 //! machine: a thread that spins until dropped.
 
-#![allow(dead_code)]
-
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;

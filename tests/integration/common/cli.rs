@@ -1,8 +1,6 @@
 //! Running `kata` commands from integration tests, with their data and logs
 //! in a directory of the test's own.
 
-#![allow(dead_code)]
-
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 

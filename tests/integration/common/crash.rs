@@ -6,8 +6,6 @@
 //! `synced N messages, B bytes in T ms`. Every such line printed before the
 //! kill is a promise that N messages were durable.
 
-#![allow(dead_code)]
-
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, ExitStatus, Stdio};

@@ -10,7 +10,6 @@
 //! take waits for its recorder, alignment goes by publish time, the
 //! simulator still waits for each state's own answer), so a cycle whose
 //! nudges do not move the tension is a failure.
-#![allow(dead_code)]
 
 /// The station tests' training bound: half the station's default (the
 /// plateau rule and best epoch keep it a converged run on two episodes), for

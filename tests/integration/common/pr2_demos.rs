@@ -2,8 +2,6 @@
 //! MCAP from the robot's raw topics, for the tests that need camera
 //! episodes.
 
-#![allow(dead_code)]
-
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;

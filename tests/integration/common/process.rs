@@ -1,6 +1,5 @@
 //! Background kata processes for integration tests: started, waited for
 //! until they say they are ready, killed when dropped.
-#![allow(dead_code)]
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;

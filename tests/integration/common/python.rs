@@ -4,8 +4,6 @@
 //! (made by `.ci/run`). Without one, a test skips loudly, or fails when
 //! `KATA_REQUIRE_INTEROP=1`.
 
-#![allow(dead_code)]
-
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

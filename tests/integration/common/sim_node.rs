@@ -1,7 +1,5 @@
 //! Spawning `kata sim tendon serve` for integration tests.
 
-#![allow(dead_code)]
-
 use std::process::{Child, Command, Stdio};
 
 /// A TCP port that was free a moment ago.

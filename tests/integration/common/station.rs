@@ -1,6 +1,5 @@
 //! `kata station --headless` as a child process, driven line by line:
 //! commands in, JSON events out, with waits that fail with what was seen.
-#![allow(dead_code)]
 
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Child, ChildStdin, Command, Stdio};

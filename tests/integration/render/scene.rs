@@ -2,8 +2,6 @@
 //! lid, two arms reaching towards it), shared by the golden test and the
 //! benchmark.
 
-#![allow(dead_code)]
-
 use kata::sim::render::{axis_angle, sin_cos, v3, Camera, Rgb, Scene, Vec3};
 
 /// Table, box walls, lid, arm shells, arm dark parts.
