@@ -641,12 +641,7 @@ fn parse_range(text: &str) -> Result<[f64; 2], String> {
     let [lo, hi] = parts.as_slice() else {
         return Err(format!("expected LO,HI, found `{text}`"));
     };
-    let num = |s: &str| -> Result<f64, String> {
-        s.parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("expected a number, found `{s}`"))
-    };
+    let num = |s: &str| finite(s).ok_or_else(|| format!("expected a number, found `{s}`"));
     let (lo, hi) = (num(lo)?, num(hi)?);
     if lo > hi {
         return Err(format!("expected LO <= HI, found {lo} > {hi}"));
@@ -656,11 +651,14 @@ fn parse_range(text: &str) -> Result<[f64; 2], String> {
 
 /// A finite number above zero.
 fn parse_positive(text: &str) -> Result<f64, String> {
-    text.trim()
-        .parse::<f64>()
-        .ok()
-        .filter(|v| v.is_finite() && *v > 0.0)
+    finite(text.trim())
+        .filter(|v| *v > 0.0)
         .ok_or_else(|| format!("expected a number above zero, found `{text}`"))
+}
+
+/// `text` as a finite number, if it is one.
+fn finite(text: &str) -> Option<f64> {
+    text.parse::<f64>().ok().filter(|v| v.is_finite())
 }
 
 /// The experiments `kata experiment` runs.

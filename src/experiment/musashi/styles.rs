@@ -56,7 +56,6 @@ pub fn summarize(yaw_deg: f64, trials: &[StyleTrial]) -> StyleYaw {
         .iter()
         .filter(|t| t.demo.is_some() && t.trial.time_to_close_s.is_some())
         .collect();
-    let least = |v: Vec<f64>| v.into_iter().reduce(f64::min);
     let time = |t: &StyleTrial| t.trial.time_to_close_s.unwrap_or(f64::NAN);
     let pairs = |a: fn(&StyleTrial) -> f64, b: fn(&StyleTrial) -> f64| -> Vec<(f64, f64)> {
         closed.iter().map(|t| (a(t), b(t))).collect()
@@ -69,8 +68,11 @@ pub fn summarize(yaw_deg: f64, trials: &[StyleTrial]) -> StyleYaw {
             closed.len(),
             trials.iter().filter(|t| t.demo.is_some()).count(),
         ),
-        soonest_close_s: least(closed.iter().map(|t| time(t)).collect()),
-        least_tension_n: least(closed.iter().map(|t| t.trial.mean_tension_norm_n).collect()),
+        soonest_close_s: closed.iter().map(|t| time(t)).reduce(f64::min),
+        least_tension_n: closed
+            .iter()
+            .map(|t| t.trial.mean_tension_norm_n)
+            .reduce(f64::min),
         r_time_speed: pearson(&pairs(time, |t| t.speed)),
         r_tension_f_ref: pearson(&pairs(|t| t.trial.mean_tension_norm_n, |t| t.f_ref_n)),
     }
