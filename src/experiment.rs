@@ -21,7 +21,7 @@ use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{
     robust_alpha, update_offline, Channels, PbIteration, PbRegion, PbSettings, ReachGuard,
-    StyleCost, StyleTerm,
+    StyleCost, StyleTerm, Travel,
 };
 use crate::model::train::{best_epoch, TrainConfig, TrainProgress, Trainer};
 use crate::profile::{RobotProfile, SignalKind};
@@ -646,7 +646,7 @@ pub fn evaluate(
             }
             settings.reach = method
                 .reach_slack
-                .and_then(|slack| ReachGuard::from_demos(demos, &joints, slack));
+                .and_then(|slack| ReachGuard::from_demos(demos, &joints, slack, Travel::End));
             let update = update_offline(
                 engine,
                 norm,

@@ -20,7 +20,7 @@ use super::metrics::{distance, mean_force_n};
 use super::pipeline::{
     autoencode, train_rnnpb, AeMetrics, Cache, CameraDemo, Encoded, RnnpbMetrics, TrainedRnnpb,
 };
-use super::ExperimentError;
+use super::{ExperimentError, REACH_SLACK};
 use crate::control::perception::Perception;
 use crate::control::{run_closed_loop_seeing, RunRecord, RunSettings};
 use crate::episode::Episode;
@@ -29,7 +29,8 @@ use crate::model::body_image::BodyImage;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{
-    robust_alpha, Channels, OnlinePb, PbRegion, PbSettings, StyleCost, StyleTerm,
+    robust_alpha, Channels, OnlinePb, PbRegion, PbSettings, ReachGuard, StyleCost, StyleTerm,
+    Travel,
 };
 use crate::model::train::TrainProgress;
 use crate::model::vision::Vision;
@@ -331,14 +332,23 @@ pub struct MusashiMetrics {
     /// RNNPB.
     pub training: RnnpbMetrics,
     /// `lvelocity-max` (v1, v2) and `tension-min` (f1, f2), one entry per
-    /// yaw, with kata's robust PB settings (as every experiment's).
+    /// yaw, with [`online_pb_settings`].
     pub conditions: BTreeMap<String, Vec<YawResult>>,
-    /// The same with [`horizon_pb_settings`], for comparison.
-    pub conditions_with_horizon: BTreeMap<String, Vec<YawResult>>,
+    /// The same with kata's robust PB settings alone, term B over the
+    /// window and no reach guard (this experiment's settings until
+    /// 2026-12-22), for comparison.
+    pub conditions_window_only: BTreeMap<String, Vec<YawResult>>,
     /// Cosine of the displacements of `p` by the two `lvelocity-max` updates.
     pub pb_trail_cosine_v1_v2: f64,
     /// Ticks of the online runs in which `p` was updated.
     pub online_update_ticks: usize,
+    /// A whole task's length [ticks] (the demonstrations' mean), over which
+    /// the online updates take the tension cost ([`PbSettings::task_ticks`]).
+    pub online_task_ticks: usize,
+    /// The least distance [m] the muscle target lengths of the network's
+    /// rollout must get from the run's start for the online update to take
+    /// a step ([`ReachGuard`]; `None`: no guard).
+    pub reach_min_travel_m: Option<f64>,
     /// Every trained `p_k`, held, in one trial at each yaw, summed up
     /// ([`styles`]): what the update could reach inside their hull, and
     /// whether the closed loop keeps the demonstrated styles.
@@ -412,21 +422,22 @@ impl Bench<'_> {
     }
 }
 
-/// The comparison's settings: kata's robust ones with term B's rollout going
-/// on a task's length (`update_ticks`) past its window and the tension cost
-/// in newtons, the units of the `||f||` it is judged by. Meant to stop a
-/// slow style's lower tension in the first seconds of the reach (the arm
-/// still low) from walking `p` to the slow styles, whose arm then stays
-/// raised the longer; chosen on seed 100, it did worse than the robust
-/// settings alone on seeds 101 and 102 (README's MusashiLarm section).
-pub fn horizon_pb_settings(
+/// The online updates' PB settings: kata's robust ones (as every
+/// experiment's), told the length of a whole task, `task_ticks` (a
+/// demonstration's), so that the tension cost is taken over the network's
+/// rollout of the whole task rather than over the window
+/// ([`PbSettings::task_ticks`]), and with `reach`, which refuses a step to a
+/// `p` whose rollout from the run's start moves the muscle target lengths
+/// less far than any demonstration did (the hand never getting to the lid).
+pub fn online_pb_settings(
     style: Vec<StyleTerm>,
     region: Option<PbRegion>,
-    update_ticks: usize,
+    task_ticks: usize,
+    reach: Option<ReachGuard>,
 ) -> PbSettings {
     PbSettings {
-        style_horizon_ticks: update_ticks,
-        tension_newtons: true,
+        task_ticks,
+        reach,
         ..PbSettings::robust(true, style, region)
     }
 }
@@ -685,9 +696,15 @@ pub fn run(
             }
             Ok(conditions)
         };
-    let conditions = run_conditions(&|style, region| PbSettings::robust(true, style, region))?;
-    let conditions_with_horizon =
-        run_conditions(&|style, region| horizon_pb_settings(style, region, update_ticks))?;
+    let task_ticks = episodes.iter().map(Episode::len).sum::<usize>() / episodes.len().max(1);
+    // The muscle target lengths: the state has no joint angles.
+    let lengths = channels.of(StyleCost::Lvelocity);
+    let reach = ReachGuard::from_demos(&episodes, lengths, REACH_SLACK, Travel::Farthest);
+    let conditions = run_conditions(&|style, region| {
+        online_pb_settings(style, region, task_ticks, reach.clone())
+    })?;
+    let conditions_window_only =
+        run_conditions(&|style, region| PbSettings::robust(true, style, region))?;
     let displacement =
         |y: &YawResult| -> Vec<f64> { y.p_after.iter().zip(&p0).map(|(a, b)| a - b).collect() };
     let v = conditions
@@ -709,9 +726,11 @@ pub fn run(
             autoencoder,
             training,
             conditions,
-            conditions_with_horizon,
+            conditions_window_only,
             pb_trail_cosine_v1_v2,
             online_update_ticks: update_ticks,
+            online_task_ticks: task_ticks,
+            reach_min_travel_m: reach.as_ref().map(|g| g.min_travel),
             styles,
         },
         pks,

@@ -12,7 +12,7 @@ mod region;
 mod settings;
 
 pub use online::OnlinePb;
-pub use reach::ReachGuard;
+pub use reach::{ReachGuard, Travel};
 pub use region::PbRegion;
 pub use settings::{robust_alpha, PbSettings};
 
@@ -307,32 +307,33 @@ impl PbObjective {
         }
         let mut style = Vec::new();
         if !settings.style.is_empty() {
-            let n_pred = n_pred + settings.style_horizon_ticks;
-            // The size of one unit of the tension cost on each channel: its
-            // `std` in newtons (`tension_newtons`), else 1 (z-scores).
-            let tension_unit: Vec<f64> = if settings.tension_newtons {
-                self.unit.clone()
+            // A state cost is taken over a whole task when its length is
+            // known ([`PbSettings::task_ticks`]), a velocity cost over the
+            // window: the rollout runs as far as the longest of them needs.
+            let active = || settings.style.iter().filter(|t| t.alpha != 0.0);
+            let n_roll = if settings.task_ticks > 0 && active().any(|t| !t.cost.is_velocity()) {
+                n_pred.max(settings.task_ticks - 1)
             } else {
-                vec![1.0; n_x]
+                n_pred
             };
-            if self.ws_roll.steps() < n_pred {
-                self.ws_roll = engine.workspace(1, n_pred);
+            if self.ws_roll.steps() < n_roll {
+                self.ws_roll = engine.workspace(1, n_roll);
             }
             let ws = &mut self.ws_roll;
             // Autoregressive rollout from x_data_1: the whole output is the next input.
             ws.x0[..n_x].copy_from_slice(&self.window_z[..n_x]);
-            for t in 0..n_pred {
+            for t in 0..n_roll {
                 for (dst, &v) in ws.x0[t * n_in + n_x..(t + 1) * n_in].iter_mut().zip(p) {
                     *dst = v as f32;
                 }
                 engine.forward_step(ws, t);
-                if t + 1 < n_pred {
+                if t + 1 < n_roll {
                     ws.feed_back(t);
                 }
             }
             let y = ws.output().to_vec();
             // dL/dy of the style terms, accumulated over terms.
-            let mut dy = vec![0.0f64; n_pred * n_x];
+            let mut dy = vec![0.0f64; n_roll * n_x];
             for (k, term) in settings.style.iter().enumerate() {
                 let chans = self.channels.of(term.cost);
                 let w = term.alpha * scales[1 + k];
@@ -345,9 +346,9 @@ impl PbObjective {
                         }
                     }
                 } else {
-                    for t in 0..n_pred {
+                    for t in 0..n_roll {
                         for &c in chans {
-                            let q = (y[t * n_x + c] as f64 + self.offset[c]) * tension_unit[c];
+                            let q = y[t * n_x + c] as f64 + self.offset[c];
                             sq += q * q;
                         }
                     }
@@ -371,21 +372,19 @@ impl PbObjective {
                         }
                     }
                 } else {
-                    for t in 0..n_pred {
+                    for t in 0..n_roll {
                         for &c in chans {
-                            let u = tension_unit[c];
-                            dy[t * n_x + c] +=
-                                k_w * (y[t * n_x + c] as f64 + self.offset[c]) * u * u;
+                            dy[t * n_x + c] += k_w * (y[t * n_x + c] as f64 + self.offset[c]);
                         }
                     }
                 }
             }
             ws.zero_grads();
-            for t in (0..n_pred).rev() {
+            for t in (0..n_roll).rev() {
                 // Output gradient of tick t: the loss's, plus what flows back
                 // through tick t + 1's input (the fed-back output).
                 for c in 0..n_x {
-                    let back = if t + 1 < n_pred {
+                    let back = if t + 1 < n_roll {
                         ws.dx0[(t + 1) * n_in + c]
                     } else {
                         0.0

@@ -259,6 +259,16 @@ fn musashi_box_writes_metrics_in_the_documented_shape() {
         }
     }
     assert!(m["pb_trail_cosine_v1_v2"].is_number() || m["pb_trail_cosine_v1_v2"].is_null());
+    // The updates take tension over a whole demonstration's length and guard
+    // the muscle lengths' travel; the window-only settings run beside them.
+    assert_eq!(m["online_task_ticks"], m["options"]["steps"]);
+    assert!(m["reach_min_travel_m"].as_f64().unwrap() > 0.0);
+    for cond in ["lvelocity-max", "tension-min"] {
+        assert_eq!(
+            m["conditions_window_only"][cond].as_array().map(Vec::len),
+            Some(2)
+        );
+    }
     let demos = m["capture"]["demos_closed"].as_array().unwrap();
     assert_eq!(demos[1], 3);
     assert_eq!(demos[0], 3, "every scripted demonstration closes the box");

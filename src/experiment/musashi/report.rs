@@ -250,7 +250,7 @@ pub fn write_musashi(
     let _ = writeln!(md, "# musashi-box: seed {}, {} epochs\n", m.seed, m.epochs);
     let _ = writeln!(
         md,
-        "Body image: held-out RMS {:.3} mm (nominal map {:.3} mm). {} demonstrations (speed {:.1}-{:.1}x, box yaw within ±{:.0}°, f_ref {:.0}-{:.0} N) through the tracker (90 Hz, tremor), its calibration ({:.1} mm off the true frame at the hand), IK and the learned body image: {} of {} closed the box, in {:.1} s on average; the IK could not reach the target at {} ticks. Autoencoder {:.1} s ({:.0} images/s, held-out pixel error {:.4}, lid R^2 {:.3}); RNNPB {:.1} s, final loss {:.3e}, R^2 of p_k: speed {:.3}, yaw {:.3}, f_ref {:.3}. The online updates run over the first {} ticks of their runs.\n",
+        "Body image: held-out RMS {:.3} mm (nominal map {:.3} mm). {} demonstrations (speed {:.1}-{:.1}x, box yaw within ±{:.0}°, f_ref {:.0}-{:.0} N) through the tracker (90 Hz, tremor), its calibration ({:.1} mm off the true frame at the hand), IK and the learned body image: {} of {} closed the box, in {:.1} s on average; the IK could not reach the target at {} ticks. Autoencoder {:.1} s ({:.0} images/s, held-out pixel error {:.4}, lid R^2 {:.3}); RNNPB {:.1} s, final loss {:.3e}, R^2 of p_k: speed {:.3}, yaw {:.3}, f_ref {:.3}. The online updates run over the first {} ticks of their runs, take the tension cost over a whole task's rollout ({} ticks) and refuse a step whose rollout moves the muscle target lengths less than {:.1} mm from the start.\n",
         m.body_image.rms_mm,
         m.body_image.nominal_rms_mm,
         m.options.demos,
@@ -273,7 +273,9 @@ pub fn write_musashi(
         m.training.r2_quadratic.get("speed").copied().unwrap_or(f64::NAN),
         m.training.r2_quadratic.get("yaw_deg").copied().unwrap_or(f64::NAN),
         m.training.r2_quadratic.get("f_ref_n").copied().unwrap_or(f64::NAN),
-        m.online_update_ticks
+        m.online_update_ticks,
+        m.online_task_ticks,
+        m.reach_min_travel_m.unwrap_or(0.0) * 1e3
     );
     let _ = writeln!(md, "## Acceptance\n");
     for c in acceptance(m) {
@@ -286,10 +288,9 @@ pub fn write_musashi(
     md.push_str(&trials_table(&m.conditions));
     let _ = writeln!(
         md,
-        "\nThe same with term B's rollout a task's length ({} ticks) past its window and the tension cost in newtons (`conditions_with_horizon`):\n",
-        m.online_update_ticks
+        "\nThe same with term B over the update's window alone and no reach guard (`conditions_window_only`, the settings before 2026-12-22):\n"
     );
-    md.push_str(&trials_table(&m.conditions_with_horizon));
+    md.push_str(&trials_table(&m.conditions_window_only));
     md.push_str(&styles_table(&m.styles));
     files.push(write_file(
         &dir.join("styles.csv"),

@@ -25,7 +25,13 @@ pub struct OnlinePb {
     /// still moves and a fast one has stopped, and maximising the joint
     /// velocity there walks `p` towards the slow styles.
     pub update_ticks: Option<usize>,
+    /// Steps the reach guard refused ([`PbSettings::reach`]): each left `p`
+    /// where it was.
+    pub refused_steps: usize,
     ticks: usize,
+    /// The run's first row (physical), where the reach guard's rollouts
+    /// start: the task from its beginning, whatever the window holds now.
+    first_row: Option<Vec<f64>>,
     buffer: VecDeque<Vec<f64>>,
     channels: Channels,
     objective: Option<PbObjective>,
@@ -40,7 +46,9 @@ impl OnlinePb {
             n_thre: 10,
             iterations_per_tick: 1,
             update_ticks: None,
+            refused_steps: 0,
             ticks: 0,
+            first_row: None,
             buffer: VecDeque::new(),
             channels,
             objective: None,
@@ -60,6 +68,9 @@ impl OnlinePb {
     /// Add the step `x_t` (physical) and, once enough are there, update `p`.
     /// Returns the iterations run this tick (empty while filling).
     pub fn tick(&mut self, engine: &Engine, norm: &Normalizer, x_t: Vec<f64>) -> Vec<PbIteration> {
+        if self.first_row.is_none() {
+            self.first_row = Some(x_t.clone());
+        }
         self.buffer.push_back(x_t);
         self.ticks += 1;
         while self.buffer.len() > self.n_max {
@@ -85,8 +96,28 @@ impl OnlinePb {
         };
         // The window moves every tick, so term scales are measured afresh.
         self.optimizer.scales = None;
+        let optimizer = &mut self.optimizer;
+        let (first_row, refused) = (&self.first_row, &mut self.refused_steps);
+        let steps = optimizer
+            .settings
+            .task_ticks
+            .max(window.len())
+            .saturating_sub(1);
         (0..self.iterations_per_tick)
-            .map(|_| self.optimizer.iterate(engine, objective))
+            .map(|_| {
+                let before = optimizer.p.clone();
+                let mut it = optimizer.iterate(engine, objective);
+                let guard = optimizer.settings.reach.as_ref().zip(first_row.as_ref());
+                if let Some((guard, x0)) = guard {
+                    if !guard.admits(engine, norm, x0, &optimizer.p, steps.max(1)) {
+                        *refused += 1;
+                        optimizer.velocity.iter_mut().for_each(|v| *v = 0.0);
+                        optimizer.p.clone_from(&before);
+                        it.p = before;
+                    }
+                }
+                it
+            })
             .collect()
     }
 }

@@ -1,11 +1,12 @@
-//! The task-progress guard of the offline update: a `p` whose own rollout
-//! (the network imagining the run from the window's first row, see
-//! [`rollout`]) moves the joints less far than the demonstrations did is
-//! refused, and the update keeps its start (the best demonstrated `p_k`, or
-//! `p = 0`). Minimising a style cost on a recorded window can
-//! walk `p` to where the arm stops short of the task: the slowest, weakest
-//! corner of the style space, where the demonstrations themselves only just
-//! arrive.
+//! The task-progress guard of the PB update: a `p` whose own rollout (the
+//! network imagining the run from its first row, see [`rollout`]) moves the
+//! task's channels less far than the demonstrations did is refused. The
+//! offline update then keeps its start (the best demonstrated `p_k`, or
+//! `p = 0`), the online one the `p` before the step. Minimising a style cost
+//! can walk `p` to where the arm stops short of the task: the slowest,
+//! weakest corner of the style space, where the demonstrations themselves
+//! only just arrive, or a `p` under which the arm hardly lifts (the least
+//! tension of all).
 
 use serde::{Deserialize, Serialize};
 
@@ -14,37 +15,68 @@ use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::rollout::rollout;
 
-/// How far the joints must travel under a candidate `p`.
+/// How far a run goes: how the guard measures travel.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Travel {
+    /// From the first row to the last: a reach that ends at its target (the
+    /// tendon arm).
+    #[default]
+    End,
+    /// The farthest any row gets from the first: a task that goes out and
+    /// comes back home (MusashiLarm's hand closes the lid and withdraws).
+    Farthest,
+}
+
+/// How far the task's channels must travel under a candidate `p`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReachGuard {
-    /// Indices in `x` of the joint angles.
-    pub joints: Vec<usize>,
-    /// The least Euclidean distance [rad] from the first row's joint angles
-    /// to the rollout's last ones.
-    pub min_travel_rad: f64,
+    /// Indices in `x` of the channels whose travel is the task's progress:
+    /// the joint angles, or the commands where the state has none
+    /// (MusashiLarm's muscle target lengths).
+    #[serde(alias = "joints")]
+    pub channels: Vec<usize>,
+    /// The least Euclidean distance the channels must travel, in their own
+    /// units (rad for joints, m for muscle lengths).
+    #[serde(alias = "min_travel_rad")]
+    pub min_travel: f64,
+    /// How the travel is measured.
+    #[serde(default)]
+    pub travel: Travel,
 }
 
 impl ReachGuard {
-    /// The guard of `demos`: the shortest joint travel of any demonstration
-    /// (first tick to last), less `slack` of it (0.05: 5%). `None` without
-    /// joints or demonstrations, or when no demonstration moves.
-    pub fn from_demos(demos: &[Episode], joints: &[usize], slack: f64) -> Option<Self> {
-        if joints.is_empty() {
+    /// The guard of `demos`: the shortest travel of `channels` in any
+    /// demonstration, measured as `travel` says, less `slack` of it (0.05:
+    /// 5%). `None` without channels or demonstrations, or when no
+    /// demonstration moves.
+    pub fn from_demos(
+        demos: &[Episode],
+        channels: &[usize],
+        slack: f64,
+        travel: Travel,
+    ) -> Option<Self> {
+        if channels.is_empty() {
             return None;
         }
         let least = demos
             .iter()
             .filter(|d| d.len() >= 2)
-            .map(|d| travel(joints, &d.x(0), &d.x(d.len() - 1)))
+            .map(|d| {
+                let first = d.x(0);
+                let rows = (1..d.len()).map(|t| d.x(t));
+                travel_of_rows(channels, travel, &first, rows)
+            })
             .fold(f64::INFINITY, f64::min);
         (least.is_finite() && least > 0.0).then(|| Self {
-            joints: joints.to_vec(),
-            min_travel_rad: least * (1.0 - slack.clamp(0.0, 1.0)),
+            channels: channels.to_vec(),
+            min_travel: least * (1.0 - slack.clamp(0.0, 1.0)),
+            travel,
         })
     }
 
-    /// The joint travel of the network's rollout of `steps` ticks from `x0`
-    /// under `p` [rad].
+    /// The travel of the network's rollout of `steps` ticks from `x0` under
+    /// `p`, in the channels' units.
     pub fn travel_of(
         &self,
         engine: &Engine,
@@ -53,9 +85,8 @@ impl ReachGuard {
         p: &[f64],
         steps: usize,
     ) -> f64 {
-        rollout(engine, norm, x0, p, steps)
-            .last()
-            .map_or(0.0, |x_end| travel(&self.joints, x0, x_end))
+        let rows = rollout(engine, norm, x0, p, steps);
+        travel_of_rows(&self.channels, self.travel, x0, rows)
     }
 
     /// Whether `p` goes the distance from `x0` in `steps` ticks.
@@ -67,13 +98,29 @@ impl ReachGuard {
         p: &[f64],
         steps: usize,
     ) -> bool {
-        self.travel_of(engine, norm, x0, p, steps) >= self.min_travel_rad
+        self.travel_of(engine, norm, x0, p, steps) >= self.min_travel
     }
 }
 
-/// Distance between the joint angles of `a` and `b` [rad].
-fn travel(joints: &[usize], a: &[f64], b: &[f64]) -> f64 {
-    joints
+/// The travel of `rows` (the ticks after `first`) as `travel` measures it.
+fn travel_of_rows<R: AsRef<[f64]>>(
+    channels: &[usize],
+    travel: Travel,
+    first: &[f64],
+    rows: impl IntoIterator<Item = R>,
+) -> f64 {
+    let distances = rows
+        .into_iter()
+        .map(|row| distance(channels, first, row.as_ref()));
+    match travel {
+        Travel::End => distances.last().unwrap_or(0.0),
+        Travel::Farthest => distances.fold(0.0, f64::max),
+    }
+}
+
+/// Distance between the channels of `a` and `b`.
+fn distance(channels: &[usize], a: &[f64], b: &[f64]) -> f64 {
+    channels
         .iter()
         .map(|&j| {
             let d = b.get(j).copied().unwrap_or(0.0) - a.get(j).copied().unwrap_or(0.0);

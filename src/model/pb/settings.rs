@@ -40,9 +40,12 @@ pub struct PbSettings {
     /// sees later than the robot does. `None`: always take the end.
     #[serde(default)]
     pub min_gain: Option<f64>,
-    /// Offline only: refuse a `p` whose rollout from the window's first row
-    /// moves the joints less far than the demonstrations did, keeping the
-    /// start instead ([`ReachGuard`]). `None`: no such check.
+    /// Refuse a `p` whose rollout moves the task's channels less far than
+    /// the demonstrations did ([`ReachGuard`]): the offline update rolls out
+    /// from the window's first row and then keeps its start; the online one
+    /// from the run's first row, for [`PbSettings::task_ticks`] (or the
+    /// window), and then keeps the `p` before the step. `None`: no such
+    /// check.
     #[serde(default)]
     pub reach: Option<ReachGuard>,
     /// Offline only: end at the iterate with the lowest loss (the start, each
@@ -66,20 +69,19 @@ pub struct PbSettings {
     /// left.
     #[serde(default)]
     pub match_unstyled: bool,
-    /// Ticks that term B's rollout goes on past the window (0: the paper's,
-    /// the window alone). The rollout from the window's first row then
-    /// predicts how the motion goes on, so a style cost weighs the rest of
-    /// the task and not only its start: a slow style's tension is lower in
-    /// the first seconds of a reach (the arm still low) and higher over the
-    /// whole of it.
+    /// The length of a whole task [ticks], a demonstration's (0: unknown,
+    /// the window alone). A style cost on a state signal (tension) is then
+    /// taken over the network's rollout from the window's first row to this
+    /// length, not over the window alone: a posture costs tension for as
+    /// long as it is held, so over a window at the start of a run a slow
+    /// style, its arm still low, costs the less, and over the whole task
+    /// the more (MusashiLarm's tension-min update walked to the slow styles
+    /// this way; README's MusashiLarm section). A velocity cost stays on the
+    /// window: over a whole task every style that finishes it covers the
+    /// same distance, and the rate during the motion is what tells them
+    /// apart. The online update's reach guard rolls out this far as well.
     #[serde(default)]
-    pub style_horizon_ticks: usize,
-    /// Take the tension cost in newtons, the units of `||f||` itself, rather
-    /// than in each muscle's z-score. In z-scores a muscle whose tension
-    /// hardly varied in the demonstrations weighs most however small its
-    /// share of `||f||`.
-    #[serde(default)]
-    pub tension_newtons: bool,
+    pub task_ticks: usize,
 }
 
 impl PbSettings {
@@ -101,8 +103,7 @@ impl PbSettings {
             reach: None,
             keep_best_iterate: false,
             match_unstyled: false,
-            style_horizon_ticks: 0,
-            tension_newtons: false,
+            task_ticks: 0,
         }
     }
 }

@@ -448,9 +448,10 @@ fn the_reach_guard_keeps_the_start_when_the_end_falls_short() {
         |s: &PbSettings| update_offline(&engine, &norm, &channels, &window, p0.clone(), s, |_| {});
     let free = run(&settings);
     let (x0, steps) = (&window[0], window.len() - 1);
-    let guard = |min_travel_rad: f64| ReachGuard {
-        joints: vec![0],
-        min_travel_rad,
+    let guard = |min_travel: f64| ReachGuard {
+        channels: vec![0],
+        min_travel,
+        travel: Travel::End,
     };
     let end = guard(0.0).travel_of(&engine, &norm, x0, &free.p, steps);
     assert!(end.is_finite() && end > 0.0, "{end}");
@@ -472,24 +473,28 @@ fn the_reach_guard_keeps_the_start_when_the_end_falls_short() {
 }
 
 #[test]
-fn the_reach_guard_of_demonstrations_is_their_shortest_joint_travel_less_the_slack() {
-    let demo = |id: &str, end: f64| crate::episode::Episode {
+fn the_reach_guard_of_demonstrations_is_their_shortest_travel_less_the_slack() {
+    // A demonstration that goes `out` and comes back to `end`.
+    let demo = |id: &str, out: f64, end: f64| crate::episode::Episode {
         id: id.into(),
         labels: Default::default(),
-        state: vec![
-            vec![0.2, 5.0],
-            vec![0.2 + end / 2.0, 6.0],
-            vec![0.2 + end, 7.0],
-        ],
+        state: vec![vec![0.2, 5.0], vec![0.2 + out, 6.0], vec![0.2 + end, 7.0]],
         command: vec![vec![0.0]; 3],
     };
-    let demos = [demo("far", -1.0), demo("near", 0.5)];
-    let g = ReachGuard::from_demos(&demos, &[0], 0.1).unwrap();
-    assert_eq!(g.joints, vec![0]);
-    assert!((g.min_travel_rad - 0.45).abs() < 1e-12, "{g:?}");
-    assert!(ReachGuard::from_demos(&demos, &[], 0.1).is_none());
-    assert!(ReachGuard::from_demos(&[demo("still", 0.0)], &[0], 0.1).is_none());
-    assert!(ReachGuard::from_demos(&[], &[0], 0.1).is_none());
+    let demos = [demo("far", -0.5, -1.0), demo("near", 0.25, 0.5)];
+    let g = ReachGuard::from_demos(&demos, &[0], 0.1, Travel::End).unwrap();
+    assert_eq!(g.channels, vec![0]);
+    assert!((g.min_travel - 0.45).abs() < 1e-12, "{g:?}");
+    assert!(ReachGuard::from_demos(&demos, &[], 0.1, Travel::End).is_none());
+    let still = [demo("still", 0.0, 0.0)];
+    assert!(ReachGuard::from_demos(&still, &[0], 0.1, Travel::End).is_none());
+    assert!(ReachGuard::from_demos(&[], &[0], 0.1, Travel::End).is_none());
+    // Out and home again: the end is where it began, the farthest point is
+    // the excursion.
+    let home = [demo("wide", 0.8, 0.0), demo("narrow", -0.6, 0.1)];
+    assert!(ReachGuard::from_demos(&home, &[0], 0.0, Travel::End).is_none());
+    let g = ReachGuard::from_demos(&home, &[0], 0.0, Travel::Farthest).unwrap();
+    assert!((g.min_travel - 0.6).abs() < 1e-12, "{g:?}");
 }
 
 /// The velocity costs are taken in the signals' own units (metres and
@@ -620,53 +625,89 @@ fn term_a_leaves_out_the_styled_state_channels_unless_a_command_is_styled() {
     }
 }
 
-/// Term B's rollout goes on past the window by `style_horizon_ticks`, and
-/// its tension cost can be taken in newtons: a longer rollout weighs more
-/// ticks, one tension channel's cost in newtons is its z-score cost times
-/// the channel's std, and the gradient of both still matches finite
-/// differences.
+/// With a whole task's length, a state cost (tension) is taken over the
+/// rollout to that length and a velocity cost stays on the window; a task
+/// no longer than the window changes nothing, and the gradient of the
+/// longer rollout still matches finite differences.
 #[test]
-fn the_style_horizon_and_the_tension_in_newtons_change_term_b_as_documented() {
+fn the_task_length_lengthens_the_state_costs_rollout_only() {
     let (engine, norm, channels, window) = setup(2);
     let mut objective = PbObjective::new(&engine, &norm, channels, &window);
     let p = vec![0.2, 0.1];
-    let base = PbSettings::paper(
-        false,
-        vec![StyleTerm {
-            cost: StyleCost::Tension,
-            alpha: 1.0,
-        }],
-    );
+    let term = |cost| PbSettings::paper(false, vec![StyleTerm { cost, alpha: 1.0 }]);
     let ones = [1.0, 1.0];
     let mut style_value = |s: &PbSettings| objective.evaluate(&engine, &p, s, &ones).0.style[0].1;
-    let window_only = style_value(&base);
-    let longer = PbSettings {
-        style_horizon_ticks: 6,
-        ..base.clone()
+    let with_task = |s: &PbSettings, task_ticks| PbSettings {
+        task_ticks,
+        ..s.clone()
     };
-    assert!(style_value(&longer) > window_only);
-    let newtons = PbSettings {
-        tension_newtons: true,
-        ..base.clone()
-    };
-    // The tension channel's std is 10 N.
-    let in_newtons = style_value(&newtons);
-    assert!((in_newtons - 10.0 * window_only).abs() < 1e-9 * in_newtons);
-    let both = PbSettings {
-        style_horizon_ticks: 6,
-        tension_newtons: true,
-        ..base
-    };
-    let (_, grad) = objective.evaluate(&engine, &p, &both, &ones);
+    let tension = term(StyleCost::Tension);
+    let window_only = style_value(&tension);
+    // The window has 12 rows: a task of 12 or fewer ticks is the window.
+    assert_eq!(style_value(&with_task(&tension, 12)), window_only);
+    assert_eq!(style_value(&with_task(&tension, 5)), window_only);
+    // A longer task sums more ticks of squared tension.
+    assert!(style_value(&with_task(&tension, 18)) > window_only);
+    for cost in [StyleCost::Lvelocity, StyleCost::Jvelocity] {
+        let velocity = term(cost);
+        let v = style_value(&velocity);
+        assert_eq!(style_value(&with_task(&velocity, 18)), v, "{cost:?}");
+    }
+    let long = with_task(&tension, 18);
+    let (_, grad) = objective.evaluate(&engine, &p, &long, &ones);
     let h = 1e-3;
     for j in 0..p.len() {
         let (mut plus, mut minus) = (p.clone(), p.clone());
         plus[j] += h;
         minus[j] -= h;
-        let num = (total(&mut objective, &engine, &plus, &both)
-            - total(&mut objective, &engine, &minus, &both))
+        let num = (total(&mut objective, &engine, &plus, &long)
+            - total(&mut objective, &engine, &minus, &long))
             / (2.0 * h);
         let tol = 1e-2 * num.abs().max(grad[j].abs()) + 1e-4;
         assert!((grad[j] - num).abs() <= tol, "dp{j}: {} vs {num}", grad[j]);
     }
+}
+
+/// The online update's reach guard: one that every `p` meets changes
+/// nothing, one that none meets refuses every step and `p` stays where it
+/// started.
+#[test]
+fn the_online_reach_guard_refuses_steps_that_fall_short() {
+    let (engine, norm, channels, window) = setup(4);
+    let settings = PbSettings::paper(
+        true,
+        vec![StyleTerm {
+            cost: StyleCost::Tension,
+            alpha: 1.0,
+        }],
+    );
+    let run = |reach: Option<ReachGuard>| {
+        let settings = PbSettings {
+            reach,
+            task_ticks: 16,
+            ..settings.clone()
+        };
+        let mut online = OnlinePb::new(vec![0.0, 0.0], settings, channels.clone());
+        let mut trail = Vec::new();
+        for x in window.iter().cycle().take(20) {
+            for it in online.tick(&engine, &norm, x.clone()) {
+                assert_eq!(it.p.as_slice(), online.p());
+                trail.push(it.p);
+            }
+        }
+        (trail, online.refused_steps)
+    };
+    let guard = |min_travel: f64| ReachGuard {
+        channels: vec![0],
+        min_travel,
+        travel: Travel::Farthest,
+    };
+    let (free, none_refused) = run(None);
+    assert_eq!(none_refused, 0);
+    assert!(free.iter().any(|p| p != &[0.0, 0.0]));
+    let (met, refused) = run(Some(guard(0.0)));
+    assert_eq!((met, refused), (free.clone(), 0));
+    let (held, refused) = run(Some(guard(f64::INFINITY)));
+    assert_eq!(refused, free.len());
+    assert!(held.iter().all(|p| p == &[0.0, 0.0]), "{held:?}");
 }
