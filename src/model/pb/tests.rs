@@ -45,6 +45,17 @@ fn setup(seed: u64) -> (Engine, Normalizer, Channels, Vec<Vec<f64>>) {
     (engine, norm, channels, window)
 }
 
+/// The paper's settings with term A and a tension term of alpha 1.
+fn tension_with_term_a() -> PbSettings {
+    PbSettings::paper(
+        true,
+        vec![StyleTerm {
+            cost: StyleCost::Tension,
+            alpha: 1.0,
+        }],
+    )
+}
+
 fn total(objective: &mut PbObjective, engine: &Engine, p: &[f64], settings: &PbSettings) -> f64 {
     let ones = vec![1.0; 1 + settings.style.len()];
     objective.evaluate(engine, p, settings, &ones).0.total
@@ -243,13 +254,7 @@ fn region_keeps_p_inside_and_scaling_normalises_terms() {
 #[test]
 fn online_update_waits_for_the_threshold_then_moves_p() {
     let (engine, norm, channels, window) = setup(4);
-    let settings = PbSettings::paper(
-        true,
-        vec![StyleTerm {
-            cost: StyleCost::Tension,
-            alpha: 1.0,
-        }],
-    );
+    let settings = tension_with_term_a();
     let mut online = OnlinePb::new(vec![0.0, 0.0], settings, channels);
     let mut moved = false;
     for (t, x) in window.iter().cycle().take(25).enumerate() {
@@ -268,13 +273,7 @@ fn online_update_waits_for_the_threshold_then_moves_p() {
 #[test]
 fn online_update_holds_p_after_its_update_ticks() {
     let (engine, norm, channels, window) = setup(4);
-    let settings = PbSettings::paper(
-        true,
-        vec![StyleTerm {
-            cost: StyleCost::Tension,
-            alpha: 1.0,
-        }],
-    );
+    let settings = tension_with_term_a();
     let mut online = OnlinePb::new(vec![0.0, 0.0], settings, channels);
     online.update_ticks = Some(14);
     let mut held = Vec::new();
@@ -674,13 +673,7 @@ fn the_task_length_lengthens_the_state_costs_rollout_only() {
 #[test]
 fn the_online_reach_guard_refuses_steps_that_fall_short() {
     let (engine, norm, channels, window) = setup(4);
-    let settings = PbSettings::paper(
-        true,
-        vec![StyleTerm {
-            cost: StyleCost::Tension,
-            alpha: 1.0,
-        }],
-    );
+    let settings = tension_with_term_a();
     let run = |reach: Option<ReachGuard>| {
         let settings = PbSettings {
             reach,
