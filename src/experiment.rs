@@ -20,8 +20,8 @@ use crate::model::dataset::fit_normalizer;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{
-    robust_alpha, update_offline, Channels, PbIteration, PbRegion, PbSettings, ReachGuard,
-    StyleCost, StyleTerm, Travel,
+    robust_alpha, task_channels, update_offline, Channels, PbIteration, PbRegion, PbSettings,
+    ReachGuard, StyleCost, StyleTerm, Travel,
 };
 use crate::model::train::{best_epoch, TrainConfig, TrainProgress, Trainer};
 use crate::profile::{RobotProfile, SignalKind};
@@ -204,9 +204,7 @@ impl PbMethod {
     }
 }
 
-/// kata's default slack of the reach guard: a `p` must move the joints at
-/// least 95% as far as the demonstration that moved them least.
-pub const REACH_SLACK: f64 = 0.05;
+pub use crate::model::pb::REACH_SLACK;
 
 /// How the region `p` is kept in is built from the trained `p_k`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -506,7 +504,13 @@ pub fn train(
         return Err(ExperimentError::Cancelled);
     }
     let wall_s = start.elapsed().as_secs_f64();
-    let ckpt = trainer.to_checkpoint(&demos, &profile.name, &profile.source_hash, wall_s);
+    let ckpt = trainer.to_checkpoint(
+        &demos,
+        &profile.name,
+        &profile.source_hash,
+        &task_channels(profile),
+        wall_s,
+    );
     if let Some(path) = cache {
         ckpt.save(path).map_err(|e| ExperimentError::Write {
             path: path.to_path_buf(),

@@ -10,7 +10,10 @@ use crate::episode::store::EpisodeStore;
 use crate::model::checkpoint::{Checkpoint, CheckpointError, PbEntry};
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
-use crate::model::pb::{Channels, OnlinePb, PbRegion, PbSettings, StyleCost, StyleTerm};
+use crate::model::pb::{
+    task_channels, Channels, OnlinePb, PbRegion, PbSettings, ReachGuard, StyleCost, StyleTerm,
+    Travel, REACH_SLACK,
+};
 use crate::model::vision::Vision;
 use crate::profile::{RobotProfile, SignalKind};
 use crate::robots::Robot;
@@ -222,8 +225,31 @@ impl LoadedPolicy {
         }
     }
 
+    /// A whole task's length [ticks]: the mean of the training episodes'
+    /// (0, the window alone, where the checkpoint did not record them).
+    pub fn task_ticks(&self) -> usize {
+        let recorded: Vec<usize> = self.pb.iter().map(|e| e.ticks).filter(|&t| t > 0).collect();
+        recorded.iter().sum::<usize>() / recorded.len().max(1)
+    }
+
+    /// The online update's reach guard on `profile`'s task channels: the
+    /// shortest travel the checkpoint recorded for a training episode, less
+    /// [`REACH_SLACK`] (`None` where it recorded none).
+    pub fn reach_guard(&self, profile: &RobotProfile) -> Option<ReachGuard> {
+        ReachGuard::from_travels(
+            self.pb.iter().filter_map(|e| e.reach),
+            &task_channels(profile),
+            REACH_SLACK,
+            Travel::Farthest,
+        )
+    }
+
     /// The online PB update of a run from `p0` on `profile`'s signals, with
-    /// [`Self::pb_settings`]: the one way every runner builds it.
+    /// [`Self::pb_settings`], told a whole task's length
+    /// ([`Self::task_ticks`]: a state cost such as tension is taken over it)
+    /// and guarded by the demonstrations' reach ([`Self::reach_guard`]), as
+    /// the experiments' online updates are: the one way every runner builds
+    /// it.
     pub fn online_pb(
         &self,
         profile: &RobotProfile,
@@ -231,11 +257,12 @@ impl LoadedPolicy {
         term_a: bool,
         style: Vec<StyleTerm>,
     ) -> OnlinePb {
-        OnlinePb::new(
-            p0,
-            self.pb_settings(term_a, style),
-            Channels::from_profile(profile),
-        )
+        let settings = PbSettings {
+            task_ticks: self.task_ticks(),
+            reach: self.reach_guard(profile),
+            ..self.pb_settings(term_a, style)
+        };
+        OnlinePb::new(p0, settings, Channels::from_profile(profile))
     }
 }
 
@@ -344,6 +371,56 @@ pub fn start_command(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The station's online updates take a whole task's length and the
+    /// demonstrations' reach from what the checkpoint recorded with each
+    /// `p_k`, as the experiments' do; a checkpoint from before they were
+    /// recorded runs as before (the window alone, no guard).
+    #[test]
+    fn online_updates_take_the_task_length_and_reach_the_checkpoint_recorded() {
+        use crate::model::engine::Params;
+        use crate::model::rnnpb::RnnpbConfig;
+        let profile = crate::robots::profile(crate::robots::DEFAULT_PROFILE).unwrap();
+        let config = RnnpbConfig::paper(profile.n_state(), profile.n_command(), 2);
+        let n_x = config.n_x();
+        let entry = |ticks, reach| PbEntry {
+            episode_id: format!("ep-{ticks}"),
+            labels: BTreeMap::new(),
+            p: vec![0.0, 0.0],
+            ticks,
+            reach,
+        };
+        let policy = LoadedPolicy {
+            path: "m.safetensors".into(),
+            engine: Engine::new(Params::init_pytorch(&config, 1)),
+            normalizer: Normalizer {
+                mean: vec![0.0; n_x],
+                std: vec![1.0; n_x],
+            },
+            pb: vec![entry(60, Some(0.8)), entry(40, Some(0.5))],
+            pb_dim: 2,
+            final_loss: None,
+            vision: None,
+        };
+        assert_eq!(policy.task_ticks(), 50);
+        let guard = policy.reach_guard(&profile).unwrap();
+        assert_eq!(guard.channels, task_channels(&profile));
+        assert!(!guard.channels.is_empty());
+        assert!((guard.min_travel - 0.5 * (1.0 - REACH_SLACK)).abs() < 1e-12);
+        assert_eq!(guard.travel, Travel::Farthest);
+        let online = policy.online_pb(&profile, vec![0.0, 0.0], true, Vec::new());
+        assert_eq!(online.optimizer.settings.task_ticks, 50);
+        assert_eq!(online.optimizer.settings.reach, Some(guard));
+        let old = LoadedPolicy {
+            pb: vec![entry(0, None)],
+            ..policy
+        };
+        assert_eq!(old.task_ticks(), 0);
+        assert!(old.reach_guard(&profile).is_none());
+        let online = old.online_pb(&profile, vec![0.0, 0.0], true, Vec::new());
+        assert_eq!(online.optimizer.settings.task_ticks, 0);
+        assert!(online.optimizer.settings.reach.is_none());
+    }
 
     #[test]
     fn alphas_parse_and_errors_name_the_item() {

@@ -29,8 +29,8 @@ use crate::model::body_image::BodyImage;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{
-    robust_alpha, Channels, OnlinePb, PbRegion, PbSettings, ReachGuard, StyleCost, StyleTerm,
-    Travel,
+    robust_alpha, task_channels, Channels, OnlinePb, PbRegion, PbSettings, ReachGuard, StyleCost,
+    StyleTerm, Travel,
 };
 use crate::model::train::TrainProgress;
 use crate::model::vision::Vision;
@@ -698,8 +698,12 @@ pub fn run(
         };
     let task_ticks = episodes.iter().map(Episode::len).sum::<usize>() / episodes.len().max(1);
     // The muscle target lengths: the state has no joint angles.
-    let lengths = channels.of(StyleCost::Lvelocity);
-    let reach = ReachGuard::from_demos(&episodes, lengths, REACH_SLACK, Travel::Farthest);
+    let reach = ReachGuard::from_demos(
+        &episodes,
+        &task_channels(&profile),
+        REACH_SLACK,
+        Travel::Farthest,
+    );
     let conditions = run_conditions(&|style, region| {
         online_pb_settings(style, region, task_ticks, reach.clone())
     })?;

@@ -16,6 +16,7 @@ use crate::episode::Episode;
 use crate::model::checkpoint::Checkpoint;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
+use crate::model::pb::task_channels;
 use crate::model::train::{TrainConfig, TrainProgress, Trainer};
 use crate::model::vision::{Vision, VisionTraining};
 use crate::profile::RobotProfile;
@@ -241,7 +242,13 @@ pub fn train_rnnpb(
                 return Err(ExperimentError::Cancelled);
             }
             let wall_s = start.elapsed().as_secs_f64();
-            let ckpt = trainer.to_checkpoint(episodes, &profile.name, &profile.source_hash, wall_s);
+            let ckpt = trainer.to_checkpoint(
+                episodes,
+                &profile.name,
+                &profile.source_hash,
+                &task_channels(profile),
+                wall_s,
+            );
             if let Some(c) = cache {
                 c.keep_rnnpb(&ckpt)?;
             }

@@ -14,6 +14,7 @@ use super::{
     TrainedModel,
 };
 use crate::episode::Episode;
+use crate::model::pb::task_channels;
 use crate::model::train::{TrainConfig, Trainer};
 use crate::profile::RobotProfile;
 
@@ -74,7 +75,13 @@ fn measured(
         return Err(ExperimentError::Cancelled);
     }
     let wall_s = start.elapsed().as_secs_f64();
-    let ckpt = trainer.to_checkpoint(demos, &profile.name, &profile.source_hash, wall_s);
+    let ckpt = trainer.to_checkpoint(
+        demos,
+        &profile.name,
+        &profile.source_hash,
+        &task_channels(profile),
+        wall_s,
+    );
     let model = TrainedModel::from_checkpoint(demos, &ckpt);
     Ok(RetrainRun {
         wall_s,
@@ -118,7 +125,13 @@ pub fn measure(
         if !base.run(cancel, |_, _| true) {
             return Err(ExperimentError::Cancelled);
         }
-        let ckpt = base.to_checkpoint(base_demos, &profile.name, &profile.source_hash, 0.0);
+        let ckpt = base.to_checkpoint(
+            base_demos,
+            &profile.name,
+            &profile.source_hash,
+            &task_channels(profile),
+            0.0,
+        );
         let start = Instant::now();
         // Where the checkpoint does not fit, kata train starts over: so does
         // this row, and says why.

@@ -28,8 +28,10 @@ use sha2::{Digest, Sha256};
 
 use super::engine::Params;
 use super::norm::Normalizer;
+use super::pb::{episode_travel, Travel};
 use super::rnnpb::{params_from_tensors, params_to_tensors, ParamsError, RnnpbConfig};
 use crate::durable::{self, FileError, Staged};
+use crate::episode::Episode;
 
 mod vision;
 
@@ -50,6 +52,32 @@ pub struct PbEntry {
     pub labels: BTreeMap<String, String>,
     /// The learned `p_k` (`N_p` values).
     pub p: Vec<f64>,
+    /// The episode's length [ticks]: a whole task's, for the online PB
+    /// update ([`crate::model::pb::PbSettings::task_ticks`]); 0 in sidecars
+    /// written before it was recorded.
+    #[serde(default)]
+    pub ticks: usize,
+    /// The farthest the profile's task channels got from the episode's
+    /// first row ([`crate::model::pb::task_channels`], in their units), for
+    /// the online update's reach guard; `None` in sidecars written before it
+    /// was recorded.
+    #[serde(default)]
+    pub reach: Option<f64>,
+}
+
+impl PbEntry {
+    /// The entry of `episode` with its learned `p`, recording its length
+    /// and how far `task_channels` travelled in it.
+    pub fn of(episode: &Episode, p: Vec<f64>, task_channels: &[usize]) -> Self {
+        Self {
+            episode_id: episode.id.clone(),
+            labels: episode.labels.clone(),
+            p,
+            ticks: episode.len(),
+            reach: (!task_channels.is_empty())
+                .then(|| episode_travel(episode, task_channels, Travel::Farthest)),
+        }
+    }
 }
 
 /// Everything about a checkpoint except the tensors (the JSON sidecar).

@@ -12,7 +12,7 @@ mod region;
 mod settings;
 
 pub use online::OnlinePb;
-pub use reach::{ReachGuard, Travel};
+pub use reach::{episode_travel, task_channels, ReachGuard, Travel, REACH_SLACK};
 pub use region::PbRegion;
 pub use settings::{robust_alpha, PbSettings};
 

@@ -22,6 +22,7 @@ use super::checkpoint::{
 };
 use super::engine::Params;
 use super::norm::Normalizer;
+use super::pb::task_channels;
 use super::rnnpb::RnnpbConfig;
 use super::train::{
     CheckpointPlan, ResumeError, TrainConfig, TrainOutcome, TrainProgress, Trainer,
@@ -214,10 +215,12 @@ pub fn train_policy(
         ),
         None => (start_trainer(job, episodes), 0.0),
     };
+    let task_channels = task_channels(profile);
     let plan = CheckpointPlan {
         episodes,
         profile_name: &profile.name,
         profile_hash: &profile.source_hash,
+        task_channels: &task_channels,
         every: job.checkpoint_every.max(1),
         intermediate: job.intermediate,
         last: job.last,
@@ -321,11 +324,7 @@ fn placeholder(job: &PolicyTrainJob<'_>, episodes: &[Episode], vision: VisionPar
             },
             pb: episodes
                 .iter()
-                .map(|e| PbEntry {
-                    episode_id: e.id.clone(),
-                    labels: e.labels.clone(),
-                    p: vec![0.0; config.n_pb],
-                })
+                .map(|e| PbEntry::of(e, vec![0.0; config.n_pb], &task_channels(profile)))
                 .collect(),
             loss_history: Vec::new(),
             seed: job.rnnpb.seed,

@@ -533,6 +533,9 @@ pub struct CheckpointPlan<'a> {
     pub profile_name: &'a str,
     /// The robot profile's hash.
     pub profile_hash: &'a str,
+    /// The profile's task channels ([`crate::model::pb::task_channels`]):
+    /// how far they travel in each episode goes with its `p_k`.
+    pub task_channels: &'a [usize],
     /// Epochs between intermediate checkpoints.
     pub every: usize,
     /// Where intermediate checkpoints go.
@@ -582,6 +585,7 @@ impl Trainer {
                     plan.episodes,
                     plan.profile_name,
                     plan.profile_hash,
+                    plan.task_channels,
                     wall(&start),
                 );
                 ckpt.vision = plan.vision.cloned();
@@ -599,8 +603,13 @@ impl Trainer {
             return Ok(TrainOutcome::Cancelled);
         }
         let wall_s = wall(&start);
-        let mut checkpoint =
-            self.to_checkpoint(plan.episodes, plan.profile_name, plan.profile_hash, wall_s);
+        let mut checkpoint = self.to_checkpoint(
+            plan.episodes,
+            plan.profile_name,
+            plan.profile_hash,
+            plan.task_channels,
+            wall_s,
+        );
         checkpoint.vision = plan.vision.cloned();
         checkpoint.save(plan.last)?;
         Ok(TrainOutcome::Finished {
@@ -610,22 +619,24 @@ impl Trainer {
         })
     }
 
-    /// A checkpoint of the run as it stands (weights, `p_k`, Adam state, history).
+    /// A checkpoint of the run as it stands (weights, `p_k`, Adam state,
+    /// history), each `p_k` with its episode's length and the travel of
+    /// `task_channels` in it ([`PbEntry::of`](super::checkpoint::PbEntry::of)).
     pub fn to_checkpoint(
         &self,
         episodes: &[Episode],
         profile_name: &str,
         profile_hash: &str,
+        task_channels: &[usize],
         wall_s: f64,
     ) -> super::checkpoint::Checkpoint {
         use super::checkpoint::{AdamMoments, Checkpoint, CheckpointMeta, PbEntry, FORMAT_VERSION};
         let pb = episodes
             .iter()
             .enumerate()
-            .map(|(k, e)| PbEntry {
-                episode_id: e.id.clone(),
-                labels: e.labels.clone(),
-                p: self.pb_of(k).iter().map(|&v| v as f64).collect(),
+            .map(|(k, e)| {
+                let p = self.pb_of(k).iter().map(|&v| v as f64).collect();
+                PbEntry::of(e, p, task_channels)
             })
             .collect();
         Checkpoint {

@@ -115,6 +115,8 @@ fn policy(profile: &RobotProfile) -> LoadedPolicy {
                 episode_id: id.to_string(),
                 labels: BTreeMap::new(),
                 p: vec![0.1 * k as f64, -0.1],
+                ticks: 0,
+                reach: None,
             })
             .collect(),
         pb_dim: 2,

@@ -16,11 +16,15 @@ fn sample(adam: bool) -> Checkpoint {
             episode_id: "ep-0".into(),
             labels: BTreeMap::from([("style".into(), "fast".into())]),
             p: vec![0.25, -0.5],
+            ticks: 60,
+            reach: Some(0.75),
         },
         PbEntry {
             episode_id: "ep-1".into(),
             labels: BTreeMap::new(),
             p: vec![1.0, 0.125],
+            ticks: 0,
+            reach: None,
         },
     ];
     let adam = adam.then(|| AdamMoments {
@@ -324,6 +328,26 @@ fn a_checkpoint_with_vision_round_trips_in_one_file_pair() {
         assert_eq!(side["vision"]["config"]["latent"], 3);
     }
     assert_eq!(files_in(dir.path()).len(), 4);
+}
+
+/// An entry records its episode's length and the farthest its task channels
+/// got from the first row; a sidecar written before they were recorded
+/// still loads, with neither.
+#[test]
+fn pb_entries_record_length_and_reach_and_old_ones_load_without() {
+    let ep = Episode {
+        id: "out-and-home".into(),
+        labels: BTreeMap::new(),
+        state: vec![vec![0.1], vec![0.6], vec![0.3], vec![0.1]],
+        command: vec![vec![0.0]; 4],
+    };
+    let e = PbEntry::of(&ep, vec![0.5], &[0]);
+    assert_eq!((e.ticks, e.episode_id.as_str()), (4, "out-and-home"));
+    assert!((e.reach.unwrap() - 0.5).abs() < 1e-12, "{e:?}");
+    assert_eq!(PbEntry::of(&ep, vec![0.5], &[]).reach, None);
+    let old: PbEntry =
+        serde_json::from_str(r#"{"episode_id": "a", "labels": {}, "p": [0.0]}"#).unwrap();
+    assert_eq!((old.ticks, old.reach), (0, None));
 }
 
 #[test]

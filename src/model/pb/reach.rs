@@ -14,6 +14,34 @@ use crate::episode::Episode;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::rollout::rollout;
+use crate::profile::{RobotProfile, SignalKind};
+
+/// kata's default slack of the reach guard: a `p` must move the task's
+/// channels at least 95% as far as the demonstration that moved them least.
+pub const REACH_SLACK: f64 = 0.05;
+
+/// The channels of `x` whose travel is a task's progress on `profile`: its
+/// joint angles (states or commands), or, where `x` has none, its muscle
+/// lengths (MusashiLarm's `s = (z, f)` leaves only the commanded lengths).
+pub fn task_channels(profile: &RobotProfile) -> Vec<usize> {
+    let joints = profile.x_indices_of_kind(SignalKind::JointAngle);
+    if joints.is_empty() {
+        profile.x_indices_of_kind(SignalKind::MuscleLength)
+    } else {
+        joints
+    }
+}
+
+/// How far `channels` travel in `episode`, measured as `travel` says, in
+/// the channels' units (0 for an episode under two ticks).
+pub fn episode_travel(episode: &Episode, channels: &[usize], travel: Travel) -> f64 {
+    if episode.len() < 2 {
+        return 0.0;
+    }
+    let first = episode.x(0);
+    let rows = (1..episode.len()).map(|t| episode.x(t));
+    travel_of_rows(channels, travel, &first, rows)
+}
 
 /// How far a run goes: how the guard measures travel.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -56,18 +84,26 @@ impl ReachGuard {
         slack: f64,
         travel: Travel,
     ) -> Option<Self> {
+        let travels = demos
+            .iter()
+            .filter(|d| d.len() >= 2)
+            .map(|d| episode_travel(d, channels, travel));
+        Self::from_travels(travels, channels, slack, travel)
+    }
+
+    /// The guard of demonstrations whose travels were measured already (as
+    /// a checkpoint records them): the shortest, less `slack` of it. `None`
+    /// without channels or travels, or when none is above zero.
+    pub fn from_travels(
+        travels: impl IntoIterator<Item = f64>,
+        channels: &[usize],
+        slack: f64,
+        travel: Travel,
+    ) -> Option<Self> {
         if channels.is_empty() {
             return None;
         }
-        let least = demos
-            .iter()
-            .filter(|d| d.len() >= 2)
-            .map(|d| {
-                let first = d.x(0);
-                let rows = (1..d.len()).map(|t| d.x(t));
-                travel_of_rows(channels, travel, &first, rows)
-            })
-            .fold(f64::INFINITY, f64::min);
+        let least = travels.into_iter().fold(f64::INFINITY, f64::min);
         (least.is_finite() && least > 0.0).then(|| Self {
             channels: channels.to_vec(),
             min_travel: least * (1.0 - slack.clamp(0.0, 1.0)),

@@ -35,7 +35,7 @@ fn config(epochs: usize) -> TrainConfig {
 fn trained(episodes: &[Episode], epochs: usize) -> Checkpoint {
     let mut t = Trainer::new(episodes, 1, config(epochs));
     assert!(t.run(&AtomicBool::new(false), |_, _| true));
-    t.to_checkpoint(episodes, "test", "hash", 0.0)
+    t.to_checkpoint(episodes, "test", "hash", &[0], 0.0)
 }
 
 fn p_of(ckpt: &Checkpoint, id: &str) -> Vec<f32> {
