@@ -16,7 +16,10 @@ use serde::Serialize;
 
 use crate::control::Policy;
 use crate::episode::Episode;
-use crate::model::pb::{update_offline, Channels, OnlinePb, PbSettings, StyleCost, StyleTerm};
+use crate::model::pb::{
+    update_offline, Channels, OnlinePb, PbSettings, ReachGuard, StyleCost, StyleTerm, Travel,
+    REACH_SLACK,
+};
 use crate::model::train::{Precision, TrainConfig, Trainer};
 
 /// Median and minimum of a set of timings.
@@ -55,6 +58,10 @@ pub struct ModelBench {
     pub pb_update_offline_ab_ms: MedianMin,
     /// One online PB iteration (N_max = 20, terms A and B) [ms].
     pub pb_update_online_iter_ms: MedianMin,
+    /// The same as the station's runs take it: the tension over a whole
+    /// task (a demonstration's length) and the reach guard's rollout
+    /// ([`PbSettings::task_ticks`], [`ReachGuard`]) [ms].
+    pub pb_update_online_task_iter_ms: MedianMin,
     /// Episodes x ticks of the training batch.
     pub batch: [usize; 2],
     /// Network parameters.
@@ -168,24 +175,36 @@ pub fn model(episodes: &[Episode], n_state: usize, channels: &Channels, reps: us
     let offline_b = time_offline(false);
     let offline_ab = time_offline(true);
 
-    let mut online = OnlinePb::new(
-        p0.clone(),
-        PbSettings::paper(true, tension.clone()),
-        channels.clone(),
-    );
-    let mut online_ms = Vec::new();
-    for (i, x) in window
-        .iter()
-        .cycle()
-        .take(online.n_max + reps.max(20))
-        .enumerate()
-    {
-        let t = Instant::now();
-        let its = online.tick(engine, norm, x.clone());
-        if i >= online.n_max && !its.is_empty() {
-            online_ms.push(ms(t));
+    let time_online = |settings: PbSettings| {
+        let mut online = OnlinePb::new(p0.clone(), settings, channels.clone());
+        let mut online_ms = Vec::new();
+        for (i, x) in window
+            .iter()
+            .cycle()
+            .take(online.n_max + reps.max(20))
+            .enumerate()
+        {
+            let t = Instant::now();
+            let its = online.tick(engine, norm, x.clone());
+            if i >= online.n_max && !its.is_empty() {
+                online_ms.push(ms(t));
+            }
         }
-    }
+        online_ms
+    };
+    let online_ms = time_online(PbSettings::paper(true, tension.clone()));
+    let online_task_ms = time_online(PbSettings {
+        task_ticks: demo.len(),
+        // The joint angles, the channels `jvelocity` is taken on: the
+        // tendon arm's task channels.
+        reach: ReachGuard::from_demos(
+            episodes,
+            channels.of(StyleCost::Jvelocity),
+            REACH_SLACK,
+            Travel::Farthest,
+        ),
+        ..PbSettings::paper(true, tension.clone())
+    });
     ModelBench {
         train_epoch_ms: median_min(train),
         train_epoch_bf16_ms: train_bf16.map(median_min),
@@ -193,6 +212,7 @@ pub fn model(episodes: &[Episode], n_state: usize, channels: &Channels, reps: us
         pb_update_offline_ms: median_min(offline_b),
         pb_update_offline_ab_ms: median_min(offline_ab),
         pb_update_online_iter_ms: median_min(online_ms),
+        pb_update_online_task_iter_ms: median_min(online_task_ms),
         batch: [
             episodes.len(),
             episodes.iter().map(Episode::len).max().unwrap_or(0),
