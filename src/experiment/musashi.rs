@@ -20,7 +20,7 @@ use super::metrics::{distance, mean_force_n};
 use super::pipeline::{
     autoencode, train_rnnpb, AeMetrics, Cache, CameraDemo, Encoded, RnnpbMetrics, TrainedRnnpb,
 };
-use super::{ExperimentError, REACH_SLACK};
+use super::ExperimentError;
 use crate::control::perception::Perception;
 use crate::control::{run_closed_loop_seeing, RunRecord, RunSettings};
 use crate::episode::Episode;
@@ -29,8 +29,7 @@ use crate::model::body_image::BodyImage;
 use crate::model::engine::Engine;
 use crate::model::norm::Normalizer;
 use crate::model::pb::{
-    robust_alpha, task_channels, Channels, OnlinePb, PbRegion, PbSettings, ReachGuard, StyleCost,
-    StyleTerm, Travel,
+    robust_alpha, Channels, OnlinePb, PbRegion, PbSettings, StyleCost, StyleTerm,
 };
 use crate::model::train::TrainProgress;
 use crate::model::vision::Vision;
@@ -332,7 +331,7 @@ pub struct MusashiMetrics {
     /// RNNPB.
     pub training: RnnpbMetrics,
     /// `lvelocity-max` (v1, v2) and `tension-min` (f1, f2), one entry per
-    /// yaw, with [`online_pb_settings`].
+    /// yaw, with [`PbSettings::robust_online`].
     pub conditions: BTreeMap<String, Vec<YawResult>>,
     /// The same with kata's robust PB settings alone, term B over the
     /// window and no reach guard (this experiment's settings until
@@ -347,7 +346,7 @@ pub struct MusashiMetrics {
     pub online_task_ticks: usize,
     /// The least distance [m] the muscle target lengths of the network's
     /// rollout must get from the run's start for the online update to take
-    /// a step ([`ReachGuard`]; `None`: no guard).
+    /// a step ([`crate::model::pb::ReachGuard`]; `None`: no guard).
     pub reach_min_travel_m: Option<f64>,
     /// Every trained `p_k`, held, in one trial at each yaw, summed up
     /// ([`styles`]): what the update could reach inside their hull, and
@@ -419,26 +418,6 @@ impl Bench<'_> {
         let robot = link.into_robot();
         let trial = trial_of(&robot, period, SETTLE_TICKS);
         Ok((record, trial))
-    }
-}
-
-/// The online updates' PB settings: kata's robust ones (as every
-/// experiment's), told the length of a whole task, `task_ticks` (a
-/// demonstration's), so that the tension cost is taken over the network's
-/// rollout of the whole task rather than over the window
-/// ([`PbSettings::task_ticks`]), and with `reach`, which refuses a step to a
-/// `p` whose rollout from the run's start moves the muscle target lengths
-/// less far than any demonstration did (the hand never getting to the lid).
-pub fn online_pb_settings(
-    style: Vec<StyleTerm>,
-    region: Option<PbRegion>,
-    task_ticks: usize,
-    reach: Option<ReachGuard>,
-) -> PbSettings {
-    PbSettings {
-        task_ticks,
-        reach,
-        ..PbSettings::robust(true, style, region)
     }
 }
 
@@ -696,17 +675,10 @@ pub fn run(
             }
             Ok(conditions)
         };
-    let task_ticks = episodes.iter().map(Episode::len).sum::<usize>() / episodes.len().max(1);
-    // The muscle target lengths: the state has no joint angles.
-    let reach = ReachGuard::from_demos(
-        &episodes,
-        &task_channels(&profile),
-        REACH_SLACK,
-        Travel::Farthest,
-    );
     let conditions = run_conditions(&|style, region| {
-        online_pb_settings(style, region, task_ticks, reach.clone())
+        PbSettings::robust_online(style, region, &episodes, &profile)
     })?;
+    let online = PbSettings::robust_online(Vec::new(), None, &episodes, &profile);
     let conditions_window_only =
         run_conditions(&|style, region| PbSettings::robust(true, style, region))?;
     let displacement =
@@ -733,8 +705,8 @@ pub fn run(
             conditions_window_only,
             pb_trail_cosine_v1_v2,
             online_update_ticks: update_ticks,
-            online_task_ticks: task_ticks,
-            reach_min_travel_m: reach.as_ref().map(|g| g.min_travel),
+            online_task_ticks: online.task_ticks,
+            reach_min_travel_m: online.reach.as_ref().map(|g| g.min_travel),
             styles,
         },
         pks,

@@ -1,7 +1,10 @@
 //! The settings of a PB update: the paper's literal ones and kata's robust
 //! ones, with the alphas chosen for them.
 
+use super::reach::{task_channels, Travel, REACH_SLACK};
 use super::{PbRegion, ReachGuard, StyleCost, StyleTerm};
+use crate::episode::Episode;
+use crate::profile::RobotProfile;
 
 /// Settings of a PB update.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -143,6 +146,34 @@ impl PbSettings {
             keep_best_iterate: true,
             match_unstyled: true,
             ..Self::paper(term_a, style)
+        }
+    }
+}
+
+impl PbSettings {
+    /// kata's settings for an online update on `profile` after training on
+    /// `demos`: [`Self::robust`] with term A, told a whole task's length
+    /// (the demonstrations' mean, [`Self::task_ticks`]) and guarded by their
+    /// reach ([`ReachGuard`] on [`task_channels`], the farthest travel, less
+    /// [`REACH_SLACK`]). The experiments' online updates use it; the
+    /// station's take the same two from the checkpoint.
+    pub fn robust_online(
+        style: Vec<StyleTerm>,
+        region: Option<PbRegion>,
+        demos: &[Episode],
+        profile: &RobotProfile,
+    ) -> Self {
+        let task_ticks = demos.iter().map(Episode::len).sum::<usize>() / demos.len().max(1);
+        let reach = ReachGuard::from_demos(
+            demos,
+            &task_channels(profile),
+            REACH_SLACK,
+            Travel::Farthest,
+        );
+        Self {
+            task_ticks,
+            reach,
+            ..Self::robust(true, style, region)
         }
     }
 }
