@@ -668,6 +668,7 @@ pub fn run(
                         after,
                         p_after,
                         online: online_trial,
+                        refused_steps: online.refused_steps,
                         p_trail: record.p_trail,
                     });
                 }

@@ -56,6 +56,9 @@ pub struct YawResult<T> {
     pub p_after: Vec<f64>,
     /// The online run itself.
     pub online: T,
+    /// Steps of the online update the reach guard refused
+    /// ([`crate::model::pb::OnlinePb::refused_steps`]).
+    pub refused_steps: usize,
     /// `p` at every tick of the online run.
     #[serde(skip)]
     pub p_trail: Vec<Vec<f64>>,

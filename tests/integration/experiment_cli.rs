@@ -132,6 +132,7 @@ fn pr2_box_writes_metrics_in_the_documented_shape() {
         for y in yaws {
             assert!(y["yaw_deg"].is_number());
             assert_eq!(y["p_after"].as_array().map(Vec::len), Some(3));
+            assert!(y["refused_steps"].is_u64(), "{cond}: {y}");
             for phase in ["before", "after"] {
                 let trials = y[phase].as_array().unwrap();
                 assert_eq!(trials.len(), 1);
@@ -244,6 +245,7 @@ fn musashi_box_writes_metrics_in_the_documented_shape() {
         for y in yaws {
             assert!(y["yaw_deg"].is_number());
             assert_eq!(y["p_after"].as_array().map(Vec::len), Some(3));
+            assert!(y["refused_steps"].is_u64(), "{cond}: {y}");
             for phase in ["before", "after"] {
                 let trials = y[phase].as_array().unwrap();
                 assert_eq!(trials.len(), 1);
