@@ -575,7 +575,7 @@ pub fn run(
             let region = crate::model::pb::PbRegion::hull(&pks, 0.0);
             let mut online = OnlinePb::new(
                 p0.clone(),
-                PbSettings::robust(true, style, region),
+                PbSettings::robust_online(style, region, &episodes, &profile),
                 channels.clone(),
             );
             online.update_ticks = Some(online_update_ticks);
@@ -593,6 +593,7 @@ pub fn run(
                 after,
                 p_after,
                 online: online_trial,
+                refused_steps: online.refused_steps,
                 p_trail: ran.record.p_trail.clone(),
             });
         }
