@@ -676,10 +676,14 @@ pub fn run(
             }
             Ok(conditions)
         };
-    let conditions = run_conditions(&|style, region| {
-        PbSettings::robust_online(style, region, &episodes, &profile)
-    })?;
+    // The task length and the reach guard, from the demonstrations once;
+    // each condition adds its style term and region.
     let online = PbSettings::robust_online(Vec::new(), None, &episodes, &profile);
+    let conditions = run_conditions(&|style, region| PbSettings {
+        style,
+        region,
+        ..online.clone()
+    })?;
     let conditions_window_only =
         run_conditions(&|style, region| PbSettings::robust(true, style, region))?;
     let displacement =

@@ -564,6 +564,9 @@ pub fn run(
         }
         befores.push(trials);
     }
+    // The task length and the reach guard, from the demonstrations once;
+    // each condition adds its style term and region.
+    let online_settings = PbSettings::robust_online(Vec::new(), None, &episodes, &profile);
     let mut conditions = BTreeMap::new();
     for (name, sign) in [("jvelocity-max", -1.0), ("jvelocity-min", 1.0)] {
         let mut per_yaw = Vec::new();
@@ -575,7 +578,11 @@ pub fn run(
             let region = crate::model::pb::PbRegion::hull(&pks, 0.0);
             let mut online = OnlinePb::new(
                 p0.clone(),
-                PbSettings::robust_online(style, region, &episodes, &profile),
+                PbSettings {
+                    style,
+                    region,
+                    ..online_settings.clone()
+                },
                 channels.clone(),
             );
             online.update_ticks = Some(online_update_ticks);

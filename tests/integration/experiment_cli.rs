@@ -82,6 +82,27 @@ fn experiment_writes_metrics_report_and_plots() {
 /// `kata experiment pr2-box`, reduced: the whole path (mirrored
 /// demonstrations, autoencoder, RNNPB, online updates, disturbance) runs and
 /// writes metrics.json in the shape, report.md and the figures.
+/// The two online conditions of a camera experiment's `metrics.json`, in
+/// the shape both share: two yaws each, a 3-D `p_after`, the guard's
+/// refused steps, and one trial before and after (a reduced run), each of
+/// which `check` looks at.
+fn for_each_trial(m: &serde_json::Value, conds: [&str; 2], check: impl Fn(&serde_json::Value)) {
+    for cond in conds {
+        let yaws = m["conditions"][cond].as_array().unwrap();
+        assert_eq!(yaws.len(), 2, "{cond}");
+        for y in yaws {
+            assert!(y["yaw_deg"].is_number());
+            assert_eq!(y["p_after"].as_array().map(Vec::len), Some(3));
+            assert!(y["refused_steps"].is_u64(), "{cond}: {y}");
+            for phase in ["before", "after"] {
+                let trials = y[phase].as_array().unwrap();
+                assert_eq!(trials.len(), 1);
+                trials.iter().for_each(&check);
+            }
+        }
+    }
+}
+
 #[test]
 fn pr2_box_writes_metrics_in_the_documented_shape() {
     let dir = tempfile::tempdir().unwrap();
@@ -126,26 +147,11 @@ fn pr2_box_writes_metrics_in_the_documented_shape() {
     let t = &m["training"];
     assert!(t["final_loss"].is_number() && t["wall_s"].is_number());
     assert!(t["r2_quadratic"].get("speed").is_some() && t["r2_quadratic"].get("yaw_deg").is_some());
-    for cond in ["jvelocity-max", "jvelocity-min"] {
-        let yaws = m["conditions"][cond].as_array().unwrap();
-        assert_eq!(yaws.len(), 2, "{cond}");
-        for y in yaws {
-            assert!(y["yaw_deg"].is_number());
-            assert_eq!(y["p_after"].as_array().map(Vec::len), Some(3));
-            assert!(y["refused_steps"].is_u64(), "{cond}: {y}");
-            for phase in ["before", "after"] {
-                let trials = y[phase].as_array().unwrap();
-                assert_eq!(trials.len(), 1);
-                for trial in trials {
-                    assert!(trial["opened"].is_boolean());
-                    assert!(trial["mean_joint_speed_rad_s"].is_number());
-                    assert!(
-                        trial["time_to_open_s"].is_number() || trial["time_to_open_s"].is_null()
-                    );
-                }
-            }
-        }
-    }
+    for_each_trial(&m, ["jvelocity-max", "jvelocity-min"], |trial| {
+        assert!(trial["opened"].is_boolean());
+        assert!(trial["mean_joint_speed_rad_s"].is_number());
+        assert!(trial["time_to_open_s"].is_number() || trial["time_to_open_s"].is_null());
+    });
     assert!(m["disturbance"]["reopened"].is_boolean());
     let demos = m["demos_opened"].as_array().unwrap();
     assert_eq!(demos[1], 3);
@@ -239,27 +245,12 @@ fn musashi_box_writes_metrics_in_the_documented_shape() {
     let t = &m["training"];
     assert!(t["final_loss"].is_number() && t["wall_s"].is_number());
     assert!(t["r2_quadratic"].get("speed").is_some() && t["r2_quadratic"].get("yaw_deg").is_some());
-    for cond in ["lvelocity-max", "tension-min"] {
-        let yaws = m["conditions"][cond].as_array().unwrap();
-        assert_eq!(yaws.len(), 2, "{cond}");
-        for y in yaws {
-            assert!(y["yaw_deg"].is_number());
-            assert_eq!(y["p_after"].as_array().map(Vec::len), Some(3));
-            assert!(y["refused_steps"].is_u64(), "{cond}: {y}");
-            for phase in ["before", "after"] {
-                let trials = y[phase].as_array().unwrap();
-                assert_eq!(trials.len(), 1);
-                for trial in trials {
-                    assert!(trial["closed"].is_boolean());
-                    assert!(trial["mean_tension_norm_n"].as_f64().unwrap() > 0.0);
-                    assert!(trial["mean_lvelocity_m_s"].is_number());
-                    assert!(
-                        trial["time_to_close_s"].is_number() || trial["time_to_close_s"].is_null()
-                    );
-                }
-            }
-        }
-    }
+    for_each_trial(&m, ["lvelocity-max", "tension-min"], |trial| {
+        assert!(trial["closed"].is_boolean());
+        assert!(trial["mean_tension_norm_n"].as_f64().unwrap() > 0.0);
+        assert!(trial["mean_lvelocity_m_s"].is_number());
+        assert!(trial["time_to_close_s"].is_number() || trial["time_to_close_s"].is_null());
+    });
     assert!(m["pb_trail_cosine_v1_v2"].is_number() || m["pb_trail_cosine_v1_v2"].is_null());
     // The updates take tension over a whole demonstration's length and guard
     // the muscle lengths' travel; the window-only settings run beside them.

@@ -22,7 +22,8 @@ pub const REACH_SLACK: f64 = 0.05;
 
 /// The channels of `x` whose travel is a task's progress on `profile`: its
 /// joint angles (states or commands), or, where `x` has none, its muscle
-/// lengths (MusashiLarm's `s = (z, f)` leaves only the commanded lengths).
+/// lengths (a state of camera latent and tensions leaves only the
+/// commanded lengths).
 pub fn task_channels(profile: &RobotProfile) -> Vec<usize> {
     let joints = profile.x_indices_of_kind(SignalKind::JointAngle);
     if joints.is_empty() {
@@ -47,12 +48,11 @@ pub fn episode_travel(episode: &Episode, channels: &[usize], travel: Travel) -> 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Travel {
-    /// From the first row to the last: a reach that ends at its target (the
-    /// tendon arm).
+    /// From the first row to the last: a reach that ends at its target.
     #[default]
     End,
     /// The farthest any row gets from the first: a task that goes out and
-    /// comes back home (MusashiLarm's hand closes the lid and withdraws).
+    /// comes back home (a hand that closes a lid and withdraws).
     Farthest,
 }
 
@@ -61,7 +61,7 @@ pub enum Travel {
 pub struct ReachGuard {
     /// Indices in `x` of the channels whose travel is the task's progress:
     /// the joint angles, or the commands where the state has none
-    /// (MusashiLarm's muscle target lengths).
+    /// (muscle target lengths).
     #[serde(alias = "joints")]
     pub channels: Vec<usize>,
     /// The least Euclidean distance the channels must travel, in their own

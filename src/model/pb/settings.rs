@@ -78,8 +78,8 @@ pub struct PbSettings {
     /// length, not over the window alone: a posture costs tension for as
     /// long as it is held, so over a window at the start of a run a slow
     /// style, its arm still low, costs the less, and over the whole task
-    /// the more (MusashiLarm's tension-min update walked to the slow styles
-    /// this way; README's MusashiLarm section). A velocity cost stays on the
+    /// the more (a tension-min update walked to the slow styles this way;
+    /// README's PB update section). A velocity cost stays on the
     /// window: over a whole task every style that finishes it covers the
     /// same distance, and the rate during the motion is what tells them
     /// apart. The online update's reach guard rolls out this far as well.
